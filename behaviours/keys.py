@@ -1,0 +1,61 @@
+"""Every blackboard key of treehound, declared once: its type and the one leaf that writes it.
+
+Why: the blackboard is the only channel between leaves. Declaring the keys in one module
+(rather than as string literals scattered through leaves) documents the data flow, keeps
+exactly one writer per key, and lets the text renderer show the key values a person needs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Key:
+    """A declared blackboard key.
+
+    Args:
+        name: the absolute blackboard path.
+        type_name: the Python type stored there (documentation).
+        writer: the one behaviour class that writes it.
+        doc: what it means.
+    """
+
+    name: str
+    type_name: str
+    writer: str
+    doc: str
+
+
+OBSERVATION = Key("/observation", "perception.types.Observation", "Detect",
+                  "the frame the latest detections were made on")
+DETECTIONS = Key("/detections", "tuple[perception.types.Detection, ...]", "Detect",
+                 "detections in /observation, all classes")
+DETECTOR_CALLS = Key("/detector_calls", "int", "Detect", "how many frames were run through the detector")
+TARGET_TRACK = Key("/target_track", "perception.types.TargetTrack | None", "SelectTarget",
+                   "the Kalman-smoothed target, None when no target is tracked")
+VANTAGE = Key("/vantage", "tuple[int, tuple[float, float]] | None", "MoveToVantage",
+              "index and point of the vantage point being visited (None before the first)")
+VANTAGES_LEFT = Key("/vantages_left", "int", "MoveToVantage", "vantage points not yet visited")
+
+ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, TARGET_TRACK, VANTAGE, VANTAGES_LEFT)
+
+
+def register(client, key: Key, write: bool = False) -> None:
+    """Registers ``key`` on a py_trees blackboard client with read or write access.
+
+    Args:
+        client: a ``py_trees.blackboard.Client``.
+        key: the declared key.
+        write: True for the key's declared writer, False for readers.
+    """
+    import py_trees
+
+    access = py_trees.common.Access.WRITE if write else py_trees.common.Access.READ
+    client.register_key(key=key.name, access=access)
+
+
+
+def read(client, key: Key, default=None):
+    """Reads ``key`` through ``client``, or ``default`` while nobody has written it yet."""
+    return client.get(key.name) if client.exists(key.name) else default

@@ -1,0 +1,69 @@
+"""Scan: turn in place through a full circle, so the camera sweeps every direction.
+
+Why: with a forward camera of ~75 degrees, standing still sees a fifth of the room. A scan
+is the cheapest search step; the search subtree follows it with a move to a new vantage
+point when the turn found nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+import py_trees
+
+from behaviours.robot import Robot
+from perception.types import Twist, wrap_angle
+
+
+class Scan(py_trees.behaviour.Behaviour):
+    """Turns in place until the odometry has turned through ``sweep_rad``.
+
+    Parameters:
+        robot: the robot to turn (odometry yaw measures progress).
+        yaw_rate: rad/s, sign sets the direction (positive: counter-clockwise).
+        sweep_rad: how far to turn (default a full turn).
+        timeout_s: robot seconds after which the scan gives up (a blocked turn).
+
+    Returns:
+        RUNNING while turning, SUCCESS once the sweep is complete (nothing pre-empted it),
+        FAILURE after ``timeout_s``. ``terminate()`` stops the turn.
+    """
+
+    def __init__(self, robot: Robot, yaw_rate: float = 0.6, sweep_rad: float = 2.0 * math.pi,
+                 timeout_s: float = 30.0, name: str = "Scan") -> None:
+        super().__init__(name=name)
+        if not (math.isfinite(yaw_rate) and yaw_rate != 0.0):
+            raise ValueError(f"Scan yaw_rate must be a non-zero number, got {yaw_rate!r}")
+        if not (math.isfinite(sweep_rad) and sweep_rad > 0.0):
+            raise ValueError(f"Scan sweep_rad must be > 0, got {sweep_rad!r}")
+        self.robot = robot
+        self.yaw_rate = yaw_rate
+        self.sweep_rad = sweep_rad
+        self.timeout_s = timeout_s
+        self._turned = 0.0
+        self._last_yaw = 0.0
+        self._start = 0.0
+
+    def initialise(self) -> None:
+        self._turned = 0.0
+        self._last_yaw = self.robot.pose().yaw
+        self._start = self.robot.now()
+
+    def update(self) -> py_trees.common.Status:
+        yaw = self.robot.pose().yaw
+        self._turned += abs(wrap_angle(yaw - self._last_yaw))
+        self._last_yaw = yaw
+        if self._turned >= self.sweep_rad:
+            self.robot.command(Twist.zero())
+            self.feedback_message = "sweep complete"
+            return py_trees.common.Status.SUCCESS
+        if self.robot.now() - self._start > self.timeout_s:
+            self.robot.command(Twist.zero())
+            self.feedback_message = "scan timed out"
+            return py_trees.common.Status.FAILURE
+        self.robot.command(Twist(0.0, self.yaw_rate))
+        self.feedback_message = f"turned {math.degrees(self._turned):.0f} deg"
+        return py_trees.common.Status.RUNNING
+
+    def terminate(self, new_status: py_trees.common.Status) -> None:
+        self.robot.command(Twist.zero())

@@ -1,0 +1,105 @@
+"""SelectTarget: pick the target among the detections and keep it tracked (Kalman, filterpy).
+
+Why: the detector reports every object of every class in every frame; the mission wants
+*one* target, smoothed, and robust to a missed frame. This leaf chooses the best detection
+of the target class, associates later detections with it (gating on the predicted box, so a
+second ball does not steal the track), and publishes the filtered track with its world point.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import py_trees
+
+from behaviours import keys
+from perception.geometry import box_to_world
+from perception.tracker import BoxTracker
+from perception.types import Detection, Observation, TargetTrack
+
+
+def best_candidate(detections: Sequence[Detection], label: str, min_score: float) -> Optional[Detection]:
+    """The detection to start a track on: the target class, highest score, then largest box."""
+    candidates = [d for d in detections if d.label == label and d.score >= min_score]
+    if not candidates:
+        return None
+    return max(candidates, key=lambda d: (d.score, d.box.area))
+
+
+class SelectTarget(py_trees.behaviour.Behaviour):
+    """Tracks the best detection of ``target_label`` through the frames.
+
+    Blackboard:
+        reads ``/observation``, ``/detections``; writes ``/target_track``.
+
+    Parameters:
+        target_label: the detector class of the target (e.g. ``"sports ball"``).
+        min_score: detections scoring below this are ignored.
+        max_coast_s: robot seconds the track survives without a matching detection.
+
+    Returns:
+        SUCCESS every tick; whether a target exists is ``/target_track`` (see ``HaveTarget``).
+    """
+
+    def __init__(self, target_label: str, min_score: float = 0.35, max_coast_s: float = 2.0,
+                 name: str = "SelectTarget") -> None:
+        super().__init__(name=name)
+        if not target_label:
+            raise ValueError("SelectTarget needs a non-empty target_label")
+        if not 0.0 <= min_score <= 1.0:
+            raise ValueError(f"SelectTarget min_score must be in [0, 1], got {min_score!r}")
+        self.target_label = target_label
+        self.min_score = min_score
+        self.tracker = BoxTracker(max_coast_s=max_coast_s)
+        self._last_frame = -float("inf")
+        self._world_point: Optional[tuple[float, float, float]] = None
+        self._object_id = ""
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.OBSERVATION)
+        keys.register(self.blackboard, keys.DETECTIONS)
+        keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
+
+    def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.TARGET_TRACK.name, None, overwrite=True)
+
+    def _measurement(self, detections: Sequence[Detection], stamp: float) -> Optional[Detection]:
+        if not self.tracker.active:
+            return best_candidate(detections, self.target_label, self.min_score)
+        matching = [d for d in detections if d.label == self.target_label and d.score >= self.min_score
+                    and self.tracker.matches(d.box, stamp)]
+        if not matching:
+            return None
+        predicted = self.tracker.predicted_box(stamp)
+        assert predicted is not None
+        pu, pv = predicted.center
+        return min(matching, key=lambda d: (d.box.center[0] - pu) ** 2 + (d.box.center[1] - pv) ** 2)
+
+    def update(self) -> py_trees.common.Status:
+        observation: Optional[Observation] = keys.read(self.blackboard, keys.OBSERVATION)
+        if observation is None or observation.stamp <= self._last_frame:
+            return py_trees.common.Status.SUCCESS
+        self._last_frame = observation.stamp
+        detections = keys.read(self.blackboard, keys.DETECTIONS, ())
+        measurement = self._measurement(detections, observation.stamp)
+        was_active = self.tracker.active
+        box = self.tracker.step(observation.stamp, measurement.box if measurement else None)
+        if box is None:
+            self._world_point = None
+            self.blackboard.set(keys.TARGET_TRACK.name, None, overwrite=True)
+            self.feedback_message = "no target"
+            return py_trees.common.Status.SUCCESS
+        if not was_active:
+            self._world_point = None
+        if measurement is not None:
+            self._object_id = measurement.object_id
+            point = box_to_world(measurement.box, observation.depth, observation.intrinsics,
+                                 observation.camera_pose)
+            if point is not None:
+                self._world_point = (float(point[0]), float(point[1]), float(point[2]))
+        track = TargetTrack(label=self.target_label, box=box, stamp=observation.stamp,
+                            last_seen=self.tracker.last_update, hits=self.tracker.hits,
+                            image_size=(observation.intrinsics.width, observation.intrinsics.height),
+                            world_point=self._world_point, object_id=self._object_id)
+        self.blackboard.set(keys.TARGET_TRACK.name, track, overwrite=True)
+        self.feedback_message = f"tracking {self.target_label} ({track.hits} hits)"
+        return py_trees.common.Status.SUCCESS

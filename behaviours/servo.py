@@ -1,0 +1,97 @@
+"""ServoToTarget: the Kalman-smoothed PD visual servo, with a watchdog.
+
+Why: approaching is closed-loop on what the camera sees, not on a map. The leaf turns the
+tracked box into a bearing error and the depth-derived world point into a range error, runs
+the pure PD law (``perception.control``) and commands the robot. If the target has not been
+seen for ``watchdog_s`` robot seconds it commands zero velocity and forgets the derivative
+history, so a stale error never drives the robot and a reacquired target does not kick.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import py_trees
+
+from behaviours import keys
+from behaviours.robot import Robot
+from perception.control import ServoError, ServoGains, pd_law, servo_error
+from perception.types import Observation, TargetTrack, Twist
+
+
+class ServoToTarget(py_trees.behaviour.Behaviour):
+    """Drives towards the tracked target until something above pre-empts it.
+
+    Blackboard:
+        reads ``/target_track``, ``/observation`` (for the intrinsics).
+
+    Parameters:
+        robot: the robot to command.
+        gains: PD gains, deadzones and clamps (defaults: 0.4 m/s, 1.0 rad/s).
+        stop_distance_m: desired planar distance from the base to the target's surface.
+        watchdog_s: robot seconds without a fresh detection before commanding zero.
+
+    Returns:
+        RUNNING always (a ``TargetClose`` condition above it decides when it is done);
+        ``terminate()`` commands zero velocity.
+    """
+
+    def __init__(self, robot: Robot, gains: Optional[ServoGains] = None, stop_distance_m: float = 0.65,
+                 watchdog_s: float = 1.0, name: str = "ServoToTarget") -> None:
+        super().__init__(name=name)
+        if not (math.isfinite(stop_distance_m) and stop_distance_m > 0.0):
+            raise ValueError(f"ServoToTarget stop_distance_m must be > 0, got {stop_distance_m!r}")
+        if not (math.isfinite(watchdog_s) and watchdog_s > 0.0):
+            raise ValueError(f"ServoToTarget watchdog_s must be > 0, got {watchdog_s!r}")
+        self.robot = robot
+        self.gains = gains or ServoGains()
+        self.stop_distance_m = stop_distance_m
+        self.watchdog_s = watchdog_s
+        self._previous: Optional[ServoError] = None
+        self._previous_stamp = 0.0
+        self._command = Twist.zero()
+        self.watchdog_trips = 0
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.TARGET_TRACK)
+        keys.register(self.blackboard, keys.OBSERVATION)
+
+    def initialise(self) -> None:
+        self._previous = None
+        self._command = Twist.zero()
+
+    def _reset(self, reason: str) -> None:
+        if self._previous is not None or not self._command.is_zero():
+            self.watchdog_trips += 1
+        self._previous = None
+        self._command = Twist.zero()
+        self.robot.command(self._command)
+        self.feedback_message = reason
+
+    def update(self) -> py_trees.common.Status:
+        track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)
+        observation: Optional[Observation] = keys.read(self.blackboard, keys.OBSERVATION)
+        now = self.robot.now()
+        if track is None or observation is None:
+            self._reset("watchdog: no target")
+            return py_trees.common.Status.RUNNING
+        unseen = now - track.last_seen
+        if unseen > self.watchdog_s:
+            self._reset(f"watchdog: target unseen for {unseen:.1f}s")
+            return py_trees.common.Status.RUNNING
+        if self._previous is None or track.stamp > self._previous_stamp:
+            range_m = None
+            if track.world_point is not None:
+                range_m = self.robot.pose().distance_to(track.world_point[0], track.world_point[1])
+            error = servo_error(track.box, observation.intrinsics, self.stop_distance_m, range_m)
+            dt = track.stamp - self._previous_stamp if self._previous is not None else 0.0
+            self._command = pd_law(error, self._previous, dt, self.gains)
+            self._previous, self._previous_stamp = error, track.stamp
+            self.feedback_message = (f"bearing {math.degrees(error.bearing):+.1f} deg, range err "
+                                     f"{error.range:+.2f} m -> vx {self._command.vx:+.2f} wz {self._command.wz:+.2f}")
+        self.robot.command(self._command)
+        return py_trees.common.Status.RUNNING
+
+    def terminate(self, new_status: py_trees.common.Status) -> None:
+        self.robot.command(Twist.zero())
+        self._previous = None

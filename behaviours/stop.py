@@ -1,0 +1,28 @@
+"""Stop: command zero velocity.
+
+Why a leaf of its own: stopping is an explicit step of a mission (after the approach, before
+a verify), and it is what every safe fallback ends in.
+"""
+
+from __future__ import annotations
+
+import py_trees
+
+from behaviours.robot import Robot
+from perception.types import Twist
+
+
+class Stop(py_trees.behaviour.Behaviour):
+    """Sends a zero twist and succeeds at once.
+
+    Parameters:
+        robot: the robot to stop.
+    """
+
+    def __init__(self, robot: Robot, name: str = "Stop") -> None:
+        super().__init__(name=name)
+        self.robot = robot
+
+    def update(self) -> py_trees.common.Status:
+        self.robot.command(Twist.zero())
+        return py_trees.common.Status.SUCCESS

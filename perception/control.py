@@ -1,0 +1,164 @@
+"""The PD law of visual servoing, as small pure functions.
+
+Why: the servo is the one place where perception turns into motion. Keeping the maths pure
+(error from a box, PD on the error, clamps) makes its signs and limits testable for any
+input, including NaN, without a tree, a model or a simulator.
+
+Sign conventions (REP 103): a target left of the image centre has a positive bearing and
+asks for a positive (counter-clockwise) yaw rate; a target farther than the desired range
+has a positive range error and asks for forward speed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+from perception.geometry import box_bearing
+from perception.types import Box, CameraIntrinsics, Twist
+
+
+@dataclass(frozen=True)
+class ServoGains:
+    """Gains, deadzones and clamps of the visual servo.
+
+    Args:
+        kp_yaw: rad/s of yaw rate per rad of bearing error.
+        kd_yaw: rad/s per rad/s of bearing-error rate.
+        kp_range: m/s of forward speed per metre of range error.
+        kd_range: m/s per m/s of range-error rate.
+        yaw_deadzone_rad: bearing errors smaller than this count as zero.
+        range_deadzone_m: range errors smaller than this count as zero.
+        max_vx: clamp on |forward speed|, m/s.
+        max_wz: clamp on |yaw rate|, rad/s.
+        turn_first_rad: forward speed fades to zero as |bearing| grows to this, so the robot
+            turns towards a target before driving at it.
+    """
+
+    kp_yaw: float = 1.5
+    kd_yaw: float = 0.1
+    kp_range: float = 0.6
+    kd_range: float = 0.05
+    yaw_deadzone_rad: float = 0.02
+    range_deadzone_m: float = 0.04
+    max_vx: float = 0.4
+    max_wz: float = 1.0
+    turn_first_rad: float = 0.6
+
+    def __post_init__(self) -> None:
+        for name in ("kp_yaw", "kd_yaw", "kp_range", "kd_range", "yaw_deadzone_rad",
+                     "range_deadzone_m", "max_vx", "max_wz", "turn_first_rad"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ValueError(f"ServoGains.{name} must be a finite number >= 0, got {value!r}")
+        if self.turn_first_rad == 0.0:
+            raise ValueError("ServoGains.turn_first_rad must be > 0")
+
+
+@dataclass(frozen=True)
+class ServoError:
+    """The error the servo drives to zero.
+
+    Args:
+        bearing: angle of the target off the heading, radians, positive left.
+        range: distance still to close, metres, positive when the target is too far.
+    """
+
+    bearing: float
+    range: float
+
+
+def range_error_from_box(box: Box, image_width: int, image_height: int,
+                         desired_area_fraction: float, desired_range_m: float) -> float:
+    """Range error estimated from box area, for when no depth is available.
+
+    An object's image area falls with the square of its distance, so
+    ``distance ~= desired_range * sqrt(desired_area / area)``.
+
+    Args:
+        box: the target box in pixels.
+        image_width: image width in pixels.
+        image_height: image height in pixels.
+        desired_area_fraction: the box's share of the image at the desired range.
+        desired_range_m: the range at which the box has that share.
+
+    Returns:
+        Metres still to close (positive: drive forward; negative: back off).
+    """
+    area_fraction = box.area / float(image_width * image_height)
+    if not math.isfinite(area_fraction) or area_fraction <= 0.0:
+        return math.inf
+    return desired_range_m * (math.sqrt(desired_area_fraction / area_fraction) - 1.0)
+
+
+def servo_error(box: Box, intrinsics: CameraIntrinsics, desired_range_m: float,
+                range_m: Optional[float] = None, desired_area_fraction: float = 0.04) -> ServoError:
+    """The servo error for a target box: bearing from the box centre, range from depth or area.
+
+    Args:
+        box: the target box in pixels.
+        intrinsics: the camera's intrinsics.
+        desired_range_m: where to stop, metres from the camera to the target's surface.
+        range_m: the measured range (e.g. the box's depth); ``None`` falls back to box area.
+        desired_area_fraction: the box's image share at ``desired_range_m`` (area fallback).
+
+    Returns:
+        The bearing and range errors.
+    """
+    bearing = box_bearing(box, intrinsics)
+    if range_m is not None and math.isfinite(range_m):
+        err_range = range_m - desired_range_m
+    else:
+        err_range = range_error_from_box(box, intrinsics.width, intrinsics.height,
+                                         desired_area_fraction, desired_range_m)
+    return ServoError(bearing=bearing, range=err_range)
+
+
+def apply_deadzone(value: float, deadzone: float) -> float:
+    """Zero inside ``[-deadzone, deadzone]``, unchanged outside."""
+    return 0.0 if abs(value) <= deadzone else value
+
+
+def clamp_twist(twist: Twist, max_vx: float, max_wz: float) -> Twist:
+    """Clamps a command to the limits; a non-finite component becomes zero (stop, never run away)."""
+    vx = twist.vx if math.isfinite(twist.vx) else 0.0
+    wz = twist.wz if math.isfinite(twist.wz) else 0.0
+    return Twist(vx=min(max(vx, -max_vx), max_vx), wz=min(max(wz, -max_wz), max_wz))
+
+
+def pd_law(error: ServoError, previous: Optional[ServoError], dt: float, gains: ServoGains) -> Twist:
+    """The PD visual-servo law: yaw rate from bearing, forward speed from range, then clamps.
+
+    Args:
+        error: this cycle's error.
+        previous: last cycle's error, or ``None`` after a reset (no derivative term then).
+        dt: seconds since ``previous``; a non-positive or non-finite dt drops the derivative.
+        gains: gains, deadzones and clamps.
+
+    Returns:
+        The clamped velocity command. Never exceeds the clamps, whatever the input.
+    """
+    bearing = apply_deadzone(error.bearing, gains.yaw_deadzone_rad) if math.isfinite(error.bearing) else 0.0
+    rng = error.range
+    if math.isnan(rng):
+        rng = 0.0
+    rng = apply_deadzone(rng, gains.range_deadzone_m)
+
+    d_bearing = d_range = 0.0
+    if previous is not None and math.isfinite(dt) and dt > 0.0:
+        if math.isfinite(previous.bearing) and math.isfinite(error.bearing):
+            d_bearing = (error.bearing - previous.bearing) / dt
+        if math.isfinite(previous.range) and math.isfinite(error.range):
+            d_range = (error.range - previous.range) / dt
+
+    wz = gains.kp_yaw * bearing + gains.kd_yaw * d_bearing
+    if math.isinf(rng):
+        vx = math.copysign(gains.max_vx, rng)
+    else:
+        vx = gains.kp_range * rng + gains.kd_range * d_range
+    if vx > 0.0:
+        # Turn towards the target before driving at it.
+        vx *= max(0.0, 1.0 - abs(error.bearing if math.isfinite(error.bearing) else math.pi)
+                  / gains.turn_first_rad)
+    return clamp_twist(Twist(vx=vx, wz=wz), gains.max_vx, gains.max_wz)

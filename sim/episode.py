@@ -1,0 +1,97 @@
+"""One episode: a scenario, a robot, a detector, a mission tree, run to its end (SIMULATION).
+
+Why: the CLI, the scenario tests and the benchmarks all do the same wiring. Doing it in one
+place keeps them comparable: the same seeds, the same context handed to the tree factory,
+the same summary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Optional
+
+import numpy as np
+import py_trees
+
+from sim.robot import SimRobot
+from sim.runner import RunResult, run_tree, summarise
+from sim.scenarios import Scenario, get_scenario
+from sim.truth_detector import GroundTruthDetector
+from trees.loader import DEFAULT_TREE, load_tree
+from trees.search import vantage_ring
+
+DETECTORS = ("truth",)
+
+
+@dataclass
+class Episode:
+    """Everything a finished episode leaves behind."""
+
+    scenario: Scenario
+    robot: SimRobot
+    root: py_trees.behaviour.Behaviour
+    result: RunResult
+    summary: dict
+
+
+def arena_vantage_points(scenario: Scenario, count: int = 6, fraction: float = 0.3) -> list[tuple[float, float]]:
+    """The exploration ring for an arena: ``count`` points at ``fraction`` of its smaller side
+    around its centre, starting at the robot's initial heading."""
+    radius = fraction * min(scenario.arena)
+    return vantage_ring((0.0, 0.0), radius, count, phase_rad=np.radians(scenario.robot[2]))
+
+
+def make_detector(kind: str, robot: SimRobot, seed: int) -> Any:
+    """Builds the detector named ``kind`` for ``robot``.
+
+    Raises:
+        ValueError: for an unknown detector kind.
+    """
+    if kind == "truth":
+        return GroundTruthDetector(robot, seed=seed)
+    raise ValueError(f"unknown detector {kind!r} (known: {', '.join(DETECTORS)})")
+
+
+def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int = 0, detector: str = "truth",
+                args: Optional[Mapping[str, Any]] = None, tick_hz: float = 10.0,
+                on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
+                robot_factory: Optional[Callable[[Scenario, int], SimRobot]] = None,
+                close: bool = True) -> Episode:
+    """Runs one episode and summarises it.
+
+    Args:
+        scenario: a :class:`Scenario`, a registered name or a scenario file.
+        tree: the mission spec for :func:`trees.loader.load_tree`.
+        seed: the episode's seed; robot and detector seeds derive from it.
+        detector: ``"truth"`` (more with the YOLO backend).
+        args: keyword arguments for the tree factory.
+        tick_hz: tick rate in simulated Hz.
+        on_tick: per-tick callback ``(tick, root)``.
+        robot_factory: builds the robot (default :class:`SimRobot`).
+        close: free the robot's GL context at the end (ground truth stays readable).
+
+    Returns:
+        The :class:`Episode`.
+    """
+    if isinstance(scenario, str):
+        scenario = get_scenario(scenario)
+    robot_seed, detector_seed = (int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(2))
+    robot = (robot_factory or (lambda sc, s: SimRobot(sc, seed=s)))(scenario, robot_seed)
+    try:
+        det = make_detector(detector, robot, detector_seed)
+        goal = scenario.goal_object
+        context = {
+            "robot": robot,
+            "detector": det,
+            "target_class": goal.cls if goal is not None else "sports ball",
+            "vantage_points": arena_vantage_points(scenario),
+            "budget_s": 0.9 * scenario.time_limit_s,
+        }
+        root = load_tree(tree, context=context, args=args)
+        result = run_tree(root, robot, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick)
+        summary = summarise(result, robot, scenario)
+        summary.update({"tree": tree, "seed": seed, "detector": detector})
+        return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary)
+    finally:
+        if close:
+            robot.close()

@@ -1,0 +1,281 @@
+"""SimRobot: a velocity-controlled mobile base with a forward RGB-D camera, in MuJoCo (SIMULATION).
+
+Why: it satisfies ``behaviours.robot.Robot`` structurally (``now``, ``observe``, ``command``,
+``pose``) so a mission tree runs against it exactly as against a real base, and it adds the
+ground truth a scenario test needs (object positions, the robot's true velocity, counts of
+rendered frames).
+
+How it behaves like the real thing:
+    * ``command`` takes ``vx``/``wz`` like a quadruped's ``/cmd_vel``; commands are clamped
+      to the base's limits and tracked by velocity actuators (a short lag, bounded force), so
+      the base is stopped by walls and obstacles rather than passing through them.
+    * Physics steps at a fixed ``physics_dt``; ``step(dt)`` advances whole physics steps.
+    * Frames are rendered headless (EGL), shadows and anti-aliasing off, and only when asked
+      for: ``observe()`` returns an observation whose RGB and depth render on first access.
+    * Depth carries seeded noise that grows with range, like a stereo camera.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import mujoco
+import numpy as np
+
+from perception.types import CameraIntrinsics, Observation, Pose2D, Pose3D, Twist
+from sim.scenarios import Scenario
+from sim.scene import Lighting, RobotBody, build_mjcf
+
+
+@dataclass(frozen=True)
+class BaseLimits:
+    """The base's own limits; commands beyond them are clamped.
+
+    Args:
+        max_vx: |forward speed|, m/s.
+        max_wz: |yaw rate|, rad/s.
+    """
+
+    max_vx: float = 1.0
+    max_wz: float = 2.0
+
+
+class OffscreenCamera:
+    """Renders RGB+depth (one pass) and segmentation (a second pass) of one MJCF camera."""
+
+    def __init__(self, model: mujoco.MjModel, camera: str, width: int, height: int) -> None:
+        self.model = model
+        self.width, self.height = width, height
+        self.camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if self.camera_id < 0:
+            raise ValueError(f"no camera named {camera!r} in the model")
+        self._gl = mujoco.GLContext(width, height)
+        self._gl.make_current()
+        self._scene = mujoco.MjvScene(model, maxgeom=2000)
+        self._option = mujoco.MjvOption()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = self.camera_id
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        self._context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        extent = model.stat.extent
+        self._near = float(model.vis.map.znear * extent)
+        self._far = float(model.vis.map.zfar * extent)
+        self.frames = 0
+
+    def _update(self, data: mujoco.MjData, segmentation: bool) -> None:
+        self._gl.make_current()
+        mujoco.mjv_updateScene(self.model, data, self._option, None, self._cam,
+                               mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = segmentation
+        self._scene.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = segmentation
+
+    def _depth_from_buffer(self, raw: np.ndarray) -> np.ndarray:
+        # Reversed-Z (ZEROFAR) depth buffer to metric z-depth.
+        near, far = np.float32(self._near), np.float32(self._far)
+        c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
+        d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
+        return np.flipud((d / (raw.astype(np.float64) + c)).astype(np.float32)).copy()
+
+    def render_rgbd(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """One render pass; returns ``(rgb uint8 (H, W, 3), z-depth float32 (H, W) metres)``."""
+        self._update(data, segmentation=False)
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        raw = np.empty((self.height, self.width), dtype=np.float32)
+        mujoco.mjr_readPixels(rgb, raw, self._rect, self._context)
+        self.frames += 1
+        return np.flipud(rgb).copy(), self._depth_from_buffer(raw)
+
+    def render_segmentation_depth(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """One segmentation pass; returns ``(geom id per pixel int32 (H, W), -1 background; z-depth)``.
+
+        The depth buffer of a segmentation pass is the same geometry as a colour pass, so a
+        consumer that needs only labels and depth (the ground-truth detector) costs one pass.
+        """
+        self._update(data, segmentation=True)
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        raw = np.empty((self.height, self.width), dtype=np.float32)
+        mujoco.mjr_readPixels(rgb, raw, self._rect, self._context)
+        self.frames += 1
+        seg = rgb[..., 0].astype(np.int32) + (rgb[..., 1].astype(np.int32) << 8) + (rgb[..., 2].astype(np.int32) << 16)
+        lut = np.full(self._scene.ngeom + 1, -1, dtype=np.int32)
+        for i in range(self._scene.ngeom):
+            geom = self._scene.geoms[i]
+            if geom.segid != -1 and geom.objtype == mujoco.mjtObj.mjOBJ_GEOM:
+                lut[geom.segid + 1] = geom.objid
+        seg = np.clip(seg, 0, self._scene.ngeom)
+        return np.flipud(lut[seg]).copy(), self._depth_from_buffer(raw)
+
+    def close(self) -> None:
+        if self._gl is not None:
+            self._context.free()
+            self._gl.free()
+            self._gl = None
+
+
+class SimRobot:
+    """A simulated base in a scenario's world (SIMULATION).
+
+    Args:
+        scenario: the world.
+        seed: seeds the depth noise (and nothing else here; the world itself is deterministic).
+        width: camera image width.
+        height: camera image height.
+        physics_dt: physics step, seconds.
+        limits: the base's velocity limits.
+        depth_noise: standard deviation of depth noise at 1 m, metres (grows with range squared).
+        body: robot geometry and camera mount.
+        lighting: the scene's lighting.
+    """
+
+    def __init__(self, scenario: Scenario, seed: int = 0, width: int = 320, height: int = 240,
+                 physics_dt: float = 0.005, limits: BaseLimits = BaseLimits(), depth_noise: float = 0.003,
+                 body: RobotBody = RobotBody(), lighting: Lighting = Lighting(),
+                 mjcf: Optional[str] = None) -> None:
+        if width < 16 or height < 16 or width > 640 or height > 480:
+            raise ValueError(f"camera size {width}x{height} must be within 16x16 .. 640x480")
+        if not (math.isfinite(physics_dt) and 0.0 < physics_dt <= 0.05):
+            raise ValueError(f"physics_dt must be in (0, 0.05], got {physics_dt!r}")
+        self.scenario = scenario
+        self.limits = limits
+        self.body = body
+        self.depth_noise = depth_noise
+        self._rng = np.random.default_rng(seed)
+        self.model = mujoco.MjModel.from_xml_string(mjcf or build_mjcf(scenario, body=body, lighting=lighting))
+        self.model.opt.timestep = physics_dt
+        self.data = mujoco.MjData(self.model)
+        self.intrinsics = CameraIntrinsics.from_vertical_fov(width, height, body.fovy_deg)
+        self.camera = OffscreenCamera(self.model, "front", width, height)
+        self._joint_qpos = [self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n)]
+                            for n in ("robot_x", "robot_y", "robot_yaw")]
+        self._joint_dof = [self.model.jnt_dofadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, n)]
+                           for n in ("robot_x", "robot_y", "robot_yaw")]
+        x0, y0, yaw0 = scenario.robot
+        for adr, value in zip(self._joint_qpos, (x0, y0, math.radians(yaw0))):
+            self.data.qpos[adr] = value
+        mujoco.mj_forward(self.model, self.data)
+        self._command = Twist.zero()
+        self._observation: Optional[Observation] = None
+        self._observation_step = -1
+        self._frame: dict[str, np.ndarray] = {}
+        self.steps = 0
+        self.observations = 0
+        self.geom_names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, i) or ""
+                           for i in range(self.model.ngeom)]
+
+    # ------------------------------------------------------------------ the Robot protocol
+
+    def now(self) -> float:
+        """Simulated seconds since the start (the one clock)."""
+        return self.steps * self.model.opt.timestep
+
+    def pose(self) -> Pose2D:
+        """Odometry pose (perfect in simulation) in the world frame."""
+        x, y, yaw = (float(self.data.qpos[i]) for i in self._joint_qpos)
+        return Pose2D(x, y, math.atan2(math.sin(yaw), math.cos(yaw)))
+
+    def command(self, twist: Twist) -> None:
+        """Sets the velocity command, clamped to the base's limits (non-finite -> 0)."""
+        vx = twist.vx if math.isfinite(twist.vx) else 0.0
+        wz = twist.wz if math.isfinite(twist.wz) else 0.0
+        self._command = Twist(min(max(vx, -self.limits.max_vx), self.limits.max_vx),
+                              min(max(wz, -self.limits.max_wz), self.limits.max_wz))
+
+    def observe(self) -> Observation:
+        """The camera's view of the current state; RGB and depth render lazily, once per state."""
+        if self._observation is not None and self._observation_step == self.steps:
+            return self._observation
+        cam_pos = self.data.cam_xpos[self.camera.camera_id].copy()
+        cam_mat = self.data.cam_xmat[self.camera.camera_id].reshape(3, 3).copy()
+        # MuJoCo cameras look down -z with +y up; the optical frame is x right, y down, z forward.
+        optical = cam_mat @ np.diag([1.0, -1.0, -1.0])
+        step = self.steps
+        self._frame = {}
+
+        def channel(name: str) -> Callable[[], np.ndarray]:
+            def get() -> np.ndarray:
+                return self._channel(step, name)
+            return get
+
+        self._observation = Observation(self.now(), Pose3D(cam_pos, optical), self.intrinsics, channel("rgb"),
+                                        channel("depth"))
+        self._observation_step = self.steps
+        self.observations += 1
+        return self._observation
+
+    # ------------------------------------------------------------------ simulation
+
+    def step(self, dt: float) -> None:
+        """Advances physics by ``dt`` seconds (whole physics steps) under the last command."""
+        n = max(1, int(round(dt / self.model.opt.timestep)))
+        ix, iy, iyaw = self._joint_dof
+        for _ in range(n):
+            yaw = self.pose().yaw
+            self.data.ctrl[0] = self._command.vx * math.cos(yaw)
+            self.data.ctrl[1] = self._command.vx * math.sin(yaw)
+            self.data.ctrl[2] = self._command.wz
+            mujoco.mj_step(self.model, self.data)
+            self.steps += 1
+
+    def _channel(self, step: int, name: str) -> np.ndarray:
+        """A channel (``rgb``, ``depth``, ``segmentation``) of the frame at ``step``, rendered once."""
+        if step != self.steps:
+            raise RuntimeError("this observation is from an earlier simulation step; observe() again")
+        if name not in self._frame:
+            if name == "segmentation":
+                seg, depth = self.camera.render_segmentation_depth(self.data)
+                self._frame["segmentation"] = seg
+            else:
+                rgb, depth = self.camera.render_rgbd(self.data)
+                self._frame["rgb"] = rgb
+            if "depth" not in self._frame:
+                if self.depth_noise > 0.0:
+                    noise = self._rng.standard_normal(depth.shape).astype(np.float32)
+                    depth = depth + noise * np.float32(self.depth_noise) * depth * depth
+                self._frame["depth"] = depth
+        return self._frame[name]
+
+    def segmentation(self, observation: Observation) -> np.ndarray:
+        """Ground-truth segmentation (geom id per pixel, -1 background) of ``observation``'s frame.
+
+        Raises:
+            RuntimeError: if the simulation has stepped since the observation was made.
+        """
+        if observation is not self._observation:
+            raise RuntimeError("segmentation is only available for the robot's latest observation")
+        return self._channel(self._observation_step, "segmentation")
+
+    # ------------------------------------------------------------------ ground truth for tests
+
+    @property
+    def last_command(self) -> Twist:
+        return self._command
+
+    def velocity(self) -> Twist:
+        """The base's true velocity (forward speed, yaw rate)."""
+        vx_w, vy_w, wz = (float(self.data.qvel[i]) for i in self._joint_dof)
+        yaw = self.pose().yaw
+        return Twist(vx_w * math.cos(yaw) + vy_w * math.sin(yaw), wz)
+
+    def object_position(self, name: str) -> np.ndarray:
+        """World position of an object's body centre."""
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"obj:{name}")
+        if body < 0:
+            raise KeyError(name)
+        return self.data.xpos[body].copy()
+
+    def close(self) -> None:
+        """Frees the GL context."""
+        self.camera.close()
+
+    def __enter__(self) -> "SimRobot":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,158 @@
+"""The tick runner: tick a tree against a SimRobot at a fixed rate of SIM time (SIMULATION).
+
+Why: scenario tests and the CLI need the same loop, and it must be deterministic. Each tick
+advances physics by ``1 / tick_hz`` simulated seconds under the last command, then ticks the
+tree once, then appends one line to the trace: every node's status and the robot's pose.
+Same scenario + same seed gives the same trace, bit for bit; its SHA-256 is the run's
+fingerprint.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import py_trees
+
+from behaviours import keys
+from sim.robot import SimRobot
+from sim.scenarios import Scenario
+
+_STATUS_CHAR = {
+    py_trees.common.Status.SUCCESS: "S",
+    py_trees.common.Status.FAILURE: "F",
+    py_trees.common.Status.RUNNING: "R",
+    py_trees.common.Status.INVALID: "-",
+}
+
+
+@dataclass
+class RunResult:
+    """What happened in one run.
+
+    Args:
+        status: the root's final status (RUNNING when the runner's time limit stopped it).
+        timed_out: True when the runner's time limit ended the run.
+        ticks: ticks run.
+        sim_time_s: simulated seconds at the end.
+        wall_s: wall-clock seconds the loop took (for figures only; it decides nothing).
+        trace: one line per tick (line 0 names the nodes).
+    """
+
+    status: py_trees.common.Status
+    timed_out: bool
+    ticks: int
+    sim_time_s: float
+    wall_s: float
+    trace: list[str] = field(default_factory=list)
+
+    @property
+    def trace_sha256(self) -> str:
+        digest = hashlib.sha256()
+        for line in self.trace:
+            digest.update(line.encode())
+            digest.update(b"\n")
+        return digest.hexdigest()
+
+
+def trace_line(tick: int, robot: SimRobot, root: py_trees.behaviour.Behaviour) -> str:
+    """One tick of the trace: tick, robot time, every node's status, the robot's pose."""
+    statuses = "".join(_STATUS_CHAR[node.status] for node in root.iterate())
+    pose = robot.pose()
+    return f"{tick} {robot.now():.3f} {statuses} {pose.x:+.4f} {pose.y:+.4f} {pose.yaw:+.4f}"
+
+
+def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float = 10.0,
+             time_limit_s: float = 180.0,
+             on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
+             settle_s: float = 0.5) -> RunResult:
+    """Ticks ``root`` against ``robot`` until it succeeds, fails, or the time limit passes.
+
+    Args:
+        root: the tree (freshly built; it is set up here).
+        robot: the simulated robot.
+        tick_hz: ticks per simulated second.
+        time_limit_s: simulated seconds before the runner stops the tree itself.
+        on_tick: called after every tick with ``(tick, root)`` (e.g. to print the tree).
+        settle_s: simulated seconds stepped after the end with no new command, so the
+            robot's final state (stopped or not) is what the tree left it in.
+
+    Returns:
+        The :class:`RunResult`.
+    """
+    if not (math.isfinite(tick_hz) and tick_hz > 0):
+        raise ValueError(f"tick_hz must be > 0, got {tick_hz!r}")
+    if not (math.isfinite(time_limit_s) and time_limit_s > 0):
+        raise ValueError(f"time_limit_s must be > 0, got {time_limit_s!r}")
+    dt = 1.0 / tick_hz
+    # Values from an earlier run in this process must not leak into this one.
+    py_trees.blackboard.Blackboard.storage.clear()
+    root.setup_with_descendants()
+    trace = ["# " + " ".join(node.name for node in root.iterate())]
+    start_wall = time.perf_counter()
+    ticks = 0
+    timed_out = False
+    max_ticks = int(math.ceil(time_limit_s * tick_hz - 1e-9))
+    while True:
+        robot.step(dt)
+        root.tick_once()
+        ticks += 1
+        trace.append(trace_line(ticks, robot, root))
+        if on_tick is not None:
+            on_tick(ticks, root)
+        if root.status in (py_trees.common.Status.SUCCESS, py_trees.common.Status.FAILURE):
+            break
+        if ticks >= max_ticks:
+            timed_out = True
+            final = root.status
+            # Halting the tree runs every leaf's terminate(): the servo and scan command zero.
+            root.stop(py_trees.common.Status.INVALID)
+            break
+    status = root.status if not timed_out else final
+    if settle_s > 0:
+        robot.step(settle_s)
+    wall = time.perf_counter() - start_wall
+    return RunResult(status=status, timed_out=timed_out, ticks=ticks, sim_time_s=ticks * dt, wall_s=wall,
+                     trace=trace)
+
+
+def summarise(result: RunResult, robot: SimRobot, scenario: Scenario) -> dict:
+    """The run's summary, judged against the scenario's ground truth.
+
+    ``outcome`` is ``success`` (tree succeeded within the success radius of the goal),
+    ``false_success`` (tree succeeded anywhere else, or where there is no goal), ``failure``
+    (tree failed) or ``timeout`` (the runner's limit ended it).
+    """
+    pose = robot.pose()
+    goal = scenario.goal_object
+    distance = bearing = None
+    if goal is not None:
+        gx, gy = robot.object_position(goal.name)[:2]
+        distance = pose.distance_to(float(gx), float(gy))
+        bearing = math.degrees(pose.bearing_to(float(gx), float(gy)))
+    if result.timed_out:
+        outcome = "timeout"
+    elif result.status == py_trees.common.Status.SUCCESS:
+        outcome = "success" if distance is not None and distance <= scenario.success_radius_m else "false_success"
+    else:
+        outcome = "failure"
+    storage = py_trees.blackboard.Blackboard.storage
+    velocity = robot.velocity()
+    return {
+        "scenario": scenario.name,
+        "outcome": outcome,
+        "sim_time_s": round(result.sim_time_s, 3),
+        "ticks": result.ticks,
+        "final_distance_m": None if distance is None else round(distance, 3),
+        "final_bearing_deg": None if bearing is None else round(bearing, 2),
+        "success_radius_m": scenario.success_radius_m,
+        "stopped": abs(velocity.vx) < 0.02 and abs(velocity.wz) < 0.02,
+        "detector_calls": int(storage.get(keys.DETECTOR_CALLS.name, 0)),
+        "frames_rendered": robot.camera.frames,
+        "wall_s": round(result.wall_s, 3),
+        "real_time_factor": round(result.sim_time_s / result.wall_s, 1) if result.wall_s > 0 else None,
+        "trace_sha256": result.trace_sha256,
+    }

@@ -1,0 +1,341 @@
+"""Scenarios: the named test worlds, and the same thing loaded from a YAML or JSON file.
+
+Why: a scenario test must say, in one place, where the robot starts, what stands in the
+world, which object is the goal and what counts as reaching it. The registry holds the
+named scenarios the test suite runs; a file with the same fields lets a user add their own
+without code. All of it is SIMULATION configuration.
+
+File schema (YAML or JSON; every field but ``name`` and ``objects`` has a default)::
+
+    name: my_scenario                # str, required
+    description: "..."               # str
+    arena: {width: 10.0, depth: 10.0}  # metres, walls enclose [-w/2, w/2] x [-d/2, d/2]
+    robot: {x: 0.0, y: 0.0, yaw_deg: 0.0}
+    objects:                         # list, required (may be empty)
+      - name: ball                   # unique str
+        class: sports ball           # one of OBJECT_CLASSES (COCO names)
+        color: red                   # a name in COLORS, or [r, g, b] in [0, 1]
+        x: 2.0
+        y: 0.5
+        size: 1.0                    # optional scale factor of the class's default size
+    obstacles:                       # static boxes that block motion and sight
+      - {name: crate, x: 0.0, y: 0.0, size: [1.2, 1.6, 1.0], yaw_deg: 0.0, color: [0.6, 0.5, 0.4]}
+    goal: ball                       # an object's name, or null when there is no goal
+    success_radius_m: 1.0            # planar base-to-goal-centre distance that counts as reached
+    time_limit_s: 180.0              # robot seconds the runner allows
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional, Union
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be built: unknown name, malformed file, bad field."""
+
+
+#: Object classes the scene builder can make, with their shape and default size (metres).
+OBJECT_CLASSES: dict[str, dict[str, Any]] = {
+    "sports ball": {"shape": "sphere", "size": (0.11,)},
+    "bottle": {"shape": "cylinder", "size": (0.04, 0.13)},   # radius, half-height
+    "cup": {"shape": "cylinder", "size": (0.055, 0.06)},
+    "suitcase": {"shape": "box", "size": (0.2, 0.1, 0.16)},  # half-extents
+}
+
+COLORS: dict[str, tuple[float, float, float]] = {
+    "red": (0.85, 0.1, 0.1),
+    "green": (0.1, 0.7, 0.15),
+    "blue": (0.1, 0.25, 0.85),
+    "yellow": (0.9, 0.85, 0.1),
+    "orange": (0.95, 0.5, 0.05),
+    "purple": (0.55, 0.15, 0.7),
+    "white": (0.92, 0.92, 0.92),
+    "black": (0.08, 0.08, 0.08),
+    "brown": (0.45, 0.3, 0.15),
+    "grey": (0.5, 0.5, 0.5),
+}
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One object the robot may detect (has a detector class)."""
+
+    name: str
+    cls: str
+    color: tuple[float, float, float]
+    x: float
+    y: float
+    size: float = 1.0
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A static box: blocks motion and sight, has no detector class."""
+
+    name: str
+    x: float
+    y: float
+    size: tuple[float, float, float]
+    yaw_deg: float = 0.0
+    color: tuple[float, float, float] = (0.55, 0.45, 0.35)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole test world and what success means in it."""
+
+    name: str
+    objects: tuple[ObjectSpec, ...]
+    description: str = ""
+    arena: tuple[float, float] = (10.0, 10.0)
+    robot: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, yaw_deg
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    goal: Optional[str] = None
+    success_radius_m: float = 1.0
+    time_limit_s: float = 180.0
+
+    def object(self, name: str) -> ObjectSpec:
+        for spec in self.objects:
+            if spec.name == name:
+                return spec
+        raise KeyError(name)
+
+    @property
+    def goal_object(self) -> Optional[ObjectSpec]:
+        return None if self.goal is None else self.object(self.goal)
+
+
+# --------------------------------------------------------------------------- parsing
+
+def _number(data: dict, key: str, where: str, default: Optional[float] = None, positive: bool = False) -> float:
+    if key not in data:
+        if default is None:
+            raise ScenarioError(f"{where}.{key}: required field missing")
+        return default
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where}.{key}: expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ScenarioError(f"{where}.{key}: must be > 0, got {value!r}")
+    return float(value)
+
+
+def _color(value: Any, where: str) -> tuple[float, float, float]:
+    if isinstance(value, str):
+        if value not in COLORS:
+            raise ScenarioError(f"{where}: unknown colour {value!r} (known: {', '.join(sorted(COLORS))})")
+        return COLORS[value]
+    if (isinstance(value, (list, tuple)) and len(value) == 3
+            and all(isinstance(c, (int, float)) and not isinstance(c, bool) and 0.0 <= c <= 1.0 for c in value)):
+        return (float(value[0]), float(value[1]), float(value[2]))
+    raise ScenarioError(f"{where}: expected a colour name or [r, g, b] in [0, 1], got {value!r}")
+
+
+def _mapping(value: Any, where: str) -> dict:
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: expected a mapping, got {type(value).__name__}")
+    return value
+
+
+def _check_keys(data: dict, allowed: set[str], where: str) -> None:
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown field(s) {', '.join(unknown)} (allowed: {', '.join(sorted(allowed))})")
+
+
+def scenario_from_dict(data: Any) -> Scenario:
+    """Validates a scenario mapping (as read from YAML/JSON) and builds a :class:`Scenario`.
+
+    Args:
+        data: the parsed file content.
+
+    Returns:
+        The scenario.
+
+    Raises:
+        ScenarioError: naming the first offending field.
+    """
+    data = _mapping(data, "scenario")
+    _check_keys(data, {"name", "description", "arena", "robot", "objects", "obstacles", "goal",
+                       "success_radius_m", "time_limit_s"}, "scenario")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise ScenarioError("scenario.name: required, a non-empty string")
+    arena_data = _mapping(data.get("arena", {}), "arena")
+    _check_keys(arena_data, {"width", "depth"}, "arena")
+    arena = (_number(arena_data, "width", "arena", 10.0, positive=True),
+             _number(arena_data, "depth", "arena", 10.0, positive=True))
+    half_w, half_d = arena[0] / 2.0, arena[1] / 2.0
+    robot_data = _mapping(data.get("robot", {}), "robot")
+    _check_keys(robot_data, {"x", "y", "yaw_deg"}, "robot")
+    robot = (_number(robot_data, "x", "robot", 0.0), _number(robot_data, "y", "robot", 0.0),
+             _number(robot_data, "yaw_deg", "robot", 0.0))
+    if abs(robot[0]) > half_w - 0.4 or abs(robot[1]) > half_d - 0.4:
+        raise ScenarioError(f"robot: start ({robot[0]}, {robot[1]}) is outside the arena or touching a wall")
+
+    if "objects" not in data:
+        raise ScenarioError("scenario.objects: required field missing (use [] for an empty world)")
+    if not isinstance(data["objects"], list):
+        raise ScenarioError("scenario.objects: expected a list")
+    objects = []
+    names: set[str] = set()
+    for i, item in enumerate(data["objects"]):
+        where = f"objects[{i}]"
+        item = _mapping(item, where)
+        _check_keys(item, {"name", "class", "color", "x", "y", "size", "yaw_deg"}, where)
+        obj_name = item.get("name")
+        if not isinstance(obj_name, str) or not obj_name:
+            raise ScenarioError(f"{where}.name: required, a non-empty string")
+        if obj_name in names:
+            raise ScenarioError(f"{where}.name: duplicate name {obj_name!r}")
+        names.add(obj_name)
+        cls = item.get("class")
+        if cls not in OBJECT_CLASSES:
+            raise ScenarioError(f"{where}.class: unknown class {cls!r} (known: {', '.join(OBJECT_CLASSES)})")
+        x, y = _number(item, "x", where), _number(item, "y", where)
+        if abs(x) > half_w - 0.1 or abs(y) > half_d - 0.1:
+            raise ScenarioError(f"{where}: position ({x}, {y}) is outside the arena")
+        objects.append(ObjectSpec(name=obj_name, cls=cls, color=_color(item.get("color", "grey"), f"{where}.color"),
+                                  x=x, y=y, size=_number(item, "size", where, 1.0, positive=True),
+                                  yaw_deg=_number(item, "yaw_deg", where, 0.0)))
+
+    obstacles = []
+    raw_obstacles = data.get("obstacles", [])
+    if not isinstance(raw_obstacles, list):
+        raise ScenarioError("scenario.obstacles: expected a list")
+    for i, item in enumerate(raw_obstacles):
+        where = f"obstacles[{i}]"
+        item = _mapping(item, where)
+        _check_keys(item, {"name", "x", "y", "size", "yaw_deg", "color"}, where)
+        obs_name = item.get("name", f"obstacle{i}")
+        if not isinstance(obs_name, str) or obs_name in names:
+            raise ScenarioError(f"{where}.name: must be a unique string")
+        names.add(obs_name)
+        size = item.get("size")
+        if not (isinstance(size, (list, tuple)) and len(size) == 3
+                and all(isinstance(s, (int, float)) and not isinstance(s, bool) and s > 0 for s in size)):
+            raise ScenarioError(f"{where}.size: expected [sx, sy, sz] full extents > 0, got {size!r}")
+        obstacles.append(ObstacleSpec(name=obs_name, x=_number(item, "x", where), y=_number(item, "y", where),
+                                      size=(float(size[0]), float(size[1]), float(size[2])),
+                                      yaw_deg=_number(item, "yaw_deg", where, 0.0),
+                                      color=_color(item.get("color", [0.55, 0.45, 0.35]), f"{where}.color")))
+
+    goal = data.get("goal")
+    if goal is not None and goal not in {o.name for o in objects}:
+        raise ScenarioError(f"scenario.goal: {goal!r} is not the name of an object")
+    return Scenario(name=name, description=str(data.get("description", "")), arena=arena, robot=robot,
+                    objects=tuple(objects), obstacles=tuple(obstacles), goal=goal,
+                    success_radius_m=_number(data, "success_radius_m", "scenario", 1.0, positive=True),
+                    time_limit_s=_number(data, "time_limit_s", "scenario", 180.0, positive=True))
+
+
+def load_scenario_file(path: Union[str, Path]) -> Scenario:
+    """Reads a scenario from a ``.yaml``/``.yml`` or ``.json`` file.
+
+    Raises:
+        ScenarioError: the file is missing, unreadable, not YAML/JSON, or fails validation.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file not found: {path}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise ScenarioError(f"cannot read scenario file {path}: {error}") from None
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            import yaml
+
+            data = yaml.safe_load(text)
+    except Exception as error:  # yaml and json raise different types; both mean "malformed"
+        raise ScenarioError(f"malformed scenario file {path}: {str(error).splitlines()[0]}") from None
+    try:
+        return scenario_from_dict(data)
+    except ScenarioError as error:
+        raise ScenarioError(f"{path}: {error}") from None
+
+
+# --------------------------------------------------------------------------- the registry
+
+def _ball(name: str, x: float, y: float, color: str = "red") -> dict:
+    return {"name": name, "class": "sports ball", "color": color, "x": x, "y": y}
+
+
+_DISTRACTORS = [
+    {"name": "bottle", "class": "bottle", "color": "green", "x": 3.2, "y": -3.0},
+    {"name": "cup", "class": "cup", "color": "white", "x": -3.4, "y": 3.3},
+    {"name": "suitcase", "class": "suitcase", "color": "brown", "x": 3.6, "y": 3.4},
+]
+
+_REGISTRY: dict[str, dict] = {
+    "ball_in_view": {
+        "name": "ball_in_view",
+        "description": "A red ball 3 m ahead, slightly left: detect and approach, no search.",
+        "robot": {"x": -2.0, "y": 0.0, "yaw_deg": 0.0},
+        "objects": [_ball("ball", 1.0, 0.6)] + _DISTRACTORS,
+        "goal": "ball",
+    },
+    "ball_behind_robot": {
+        "name": "ball_behind_robot",
+        "description": "The ball is behind the start pose: the robot must turn to find it.",
+        "robot": {"x": 0.5, "y": -0.5, "yaw_deg": 0.0},
+        "objects": [_ball("ball", -2.2, 0.4)] + _DISTRACTORS,
+        "goal": "ball",
+    },
+    "ball_far": {
+        "name": "ball_far",
+        "description": "The ball is 6.5 m away across the arena.",
+        "robot": {"x": -3.8, "y": -1.0, "yaw_deg": 10.0},
+        "objects": [_ball("ball", 2.6, 0.2)] + _DISTRACTORS,
+        "goal": "ball",
+    },
+    "no_ball": {
+        "name": "no_ball",
+        "description": "No ball anywhere: the mission must fail (or time out) with the robot stopped.",
+        "robot": {"x": 0.0, "y": 0.0, "yaw_deg": 0.0},
+        "objects": list(_DISTRACTORS),
+        "goal": None,
+    },
+    "ball_behind_obstacle": {
+        "name": "ball_behind_obstacle",
+        "description": "A crate hides the ball from every heading at the start; another vantage point sees it.",
+        "robot": {"x": -3.0, "y": 0.0, "yaw_deg": 0.0},
+        "objects": [_ball("ball", 1.1, 0.0)] + _DISTRACTORS,
+        "obstacles": [{"name": "crate", "x": 0.0, "y": 0.0, "size": [1.0, 2.0, 1.0]}],
+        "goal": "ball",
+    },
+}
+
+
+def scenario_names() -> list[str]:
+    """Names of the registered scenarios."""
+    return list(_REGISTRY)
+
+
+def get_scenario(name_or_path: str) -> Scenario:
+    """A registered scenario by name, or one loaded from a ``.yaml``/``.yml``/``.json`` path.
+
+    Raises:
+        ScenarioError: for an unknown name (listing the known ones) or a bad file.
+    """
+    if name_or_path in _REGISTRY:
+        return scenario_from_dict(_REGISTRY[name_or_path])
+    if Path(name_or_path).suffix.lower() in (".yaml", ".yml", ".json") or Path(name_or_path).exists():
+        return load_scenario_file(name_or_path)
+    raise ScenarioError(f"unknown scenario {name_or_path!r} (known: {', '.join(_REGISTRY)}; "
+                        "or give a .yaml/.json file)")
+
+
+def register_scenario(data: dict) -> Scenario:
+    """Adds a scenario to the registry (validated first) and returns it."""
+    scenario = scenario_from_dict(data)
+    _REGISTRY[scenario.name] = dict(data)
+    return scenario
+

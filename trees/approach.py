@@ -1,0 +1,49 @@
+"""The Approach subtree: servo to the tracked target and stop in front of it.
+
+Why a subtree factory: every mission ends its approach the same way (close enough and facing
+the target, then a stop), whatever found the target.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import py_trees
+
+from behaviours.conditions import HaveTarget, TargetClose
+from behaviours.robot import Robot
+from behaviours.servo import ServoToTarget
+from behaviours.stop import Stop
+from perception.control import ServoGains
+
+
+def approach(robot: Robot, stop_distance_m: float = 0.65, gains: Optional[ServoGains] = None,
+             watchdog_s: float = 1.0, max_bearing_deg: float = 8.0, min_hits: int = 2,
+             name: str = "Approach") -> py_trees.behaviour.Behaviour:
+    """Servo until the target is close and centred, then stop.
+
+    Returns FAILURE at once when no confirmed target is tracked (so a caller can fall back to
+    search), RUNNING while servoing, SUCCESS once stopped at the target.
+
+    Args:
+        robot: the robot.
+        stop_distance_m: planar distance from the base to the target's surface to stop at.
+        gains: servo gains and clamps (default 0.4 m/s, 1.0 rad/s).
+        watchdog_s: robot seconds without a detection before the servo commands zero.
+        max_bearing_deg: how centred the target must be to count as reached.
+        min_hits: detections a track needs to count.
+        name: the subtree's name.
+
+    Returns:
+        The subtree's root.
+    """
+    reached = py_trees.composites.Selector(name="ServoUntilClose", memory=False, children=[
+        TargetClose(robot, stop_distance_m=stop_distance_m, max_bearing_rad=math.radians(max_bearing_deg)),
+        ServoToTarget(robot, gains=gains, stop_distance_m=stop_distance_m, watchdog_s=watchdog_s),
+    ])
+    return py_trees.composites.Sequence(name=name, memory=False, children=[
+        HaveTarget(min_hits=min_hits),
+        reached,
+        Stop(robot),
+    ])

@@ -1,0 +1,121 @@
+"""The loader: build a mission tree from ``"package.module:function"`` or ``"path/file.py:function"``.
+
+Why: users write missions as plain Python functions returning a py_trees root and run them by
+name, without registering anything. The loader resolves the function, hands it the context it
+asks for (robot, detector, scenario-derived defaults) and the user's keyword arguments, and
+turns every way this can go wrong into one clear :class:`TreeLoadError`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import inspect
+import sys
+from pathlib import Path
+from typing import Any, Callable, Mapping, Optional
+
+import py_trees
+
+DEFAULT_TREE = "trees.missions:find_object"
+
+
+class TreeLoadError(ValueError):
+    """A tree spec that cannot be resolved or called."""
+
+
+def resolve(spec: str) -> Callable[..., Any]:
+    """Resolves a tree spec to its factory function.
+
+    Args:
+        spec: ``"package.module:function"`` or ``"path/to/file.py:function"``; a bare
+            ``"function"`` names a mission in ``trees.missions``.
+
+    Returns:
+        The callable.
+
+    Raises:
+        TreeLoadError: missing module or file, missing function, or not callable.
+    """
+    if ":" not in spec:
+        module_part, func_name = "trees.missions", spec
+    else:
+        module_part, func_name = spec.rsplit(":", 1)
+    if not module_part or not func_name:
+        raise TreeLoadError(f"bad tree spec {spec!r}: expected 'package.module:function' or 'file.py:function'")
+    if module_part.endswith(".py") or "/" in module_part or "\\" in module_part:
+        path = Path(module_part)
+        if not path.is_file():
+            raise TreeLoadError(f"tree file not found: {path}")
+        module_name = f"treehound_user_{abs(hash(str(path.resolve())))}"
+        loader_spec = importlib.util.spec_from_file_location(module_name, path)
+        if loader_spec is None or loader_spec.loader is None:
+            raise TreeLoadError(f"cannot import {path} as Python")
+        module = importlib.util.module_from_spec(loader_spec)
+        sys.modules[module_name] = module
+        try:
+            loader_spec.loader.exec_module(module)
+        except Exception as error:
+            sys.modules.pop(module_name, None)
+            raise TreeLoadError(f"error while importing {path}: {type(error).__name__}: {error}") from None
+    else:
+        try:
+            module = importlib.import_module(module_part)
+        except ModuleNotFoundError as error:
+            raise TreeLoadError(f"no module named {module_part!r} ({error})") from None
+        except Exception as error:
+            raise TreeLoadError(f"error while importing {module_part}: {type(error).__name__}: {error}") from None
+    func = getattr(module, func_name, None)
+    if func is None:
+        public = [n for n, v in vars(module).items() if callable(v) and not n.startswith("_")
+                  and getattr(v, "__module__", None) == module.__name__]
+        raise TreeLoadError(f"{module_part} has no function {func_name!r} (it has: {', '.join(sorted(public)) or 'none'})")
+    if not callable(func):
+        raise TreeLoadError(f"{module_part}:{func_name} is not callable")
+    return func
+
+
+def load_tree(spec: str, context: Optional[Mapping[str, Any]] = None,
+              args: Optional[Mapping[str, Any]] = None) -> py_trees.behaviour.Behaviour:
+    """Builds a tree by calling the factory named by ``spec``.
+
+    Args:
+        spec: see :func:`resolve`.
+        context: values offered to the factory (``robot``, ``detector``, ``target_class``,
+            ``vantage_points``, ...); each is passed only if the factory has that parameter.
+        args: the user's keyword arguments; each must be a parameter of the factory.
+
+    Returns:
+        The tree's root.
+
+    Raises:
+        TreeLoadError: unresolvable spec, an unknown or missing argument, an argument the
+            factory rejects (its ``ValueError``/``TypeError``), or a non-behaviour result.
+    """
+    func = resolve(spec)
+    context, args = dict(context or {}), dict(args or {})
+    try:
+        signature = inspect.signature(func)
+    except (TypeError, ValueError):
+        raise TreeLoadError(f"cannot inspect the parameters of {spec}") from None
+    params = signature.parameters
+    takes_kwargs = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    names = [n for n, p in params.items() if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                                                         inspect.Parameter.KEYWORD_ONLY)]
+    unknown = [k for k in args if k not in params and not takes_kwargs]
+    if unknown:
+        raise TreeLoadError(f"{spec} has no parameter {', '.join(repr(u) for u in unknown)} "
+                            f"(parameters: {', '.join(names)})")
+    kwargs = {k: v for k, v in context.items() if k in params or takes_kwargs}
+    kwargs.update(args)
+    try:
+        signature.bind(**kwargs)
+    except TypeError as error:
+        raise TreeLoadError(f"cannot call {spec}: {error}") from None
+    try:
+        root = func(**kwargs)
+    except (ValueError, TypeError) as error:
+        raise TreeLoadError(f"{spec} rejected its arguments: {error}") from None
+    if not isinstance(root, py_trees.behaviour.Behaviour):
+        raise TreeLoadError(f"{spec} returned {type(root).__name__}, not a py_trees behaviour")
+    return root

@@ -1,0 +1,89 @@
+"""The text view of a running mission: the tree with statuses, the phase, key blackboard values.
+
+Why: a person watching a mission wants to see *what the robot is doing and why* at a glance.
+py_trees' unicode tree shows every node's status; on top of it this adds the mission phase
+(which of Search / Approach / Verify is active) and the few blackboard values that explain
+the robot's choices (what it detects, what it tracks, where it is heading).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping, Optional
+
+import py_trees
+
+from behaviours import keys
+
+PHASES = ("Search", "Approach", "Verify")
+
+
+def mission_phase(root: py_trees.behaviour.Behaviour) -> str:
+    """The active phase: the deepest RUNNING node named like a phase, else the outcome.
+
+    Returns:
+        ``"Search"``, ``"Approach"``, ``"Verify"``, ``"succeeded"``, ``"failed"`` or ``"idle"``.
+    """
+    if root.status == py_trees.common.Status.SUCCESS:
+        return "succeeded"
+    if root.status == py_trees.common.Status.FAILURE:
+        return "failed"
+    phase = "idle"
+    for node in root.iterate():
+        if node.name in PHASES and node.status == py_trees.common.Status.RUNNING:
+            phase = node.name
+    # A search that has its target is SUCCESS while the approach runs; iterate() visits the
+    # approach after the search, so the later RUNNING phase wins.
+    return phase
+
+
+def _format(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, tuple) and value and hasattr(value[0], "label"):
+        counts: dict[str, int] = {}
+        for det in value:
+            counts[det.label] = counts.get(det.label, 0) + 1
+        return ", ".join(f"{n} x {label}" for label, n in sorted(counts.items()))
+    if hasattr(value, "box") and hasattr(value, "hits"):
+        b = value.box
+        where = ""
+        if value.world_point is not None:
+            where = f" at ({value.world_point[0]:+.2f}, {value.world_point[1]:+.2f}) m"
+        return (f"{value.label} box=({b.x1:.0f},{b.y1:.0f},{b.x2:.0f},{b.y2:.0f}) hits={value.hits} "
+                f"seen t={value.last_seen:.1f}s{where}")
+    if hasattr(value, "stamp") and hasattr(value, "camera_pose"):
+        return f"frame t={value.stamp:.1f}s"
+    if isinstance(value, tuple) and len(value) == 2 and isinstance(value[1], tuple):
+        return f"#{value[0]} ({value[1][0]:+.1f}, {value[1][1]:+.1f})"
+    return str(value)
+
+
+def blackboard_values(declared: Iterable[keys.Key] = keys.ALL_KEYS) -> dict[str, str]:
+    """The declared keys' current values, formatted (keys not yet written are left out)."""
+    storage = py_trees.blackboard.Blackboard.storage
+    return {key.name: _format(storage[key.name]) for key in declared if key.name in storage}
+
+
+def render_status(root: py_trees.behaviour.Behaviour, header: str = "",
+                  extra: Optional[Mapping[str, str]] = None, phase: Optional[str] = None) -> str:
+    """The whole text view.
+
+    Args:
+        root: the tree.
+        header: a first line (e.g. tick count and robot time).
+        extra: more ``name: value`` lines (e.g. the robot's pose and command).
+        phase: the phase to show; default :func:`mission_phase`.
+
+    Returns:
+        Multi-line text.
+    """
+    lines = [header] if header else []
+    lines.append(f"phase: {phase or mission_phase(root)}")
+    lines.append(py_trees.display.unicode_tree(root, show_status=True).rstrip())
+    values = blackboard_values()
+    if extra:
+        values.update(extra)
+    if values:
+        width = max(len(k) for k in values)
+        lines.extend(f"  {k.ljust(width)}  {v}" for k, v in values.items())
+    return "\n".join(lines)

@@ -1,0 +1,64 @@
+"""The Search subtree: look around, then look from elsewhere, until a target is selected.
+
+Why a subtree factory: every mission pattern (ground truth, YOLO, YOLO+VLM) searches the same
+way; only what "a target is selected" means differs, and that lives in the perception
+leaves that run before the subtree.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import py_trees
+
+from behaviours.conditions import HaveTarget
+from behaviours.robot import Robot
+from behaviours.scan import Scan
+from behaviours.vantage import MoveToVantage
+
+
+def vantage_ring(center: tuple[float, float], radius: float, count: int = 6,
+                 phase_rad: float = 0.0) -> list[tuple[float, float]]:
+    """``count`` points evenly spaced on a circle: the default set of places to look from.
+
+    Args:
+        center: the circle's centre (e.g. the arena's centre), world frame.
+        radius: metres.
+        count: how many points.
+        phase_rad: angle of the first point.
+
+    Returns:
+        The ``(x, y)`` points, counter-clockwise from ``phase_rad``.
+    """
+    if count < 1 or not (math.isfinite(radius) and radius >= 0.0):
+        raise ValueError(f"vantage_ring needs count >= 1 and radius >= 0, got {count!r}, {radius!r}")
+    return [(center[0] + radius * math.cos(phase_rad + 2.0 * math.pi * i / count),
+             center[1] + radius * math.sin(phase_rad + 2.0 * math.pi * i / count)) for i in range(count)]
+
+
+def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float = 0.6,
+           min_hits: int = 2, name: str = "Search") -> py_trees.behaviour.Behaviour:
+    """Scan in place, then move to the nearest unvisited vantage point and scan again.
+
+    Returns SUCCESS as soon as (and for as long as) a confirmed target is tracked, RUNNING
+    while exploring, FAILURE when every vantage point has been scanned from.
+
+    Args:
+        robot: the robot.
+        vantage_points: where to look from after the first scan.
+        scan_yaw_rate: rad/s of the in-place scan.
+        min_hits: detections a track needs to count as a selected target.
+        name: the subtree's name.
+
+    Returns:
+        The subtree's root.
+    """
+    explore = py_trees.composites.Sequence(name="ScanThenMove", memory=True, children=[
+        Scan(robot, yaw_rate=scan_yaw_rate),
+        MoveToVantage(robot, vantage_points),
+    ])
+    return py_trees.composites.Selector(name=name, memory=False, children=[
+        HaveTarget(min_hits=min_hits, name="TargetSelected?"),
+        py_trees.decorators.Repeat(name="Explore", child=explore, num_success=-1),
+    ])
