@@ -21,6 +21,7 @@ from trees.loader import DEFAULT_TREE, load_tree
 from trees.search import vantage_ring
 
 DETECTORS = ("truth",)
+DEFAULT_DETECTOR = "truth"
 
 
 @dataclass

@@ -43,7 +43,7 @@ OBJECT_CLASSES: dict[str, dict[str, Any]] = {
     "sports ball": {"shape": "sphere", "size": (0.11,)},
     "bottle": {"shape": "cylinder", "size": (0.04, 0.13)},   # radius, half-height
     "cup": {"shape": "cylinder", "size": (0.055, 0.06)},
-    "suitcase": {"shape": "box", "size": (0.2, 0.1, 0.16)},  # half-extents
+    "suitcase": {"shape": "box", "size": (0.17, 0.08, 0.24)},  # half-extents: upright
 }
 
 COLORS: dict[str, tuple[float, float, float]] = {

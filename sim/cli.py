@@ -1,0 +1,207 @@
+"""The ``treehound`` command line: run a mission in simulation and watch its tree.
+
+Why: the first thing a newcomer does is run a mission and see what the tree does. ``run``
+prints the tree (py_trees' unicode tree with statuses), the mission phase and the key
+blackboard values whenever the statuses change (or every N ticks), then a summary; ``--json``
+puts the summary on the last line as one JSON object for scripts. Bad input (unknown
+scenario or tree, malformed scenario file, impossible parameter) is one clear line on stderr
+and exit status 2.
+
+Commands:
+    treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|PATH]
+                  [--arg key=value ...] [--every N] [--quiet] [--json]
+    treehound scenarios
+    treehound make-dataset OUT [--train N --val N --test N]
+    treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import yaml
+
+DEFAULT_SCENARIO = "ball_behind_robot"
+
+
+class UsageError(ValueError):
+    """Bad command-line input."""
+
+
+def parse_args_kv(pairs: Sequence[str]) -> dict[str, Any]:
+    """Parses ``key=value`` pairs; values are YAML scalars/lists (``0.5``, ``true``, ``[1, 2]``)."""
+    result: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        key = key.strip()
+        if not sep or not key.isidentifier():
+            raise UsageError(f"--arg expects key=value with a Python identifier as key, got {pair!r}")
+        try:
+            result[key] = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError:
+            result[key] = raw
+    return result
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="treehound", description="Behaviour-tree missions in MuJoCo.")
+    sub = parser.add_subparsers(dest="command")
+    run = sub.add_parser("run", help="run a mission in a simulated scenario and print its tree")
+    run.add_argument("tree", nargs="?", default=None,
+                     help="'package.module:function' or 'file.py:function' (default: trees.missions:find_object)")
+    run.add_argument("--scenario", default=DEFAULT_SCENARIO, help="a registered name or a .yaml/.json file")
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--detector", default=None, help="truth (simulated ground truth), yolo, or a model path")
+    run.add_argument("--arg", action="append", default=[], metavar="KEY=VALUE", help="keyword argument for the tree")
+    run.add_argument("--every", type=int, default=0, metavar="N",
+                     help="print the tree every N ticks (default: whenever the statuses change)")
+    run.add_argument("--quiet", action="store_true", help="print only the summary")
+    run.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
+    run.add_argument("--save", default=None, metavar="DIR", help="save the top-down path and the last frame as PNGs")
+    sub.add_parser("scenarios", help="list the registered scenarios")
+    data = sub.add_parser("make-dataset", help="render a labelled Ultralytics dataset from random worlds")
+    data.add_argument("out")
+    data.add_argument("--train", type=int, default=700)
+    data.add_argument("--val", type=int, default=100)
+    data.add_argument("--test", type=int, default=150)
+    train = sub.add_parser("train-detector", help="train YOLO11n from scratch (needs the [train] extra, AGPL-3.0)")
+    train.add_argument("--data", required=True, help="the dataset's data.yaml")
+    train.add_argument("--epochs", type=int, default=40)
+    train.add_argument("--imgsz", type=int, default=320)
+    train.add_argument("--batch", type=int, default=16)
+    train.add_argument("--hours", type=float, default=None)
+    train.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "perception" / "models"))
+    return parser
+
+
+def _cmd_scenarios() -> int:
+    from sim.scenarios import get_scenario, scenario_names
+
+    for name in scenario_names():
+        scenario = get_scenario(name)
+        print(f"{name:22s} {scenario.description}")
+    return 0
+
+
+def _cmd_run(ns: argparse.Namespace) -> int:
+    from sim.episode import DEFAULT_DETECTOR, run_episode
+    from sim.scenarios import get_scenario
+    from trees.loader import DEFAULT_TREE, resolve
+    from trees.render import mission_phase, render_status
+
+    tree = ns.tree or DEFAULT_TREE
+    if ns.every < 0:
+        raise UsageError(f"--every must be >= 0, got {ns.every}")
+    scenario = get_scenario(ns.scenario)
+    resolve(tree)  # fail fast on a bad spec, before the world is built
+    args = parse_args_kv(ns.arg)
+    detector = ns.detector or DEFAULT_DETECTOR
+    state: dict[str, Any] = {"last": None}
+
+    def on_tick(tick: int, root) -> None:
+        if ns.quiet:
+            return
+        signature = tuple(node.status for node in root.iterate())
+        due = (tick % ns.every == 0) if ns.every else signature != state["last"]
+        state["last"] = signature
+        if due:
+            robot = state["robot"]
+            pose, cmd = robot.pose(), robot.last_command
+            extra = {"robot": f"({pose.x:+.2f}, {pose.y:+.2f}) yaw {pose.yaw:+.2f} rad",
+                     "cmd_vel": f"vx {cmd.vx:+.2f} m/s, wz {cmd.wz:+.2f} rad/s"}
+            print(render_status(root, header=f"--- tick {tick}  t={robot.now():.1f}s  [{scenario.name}]",
+                                extra=extra, phase=mission_phase(root)), flush=True)
+
+    def robot_factory(sc, seed):
+        from sim.robot import SimRobot
+
+        robot = SimRobot(sc, seed=seed)
+        state["robot"] = robot
+        return robot
+
+    episode = run_episode(scenario, tree=tree, seed=ns.seed, detector=detector, args=args, on_tick=on_tick,
+                          robot_factory=robot_factory, close=ns.save is None)
+    summary = episode.summary
+    if ns.save:
+        from sim.pictures import save_pictures
+
+        saved = save_pictures(episode, Path(ns.save))
+        episode.robot.close()
+        summary["pictures"] = [str(p) for p in saved]
+    if not ns.json or not ns.quiet:
+        print(f"=== {summary['outcome'].upper()} in {summary['scenario']} after {summary['sim_time_s']:.1f}s sim "
+              f"({summary['ticks']} ticks, {summary['real_time_factor']}x real time)")
+        if summary["final_distance_m"] is not None:
+            print(f"    final distance to goal {summary['final_distance_m']:.2f} m "
+                  f"(success radius {summary['success_radius_m']} m), bearing {summary['final_bearing_deg']:+.1f} deg")
+        print(f"    robot stopped: {summary['stopped']}; detector calls: {summary['detector_calls']}; "
+              f"trace sha256 {summary['trace_sha256'][:16]}...")
+    if ns.json:
+        print(json.dumps(summary, sort_keys=True))
+    return 0 if summary["outcome"] in ("success", "failure", "timeout", "false_success") else 1
+
+
+def _cmd_make_dataset(ns: argparse.Namespace) -> int:
+    from sim.dataset import write_dataset
+
+    for name in ("train", "val", "test"):
+        if getattr(ns, name) < 0:
+            raise UsageError(f"--{name} must be >= 0")
+
+    def progress(split: str, done: int, total: int) -> None:
+        if done % 50 == 0 or done == total:
+            print(f"{split}: {done}/{total}", flush=True)
+
+    print(write_dataset(Path(ns.out), ns.train, ns.val, ns.test, progress=progress))
+    return 0
+
+
+def _cmd_train(ns: argparse.Namespace) -> int:
+    from sim.train import train_detector
+
+    if not Path(ns.data).is_file():
+        raise UsageError(f"dataset file not found: {ns.data}")
+    if ns.epochs < 1 or ns.imgsz < 32 or ns.imgsz % 32:
+        raise UsageError("--epochs must be >= 1 and --imgsz a multiple of 32")
+    report = train_detector(Path(ns.data), Path(ns.out), epochs=ns.epochs, imgsz=ns.imgsz, batch=ns.batch,
+                            hours=ns.hours)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of the ``treehound`` console script.
+
+    Returns:
+        The exit status: 0 on a completed command, 2 on bad input.
+    """
+    parser = _build_parser()
+    ns = parser.parse_args(argv)
+    from sim.scenarios import ScenarioError
+    from trees.loader import TreeLoadError
+
+    try:
+        if ns.command == "run":
+            return _cmd_run(ns)
+        if ns.command == "scenarios":
+            return _cmd_scenarios()
+        if ns.command == "make-dataset":
+            return _cmd_make_dataset(ns)
+        if ns.command == "train-detector":
+            return _cmd_train(ns)
+        parser.print_help()
+        return 2
+    except (UsageError, ScenarioError, TreeLoadError) as error:
+        print(f"treehound: error: {error}", file=sys.stderr)
+        return 2
+    except ValueError as error:  # an impossible parameter rejected by a component
+        print(f"treehound: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

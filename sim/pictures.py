@@ -1,0 +1,80 @@
+"""Pictures of a run: the top-down path and the last camera frame, annotated (SIMULATION).
+
+Why: a path is easier to judge looked at than read as numbers. ``treehound run --save DIR``
+writes ``path.png`` (arena, obstacles, objects, the robot's path from the trace, the goal)
+and ``last_frame.png`` (the final camera image with the latest detections drawn).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import py_trees
+
+from behaviours import keys
+
+
+def _path_from_trace(trace: list[str]) -> np.ndarray:
+    points = []
+    for line in trace[1:]:
+        parts = line.split()
+        points.append((float(parts[3]), float(parts[4])))
+    return np.array(points) if points else np.zeros((0, 2))
+
+
+def save_pictures(episode, out: Path, scale: int = 60) -> list[Path]:
+    """Writes ``path.png`` and ``last_frame.png`` for a finished episode (robot not yet closed).
+
+    Args:
+        episode: a :class:`sim.episode.Episode` whose robot is still open.
+        out: the folder to write to.
+        scale: pixels per metre of the top-down view.
+
+    Returns:
+        The files written.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    scenario = episode.scenario
+    w, d = scenario.arena
+    size = (int(d * scale) + 20, int(w * scale) + 20)
+    img = np.full((size[0], size[1], 3), 235, np.uint8)
+
+    def px(x: float, y: float) -> tuple[int, int]:
+        return (int(10 + (x + w / 2) * scale), int(10 + (d / 2 - y) * scale))
+
+    cv2.rectangle(img, px(-w / 2, d / 2), px(w / 2, -d / 2), (90, 90, 90), 2)
+    for obstacle in scenario.obstacles:
+        sx, sy = obstacle.size[0] / 2, obstacle.size[1] / 2
+        cv2.rectangle(img, px(obstacle.x - sx, obstacle.y + sy), px(obstacle.x + sx, obstacle.y - sy), (120, 140, 160), -1)
+    for obj in scenario.objects:
+        color = tuple(int(255 * c) for c in reversed(obj.color))
+        cv2.circle(img, px(obj.x, obj.y), 6, color, -1)
+        if obj.name == scenario.goal:
+            cv2.circle(img, px(obj.x, obj.y), int(scenario.success_radius_m * scale), (0, 160, 0), 1)
+        cv2.putText(img, obj.cls, (px(obj.x, obj.y)[0] + 8, px(obj.x, obj.y)[1]), cv2.FONT_HERSHEY_PLAIN, 0.8,
+                    (40, 40, 40), 1)
+    path = _path_from_trace(episode.result.trace)
+    for a, b in zip(path[:-1], path[1:]):
+        cv2.line(img, px(*a), px(*b), (200, 60, 30), 2)
+    if len(path):
+        cv2.circle(img, px(*path[0]), 5, (0, 0, 0), 2)
+        pose = episode.robot.pose()
+        tip = (pose.x + 0.4 * np.cos(pose.yaw), pose.y + 0.4 * np.sin(pose.yaw))
+        cv2.arrowedLine(img, px(pose.x, pose.y), px(*tip), (0, 0, 200), 2, tipLength=0.4)
+    cv2.putText(img, f"{scenario.name}: {episode.summary['outcome']}", (14, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
+                (0, 0, 0), 1)
+    files = [out / "path.png"]
+    cv2.imwrite(str(files[0]), img)
+
+    frame = cv2.cvtColor(episode.robot.observe().rgb, cv2.COLOR_RGB2BGR).copy()
+    storage = py_trees.blackboard.Blackboard.storage
+    for det in storage.get(keys.DETECTIONS.name, ()):
+        b = det.box
+        cv2.rectangle(frame, (int(b.x1), int(b.y1)), (int(b.x2), int(b.y2)), (0, 220, 220), 1)
+        cv2.putText(frame, f"{det.label} {det.score:.2f}", (int(b.x1), max(10, int(b.y1) - 3)),
+                    cv2.FONT_HERSHEY_PLAIN, 0.8, (0, 220, 220), 1)
+    files.append(out / "last_frame.png")
+    cv2.imwrite(str(files[1]), frame)
+    return files
