@@ -263,6 +263,15 @@ class SimRobot:
         yaw = self.pose().yaw
         return Twist(vx_w * math.cos(yaw) + vy_w * math.sin(yaw), wz)
 
+    def teleport(self, x: float, y: float, yaw: float) -> None:
+        """Puts the base at a pose, at rest (for tests and dataset rendering; the clock keeps running)."""
+        for adr, value in zip(self._joint_qpos, (x, y, yaw)):
+            self.data.qpos[adr] = value
+        for adr in self._joint_dof:
+            self.data.qvel[adr] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self._observation = None
+
     def object_position(self, name: str) -> np.ndarray:
         """World position of an object's body centre."""
         body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"obj:{name}")

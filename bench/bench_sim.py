@@ -1,0 +1,133 @@
+"""Benchmark of the simulation loop for the default scenario: prints figures, asserts nothing.
+
+Figures (medians over repeats, measured side by side in one run):
+    * physics steps per second (the base driving, no rendering);
+    * rendered frames per second at 320x240: colour+depth pass, segmentation+depth pass;
+    * the mission tree's tick overhead, microseconds: a tick's wall time minus the time spent
+      inside the detector (which includes the lazy render), i.e. the cost of the tree itself;
+    * the real-time factor of whole missions (simulated seconds per wall second).
+
+Run: ``.venv/bin/python bench/bench_sim.py [--scenario NAME] [--repeats N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import sim  # noqa: F401  (headless GL)
+from perception.types import Twist
+from sim.episode import run_episode
+from sim.robot import SimRobot
+from sim.scenarios import get_scenario
+from sim.truth_detector import GroundTruthDetector
+
+
+class TimedDetector:
+    """Wraps a detector and accumulates the wall time spent in it."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.class_names = inner.class_names
+        self.spent = 0.0
+
+    def detect(self, image):
+        start = time.perf_counter()
+        try:
+            return self.inner.detect(image)
+        finally:
+            self.spent += time.perf_counter() - start
+
+    def detect_observation(self, observation):
+        start = time.perf_counter()
+        try:
+            return self.inner.detect_observation(observation)
+        finally:
+            self.spent += time.perf_counter() - start
+
+
+def physics_rate(scenario, seconds: float = 20.0) -> float:
+    with SimRobot(scenario) as robot:
+        robot.command(Twist(0.3, 0.4))
+        start = time.perf_counter()
+        robot.step(seconds)
+        return robot.steps / (time.perf_counter() - start)
+
+
+def render_rates(scenario, frames: int = 300) -> tuple[float, float]:
+    with SimRobot(scenario) as robot:
+        start = time.perf_counter()
+        for _ in range(frames):
+            robot.camera.render_rgbd(robot.data)
+        rgbd = frames / (time.perf_counter() - start)
+        start = time.perf_counter()
+        for _ in range(frames):
+            robot.camera.render_segmentation_depth(robot.data)
+        seg = frames / (time.perf_counter() - start)
+        return rgbd, seg
+
+
+def tick_overheads(scenario_name: str, seed: int = 0) -> list[float]:
+    import py_trees
+
+    from sim.runner import run_tree
+    from trees.missions import find_object
+    from sim.episode import arena_vantage_points
+
+    scenario = get_scenario(scenario_name)
+    overheads: list[float] = []
+    with SimRobot(scenario, seed=seed) as robot:
+        detector = TimedDetector(GroundTruthDetector(robot, seed=seed))
+        root = find_object(robot, detector, vantage_points=arena_vantage_points(scenario))
+        original = root.tick_once
+
+        def timed_tick() -> None:
+            before = detector.spent
+            start = time.perf_counter()
+            original()
+            overheads.append((time.perf_counter() - start - (detector.spent - before)) * 1e6)
+
+        root.tick_once = timed_tick  # type: ignore[method-assign]
+        run_tree(root, robot, time_limit_s=scenario.time_limit_s)
+        _ = py_trees
+    return overheads
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="ball_behind_robot")
+    parser.add_argument("--repeats", type=int, default=3)
+    ns = parser.parse_args()
+    scenario = get_scenario(ns.scenario)
+
+    steps = [physics_rate(scenario) for _ in range(ns.repeats)]
+    renders = [render_rates(scenario) for _ in range(ns.repeats)]
+    overheads = []
+    for _ in range(ns.repeats):
+        overheads.extend(tick_overheads(ns.scenario))
+    rtfs, walls = [], []
+    for _ in range(ns.repeats):
+        ep = run_episode(ns.scenario, detector="truth")
+        rtfs.append(ep.summary["sim_time_s"] / ep.summary["wall_s"])
+        walls.append(ep.summary["wall_s"])
+    extra_rtf = []
+    for name in ("ball_behind_obstacle", "no_ball"):
+        ep = run_episode(name, detector="truth")
+        extra_rtf.append((name, ep.summary["sim_time_s"], ep.summary["sim_time_s"] / ep.summary["wall_s"]))
+
+    print(f"scenario: {ns.scenario}   repeats: {ns.repeats}")
+    print(f"physics steps/s (dt=5 ms)           median {statistics.median(steps):10.0f}")
+    print(f"frames/s 320x240 colour+depth       median {statistics.median(r[0] for r in renders):10.1f}")
+    print(f"frames/s 320x240 segmentation+depth median {statistics.median(r[1] for r in renders):10.1f}")
+    overheads.sort()
+    print(f"tree tick overhead (us)             median {statistics.median(overheads):10.1f}   "
+          f"p95 {overheads[int(0.95 * (len(overheads) - 1))]:.1f}   n={len(overheads)}")
+    print(f"mission real-time factor (truth)    median {statistics.median(rtfs):10.1f}x  "
+          f"(wall {statistics.median(walls):.2f} s per mission)")
+    for name, sim_s, rtf in extra_rtf:
+        print(f"  {name:24s} {sim_s:6.1f} s sim   {rtf:6.1f}x real time")
+
+
+if __name__ == "__main__":
+    main()

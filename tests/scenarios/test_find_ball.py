@@ -1,0 +1,83 @@
+"""Scenario tests of the find_object mission with the ground-truth detector: what the robot did."""
+
+from __future__ import annotations
+
+import pytest
+
+from sim.episode import run_episode
+
+SUCCESS_SCENARIOS = ["ball_in_view", "ball_behind_robot", "ball_far", "ball_behind_obstacle"]
+
+_cache: dict[tuple, object] = {}
+
+
+def episode(name: str, seed: int = 0, detector: str = "truth"):
+    key = (name, seed, detector)
+    if key not in _cache:
+        _cache[key] = run_episode(name, seed=seed, detector=detector)
+    return _cache[key]
+
+
+@pytest.mark.parametrize("name", SUCCESS_SCENARIOS)
+def test_reaches_and_faces_the_ball(name):
+    ep = episode(name)
+    s = ep.summary
+    assert s["outcome"] == "success", s
+    assert s["final_distance_m"] <= ep.scenario.success_radius_m
+    assert abs(s["final_bearing_deg"]) < 15.0
+    assert s["stopped"], "the robot must stand still at the end"
+
+
+def test_ball_far_starts_at_least_six_metres_away():
+    ep = episode("ball_far")
+    x, y, _ = ep.scenario.robot
+    ball = ep.scenario.object("ball")
+    assert ((ball.x - x) ** 2 + (ball.y - y) ** 2) ** 0.5 >= 6.0
+
+
+def test_ball_behind_obstacle_is_hidden_from_every_start_heading():
+    import math
+
+    from sim.robot import SimRobot
+    from sim.scenarios import get_scenario
+    from sim.truth_detector import GroundTruthDetector
+
+    scenario = get_scenario("ball_behind_obstacle")
+    with SimRobot(scenario) as robot:
+        detector = GroundTruthDetector(robot, miss_rate=0.0)
+        x, y, _ = scenario.robot
+        for heading in range(0, 360, 20):
+            robot.teleport(x, y, math.radians(heading))
+            seen = [d.object_id for d in detector.detect_observation(robot.observe())]
+            assert "ball" not in seen, f"ball visible from the start at heading {heading}"
+
+
+def test_ball_behind_obstacle_is_found_from_another_vantage_point():
+    ep = episode("ball_behind_obstacle")
+    assert ep.summary["outcome"] == "success"
+    path = [tuple(float(v) for v in line.split()[3:5]) for line in ep.result.trace[1:]]
+    start = path[0]
+    far_from_start = max(((x - start[0]) ** 2 + (y - start[1]) ** 2) ** 0.5 for x, y in path)
+    assert far_from_start > 1.5, "the robot must have moved to another vantage point"
+    assert "MoveToVantage" in ep.result.trace[0]
+
+
+def test_no_ball_fails_with_robot_stopped():
+    ep = episode("no_ball")
+    s = ep.summary
+    assert s["outcome"] in ("failure", "timeout"), s
+    assert s["outcome"] != "false_success"
+    assert s["stopped"]
+    assert ep.robot.last_command.is_zero()
+
+
+def test_same_seed_same_trace():
+    first = run_episode("ball_behind_robot", seed=7)
+    second = run_episode("ball_behind_robot", seed=7)
+    assert first.summary["trace_sha256"] == second.summary["trace_sha256"]
+    assert first.result.trace == second.result.trace
+
+
+def test_different_seed_different_trace():
+    assert (run_episode("ball_in_view", seed=1).summary["trace_sha256"]
+            != run_episode("ball_in_view", seed=2).summary["trace_sha256"])

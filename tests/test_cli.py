@@ -1,0 +1,60 @@
+"""The treehound command line: JSON summary, listing, and one-line errors with exit status 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def treehound(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "sim", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_run_json_summary():
+    proc = treehound("run", "--scenario", "ball_in_view", "--quiet", "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    for key in ("outcome", "sim_time_s", "ticks", "final_distance_m", "final_bearing_deg", "detector_calls",
+                "trace_sha256"):
+        assert key in summary
+    assert summary["outcome"] == "success"
+    assert summary["detector_calls"] > 0
+
+
+def test_run_prints_the_tree():
+    proc = treehound("run", "--scenario", "ball_in_view", "--detector", "truth")
+    assert proc.returncode == 0, proc.stderr
+    assert "phase: Search" in proc.stdout and "phase: Approach" in proc.stdout
+    assert "ServoToTarget" in proc.stdout and "/target_track" in proc.stdout
+    assert "SUCCESS in ball_in_view" in proc.stdout
+
+
+def test_scenarios_lists_names():
+    proc = treehound("scenarios")
+    assert proc.returncode == 0
+    assert "ball_behind_obstacle" in proc.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (["run", "--scenario", "atlantis"], "unknown scenario 'atlantis'"),
+    (["run", "no.such.module:tree"], "no module named 'no.such.module'"),
+    (["run", "--arg", "budget_s=-3"], "budget_s must be > 0"),
+    (["run", "--arg", "colour=red"], "has no parameter 'colour'"),
+    (["run", "--detector", "sonar"], "unknown detector 'sonar'"),
+])
+def test_bad_input_is_one_clear_line(args, message):
+    proc = treehound(*args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+
+
+def test_malformed_scenario_file_names_the_field(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: bad\nobjects:\n  - {name: b, class: sports ball, x: 1, y: nope}\n")
+    proc = treehound("run", "--scenario", str(path))
+    assert proc.returncode == 2
+    assert "objects[0].y" in proc.stderr
