@@ -13,6 +13,7 @@ from typing import Any, Callable, Mapping, Optional
 import numpy as np
 import py_trees
 
+from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector, load_detector
 from sim.robot import SimRobot
 from sim.runner import RunResult, run_tree, summarise
 from sim.scenarios import Scenario, get_scenario
@@ -20,8 +21,9 @@ from sim.truth_detector import GroundTruthDetector
 from trees.loader import DEFAULT_TREE, load_tree
 from trees.search import vantage_ring
 
-DETECTORS = ("truth",)
-DEFAULT_DETECTOR = "truth"
+DETECTORS = ("yolo", "truth")
+#: The README's main job sees through the shipped YOLO model.
+DEFAULT_DETECTOR = "yolo"
 
 
 @dataclass
@@ -45,15 +47,26 @@ def arena_vantage_points(scenario: Scenario, count: int = 6, fraction: float = 0
 def make_detector(kind: str, robot: SimRobot, seed: int) -> Any:
     """Builds the detector named ``kind`` for ``robot``.
 
+    Args:
+        kind: ``"yolo"`` (the shipped ONNX model, run by onnxruntime), ``"truth"`` (the
+            simulator's ground truth), or a path to a ``.onnx``/``.pt`` model.
+        robot: the robot whose frames are detected (the ground-truth detector reads its
+            segmentation).
+        seed: seeds the ground-truth detector's noise and misses.
+
     Raises:
-        ValueError: for an unknown detector kind.
+        ValueError: for an unknown detector kind (``perception.yolo.ModelError`` for a bad model file).
     """
     if kind == "truth":
         return GroundTruthDetector(robot, seed=seed)
-    raise ValueError(f"unknown detector {kind!r} (known: {', '.join(DETECTORS)})")
+    if kind == "yolo":
+        return YoloOnnxDetector(DEFAULT_MODEL)
+    if kind.lower().endswith((".onnx", ".pt")):
+        return load_detector(kind)
+    raise ValueError(f"unknown detector {kind!r} (known: {', '.join(DETECTORS)}, or a .onnx/.pt path)")
 
 
-def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int = 0, detector: str = "truth",
+def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int = 0, detector: str = DEFAULT_DETECTOR,
                 args: Optional[Mapping[str, Any]] = None, tick_hz: float = 10.0,
                 on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
                 robot_factory: Optional[Callable[[Scenario, int], SimRobot]] = None,
@@ -64,7 +77,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         scenario: a :class:`Scenario`, a registered name or a scenario file.
         tree: the mission spec for :func:`trees.loader.load_tree`.
         seed: the episode's seed; robot and detector seeds derive from it.
-        detector: ``"truth"`` (more with the YOLO backend).
+        detector: ``"yolo"``, ``"truth"`` or a model path (see :func:`make_detector`).
         args: keyword arguments for the tree factory.
         tick_hz: tick rate in simulated Hz.
         on_tick: per-tick callback ``(tick, root)``.

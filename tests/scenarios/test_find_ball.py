@@ -18,9 +18,10 @@ def episode(name: str, seed: int = 0, detector: str = "truth"):
     return _cache[key]
 
 
+@pytest.mark.parametrize("detector", ["truth", "yolo"])
 @pytest.mark.parametrize("name", SUCCESS_SCENARIOS)
-def test_reaches_and_faces_the_ball(name):
-    ep = episode(name)
+def test_reaches_and_faces_the_ball(name, detector):
+    ep = episode(name, detector=detector)
     s = ep.summary
     assert s["outcome"] == "success", s
     assert s["final_distance_m"] <= ep.scenario.success_radius_m
@@ -62,8 +63,9 @@ def test_ball_behind_obstacle_is_found_from_another_vantage_point():
     assert "MoveToVantage" in ep.result.trace[0]
 
 
-def test_no_ball_fails_with_robot_stopped():
-    ep = episode("no_ball")
+@pytest.mark.parametrize("detector", ["truth", "yolo"])
+def test_no_ball_fails_with_robot_stopped(detector):
+    ep = episode("no_ball", detector=detector)
     s = ep.summary
     assert s["outcome"] in ("failure", "timeout"), s
     assert s["outcome"] != "false_success"
@@ -72,12 +74,18 @@ def test_no_ball_fails_with_robot_stopped():
 
 
 def test_same_seed_same_trace():
-    first = run_episode("ball_behind_robot", seed=7)
-    second = run_episode("ball_behind_robot", seed=7)
+    first = run_episode("ball_behind_robot", seed=7, detector="truth")
+    second = run_episode("ball_behind_robot", seed=7, detector="truth")
     assert first.summary["trace_sha256"] == second.summary["trace_sha256"]
     assert first.result.trace == second.result.trace
 
 
+def test_same_seed_same_trace_with_yolo():
+    first = run_episode("ball_in_view", seed=3, detector="yolo")
+    second = run_episode("ball_in_view", seed=3, detector="yolo")
+    assert first.result.trace == second.result.trace
+
+
 def test_different_seed_different_trace():
-    assert (run_episode("ball_in_view", seed=1).summary["trace_sha256"]
-            != run_episode("ball_in_view", seed=2).summary["trace_sha256"])
+    assert (run_episode("ball_in_view", seed=1, detector="truth").summary["trace_sha256"]
+            != run_episode("ball_in_view", seed=2, detector="truth").summary["trace_sha256"])

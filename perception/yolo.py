@@ -1,0 +1,326 @@
+"""YOLO detectors: an Ultralytics-format YOLOv8/YOLO11 ONNX export run by onnxruntime.
+
+Why: missions must see through a real model. The same detector takes treehound's shipped
+sim-trained ``sim_yolo11n.onnx`` or a COCO ``yolo11n.onnx`` exported on a real robot; an
+optional backend runs ``.pt`` files through Ultralytics when that is installed (it is never
+needed at run time here).
+
+The pipeline is the one Ultralytics exports expect, written out as small pure functions:
+letterbox the RGB frame into the model's fixed input (grey 114 padding, aspect kept), one
+forward pass, decode the ``[1, 4 + nc, N]`` head (``cx, cy, w, h`` then one score per class),
+confidence threshold, per-class NMS, and boxes mapped back to the original frame.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+import numpy as np
+
+from perception.types import Box, Detection
+
+#: The detector shipped with treehound (trained on rendered frames; see the README).
+DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "sim_yolo11n.onnx"
+
+
+class ModelError(ValueError):
+    """A model file that cannot serve as a detector (missing, not a model, wrong head)."""
+
+
+# --------------------------------------------------------------------------- pure functions
+
+def letterbox(image: np.ndarray, new_shape: tuple[int, int], pad_value: int = 114
+              ) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """Resizes keeping aspect ratio and pads to ``new_shape`` (Ultralytics' letterbox).
+
+    Args:
+        image: ``(H, W, 3)`` uint8.
+        new_shape: ``(height, width)`` of the model input.
+        pad_value: grey level of the padding.
+
+    Returns:
+        ``(padded image, scale, (pad_left, pad_top))`` such that an input pixel ``(u, v)``
+        lands at ``(u * scale + pad_left, v * scale + pad_top)``.
+    """
+    import cv2
+
+    h, w = image.shape[:2]
+    new_h, new_w = new_shape
+    scale = min(new_h / h, new_w / w)
+    resized_w, resized_h = int(round(w * scale)), int(round(h * scale))
+    pad_w, pad_h = (new_w - resized_w) / 2.0, (new_h - resized_h) / 2.0
+    if (resized_w, resized_h) != (w, h):
+        image = cv2.resize(image, (resized_w, resized_h), interpolation=cv2.INTER_LINEAR)
+    top, bottom = int(round(pad_h - 0.1)), int(round(pad_h + 0.1))
+    left, right = int(round(pad_w - 0.1)), int(round(pad_w + 0.1))
+    padded = cv2.copyMakeBorder(image, top, bottom, left, right, cv2.BORDER_CONSTANT,
+                                value=(pad_value, pad_value, pad_value))
+    return padded, scale, (float(left), float(top))
+
+
+def unletterbox_boxes(xyxy: np.ndarray, scale: float, pad: tuple[float, float],
+                      image_shape: tuple[int, int]) -> np.ndarray:
+    """Maps ``(N, 4)`` boxes from model-input pixels back to the original image, clipped."""
+    out = xyxy.astype(np.float64).copy()
+    out[:, [0, 2]] = (out[:, [0, 2]] - pad[0]) / scale
+    out[:, [1, 3]] = (out[:, [1, 3]] - pad[1]) / scale
+    h, w = image_shape
+    out[:, [0, 2]] = out[:, [0, 2]].clip(0, w)
+    out[:, [1, 3]] = out[:, [1, 3]].clip(0, h)
+    return out
+
+
+def nms(xyxy: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarray:
+    """Greedy non-maximum suppression; returns kept indices, best score first (ties: lower index)."""
+    order = np.lexsort((np.arange(len(scores)), -scores))
+    x1, y1, x2, y2 = xyxy[:, 0], xyxy[:, 1], xyxy[:, 2], xyxy[:, 3]
+    areas = np.maximum(0.0, x2 - x1) * np.maximum(0.0, y2 - y1)
+    keep = []
+    while order.size:
+        i = order[0]
+        keep.append(i)
+        rest = order[1:]
+        iw = np.maximum(0.0, np.minimum(x2[i], x2[rest]) - np.maximum(x1[i], x1[rest]))
+        ih = np.maximum(0.0, np.minimum(y2[i], y2[rest]) - np.maximum(y1[i], y1[rest]))
+        inter = iw * ih
+        union = areas[i] + areas[rest] - inter
+        iou = np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
+        order = rest[iou <= iou_threshold]
+    return np.array(keep, dtype=np.int64)
+
+
+def decode_output(output: np.ndarray, conf_threshold: float, iou_threshold: float,
+                  class_filter: Optional[Sequence[int]] = None, max_detections: int = 100
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Decodes an Ultralytics detection head.
+
+    Args:
+        output: ``(1, 4 + nc, N)``: per anchor ``cx, cy, w, h`` (input pixels) and ``nc`` class scores.
+        conf_threshold: minimum class score.
+        iou_threshold: NMS overlap threshold (per class).
+        class_filter: class indices to keep (default all).
+        max_detections: cap on the result.
+
+    Returns:
+        ``(xyxy (K, 4), scores (K,), class ids (K,))`` in model-input pixels, best first.
+    """
+    if output.ndim != 3 or output.shape[0] != 1 or output.shape[1] < 5:
+        raise ModelError(f"expected a detection head of shape [1, 4+nc, N], got {list(output.shape)}")
+    preds = output[0].T.astype(np.float64)  # (N, 4 + nc)
+    class_scores = preds[:, 4:]
+    class_ids = class_scores.argmax(axis=1)
+    scores = class_scores[np.arange(len(preds)), class_ids]
+    mask = scores >= conf_threshold
+    if class_filter is not None:
+        mask &= np.isin(class_ids, np.asarray(list(class_filter), dtype=np.int64))
+    preds, scores, class_ids = preds[mask], scores[mask], class_ids[mask]
+    cx, cy, w, h = preds[:, 0], preds[:, 1], preds[:, 2], preds[:, 3]
+    xyxy = np.stack([cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2], axis=1)
+    kept = []
+    for cls in np.unique(class_ids):
+        idx = np.flatnonzero(class_ids == cls)
+        kept.extend(idx[nms(xyxy[idx], scores[idx], iou_threshold)])
+    kept = np.array(sorted(kept, key=lambda i: (-scores[i], i)), dtype=np.int64)[:max_detections]
+    if kept.size == 0:
+        return np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=np.int64)
+    return xyxy[kept], scores[kept], class_ids[kept]
+
+
+def parse_names(raw: Union[str, dict, list, None]) -> Optional[list[str]]:
+    """Class names from Ultralytics metadata (``"{0: 'person', ...}"``), a dict or a list."""
+    if raw is None:
+        return None
+    if isinstance(raw, str):
+        try:
+            raw = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            return None
+    if isinstance(raw, dict):
+        try:
+            return [str(raw[k]) for k in sorted(raw, key=int)]
+        except (TypeError, ValueError):
+            return None
+    if isinstance(raw, (list, tuple)):
+        return [str(n) for n in raw]
+    return None
+
+
+def load_names_file(path: Union[str, Path]) -> list[str]:
+    """Class names from a ``.json``/``.yaml`` (list, dict, or ``names:`` key) or a text file, one per line."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(f"names file not found: {path}")
+    text = path.read_text(encoding="utf-8")
+    if path.suffix.lower() in (".json", ".yaml", ".yml"):
+        import yaml
+
+        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
+        if isinstance(data, dict) and "names" in data:
+            data = data["names"]
+        names = parse_names(data)
+        if not names:
+            raise ModelError(f"no class names in {path}")
+        return names
+    return [line.strip() for line in text.splitlines() if line.strip()]
+
+
+def check_image(image: np.ndarray) -> None:
+    """Raises ``ValueError`` unless ``image`` is an ``(H, W, 3) uint8`` array."""
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f"expected an RGB image as a numpy array, got {type(image).__name__}")
+    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] < 2 or image.shape[1] < 2:
+        raise ValueError(f"expected an (H, W, 3) RGB image, got shape {image.shape}")
+    if image.dtype != np.uint8:
+        raise ValueError(f"expected a uint8 image, got dtype {image.dtype}")
+
+
+# --------------------------------------------------------------------------- onnxruntime
+
+class YoloOnnxDetector:
+    """Runs an Ultralytics-format YOLO ONNX export with onnxruntime (CPU).
+
+    Args:
+        model_path: the ``.onnx`` file (default: the shipped sim detector).
+        conf_threshold: minimum class score, in [0, 1].
+        iou_threshold: NMS overlap threshold, in [0, 1].
+        classes: class names to report (default all); unknown names are an error.
+        names: class names overriding the model's metadata: a list, or a names file path.
+        threads: onnxruntime intra-op threads (default 2: these machines have 2 cores).
+
+    Raises:
+        ModelError: missing file, not an ONNX model, no class names, or not a detection head.
+        ValueError: thresholds out of range or unknown class names.
+    """
+
+    source = "yolo"
+
+    def __init__(self, model_path: Union[str, Path] = DEFAULT_MODEL, conf_threshold: float = 0.25,
+                 iou_threshold: float = 0.45, classes: Optional[Sequence[str]] = None,
+                 names: Union[Sequence[str], str, Path, None] = None, threads: int = 2) -> None:
+        if not 0.0 <= conf_threshold <= 1.0:
+            raise ValueError(f"conf_threshold must be in [0, 1], got {conf_threshold!r}")
+        if not 0.0 <= iou_threshold <= 1.0:
+            raise ValueError(f"iou_threshold must be in [0, 1], got {iou_threshold!r}")
+        path = Path(model_path)
+        if not path.is_file():
+            raise ModelError(f"model file not found: {path}")
+        import onnxruntime as ort
+
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+        options.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+        except Exception as error:  # onnxruntime raises its own types for unparsable files
+            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise ModelError(f"{path} is not a loadable ONNX model: {first}") from None
+        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
+        if len(inputs) != 1 or len(inputs[0].shape) != 4:
+            raise ModelError(f"{path}: expected one image input [1, 3, H, W], got "
+                             f"{[list(i.shape) for i in inputs]}")
+        shape = inputs[0].shape
+        if not all(isinstance(d, int) for d in shape[2:]):
+            raise ModelError(f"{path}: the input size must be fixed (export with dynamic=False), got {shape}")
+        if shape[1] != 3:
+            raise ModelError(f"{path}: expected 3 input channels, got {shape[1]}")
+        self.input_name = inputs[0].name
+        self.input_shape = (int(shape[2]), int(shape[3]))
+        out_shape = outputs[0].shape
+        if len(outputs) < 1 or len(out_shape) != 3 or not isinstance(out_shape[1], int) or out_shape[1] < 5:
+            raise ModelError(f"{path}: output {outputs[0].name} has shape {out_shape}, "
+                             "not a YOLO detection head [1, 4+nc, N]")
+        num_classes = int(out_shape[1]) - 4
+        if names is None:
+            metadata = self.session.get_modelmeta().custom_metadata_map
+            resolved = parse_names(metadata.get("names"))
+        elif isinstance(names, (str, Path)):
+            resolved = load_names_file(names)
+        else:
+            resolved = [str(n) for n in names]
+        if not resolved:
+            raise ModelError(f"{path}: no class names in the model's metadata; pass names=")
+        if len(resolved) != num_classes:
+            raise ModelError(f"{path}: the head has {num_classes} classes but {len(resolved)} names were given")
+        self.class_names = resolved
+        if classes is not None:
+            unknown = [c for c in classes if c not in resolved]
+            if unknown:
+                raise ValueError(f"unknown class(es) {unknown} (the model knows: {', '.join(resolved)})")
+            self.class_filter: Optional[list[int]] = [resolved.index(c) for c in classes]
+        else:
+            self.class_filter = None
+        self.conf_threshold = conf_threshold
+        self.iou_threshold = iou_threshold
+        self.model_path = path
+
+    def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, float, tuple[float, float]]:
+        """Letterboxes and packs an RGB frame into the model's ``[1, 3, H, W]`` float input."""
+        check_image(image)
+        padded, scale, pad = letterbox(image, self.input_shape)
+        tensor = np.ascontiguousarray(padded.transpose(2, 0, 1)[None], dtype=np.float32) / np.float32(255.0)
+        return tensor, scale, pad
+
+    def detect(self, image: np.ndarray) -> list[Detection]:
+        """Detects objects in an ``(H, W, 3) uint8`` RGB frame."""
+        tensor, scale, pad = self.preprocess(image)
+        output = self.session.run(None, {self.input_name: tensor})[0]
+        xyxy, scores, class_ids = decode_output(output, self.conf_threshold, self.iou_threshold, self.class_filter)
+        boxes = unletterbox_boxes(xyxy, scale, pad, image.shape[:2])
+        return [Detection(box=Box(*map(float, b)), label=self.class_names[int(c)], score=float(s), source=self.source)
+                for b, s, c in zip(boxes, scores, class_ids) if b[2] > b[0] and b[3] > b[1]]
+
+
+# --------------------------------------------------------------------------- optional .pt
+
+class UltralyticsDetector:
+    """Runs a ``.pt`` model through Ultralytics (optional; AGPL-3.0; never needed at run time).
+
+    Args:
+        model_path: the ``.pt`` file.
+        conf_threshold: minimum score.
+        iou_threshold: NMS threshold.
+        classes: class names to report (default all).
+        imgsz: inference size.
+    """
+
+    source = "yolo-pt"
+
+    def __init__(self, model_path: Union[str, Path], conf_threshold: float = 0.25, iou_threshold: float = 0.45,
+                 classes: Optional[Sequence[str]] = None, imgsz: int = 320) -> None:
+        path = Path(model_path)
+        if not path.is_file():
+            raise ModelError(f"model file not found: {path}")
+        try:
+            from ultralytics import YOLO
+        except ImportError:
+            raise ModelError(".pt models need Ultralytics: pip install -e '.[train]' (AGPL-3.0), "
+                             "or export the model to ONNX") from None
+        try:
+            self.model = YOLO(str(path))
+        except Exception as error:
+            raise ModelError(f"{path} is not a loadable Ultralytics model: {error}") from None
+        self.class_names = [self.model.names[i] for i in sorted(self.model.names)]
+        self.class_filter = None if classes is None else [self.class_names.index(c) for c in classes]
+        self.conf_threshold, self.iou_threshold, self.imgsz = conf_threshold, iou_threshold, imgsz
+
+    def detect(self, image: np.ndarray) -> list[Detection]:
+        check_image(image)
+        result = self.model.predict(image[..., ::-1], imgsz=self.imgsz, conf=self.conf_threshold,
+                                    iou=self.iou_threshold, classes=self.class_filter, verbose=False, device="cpu")[0]
+        out = []
+        for xyxy, score, cls in zip(result.boxes.xyxy.numpy(), result.boxes.conf.numpy(), result.boxes.cls.numpy()):
+            out.append(Detection(box=Box(*map(float, xyxy)), label=self.class_names[int(cls)], score=float(score),
+                                 source=self.source))
+        return out
+
+
+def load_detector(model_path: Union[str, Path] = DEFAULT_MODEL, **kwargs) -> Union[YoloOnnxDetector, UltralyticsDetector]:
+    """A YOLO detector for a ``.onnx`` (onnxruntime) or ``.pt`` (Ultralytics) file."""
+    path = Path(model_path)
+    if path.suffix.lower() == ".pt":
+        return UltralyticsDetector(path, **kwargs)
+    return YoloOnnxDetector(path, **kwargs)

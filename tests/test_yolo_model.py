@@ -1,0 +1,74 @@
+"""The shipped YOLO model on frames rendered from seeds it never saw (not in any split)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from perception.metrics import evaluate, mean_ap
+from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector
+from sim.dataset import CLASS_NAMES, SPLIT_SEEDS, render_labelled
+
+HELD_OUT_SEEDS = range(900_000, 900_080)  # disjoint from every split's seed range
+assert all(not (start <= HELD_OUT_SEEDS[0] < start + 100_000) for start in SPLIT_SEEDS.values())
+
+
+@pytest.fixture(scope="module")
+def held_out():
+    detector = YoloOnnxDetector(DEFAULT_MODEL, conf_threshold=0.01)
+    detections, truths = [], []
+    for seed in HELD_OUT_SEEDS:
+        frame = render_labelled(seed)
+        detections.append(detector.detect(frame.rgb))
+        truths.append([(CLASS_NAMES[c], box) for c, box in frame.boxes])
+    return detections, truths
+
+
+def test_model_metadata_names_the_classes():
+    detector = YoloOnnxDetector(DEFAULT_MODEL)
+    assert detector.class_names == list(CLASS_NAMES)
+    report = json.loads(DEFAULT_MODEL.with_suffix(".report.json").read_text())
+    assert report["classes"] == list(CLASS_NAMES)
+
+
+def test_map50_on_held_out_frames(held_out):
+    metrics = evaluate(*held_out, iou_threshold=0.5)
+    assert set(metrics) == set(CLASS_NAMES)
+    assert mean_ap(metrics) >= 0.9, {k: round(v.ap, 3) for k, v in metrics.items()}
+
+
+def test_sports_ball_recall_at_operating_threshold(held_out):
+    detections, truths = held_out
+    operating = [[d for d in dets if d.score >= 0.25] for dets in detections]
+    ball = evaluate(operating, truths, iou_threshold=0.5)["sports ball"]
+    assert ball.ground_truth >= 30
+    assert ball.recall >= 0.9, ball
+
+
+def test_detector_is_deterministic():
+    detector = YoloOnnxDetector(DEFAULT_MODEL)
+    frame = render_labelled(HELD_OUT_SEEDS[0]).rgb
+    assert detector.detect(frame) == detector.detect(frame)
+
+
+def test_class_filter_and_unknown_class():
+    detector = YoloOnnxDetector(DEFAULT_MODEL, classes=["sports ball"])
+    frames = [render_labelled(s).rgb for s in HELD_OUT_SEEDS[:10]]
+    labels = {d.label for f in frames for d in detector.detect(f)}
+    assert labels <= {"sports ball"}
+    with pytest.raises(ValueError, match="unknown class"):
+        YoloOnnxDetector(DEFAULT_MODEL, classes=["unicorn"])
+
+
+def test_any_frame_size_maps_back_into_the_frame():
+    detector = YoloOnnxDetector(DEFAULT_MODEL, conf_threshold=0.05)
+    frame = render_labelled(HELD_OUT_SEEDS[1]).rgb
+    import cv2
+
+    big = cv2.resize(frame, (640, 480))
+    for det in detector.detect(big):
+        assert 0 <= det.box.x1 < det.box.x2 <= 640 and 0 <= det.box.y1 < det.box.y2 <= 480
+    with pytest.raises(ValueError, match="uint8"):
+        detector.detect(frame.astype(np.float32))
