@@ -22,8 +22,9 @@ import py_trees
 
 from behaviours import keys
 from behaviours.robot import Robot
+from perception.control import drive_to_point
 from perception.geometry import corridor_clearance, depth_to_points
-from perception.types import Twist, wrap_angle
+from perception.types import Twist
 
 
 class MoveToVantage(py_trees.behaviour.Behaviour):
@@ -119,7 +120,6 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
         points = depth_to_points(observation.depth, observation.intrinsics, observation.camera_pose)
         clearance, free_side = corridor_clearance(points, pose.x, pose.y, pose.yaw, self.robot_half_width_m)
 
-        heading_error = wrap_angle(math.atan2(gy - pose.y, gx - pose.x) - pose.yaw)
         if clearance < self.clearance_m:
             # Blocked: turn towards the freer side, then drive a short detour before re-aiming.
             self._detour_side = free_side
@@ -130,11 +130,8 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
             command = Twist(0.6 * self.max_speed, 0.0)
             self.feedback_message = "detour"
         else:
-            wz = max(-self.max_yaw_rate, min(self.max_yaw_rate, 1.5 * heading_error))
-            vx = self.max_speed * max(0.0, 1.0 - abs(heading_error) / 0.8) * min(1.0, distance / 0.6)
-            if math.isfinite(clearance):
-                vx = min(vx, max(0.0, clearance - self.clearance_m))
-            command = Twist(vx, wz)
+            command = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate,
+                                     clearance_m=clearance, min_clearance_m=self.clearance_m)
             self.feedback_message = f"vantage {self._goal}: {distance:.1f} m"
         self.robot.command(command)
         return py_trees.common.Status.RUNNING

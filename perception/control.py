@@ -162,3 +162,34 @@ def pd_law(error: ServoError, previous: Optional[ServoError], dt: float, gains: 
         vx *= max(0.0, 1.0 - abs(error.bearing if math.isfinite(error.bearing) else math.pi)
                   / gains.turn_first_rad)
     return clamp_twist(Twist(vx=vx, wz=wz), gains.max_vx, gains.max_wz)
+
+
+def drive_to_point(x: float, y: float, yaw: float, goal_x: float, goal_y: float, max_speed: float,
+                   max_yaw_rate: float, stop_short_m: float = 0.0, clearance_m: float = math.inf,
+                   min_clearance_m: float = 0.55) -> Twist:
+    """A simple pose controller towards a point: turn to face it, then drive, slowing near it.
+
+    Args:
+        x: robot x (world).
+        y: robot y (world).
+        yaw: robot heading.
+        goal_x: goal x.
+        goal_y: goal y.
+        max_speed: forward speed clamp, m/s.
+        max_yaw_rate: yaw-rate clamp, rad/s.
+        stop_short_m: stop this far before the point.
+        clearance_m: free distance ahead (from depth); speed is capped so the robot stops
+            ``min_clearance_m`` before an obstacle.
+        min_clearance_m: see ``clearance_m``.
+
+    Returns:
+        The clamped command (zero once within ``stop_short_m`` and facing the point).
+    """
+    heading_error = math.atan2(goal_y - y, goal_x - x) - yaw
+    heading_error = math.atan2(math.sin(heading_error), math.cos(heading_error))
+    distance = math.hypot(goal_x - x, goal_y - y) - stop_short_m
+    wz = 1.5 * heading_error
+    vx = max_speed * max(0.0, 1.0 - abs(heading_error) / 0.8) * min(1.0, max(0.0, distance) / 0.6)
+    if math.isfinite(clearance_m):
+        vx = min(vx, max(0.0, clearance_m - min_clearance_m))
+    return clamp_twist(Twist(vx=vx, wz=wz), max_speed, max_yaw_rate)

@@ -154,3 +154,59 @@ def corridor_clearance(points: np.ndarray, x: float, y: float, yaw: float, half_
     left = int(np.count_nonzero(near & (lateral > 0.0)))
     right = int(np.count_nonzero(near & (lateral < 0.0)))
     return clearance, (1.0 if left <= right else -1.0)
+
+
+def box_grounding(depth: np.ndarray, box: Box, intrinsics: CameraIntrinsics, camera_pose: Pose3D,
+                  min_height_m: float = 0.04, min_object_fraction: float = 0.3, min_step_m: float = 0.15,
+                  min_background_fraction: float = 0.3) -> tuple[bool, str]:
+    """Whether depth shows an object standing in a box, rather than bare floor or wall.
+
+    Why: a VLM can answer a confident box where nothing is (a hallucination). A real object
+    in a box leaves two marks in the depth image: some of its points stand above the floor,
+    and the background around it is farther away than the object itself.
+
+    Args:
+        depth: ``(H, W)`` z-depth in metres.
+        box: the claimed box in pixels.
+        intrinsics: camera intrinsics.
+        camera_pose: the optical frame in the world (floor at z = 0).
+        min_height_m: points above this count as "standing above the floor".
+        min_object_fraction: share of the box's valid pixels that must stand above the floor.
+        min_step_m: how much farther a background pixel must be than the box's median depth.
+        min_background_fraction: share of each side strip beside the box that must be farther.
+
+    Returns:
+        ``(True, "")`` or ``(False, reason)``.
+    """
+    height, width = depth.shape[:2]
+    x1, y1 = max(0, int(math.floor(box.x1))), max(0, int(math.floor(box.y1)))
+    x2, y2 = min(width, int(math.ceil(box.x2))), min(height, int(math.ceil(box.y2)))
+    if x2 - x1 < 2 or y2 - y1 < 2:
+        return False, "box too small to check against depth"
+    v, u = np.mgrid[y1:y2, x1:x2]
+    z = depth[y1:y2, x1:x2].astype(np.float64)
+    valid = np.isfinite(z) & (z > 0.0) & (z < 20.0)
+    if valid.sum() < 4:
+        return False, "no valid depth in the box"
+    u, v, z = u[valid], v[valid], z[valid]
+    cam = np.stack([(u - intrinsics.cx) * z / intrinsics.fx, (v - intrinsics.cy) * z / intrinsics.fy, z], axis=1)
+    heights = (cam @ camera_pose.rotation.T + camera_pose.position)[:, 2]
+    raised = heights > min_height_m
+    if np.mean(raised) < min_object_fraction:
+        return False, "depth shows only floor in the box"
+    # The object is what stands above the floor; on its rows, the columns just left and right
+    # of the box must show background farther away (a patch of wall or floor has none).
+    inner = float(np.median(z[raised]))
+    rows = np.unique(v[raised])
+    pad = max(2, int(0.3 * (x2 - x1)))
+    sides = []
+    if x1 - pad >= 0:
+        sides.append(depth[rows, x1 - pad:x1])
+    if x2 + pad <= width:
+        sides.append(depth[rows, x2:x2 + pad])
+    for side in sides:
+        side = side.astype(np.float64)
+        side = side[~np.isnan(side)]
+        if side.size and np.mean(side > inner + min_step_m) < min_background_fraction:
+            return False, "depth shows no object standing out of its surroundings in the box"
+    return True, ""
