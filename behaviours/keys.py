@@ -38,7 +38,18 @@ VANTAGE = Key("/vantage", "tuple[int, tuple[float, float]] | None", "MoveToVanta
               "index and point of the vantage point being visited (None before the first)")
 VANTAGES_LEFT = Key("/vantages_left", "int", "MoveToVantage", "vantage points not yet visited")
 
-ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, TARGET_TRACK, VANTAGE, VANTAGES_LEFT)
+VLM_SIGHTING = Key("/vlm_sighting", "perception.types.VlmSighting | None", "LocateWithVlm",
+                   "the latest grounded VLM locate answer (None until one)")
+VERDICT = Key("/verdict", "perception.types.Verdict | None", "VerifyTarget", "the latest VLM verdict on a target")
+VERIFIED_POINTS = Key("/verified_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget",
+                      "world points of targets the VLM confirmed")
+REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget",
+                      "world points of candidates the VLM rejected: never selected again this mission")
+MISSION_PHASE = Key("/mission_phase", "str", "PhaseTransition",
+                    "the adaptive mission's phase, kept by its transitions state machine")
+
+ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, TARGET_TRACK, VANTAGE, VANTAGES_LEFT,
+                             VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, MISSION_PHASE)
 
 
 def register(client, key: Key, write: bool = False) -> None:

@@ -4,10 +4,16 @@ Why: the detector reports every object of every class in every frame; the missio
 *one* target, smoothed, and robust to a missed frame. This leaf chooses the best detection
 of the target class, associates later detections with it (gating on the predicted box, so a
 second ball does not steal the track), and publishes the filtered track with its world point.
+
+Two inputs from the VLM shape the choice: candidates near a world point the VLM rejected are
+never selected again (and a track that turns out to sit on one is dropped), and with
+``require_sighting`` a track may only start on a candidate near the VLM's latest sighting
+(the parallel and adaptive patterns, where the VLM says *which* ball).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Optional, Sequence
 
 import py_trees
@@ -26,22 +32,34 @@ def best_candidate(detections: Sequence[Detection], label: str, min_score: float
     return max(candidates, key=lambda d: (d.score, d.box.area))
 
 
+def near_any(point: Optional[Sequence[float]], points: Sequence[Sequence[float]], radius_m: float) -> bool:
+    """Whether ``point`` lies within ``radius_m`` (planar) of any of ``points``."""
+    if point is None:
+        return False
+    return any(math.hypot(point[0] - p[0], point[1] - p[1]) <= radius_m for p in points)
+
+
 class SelectTarget(py_trees.behaviour.Behaviour):
     """Tracks the best detection of ``target_label`` through the frames.
 
     Blackboard:
-        reads ``/observation``, ``/detections``; writes ``/target_track``.
+        reads ``/observation``, ``/detections``, ``/rejected_points``, ``/vlm_sighting``;
+        writes ``/target_track``.
 
     Parameters:
         target_label: the detector class of the target (e.g. ``"sports ball"``).
         min_score: detections scoring below this are ignored.
         max_coast_s: robot seconds the track survives without a matching detection.
+        exclusion_radius_m: candidates this close to a rejected point are ignored.
+        require_sighting: only start a track near the VLM's latest sighting.
+        sighting_radius_m: how near counts, metres.
 
     Returns:
         SUCCESS every tick; whether a target exists is ``/target_track`` (see ``HaveTarget``).
     """
 
     def __init__(self, target_label: str, min_score: float = 0.35, max_coast_s: float = 2.0,
+                 exclusion_radius_m: float = 0.5, require_sighting: bool = False, sighting_radius_m: float = 0.8,
                  name: str = "SelectTarget") -> None:
         super().__init__(name=name)
         if not target_label:
@@ -51,20 +69,47 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self.target_label = target_label
         self.min_score = min_score
         self.tracker = BoxTracker(max_coast_s=max_coast_s)
+        self.exclusion_radius_m = exclusion_radius_m
+        self.require_sighting = require_sighting
+        self.sighting_radius_m = sighting_radius_m
+        self._track_id = 0
         self._last_frame = -float("inf")
         self._world_point: Optional[tuple[float, float, float]] = None
         self._object_id = ""
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.OBSERVATION)
         keys.register(self.blackboard, keys.DETECTIONS)
+        keys.register(self.blackboard, keys.REJECTED_POINTS)
+        keys.register(self.blackboard, keys.VLM_SIGHTING)
         keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
 
     def setup(self, **kwargs) -> None:
         self.blackboard.set(keys.TARGET_TRACK.name, None, overwrite=True)
 
-    def _measurement(self, detections: Sequence[Detection], stamp: float) -> Optional[Detection]:
+    def _point_of(self, detection: Detection, observation: Observation) -> Optional[tuple[float, float, float]]:
+        point = box_to_world(detection.box, observation.depth, observation.intrinsics, observation.camera_pose)
+        return None if point is None else (float(point[0]), float(point[1]), float(point[2]))
+
+    def _new_candidate(self, detections: Sequence[Detection], observation: Observation) -> Optional[Detection]:
+        rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
+        sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
+        if self.require_sighting and (sighting is None or sighting.world_point is None):
+            return None
+        candidates = [d for d in detections if d.label == self.target_label and d.score >= self.min_score]
+        allowed = []
+        for det in candidates:
+            point = self._point_of(det, observation)
+            if near_any(point, rejected, self.exclusion_radius_m):
+                continue
+            if self.require_sighting and not near_any(point, [sighting.world_point], self.sighting_radius_m):
+                continue
+            allowed.append(det)
+        return best_candidate(allowed, self.target_label, self.min_score)
+
+    def _measurement(self, detections: Sequence[Detection], observation: Observation) -> Optional[Detection]:
+        stamp = observation.stamp
         if not self.tracker.active:
-            return best_candidate(detections, self.target_label, self.min_score)
+            return self._new_candidate(detections, observation)
         matching = [d for d in detections if d.label == self.target_label and d.score >= self.min_score
                     and self.tracker.matches(d.box, stamp)]
         if not matching:
@@ -80,7 +125,10 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.SUCCESS
         self._last_frame = observation.stamp
         detections = keys.read(self.blackboard, keys.DETECTIONS, ())
-        measurement = self._measurement(detections, observation.stamp)
+        rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
+        if self.tracker.active and near_any(self._world_point, rejected, self.exclusion_radius_m):
+            self.tracker.reset()  # the VLM rejected what we were tracking
+        measurement = self._measurement(detections, observation)
         was_active = self.tracker.active
         box = self.tracker.step(observation.stamp, measurement.box if measurement else None)
         if box is None:
@@ -90,16 +138,16 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.SUCCESS
         if not was_active:
             self._world_point = None
+            self._track_id += 1
         if measurement is not None:
             self._object_id = measurement.object_id
-            point = box_to_world(measurement.box, observation.depth, observation.intrinsics,
-                                 observation.camera_pose)
+            point = self._point_of(measurement, observation)
             if point is not None:
-                self._world_point = (float(point[0]), float(point[1]), float(point[2]))
+                self._world_point = point
         track = TargetTrack(label=self.target_label, box=box, stamp=observation.stamp,
                             last_seen=self.tracker.last_update, hits=self.tracker.hits,
                             image_size=(observation.intrinsics.width, observation.intrinsics.height),
-                            world_point=self._world_point, object_id=self._object_id)
+                            world_point=self._world_point, object_id=self._object_id, track_id=self._track_id)
         self.blackboard.set(keys.TARGET_TRACK.name, track, overwrite=True)
         self.feedback_message = f"tracking {self.target_label} ({track.hits} hits)"
         return py_trees.common.Status.SUCCESS

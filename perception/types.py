@@ -258,6 +258,7 @@ class TargetTrack:
         world_point: the target's position in the world frame (metres), if depth was valid.
         image_size: ``(width, height)`` of the frames the box lives in.
         object_id: the simulator's object name when known (ground-truth detector only).
+        track_id: a number that changes each time a new track starts.
     """
 
     label: str
@@ -268,3 +269,44 @@ class TargetTrack:
     image_size: tuple[int, int]
     world_point: Optional[tuple[float, float, float]] = None
     object_id: str = ""
+    track_id: int = 0
+
+
+@dataclass(frozen=True)
+class VlmSighting:
+    """Where the VLM located a description, in the frame it was asked about.
+
+    Args:
+        description: what was asked for.
+        box: the validated box in that frame's pixels.
+        stamp: robot-clock time of that frame (the answer arrives seconds later).
+        world_point: the box's world point from that frame's depth, if valid.
+        camera_pose: where the camera was for that frame.
+    """
+
+    description: str
+    box: Box
+    stamp: float
+    world_point: Optional[tuple[float, float, float]] = None
+    camera_pose: Optional[Pose3D] = None
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The VLM's verdict on a target.
+
+    Args:
+        match: the target is the description.
+        confidence: the model's confidence in its answer.
+        reason: the model's words.
+        track_id: the target track it was about (0 when not a track).
+        stamp: robot-clock time of the frame the crop came from.
+        world_point: the target's world point then, if known.
+    """
+
+    match: bool
+    confidence: float
+    reason: str
+    track_id: int
+    stamp: float
+    world_point: Optional[tuple[float, float, float]] = None

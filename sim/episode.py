@@ -14,14 +14,18 @@ import numpy as np
 import py_trees
 
 from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector, load_detector
+from perception.vlm import Vlm
+from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
 from sim.robot import SimRobot
 from sim.runner import RunResult, run_tree, summarise
+from sim.sim_vlm import SimulatedVlm
 from sim.scenarios import Scenario, get_scenario
 from sim.truth_detector import GroundTruthDetector
 from trees.loader import DEFAULT_TREE, load_tree
 from trees.search import vantage_ring
 
 DETECTORS = ("yolo", "truth")
+VLMS = ("sim", "openai")
 #: The README's main job sees through the shipped YOLO model.
 DEFAULT_DETECTOR = "yolo"
 
@@ -35,6 +39,7 @@ class Episode:
     root: py_trees.behaviour.Behaviour
     result: RunResult
     summary: dict
+    vlm: Optional[Vlm] = None
 
 
 def arena_vantage_points(scenario: Scenario, count: int = 6, fraction: float = 0.3) -> list[tuple[float, float]]:
@@ -66,11 +71,37 @@ def make_detector(kind: str, robot: SimRobot, seed: int) -> Any:
     raise ValueError(f"unknown detector {kind!r} (known: {', '.join(DETECTORS)}, or a .onnx/.pt path)")
 
 
+def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[str, Any]] = None,
+             timeout_s: float = 20.0) -> Vlm:
+    """Builds the VLM client: ``"sim"`` (the simulated VLM) or ``"openai"`` (an HTTP server).
+
+    Args:
+        kind: ``"sim"`` or ``"openai"``.
+        robot: the robot (its clock; the simulated VLM reads its frames).
+        seed: seeds the simulated VLM.
+        options: keyword arguments for the backend (``SimulatedVlm`` rates and latency, or
+            ``OpenAIVlmSettings.from_env`` fields such as ``base_url`` and ``model``).
+        timeout_s: robot seconds a request may take.
+
+    Raises:
+        ValueError: unknown kind or bad options.
+    """
+    options = dict(options or {})
+    if kind == "sim":
+        backend = SimulatedVlm(robot, seed=seed, **options)
+    elif kind == "openai":
+        backend = OpenAIVlmBackend(OpenAIVlmSettings.from_env(**options))
+    else:
+        raise ValueError(f"unknown VLM {kind!r} (known: {', '.join(VLMS)})")
+    return Vlm(backend, robot.now, timeout_s=timeout_s)
+
+
 def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int = 0, detector: str = DEFAULT_DETECTOR,
                 args: Optional[Mapping[str, Any]] = None, tick_hz: float = 10.0,
                 on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
                 robot_factory: Optional[Callable[[Scenario, int], SimRobot]] = None,
-                close: bool = True) -> Episode:
+                close: bool = True, vlm: str = "sim", vlm_options: Optional[Mapping[str, Any]] = None,
+                vlm_timeout_s: float = 20.0) -> Episode:
     """Runs one episode and summarises it.
 
     Args:
@@ -83,16 +114,20 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         on_tick: per-tick callback ``(tick, root)``.
         robot_factory: builds the robot (default :class:`SimRobot`).
         close: free the robot's GL context at the end (ground truth stays readable).
+        vlm: ``"sim"`` or ``"openai"`` (used only by trees that take a ``vlm``).
+        vlm_options: options for the VLM backend (see :func:`make_vlm`).
+        vlm_timeout_s: robot seconds a VLM request may take.
 
     Returns:
         The :class:`Episode`.
     """
     if isinstance(scenario, str):
         scenario = get_scenario(scenario)
-    robot_seed, detector_seed = (int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(2))
+    robot_seed, detector_seed, vlm_seed = (int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(3))
     robot = (robot_factory or (lambda sc, s: SimRobot(sc, seed=s)))(scenario, robot_seed)
     try:
         det = make_detector(detector, robot, detector_seed)
+        client = make_vlm(vlm, robot, vlm_seed, vlm_options, vlm_timeout_s)
         goal = scenario.goal_object
         context = {
             "robot": robot,
@@ -100,12 +135,17 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
             "target_class": goal.cls if goal is not None else "sports ball",
             "vantage_points": arena_vantage_points(scenario),
             "budget_s": 0.9 * scenario.time_limit_s,
+            "vlm": client,
         }
+        if scenario.query is not None:
+            context["query"] = scenario.query
         root = load_tree(tree, context=context, args=args)
         result = run_tree(root, robot, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick)
         summary = summarise(result, robot, scenario)
-        summary.update({"tree": tree, "seed": seed, "detector": detector})
-        return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary)
+        summary.update({"tree": tree, "seed": seed, "detector": detector,
+                        "pattern": getattr(root, "pattern", "custom"),
+                        "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections})
+        return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary, vlm=client)
     finally:
         if close:
             robot.close()

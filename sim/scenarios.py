@@ -21,6 +21,7 @@ File schema (YAML or JSON; every field but ``name`` and ``objects`` has a defaul
     obstacles:                       # static boxes that block motion and sight
       - {name: crate, x: 0.0, y: 0.0, size: [1.2, 1.6, 1.0], yaw_deg: 0.0, color: [0.6, 0.5, 0.4]}
     goal: ball                       # an object's name, or null when there is no goal
+    query: red ball                  # optional: the user's words for the goal (VLM missions)
     success_radius_m: 1.0            # planar base-to-goal-centre distance that counts as reached
     time_limit_s: 180.0              # robot seconds the runner allows
 """
@@ -96,6 +97,7 @@ class Scenario:
     robot: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, yaw_deg
     obstacles: tuple[ObstacleSpec, ...] = ()
     goal: Optional[str] = None
+    query: Optional[str] = None
     success_radius_m: float = 1.0
     time_limit_s: float = 180.0
 
@@ -161,7 +163,7 @@ def scenario_from_dict(data: Any) -> Scenario:
         ScenarioError: naming the first offending field.
     """
     data = _mapping(data, "scenario")
-    _check_keys(data, {"name", "description", "arena", "robot", "objects", "obstacles", "goal",
+    _check_keys(data, {"name", "description", "arena", "robot", "objects", "obstacles", "goal", "query",
                        "success_radius_m", "time_limit_s"}, "scenario")
     name = data.get("name")
     if not isinstance(name, str) or not name:
@@ -228,8 +230,11 @@ def scenario_from_dict(data: Any) -> Scenario:
     goal = data.get("goal")
     if goal is not None and goal not in {o.name for o in objects}:
         raise ScenarioError(f"scenario.goal: {goal!r} is not the name of an object")
+    query = data.get("query")
+    if query is not None and (not isinstance(query, str) or not query.strip()):
+        raise ScenarioError("scenario.query: expected a non-empty string")
     return Scenario(name=name, description=str(data.get("description", "")), arena=arena, robot=robot,
-                    objects=tuple(objects), obstacles=tuple(obstacles), goal=goal,
+                    objects=tuple(objects), obstacles=tuple(obstacles), goal=goal, query=query,
                     success_radius_m=_number(data, "success_radius_m", "scenario", 1.0, positive=True),
                     time_limit_s=_number(data, "time_limit_s", "scenario", 180.0, positive=True))
 
@@ -302,6 +307,24 @@ _REGISTRY: dict[str, dict] = {
         "robot": {"x": 0.0, "y": 0.0, "yaw_deg": 0.0},
         "objects": list(_DISTRACTORS),
         "goal": None,
+    },
+    "red_among_distractors": {
+        "name": "red_among_distractors",
+        "description": "Red, blue and green balls: find the red one and refuse the others.",
+        "robot": {"x": -3.0, "y": -1.0, "yaw_deg": 20.0},
+        "objects": [_ball("blue", 0.2, -0.6, "blue"), _ball("green", 0.8, 1.6, "green"),
+                    _ball("red", 2.4, -2.2, "red")] + _DISTRACTORS,
+        "goal": "red",
+        "query": "red ball",
+    },
+    "only_blue_ball": {
+        "name": "only_blue_ball",
+        "description": "Asked for the red ball where there is only a blue one: never stop at it.",
+        "robot": {"x": -2.0, "y": 0.0, "yaw_deg": 0.0},
+        "objects": [_ball("blue", 1.5, 0.8, "blue")] + _DISTRACTORS,
+        "goal": None,
+        "query": "red ball",
+        "time_limit_s": 150.0,
     },
     "ball_behind_obstacle": {
         "name": "ball_behind_obstacle",

@@ -20,6 +20,7 @@ from perception.control import ServoGains
 
 def approach(robot: Robot, stop_distance_m: float = 0.65, gains: Optional[ServoGains] = None,
              watchdog_s: float = 1.0, max_bearing_deg: float = 8.0, min_hits: int = 2,
+             check: Optional[py_trees.behaviour.Behaviour] = None,
              name: str = "Approach") -> py_trees.behaviour.Behaviour:
     """Servo until the target is close and centred, then stop.
 
@@ -33,6 +34,8 @@ def approach(robot: Robot, stop_distance_m: float = 0.65, gains: Optional[ServoG
         watchdog_s: robot seconds without a detection before the servo commands zero.
         max_bearing_deg: how centred the target must be to count as reached.
         min_hits: detections a track needs to count.
+        check: an optional subtree ticked before each servo step (e.g. the VLM's candidate
+            check, which stops the robot and verifies once the target is large enough).
         name: the subtree's name.
 
     Returns:
@@ -42,8 +45,5 @@ def approach(robot: Robot, stop_distance_m: float = 0.65, gains: Optional[ServoG
         TargetClose(robot, stop_distance_m=stop_distance_m, max_bearing_rad=math.radians(max_bearing_deg)),
         ServoToTarget(robot, gains=gains, stop_distance_m=stop_distance_m, watchdog_s=watchdog_s),
     ])
-    return py_trees.composites.Sequence(name=name, memory=False, children=[
-        HaveTarget(min_hits=min_hits),
-        reached,
-        Stop(robot),
-    ])
+    children = [HaveTarget(min_hits=min_hits)] + ([check] if check is not None else []) + [reached, Stop(robot)]
+    return py_trees.composites.Sequence(name=name, memory=False, children=children)

@@ -18,33 +18,43 @@ from behaviours.robot import Robot
 from behaviours.select_target import SelectTarget
 from perception.control import ServoGains
 from perception.detector import Detector
+from perception.vlm import Vlm
+from perception.vocabulary import detector_class_for
 from trees.approach import approach
+from trees.composition import beside_perception, continuous
+from trees.patterns import build_pattern
 from trees.search import search, vantage_ring
 
 
 def perceive(robot: Robot, detector: Detector, target_class: str, detect_rate_hz: float = 10.0,
              min_score: float = 0.35) -> py_trees.behaviour.Behaviour:
     """Detect and track: the perception step every mission runs first, every tick."""
-    return py_trees.composites.Sequence(name="Perceive", memory=False, children=[
-        Detect(robot, detector, rate_hz=detect_rate_hz),
-        SelectTarget(target_class, min_score=min_score),
-    ])
+    return continuous([Detect(robot, detector, rate_hz=detect_rate_hz), SelectTarget(target_class, min_score=min_score)])
 
 
-def find_object(robot: Robot, detector: Detector, target_class: str = "sports ball",
+def find_object(robot: Robot, detector: Optional[Detector], target_class: str = "sports ball",
                 vantage_points: Optional[Sequence[tuple[float, float]]] = None,
                 budget_s: float = 150.0, detect_rate_hz: float = 10.0, stop_distance_m: float = 0.65,
                 min_score: float = 0.35, max_speed: float = 0.4, max_yaw_rate: float = 1.0,
-                scan_yaw_rate: float = 0.6) -> py_trees.behaviour.Behaviour:
-    """Find an object of ``target_class``, drive to it and stop in front of it.
+                scan_yaw_rate: float = 0.6, query: Optional[str] = None, base_class: Optional[str] = None,
+                vlm: Optional[Vlm] = None, pattern: str = "sequential",
+                vlm_rate_hz: float = 0.3) -> py_trees.behaviour.Behaviour:
+    """Find an object, drive to it and stop in front of it.
 
-    The tree::
+    Without a ``query`` the object is simply the first of ``target_class`` (YOLO only)::
 
         MissionBudget (robot-clock timeout)
-          FindObject (sequence, re-evaluated every tick)
-            Perceive: Detect -> SelectTarget
-            Search:   target selected? else scan, then the nearest unvisited vantage point
-            Approach: servo until close and centred, then stop
+          FindObject (parallel: perception beside the mission body, every tick)
+            Perceive: Detect -> SelectTarget (kept running)
+            SearchThenApproach (sequence, re-evaluated every tick)
+              Search:   target selected? else scan, then the nearest unvisited vantage point
+              Approach: servo until close and centred, then stop
+
+    With a ``query`` ("red ball") the VLM decides which object is meant, following
+    ``pattern`` (see ``trees.patterns``: sequential, parallel, adaptive, yolo_only,
+    vlm_only). ``base_class`` is the detector class to look for; when not given it is mapped
+    from the query (``perception.vocabulary``), and a query outside the detector's classes
+    falls back to VLM locate.
 
     Losing the target during the approach makes Search fail its "target selected?" check
     again, which halts the approach (the servo commands zero) and resumes exploring.
@@ -52,7 +62,7 @@ def find_object(robot: Robot, detector: Detector, target_class: str = "sports ba
     Args:
         robot: the robot.
         detector: the detector (YOLO, ground truth, ...).
-        target_class: the detector class to find.
+        target_class: the detector class to find when there is no query.
         vantage_points: where to look from after the first scan; default a ring of six
             points 2.5 m around the start pose.
         budget_s: robot seconds before the mission fails (robot stopped).
@@ -62,6 +72,11 @@ def find_object(robot: Robot, detector: Detector, target_class: str = "sports ba
         max_speed: servo clamp on forward speed, m/s.
         max_yaw_rate: servo clamp on yaw rate, rad/s.
         scan_yaw_rate: rad/s of the in-place scan.
+        query: the user's description of the object, for the VLM.
+        base_class: the detector class candidates must have (default: from the query).
+        vlm: the VLM client (needed with a query, except for ``yolo_only``).
+        pattern: the hybrid pattern used with a query.
+        vlm_rate_hz: VLM locate rate of the parallel and adaptive patterns.
 
     Returns:
         The mission's root behaviour.
@@ -71,10 +86,25 @@ def find_object(robot: Robot, detector: Detector, target_class: str = "sports ba
     if vantage_points is None:
         start = robot.pose()
         vantage_points = vantage_ring((start.x, start.y), 2.5, 6, phase_rad=start.yaw)
+    if query is not None:
+        if not query.strip():
+            raise ValueError("query must not be empty")
+        classes = list(getattr(detector, "class_names", []) or [])
+        if base_class is not None and classes and base_class not in classes:
+            raise ValueError(f"base_class {base_class!r} is not a detector class ({', '.join(classes)})")
+        resolved = base_class or detector_class_for(query, classes)
+        return build_pattern(pattern, robot, detector, vlm, query, resolved, vantage_points, budget_s,
+                             stop_distance_m=stop_distance_m, max_speed=max_speed, max_yaw_rate=max_yaw_rate,
+                             detect_rate_hz=detect_rate_hz, vlm_rate_hz=vlm_rate_hz, scan_yaw_rate=scan_yaw_rate,
+                             min_score=min_score)
+    if detector is None:
+        raise ValueError("find_object without a query needs a detector")
     gains = ServoGains(max_vx=max_speed, max_wz=max_yaw_rate)
-    mission = py_trees.composites.Sequence(name="FindObject", memory=False, children=[
-        perceive(robot, detector, target_class, detect_rate_hz, min_score),
-        search(robot, vantage_points, scan_yaw_rate=scan_yaw_rate),
-        approach(robot, stop_distance_m=stop_distance_m, gains=gains),
-    ])
-    return SimTimeout(mission, robot, budget_s, name="MissionBudget")
+    mission = beside_perception(perceive(robot, detector, target_class, detect_rate_hz, min_score),
+                                py_trees.composites.Sequence(name="SearchThenApproach", memory=False, children=[
+                                    search(robot, vantage_points, scan_yaw_rate=scan_yaw_rate),
+                                    approach(robot, stop_distance_m=stop_distance_m, gains=gains),
+                                ]), name="FindObject")
+    root = SimTimeout(mission, robot, budget_s, name="MissionBudget")
+    root.pattern = "detector_only"  # type: ignore[attr-defined]
+    return root

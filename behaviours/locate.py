@@ -1,0 +1,134 @@
+"""LocateWithVlm: ask the VLM, at a slow rate, where the described object is.
+
+Why: the VLM is the only sensor that understands "the red ball". It is slow, so this leaf
+runs like a perception leaf beside the fast detector: it submits a locate question about the
+current frame at most every ``1 / rate_hz`` robot seconds, keeps that frame's depth and pose,
+and when the answer arrives (seconds later) turns the box into a world point *in that
+frame*. An answer is used only if it passes the parser's schema checks and a depth grounding
+check (something must stand in the box: a hallucinated box on bare floor or wall is
+rejected). The latest good answer is ``/vlm_sighting``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import py_trees
+
+from behaviours import keys
+from behaviours.robot import Robot
+from perception.geometry import box_grounding, box_to_world
+from perception.types import Observation, VlmSighting
+from perception.vlm import PendingAnswer, Vlm
+
+
+class LocateWithVlm(py_trees.behaviour.Behaviour):
+    """Keeps a VLM locate request in flight at a bounded rate and publishes grounded sightings.
+
+    Blackboard:
+        reads ``/target_track`` (with ``pause_while_tracking``); writes ``/vlm_sighting``.
+
+    Parameters:
+        robot: the robot (clock and camera).
+        vlm: the VLM client.
+        description: what to find ("red ball").
+        rate_hz: at most this many requests per robot second.
+        pause_while_tracking: ask nothing while a target is tracked (saves VLM calls during
+            an approach that YOLO already serves).
+        sighting_ttl_s: a sighting older than this is dropped.
+
+    Returns:
+        SUCCESS every tick (it never blocks the tree); rejections are counted by the client.
+    """
+
+    def __init__(self, robot: Robot, vlm: Vlm, description: str, rate_hz: float = 0.3,
+                 pause_while_tracking: bool = True, sighting_ttl_s: float = 30.0, name: str = "LocateWithVlm") -> None:
+        super().__init__(name=name)
+        if not description.strip():
+            raise ValueError("LocateWithVlm needs a non-empty description")
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"LocateWithVlm rate_hz must be > 0, got {rate_hz!r}")
+        self.robot = robot
+        self.vlm = vlm
+        self.description = description
+        self.period = 1.0 / rate_hz
+        self.pause_while_tracking = pause_while_tracking
+        self.sighting_ttl_s = sighting_ttl_s
+        self._pending: Optional[PendingAnswer] = None
+        self._frame: Optional[Observation] = None
+        self._last_submit = -math.inf
+        self.grounding_rejections = 0
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.TARGET_TRACK)
+        keys.register(self.blackboard, keys.VLM_SIGHTING, write=True)
+
+    def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.VLM_SIGHTING.name, None, overwrite=True)
+
+    def _handle(self, answer, frame: Observation) -> None:
+        if answer.rejected:
+            self.feedback_message = f"rejected: {answer.rejected}"
+            return
+        if not answer.found:
+            self.feedback_message = f"VLM: no {self.description} in view"
+            return
+        depth = frame.depth
+        grounded, why = box_grounding(depth, answer.box, frame.intrinsics, frame.camera_pose)
+        if not grounded:
+            self.grounding_rejections += 1
+            self.vlm.stats.reject(f"grounding: {why}")
+            self.feedback_message = f"rejected: {why}"
+            return
+        point = box_to_world(answer.box, depth, frame.intrinsics, frame.camera_pose)
+        world = None if point is None else (float(point[0]), float(point[1]), float(point[2]))
+        self.blackboard.set(keys.VLM_SIGHTING.name, VlmSighting(self.description, answer.box, frame.stamp, world,
+                                                                     frame.camera_pose),
+                            overwrite=True)
+        self.feedback_message = f"VLM sees {self.description} at t={frame.stamp:.1f}s"
+
+    def update(self) -> py_trees.common.Status:
+        now = self.robot.now()
+        sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
+        if sighting is not None and now - sighting.stamp > self.sighting_ttl_s:
+            self.blackboard.set(keys.VLM_SIGHTING.name, None, overwrite=True)
+        if self._pending is not None:
+            answer = self._pending.poll()
+            if answer is None:
+                return py_trees.common.Status.SUCCESS
+            frame, self._pending, self._frame = self._frame, None, None
+            assert frame is not None
+            self._handle(answer, frame)
+        tracking = keys.read(self.blackboard, keys.TARGET_TRACK) is not None
+        if (self.pause_while_tracking and tracking) or now - self._last_submit < self.period - 1e-6:
+            return py_trees.common.Status.SUCCESS
+        frame = self.robot.observe()
+        frame.depth  # keep this frame's depth: the answer will refer to it
+        self._pending = self.vlm.locate(frame.rgb, self.description)
+        self._frame = frame
+        self._last_submit = now
+        self.feedback_message = f"asked: where is {self.description}?"
+        return py_trees.common.Status.SUCCESS
+
+    def terminate(self, new_status: py_trees.common.Status) -> None:
+        if new_status == py_trees.common.Status.INVALID and self._pending is not None:
+            self._pending.cancel()
+            self._pending, self._frame = None, None
+
+
+class HaveSighting(py_trees.behaviour.Behaviour):
+    """SUCCESS while a grounded VLM sighting with a world point exists.
+
+    Blackboard:
+        reads ``/vlm_sighting``.
+    """
+
+    def __init__(self, name: str = "HaveSighting?") -> None:
+        super().__init__(name=name)
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.VLM_SIGHTING)
+
+    def update(self) -> py_trees.common.Status:
+        sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
+        ok = sighting is not None and sighting.world_point is not None
+        return py_trees.common.Status.SUCCESS if ok else py_trees.common.Status.FAILURE

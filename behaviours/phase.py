@@ -1,0 +1,130 @@
+"""Mission phases kept by a ``transitions`` state machine, and the leaves that read and change them.
+
+Why: the adaptive pattern uses a different strategy per phase (VLM to search, YOLO to
+approach, VLM to verify). Keeping the phase in an explicit state machine, rather than
+implicitly in which branch of the tree is running, makes illegal jumps impossible (a
+refused trigger is reported, never applied) and leaves a history that says how the mission
+went.
+
+States and triggers::
+
+    search  --found-->     approach
+    approach --lost-->     search
+    approach --arrived-->  verify
+    verify  --verified-->  done
+    verify  --rejected-->  search
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import py_trees
+from transitions import Machine, MachineError
+
+from behaviours import keys
+
+PHASES = ("search", "approach", "verify", "done")
+TRIGGERS = (
+    {"trigger": "found", "source": "search", "dest": "approach"},
+    {"trigger": "lost", "source": "approach", "dest": "search"},
+    {"trigger": "arrived", "source": "approach", "dest": "verify"},
+    {"trigger": "verified", "source": "verify", "dest": "done"},
+    {"trigger": "rejected", "source": "verify", "dest": "search"},
+)
+
+
+@dataclass(frozen=True)
+class PhaseChange:
+    """One entry of the phase history."""
+
+    stamp: float
+    trigger: str
+    source: str
+    dest: str
+
+
+class MissionPhases:
+    """The phase state machine of one mission.
+
+    Args:
+        clock: the robot's clock, to stamp the history.
+    """
+
+    def __init__(self, clock) -> None:
+        self.clock = clock
+        self.history: list[PhaseChange] = []
+        self.refused: list[tuple[float, str, str]] = []
+        self.machine = Machine(model=self, states=list(PHASES), transitions=[dict(t) for t in TRIGGERS],
+                               initial="search", auto_transitions=False, ignore_invalid_triggers=False)
+
+    @property
+    def phase(self) -> str:
+        return self.state  # type: ignore[attr-defined]
+
+    def fire(self, trigger: str) -> bool:
+        """Applies ``trigger``; returns False (and records the refusal) when it is illegal now."""
+        source = self.phase
+        try:
+            if not self.trigger(trigger):  # type: ignore[attr-defined]
+                raise MachineError(f"{trigger} not applied")
+        except (MachineError, AttributeError):
+            self.refused.append((self.clock(), trigger, source))
+            return False
+        self.history.append(PhaseChange(self.clock(), trigger, source, self.phase))
+        return True
+
+
+class InPhase(py_trees.behaviour.Behaviour):
+    """SUCCESS while the mission is in ``phase``.
+
+    Parameters:
+        phases: the mission's :class:`MissionPhases`.
+        phase: one of ``PHASES``.
+    """
+
+    def __init__(self, phases: MissionPhases, phase: str, name: str = "") -> None:
+        if phase not in PHASES:
+            raise ValueError(f"unknown phase {phase!r} (known: {', '.join(PHASES)})")
+        super().__init__(name=name or f"In{phase.capitalize()}?")
+        self.phases = phases
+        self.phase = phase
+
+    def update(self) -> py_trees.common.Status:
+        ok = self.phases.phase == self.phase
+        return py_trees.common.Status.SUCCESS if ok else py_trees.common.Status.FAILURE
+
+
+class PhaseTransition(py_trees.behaviour.Behaviour):
+    """Fires a trigger on the phase machine and publishes the phase.
+
+    Blackboard:
+        writes ``/mission_phase``.
+
+    Parameters:
+        phases: the mission's :class:`MissionPhases`.
+        trigger: one of the triggers above.
+
+    Returns:
+        SUCCESS when applied, FAILURE when the machine refused it (an illegal transition).
+    """
+
+    def __init__(self, phases: MissionPhases, trigger: str, name: str = "") -> None:
+        if trigger not in {t["trigger"] for t in TRIGGERS}:
+            raise ValueError(f"unknown trigger {trigger!r}")
+        super().__init__(name=name or f"Phase:{trigger}")
+        self.phases = phases
+        self.trigger = trigger
+        self.blackboard = self.attach_blackboard_client(name=self.name)
+        keys.register(self.blackboard, keys.MISSION_PHASE, write=True)
+
+    def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.MISSION_PHASE.name, self.phases.phase, overwrite=True)
+
+    def update(self) -> py_trees.common.Status:
+        if self.phases.fire(self.trigger):
+            self.blackboard.set(keys.MISSION_PHASE.name, self.phases.phase, overwrite=True)
+            self.feedback_message = f"-> {self.phases.phase}"
+            return py_trees.common.Status.SUCCESS
+        self.feedback_message = f"refused {self.trigger} in {self.phases.phase}"
+        return py_trees.common.Status.FAILURE

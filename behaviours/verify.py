@@ -1,0 +1,218 @@
+"""VerifyTarget: ask the VLM whether the tracked target is what the user described.
+
+Why: YOLO says "a sports ball"; the user asked for "the red ball". The VLM is slow and not
+always right, so this leaf asks without blocking (submit, RUNNING, poll; the request is
+cancelled in ``terminate()``), can ask for several agreeing votes, and records the outcome
+on the blackboard: a rejected candidate's world point goes on ``/rejected_points`` so the
+mission never selects it again; a confirmed one goes on ``/verified_points``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+import py_trees
+
+from behaviours import keys
+from behaviours.robot import Robot
+from behaviours.select_target import near_any
+from perception.types import TargetTrack, Verdict
+from perception.vlm import PendingAnswer, Vlm
+
+
+class VerifyTarget(py_trees.behaviour.Behaviour):
+    """Verifies the tracked target's crop with the VLM.
+
+    Blackboard:
+        reads ``/target_track`` (or ``/vlm_sighting``); writes ``/verdict``, ``/verified_points``,
+        ``/rejected_points``.
+
+    Parameters:
+        robot: the robot (its current frame is cropped).
+        vlm: the VLM client.
+        description: what the target must be ("red ball").
+        min_confidence: a "yes" below this counts as inconclusive and is asked again.
+        votes: agreeing "yes" answers needed (each is a VLM call).
+        max_attempts: unusable answers (rejected, timed out, VLM down) before giving up.
+        source: ``"track"`` verifies ``/target_track``'s box; ``"sighting"`` verifies
+            ``/vlm_sighting``'s box, once the camera stands where that frame was taken
+            (for missions without a detector).
+
+    Returns:
+        RUNNING while waiting; SUCCESS once confirmed; FAILURE when the VLM says no (the
+        candidate is rejected for the rest of the mission), when there is no target, or after
+        ``max_attempts`` unusable answers (nothing is concluded then).
+    """
+
+    def __init__(self, robot: Robot, vlm: Vlm, description: str, min_confidence: float = 0.6, votes: int = 1,
+                 max_attempts: int = 3, source: str = "track", name: str = "VerifyTarget") -> None:
+        super().__init__(name=name)
+        if not description.strip():
+            raise ValueError("VerifyTarget needs a non-empty description")
+        if not 0.0 <= min_confidence <= 1.0:
+            raise ValueError(f"min_confidence must be in [0, 1], got {min_confidence!r}")
+        if votes < 1 or max_attempts < 1:
+            raise ValueError("votes and max_attempts must be >= 1")
+        if source not in ("track", "sighting"):
+            raise ValueError(f"source must be 'track' or 'sighting', got {source!r}")
+        self.source = source
+        self.robot = robot
+        self.vlm = vlm
+        self.description = description
+        self.min_confidence = min_confidence
+        self.votes = votes
+        self.max_attempts = max_attempts
+        self._pending: Optional[PendingAnswer] = None
+        self._asked_about: Optional[tuple[int, float, Optional[tuple[float, float, float]]]] = None
+        self._yes = 0
+        self._failures = 0
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.TARGET_TRACK)
+        keys.register(self.blackboard, keys.VLM_SIGHTING)
+        for key in (keys.VERDICT, keys.VERIFIED_POINTS, keys.REJECTED_POINTS):
+            keys.register(self.blackboard, key, write=True)
+
+    def setup(self, **kwargs) -> None:
+        for key, value in ((keys.VERDICT, None), (keys.VERIFIED_POINTS, ()), (keys.REJECTED_POINTS, ())):
+            if not self.blackboard.exists(key.name):
+                self.blackboard.set(key.name, value, overwrite=True)
+
+    def initialise(self) -> None:
+        self._pending = None
+        self._yes = 0
+        self._failures = 0
+
+    def _record(self, about: tuple[int, float, Optional[tuple[float, float, float]]], match: bool,
+                confidence: float, reason: str) -> None:
+        track_id, stamp, world_point = about
+        verdict = Verdict(match=match, confidence=confidence, reason=reason, track_id=track_id, stamp=stamp,
+                          world_point=world_point)
+        self.blackboard.set(keys.VERDICT.name, verdict, overwrite=True)
+        if world_point is not None:
+            key = keys.VERIFIED_POINTS if match else keys.REJECTED_POINTS
+            self.blackboard.set(key.name, tuple(keys.read(self.blackboard, key, ())) + (world_point,), overwrite=True)
+
+    def _subject(self, observation) -> tuple[Optional[object], str]:
+        """The box to crop in the current frame and what it is about, or a reason to wait/fail."""
+        if self.source == "track":
+            track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)
+            if track is None:
+                return None, "no target to verify"
+            if track.stamp != observation.stamp:
+                return None, "waiting for a fresh frame of the target"
+            return (track.box, (track.track_id, track.stamp, track.world_point)), ""
+        sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
+        if sighting is None:
+            return None, "no sighting to verify"
+        moved = sighting.camera_pose is None or (
+            float(np.linalg.norm(sighting.camera_pose.position - observation.camera_pose.position)) > 0.02
+            or float(np.abs(sighting.camera_pose.rotation - observation.camera_pose.rotation).max()) > 0.02)
+        if moved:
+            return None, "waiting for a sighting from where the robot stands"
+        return (sighting.box, (0, sighting.stamp, sighting.world_point)), ""
+
+    def update(self) -> py_trees.common.Status:
+        if self._pending is None:
+            observation = self.robot.observe()
+            subject, why = self._subject(observation)
+            if subject is None:
+                self.feedback_message = why
+                if why.startswith("no "):
+                    return py_trees.common.Status.FAILURE
+                return py_trees.common.Status.RUNNING
+            box, self._asked_about = subject
+            self._pending = self.vlm.verify(observation.rgb, box, self.description)
+            self.feedback_message = f"asked: is it {self.description}?"
+            return py_trees.common.Status.RUNNING
+        answer = self._pending.poll()
+        if answer is None:
+            return py_trees.common.Status.RUNNING
+        self._pending = None
+        asked = self._asked_about
+        assert asked is not None
+        if answer.rejected or (answer.match and answer.confidence < self.min_confidence):
+            self._failures += 1
+            why = answer.rejected or f"low confidence {answer.confidence:.2f}"
+            self.feedback_message = f"unusable answer ({why}), attempt {self._failures}/{self.max_attempts}"
+            if self._failures >= self.max_attempts:
+                return py_trees.common.Status.FAILURE
+            return py_trees.common.Status.RUNNING
+        if not answer.match:
+            self._record(asked, False, answer.confidence, answer.reason)
+            self.feedback_message = f"VLM: no ({answer.reason})"
+            return py_trees.common.Status.FAILURE
+        self._yes += 1
+        if self._yes < self.votes:
+            self.feedback_message = f"VLM: yes ({self._yes}/{self.votes} votes)"
+            return py_trees.common.Status.RUNNING
+        self._record(asked, True, answer.confidence, answer.reason)
+        self.feedback_message = f"VLM: yes, {answer.confidence:.2f} ({answer.reason})"
+        return py_trees.common.Status.SUCCESS
+
+    def terminate(self, new_status: py_trees.common.Status) -> None:
+        if self._pending is not None:
+            self._pending.cancel()
+            self._pending = None
+
+
+class TargetVerified(py_trees.behaviour.Behaviour):
+    """SUCCESS when the tracked target was already confirmed by the VLM.
+
+    Blackboard:
+        reads ``/target_track``, ``/verdict``, ``/verified_points``.
+
+    Parameters:
+        radius_m: a track within this of a verified point counts as verified.
+    """
+
+    def __init__(self, radius_m: float = 0.5, name: str = "TargetVerified?") -> None:
+        super().__init__(name=name)
+        self.radius_m = radius_m
+        self.blackboard = self.attach_blackboard_client(name=name)
+        for key in (keys.TARGET_TRACK, keys.VERDICT, keys.VERIFIED_POINTS):
+            keys.register(self.blackboard, key)
+
+    def update(self) -> py_trees.common.Status:
+        track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)
+        if track is None:
+            return py_trees.common.Status.FAILURE
+        verdict: Optional[Verdict] = keys.read(self.blackboard, keys.VERDICT)
+        if verdict is not None and verdict.match and verdict.track_id == track.track_id:
+            return py_trees.common.Status.SUCCESS
+        if near_any(track.world_point, keys.read(self.blackboard, keys.VERIFIED_POINTS, ()), self.radius_m):
+            return py_trees.common.Status.SUCCESS
+        return py_trees.common.Status.FAILURE
+
+
+class TargetLargeEnough(py_trees.behaviour.Behaviour):
+    """SUCCESS when the tracked box is big enough for a VLM to judge (a far target is not).
+
+    Once a track has been large enough it stays so (per track id): a box jittering around
+    the threshold must not start and cancel VLM requests over and over.
+
+    Blackboard:
+        reads ``/target_track``.
+
+    Parameters:
+        min_side_px: the box's shorter side must be at least this.
+    """
+
+    def __init__(self, min_side_px: float = 20.0, name: str = "TargetLargeEnough?") -> None:
+        super().__init__(name=name)
+        if not (math.isfinite(min_side_px) and min_side_px > 0):
+            raise ValueError(f"min_side_px must be > 0, got {min_side_px!r}")
+        self.min_side_px = min_side_px
+        self._latched: set[int] = set()
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.TARGET_TRACK)
+
+    def update(self) -> py_trees.common.Status:
+        track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)
+        if track is None:
+            return py_trees.common.Status.FAILURE
+        if track.track_id in self._latched or min(track.box.width, track.box.height) >= self.min_side_px:
+            self._latched.add(track.track_id)
+            return py_trees.common.Status.SUCCESS
+        return py_trees.common.Status.FAILURE

@@ -1,0 +1,41 @@
+"""SimWait: stand still for a while of robot-clock time.
+
+Why: py_trees' own timers read the wall clock. A robot that looks with a slow sensor (a VLM)
+must stand still long enough for an answer about the view it stopped at.
+"""
+
+from __future__ import annotations
+
+import math
+
+import py_trees
+
+from behaviours.robot import Robot
+from perception.types import Twist
+
+
+class SimWait(py_trees.behaviour.Behaviour):
+    """Commands zero and returns RUNNING for ``duration_s`` robot seconds, then SUCCESS.
+
+    Parameters:
+        robot: the robot.
+        duration_s: how long, robot seconds.
+    """
+
+    def __init__(self, robot: Robot, duration_s: float, name: str = "Wait") -> None:
+        super().__init__(name=name)
+        if not (math.isfinite(duration_s) and duration_s >= 0):
+            raise ValueError(f"SimWait duration_s must be >= 0, got {duration_s!r}")
+        self.robot = robot
+        self.duration_s = duration_s
+        self._until = 0.0
+
+    def initialise(self) -> None:
+        self._until = self.robot.now() + self.duration_s
+
+    def update(self) -> py_trees.common.Status:
+        self.robot.command(Twist.zero())
+        if self.robot.now() >= self._until - 1e-9:
+            return py_trees.common.Status.SUCCESS
+        self.feedback_message = f"{self._until - self.robot.now():.1f}s left"
+        return py_trees.common.Status.RUNNING

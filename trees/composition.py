@@ -1,0 +1,36 @@
+"""Composition helpers shared by every mission: perception that runs beside the mission body.
+
+Why: perception leaves (the detector, the VLM locate, the tracker) must run every tick for
+the whole mission, before the leaves that act on their output. py_trees composites that are
+not RUNNING invalidate their children at the start of every tick, which would cancel a VLM
+request in flight each tick, so perception is kept RUNNING inside a parallel beside the body.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import py_trees
+
+
+def continuous(children: Sequence[py_trees.behaviour.Behaviour], name: str = "Perceive") -> py_trees.behaviour.Behaviour:
+    """Leaves that run every tick for the whole mission (perception), in order.
+
+    Why not a plain sequence: a composite that is not RUNNING invalidates its children at the
+    start of every tick, which would cancel a VLM request in flight each tick. Here each leaf
+    is kept RUNNING, so its ``terminate()`` runs only when the mission ends or halts it.
+    A leaf that fails (a broken detector) fails the whole step.
+    """
+    return py_trees.composites.Parallel(
+        name=name, policy=py_trees.common.ParallelPolicy.SuccessOnAll(synchronise=False),
+        children=[py_trees.decorators.SuccessIsRunning(name=f"Keep{c.name}", child=c) for c in children])
+
+
+def beside_perception(perception: py_trees.behaviour.Behaviour, body: py_trees.behaviour.Behaviour,
+                      name: str) -> py_trees.behaviour.Behaviour:
+    """Ticks ``perception`` then ``body`` every tick; the result is the body's (or a perception failure)."""
+    return py_trees.composites.Parallel(
+        name=name, policy=py_trees.common.ParallelPolicy.SuccessOnSelected(children=[body], synchronise=False),
+        children=[perception, body])
+
+
