@@ -34,15 +34,17 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         vlm: the VLM client.
         description: what the target must be ("red ball").
         min_confidence: a "yes" below this counts as inconclusive and is asked again.
-        votes: agreeing "yes" answers needed (each is a VLM call).
+        votes: agreeing answers that decide, either way: with ``votes=2`` the VLM is asked
+            until two say yes (confirmed) or two say no (rejected), best of three, so one wrong
+            answer decides nothing.
         max_attempts: unusable answers (rejected, timed out, VLM down) before giving up.
         source: ``"track"`` verifies ``/target_track``'s box; ``"sighting"`` verifies
             ``/vlm_sighting``'s box, once the camera stands where that frame was taken
             (for missions without a detector).
 
     Returns:
-        RUNNING while waiting; SUCCESS once confirmed; FAILURE when the VLM says no (the
-        candidate is rejected for the rest of the mission), when there is no target, or after
+        RUNNING while waiting; SUCCESS once confirmed; FAILURE when the VLM says no ``votes``
+        times (the candidate is rejected for the rest of the mission), when there is no target, or after
         ``max_attempts`` unusable answers (nothing is concluded then).
     """
 
@@ -67,6 +69,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         self._pending: Optional[PendingAnswer] = None
         self._asked_about: Optional[tuple[int, float, Optional[tuple[float, float, float]]]] = None
         self._yes = 0
+        self._no = 0
         self._failures = 0
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
@@ -82,6 +85,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
     def initialise(self) -> None:
         self._pending = None
         self._yes = 0
+        self._no = 0
         self._failures = 0
 
     def _record(self, about: tuple[int, float, Optional[tuple[float, float, float]]], match: bool,
@@ -140,12 +144,16 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
                 return py_trees.common.Status.FAILURE
             return py_trees.common.Status.RUNNING
         if not answer.match:
+            self._no += 1
+            if self._no < self.votes:
+                self.feedback_message = f"VLM: no ({self._no}/{self.votes} votes, {self._yes} yes)"
+                return py_trees.common.Status.RUNNING
             self._record(asked, False, answer.confidence, answer.reason)
             self.feedback_message = f"VLM: no ({answer.reason})"
             return py_trees.common.Status.FAILURE
         self._yes += 1
         if self._yes < self.votes:
-            self.feedback_message = f"VLM: yes ({self._yes}/{self.votes} votes)"
+            self.feedback_message = f"VLM: yes ({self._yes}/{self.votes} votes, {self._no} no)"
             return py_trees.common.Status.RUNNING
         self._record(asked, True, answer.confidence, answer.reason)
         self.feedback_message = f"VLM: yes, {answer.confidence:.2f} ({answer.reason})"

@@ -9,6 +9,7 @@ and exit status 2.
 
 Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|PATH]
+                  [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--arg key=value ...] [--every N] [--quiet] [--json]
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N]
@@ -56,6 +57,13 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scenario", default=DEFAULT_SCENARIO, help="a registered name or a .yaml/.json file")
     run.add_argument("--seed", type=int, default=0)
     run.add_argument("--detector", default=None, help="truth (simulated ground truth), yolo, or a model path")
+    run.add_argument("--query", default=None, help="describe the object for the VLM, e.g. 'red ball' "
+                     "(default: the scenario's query, if it has one)")
+    run.add_argument("--pattern", default=None, help="sequential (default), parallel, adaptive, yolo_only, vlm_only")
+    run.add_argument("--vlm", default="sim", choices=["sim", "openai"],
+                     help="the VLM backend: the simulated VLM, or an OpenAI-compatible server")
+    run.add_argument("--vlm-url", default=None, help="server base URL (default: $TREEHOUND_VLM_URL or $OPENAI_BASE_URL)")
+    run.add_argument("--vlm-model", default=None, help="served model name (default: $TREEHOUND_VLM_MODEL)")
     run.add_argument("--arg", action="append", default=[], metavar="KEY=VALUE", help="keyword argument for the tree")
     run.add_argument("--every", type=int, default=0, metavar="N",
                      help="print the tree every N ticks (default: whenever the statuses change)")
@@ -91,7 +99,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     from sim.episode import DEFAULT_DETECTOR, run_episode
     from sim.scenarios import get_scenario
     from trees.loader import DEFAULT_TREE, resolve
-    from trees.render import mission_phase, render_status
+    from trees.render import render_status
 
     tree = ns.tree or DEFAULT_TREE
     if ns.every < 0:
@@ -99,6 +107,15 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     scenario = get_scenario(ns.scenario)
     resolve(tree)  # fail fast on a bad spec, before the world is built
     args = parse_args_kv(ns.arg)
+    if ns.query is not None:
+        args["query"] = ns.query
+    if ns.pattern is not None:
+        args["pattern"] = ns.pattern
+    vlm_options: dict[str, Any] = {}
+    if ns.vlm == "openai":
+        vlm_options = {"base_url": ns.vlm_url, "model": ns.vlm_model}
+    elif ns.vlm_url or ns.vlm_model:
+        raise UsageError("--vlm-url and --vlm-model need --vlm openai")
     detector = ns.detector or DEFAULT_DETECTOR
     state: dict[str, Any] = {"last": None}
 
@@ -114,7 +131,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
             extra = {"robot": f"({pose.x:+.2f}, {pose.y:+.2f}) yaw {pose.yaw:+.2f} rad",
                      "cmd_vel": f"vx {cmd.vx:+.2f} m/s, wz {cmd.wz:+.2f} rad/s"}
             print(render_status(root, header=f"--- tick {tick}  t={robot.now():.1f}s  [{scenario.name}]",
-                                extra=extra, phase=mission_phase(root)), flush=True)
+                                extra=extra), flush=True)
 
     def robot_factory(sc, seed):
         from sim.robot import SimRobot
@@ -124,7 +141,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         return robot
 
     episode = run_episode(scenario, tree=tree, seed=ns.seed, detector=detector, args=args, on_tick=on_tick,
-                          robot_factory=robot_factory, close=ns.save is None)
+                          robot_factory=robot_factory, close=ns.save is None, vlm=ns.vlm, vlm_options=vlm_options)
     summary = episode.summary
     if ns.save:
         from sim.pictures import save_pictures
@@ -139,7 +156,8 @@ def _cmd_run(ns: argparse.Namespace) -> int:
             print(f"    final distance to goal {summary['final_distance_m']:.2f} m "
                   f"(success radius {summary['success_radius_m']} m), bearing {summary['final_bearing_deg']:+.1f} deg")
         print(f"    robot stopped: {summary['stopped']}; detector calls: {summary['detector_calls']}; "
-              f"trace sha256 {summary['trace_sha256'][:16]}...")
+              f"pattern: {summary['pattern']}; VLM calls: {summary['vlm_calls']} "
+              f"({summary['vlm_rejections']} answers rejected); trace sha256 {summary['trace_sha256'][:16]}...")
     if ns.json:
         print(json.dumps(summary, sort_keys=True))
     return 0 if summary["outcome"] in ("success", "failure", "timeout", "false_success") else 1

@@ -5,7 +5,8 @@ simulated camera is the honest way to put a real model in the loop. Every image 
 random world (object classes, colours, sizes, counts, distances, partial occlusion by crates
 and the image border, camera height and pitch, heading, floor texture, lighting); its labels
 come from the segmentation render of the same frame, so they are exact. Objects whose visible
-part is only a few pixels are left out, as a labeller would.
+part is only a few pixels (fewer than 25 pixels, or a box side under 5 px) are left out, as a
+labeller would.
 
 Layout written (``treehound make-dataset OUT``)::
 
@@ -105,8 +106,8 @@ def random_world(seed: int) -> tuple[Scenario, RobotBody, Lighting, tuple, tuple
     return scenario, body, lighting, floor, wall
 
 
-def render_labelled(seed: int, width: int = 320, height: int = 240, min_pixels: int = 12,
-                    min_side_px: float = 3.0) -> LabelledFrame:
+def render_labelled(seed: int, width: int = 320, height: int = 240, min_pixels: int = 25,
+                    min_side_px: float = 5.0) -> LabelledFrame:
     """Renders the random world of ``seed`` and labels it from its segmentation.
 
     Args:

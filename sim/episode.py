@@ -147,5 +147,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections})
         return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary, vlm=client)
     finally:
+        backend_close = getattr(getattr(locals().get("client"), "backend", None), "close", None)
+        if backend_close is not None:
+            backend_close()
         if close:
             robot.close()

@@ -34,8 +34,13 @@ def test_labels_are_tight_boxes_of_the_segmentation(seed):
         for obj in scenario.objects:
             if obj.name in labelled:
                 continue
-            visible = int(np.isin(seg, [g for g, n in geoms.items() if n == obj.name]).sum())
-            assert visible < 40, f"{obj.name} has {visible} visible pixels but no label"
+            mask = np.isin(seg, [g for g, n in geoms.items() if n == obj.name])
+            visible = int(mask.sum())
+            if visible == 0:
+                continue
+            rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+            side = min(rows[-1] + 1 - rows[0], cols[-1] + 1 - cols[0])
+            assert visible < 25 or side < 5, f"{obj.name} has {visible} visible pixels, side {side}, but no label"
 
 
 def test_label_boxes_contain_the_projected_object_centre():

@@ -56,6 +56,16 @@ def _explore(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_y
                                                     MoveToVantage(robot, vantage_points)]))
 
 
+def vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -> float:
+    """The scan rate when the VLM searches: at most 0.8 of a field of view per VLM period.
+
+    Why: the VLM sees one frame per request; turning faster than a field of view per request
+    leaves gaps the VLM never looks at.
+    """
+    hfov = robot.observe().intrinsics.horizontal_fov  # lazy: reads intrinsics, renders nothing
+    return min(scan_yaw_rate, 0.8 * hfov * vlm_rate_hz)
+
+
 def _search_with_sightings(robot: Robot, vantage_points, scan_yaw_rate: float, name: str = "Search"):
     """Search that turns back to a VLM sighting for the detector to confirm."""
     return py_trees.composites.Selector(name=name, memory=False, children=[
@@ -90,7 +100,7 @@ def parallel(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
                     LocateWithVlm(robot, vlm, query, rate_hz=vlm_rate_hz),
                     SelectTarget(base_class, min_score=min_score, require_sighting=True)]),
         py_trees.composites.Sequence(name="SearchApproachVerify", memory=False, children=[
-            _search_with_sightings(robot, vantage_points, scan_yaw_rate),
+            _search_with_sightings(robot, vantage_points, vlm_scan_rate(robot, scan_yaw_rate, vlm_rate_hz)),
             approach(robot, stop_distance_m=stop_distance_m, gains=gains),
             verify(robot, vlm, query),
         ]), name="Parallel")
@@ -117,7 +127,7 @@ def adaptive(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
             py_trees.composites.Sequence(name="Found", memory=False, children=[HaveTarget(), then("found")]),
             py_trees.composites.Sequence(name="BackToSighting", memory=False, children=[
                 HaveSighting(), FaceSighting(robot)]),
-            _explore(robot, vantage_points, scan_yaw_rate),
+            _explore(robot, vantage_points, vlm_scan_rate(robot, scan_yaw_rate, vlm_rate_hz)),
         ]),
     ])
     approach_phase = py_trees.composites.Sequence(name="ApproachPhase", memory=False, children=[

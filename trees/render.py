@@ -51,10 +51,18 @@ def _format(value: Any) -> str:
             where = f" at ({value.world_point[0]:+.2f}, {value.world_point[1]:+.2f}) m"
         return (f"{value.label} box=({b.x1:.0f},{b.y1:.0f},{b.x2:.0f},{b.y2:.0f}) hits={value.hits} "
                 f"seen t={value.last_seen:.1f}s{where}")
+    if hasattr(value, "match") and hasattr(value, "confidence"):
+        word = "yes" if value.match else "no"
+        return f"{word} ({value.confidence:.2f}) \"{value.reason}\" track #{value.track_id} t={value.stamp:.1f}s"
+    if hasattr(value, "description") and hasattr(value, "box"):
+        where = "" if value.world_point is None else f" at ({value.world_point[0]:+.2f}, {value.world_point[1]:+.2f}) m"
+        return f"{value.description} in frame t={value.stamp:.1f}s{where}"
     if hasattr(value, "stamp") and hasattr(value, "camera_pose"):
         return f"frame t={value.stamp:.1f}s"
-    if isinstance(value, tuple) and len(value) == 2 and isinstance(value[1], tuple):
+    if isinstance(value, tuple) and len(value) == 2 and isinstance(value[0], int) and isinstance(value[1], tuple):
         return f"#{value[0]} ({value[1][0]:+.1f}, {value[1][1]:+.1f})"
+    if isinstance(value, tuple) and all(isinstance(p, tuple) and len(p) == 3 for p in value):
+        return ", ".join(f"({p[0]:+.2f}, {p[1]:+.2f})" for p in value) if value else "none"
     return str(value)
 
 
@@ -78,6 +86,9 @@ def render_status(root: py_trees.behaviour.Behaviour, header: str = "",
         Multi-line text.
     """
     lines = [header] if header else []
+    machine_phase = py_trees.blackboard.Blackboard.storage.get(keys.MISSION_PHASE.name)
+    if phase is None and machine_phase is not None and root.status == py_trees.common.Status.RUNNING:
+        phase = f"{machine_phase} (state machine)"
     lines.append(f"phase: {phase or mission_phase(root)}")
     lines.append(py_trees.display.unicode_tree(root, show_status=True).rstrip())
     values = blackboard_values()
