@@ -1,6 +1,6 @@
 """Decorators that read the robot's clock instead of the wall clock.
 
-Why: py_trees' own ``Timeout`` reads ``time.monotonic()``. In simulation a tick takes a few
+Why: py_trees' own ``Timeout`` reads the monotonic wall clock. In simulation a tick takes a few
 milliseconds of wall time but stands for 100 ms of robot time, so a wall-clock timeout would
 fire at a different point of the mission on every machine. These read ``robot.now()``.
 """

@@ -5,6 +5,12 @@ tracked box into a bearing error and the depth-derived world point into a range 
 the pure PD law (``perception.control``) and commands the robot. If the target has not been
 seen for ``watchdog_s`` robot seconds it commands zero velocity and forgets the derivative
 history, so a stale error never drives the robot and a reacquired target does not kick.
+
+Obstacles between the robot and the target (from the depth image: points 5-60 cm above the
+floor in the robot's corridor, nearer than the target) cap the forward speed so the robot
+never drives into them; when one blocks the way the leaf turns towards the freer side and
+drives a short detour, after which the servo (or, if the target was lost meanwhile, the
+search) takes over again.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import py_trees
 from behaviours import keys
 from behaviours.robot import Robot
 from perception.control import ServoError, ServoGains, pd_law, servo_error
+from perception.geometry import corridor_clearance, depth_to_points
 from perception.types import Observation, TargetTrack, Twist
 
 
@@ -31,6 +38,8 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         gains: PD gains, deadzones and clamps (defaults: 0.4 m/s, 1.0 rad/s).
         stop_distance_m: desired planar distance from the base to the target's surface.
         watchdog_s: robot seconds without a fresh detection before commanding zero.
+        clearance_m: an obstacle nearer than this ahead blocks the way.
+        robot_half_width_m: half the corridor the robot sweeps.
 
     Returns:
         RUNNING always (a ``TargetClose`` condition above it decides when it is done);
@@ -38,7 +47,8 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
     """
 
     def __init__(self, robot: Robot, gains: Optional[ServoGains] = None, stop_distance_m: float = 0.65,
-                 watchdog_s: float = 1.0, name: str = "ServoToTarget") -> None:
+                 watchdog_s: float = 1.0, clearance_m: float = 0.5, robot_half_width_m: float = 0.3,
+                 name: str = "ServoToTarget") -> None:
         super().__init__(name=name)
         if not (math.isfinite(stop_distance_m) and stop_distance_m > 0.0):
             raise ValueError(f"ServoToTarget stop_distance_m must be > 0, got {stop_distance_m!r}")
@@ -52,6 +62,11 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         self._previous_stamp = 0.0
         self._command = Twist.zero()
         self.watchdog_trips = 0
+        self.clearance_m = clearance_m
+        self.robot_half_width_m = robot_half_width_m
+        self._detour_until = -math.inf
+        self._detour_side = 1.0
+        self._blocked = False
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
         keys.register(self.blackboard, keys.OBSERVATION)
@@ -59,6 +74,18 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
     def initialise(self) -> None:
         self._previous = None
         self._command = Twist.zero()
+        self._detour_until = -math.inf
+        self._blocked = False
+
+    def _clearance(self, track: TargetTrack) -> tuple[float, float]:
+        """Free distance ahead (ignoring the target itself) and the freer side."""
+        observation = self.robot.observe()
+        points = depth_to_points(observation.depth, observation.intrinsics, observation.camera_pose)
+        if track.world_point is not None and points.size:
+            tx, ty = track.world_point[0], track.world_point[1]
+            points = points[(points[:, 0] - tx) ** 2 + (points[:, 1] - ty) ** 2 > 0.35 ** 2]
+        pose = self.robot.pose()
+        return corridor_clearance(points, pose.x, pose.y, pose.yaw, self.robot_half_width_m)
 
     def _reset(self, reason: str) -> None:
         if self._previous is not None or not self._command.is_zero():
@@ -75,6 +102,10 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         if track is None or observation is None:
             self._reset("watchdog: no target")
             return py_trees.common.Status.RUNNING
+        if now < self._detour_until:
+            self.robot.command(Twist(0.6 * self.gains.max_vx, 0.0))
+            self.feedback_message = "detour around an obstacle"
+            return py_trees.common.Status.RUNNING
         unseen = now - track.last_seen
         if unseen > self.watchdog_s:
             self._reset(f"watchdog: target unseen for {unseen:.1f}s")
@@ -89,7 +120,23 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
             self._previous, self._previous_stamp = error, track.stamp
             self.feedback_message = (f"bearing {math.degrees(error.bearing):+.1f} deg, range err "
                                      f"{error.range:+.2f} m -> vx {self._command.vx:+.2f} wz {self._command.wz:+.2f}")
-        self.robot.command(self._command)
+        command = self._command
+        if command.vx > 0.0:
+            clearance, side = self._clearance(track)
+            if clearance < self.clearance_m:
+                # Blocked: turn towards the freer side; once the corridor is clear, detour.
+                self._detour_side = side
+                command = Twist(0.0, side * 0.6 * self.gains.max_wz)
+                self.feedback_message = f"obstacle {clearance:.2f} m ahead, turning away"
+                self._previous = None
+                self._blocked = True
+            elif self._blocked:
+                self._blocked = False
+                self._detour_until = now + 1.5
+                command = Twist(0.6 * self.gains.max_vx, 0.0)
+            else:
+                command = Twist(min(command.vx, max(0.0, clearance - self.clearance_m)), command.wz)
+        self.robot.command(command)
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:

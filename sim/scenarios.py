@@ -362,3 +362,50 @@ def register_scenario(data: dict) -> Scenario:
     _REGISTRY[scenario.name] = dict(data)
     return scenario
 
+
+
+def seeded_colour_scenario(seed: int, with_goal: bool = True) -> Scenario:
+    """A random "find the red ball" world: the red ball (unless ``with_goal`` is False), one to
+    three balls of other colours, a few other objects and maybe a crate, the robot anywhere.
+
+    Used by the pattern benchmark and the generalisation tests; layouts never repeat a named one.
+    """
+    import numpy as np
+
+    rng = np.random.default_rng(10_000 + seed)
+    placed: list[tuple[float, float]] = []
+
+    def free_spot(margin: float) -> tuple[float, float]:
+        for _ in range(200):
+            x, y = (float(v) for v in rng.uniform(-4.2, 4.2, size=2))
+            if all(math.hypot(x - px, y - py) > margin for px, py in placed):
+                placed.append((x, y))
+                return x, y
+        raise ScenarioError("could not place an object")  # pragma: no cover - 200 tries in 80 m^2
+
+    robot_x, robot_y = free_spot(1.0)
+    objects = []
+    obstacles = []
+    if rng.random() < 0.5:
+        cx, cy = free_spot(1.6)
+        obstacles.append({"name": "crate", "x": cx, "y": cy,
+                          "size": [float(rng.uniform(0.6, 1.2)), float(rng.uniform(0.6, 1.6)), 0.9]})
+    if with_goal:
+        x, y = free_spot(1.2)
+        objects.append(_ball("red", x, y, "red"))
+    others = ["blue", "green", "yellow", "purple", "orange", "white"]
+    rng.shuffle(others)
+    for colour in others[:int(rng.integers(1, 4))]:
+        x, y = free_spot(1.2)
+        objects.append(_ball(colour, x, y, colour))
+    for cls, colour in (("bottle", "green"), ("cup", "white"), ("suitcase", "brown")):
+        if rng.random() < 0.7:
+            x, y = free_spot(0.8)
+            objects.append({"name": cls, "class": cls, "color": colour, "x": x, "y": y})
+    return scenario_from_dict({
+        "name": f"colour_seed_{seed}" + ("" if with_goal else "_nogoal"),
+        "description": "seeded layout for the pattern benchmark",
+        "robot": {"x": robot_x, "y": robot_y, "yaw_deg": float(rng.uniform(-180, 180))},
+        "objects": objects, "obstacles": obstacles,
+        "goal": "red" if with_goal else None, "query": "red ball", "time_limit_s": 180.0,
+    })
