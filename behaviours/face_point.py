@@ -13,9 +13,9 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
+from behaviours.avoidance import Detour
 from behaviours.robot import Robot
 from perception.control import drive_to_point
-from perception.geometry import corridor_clearance, depth_to_points
 from perception.types import Twist, VlmSighting
 
 
@@ -104,7 +104,7 @@ class GoToSighting(py_trees.behaviour.Behaviour):
         self.stop_distance_m = stop_distance_m
         self.max_speed = max_speed
         self.max_yaw_rate = max_yaw_rate
-        self.clearance_m = clearance_m
+        self.detour = Detour(clearance_m=clearance_m, turn_rate=0.6 * max_yaw_rate, detour_speed=0.6 * max_speed)
         self.facing_rad = facing_rad
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.VLM_SIGHTING)
@@ -122,16 +122,13 @@ class GoToSighting(py_trees.behaviour.Behaviour):
             self.robot.command(Twist.zero())
             self.feedback_message = "arrived at the sighting"
             return py_trees.common.Status.SUCCESS
-        observation = self.robot.observe()
-        points = depth_to_points(observation.depth, observation.intrinsics, observation.camera_pose)
-        # The target itself is an "obstacle" ahead: ignore points near the goal.
-        near_goal = (points[:, 0] - gx) ** 2 + (points[:, 1] - gy) ** 2 < 0.5 ** 2
-        clearance, _ = corridor_clearance(points[~near_goal], pose.x, pose.y, pose.yaw, 0.3)
-        command = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate,
-                                 stop_short_m=self.stop_distance_m, clearance_m=clearance,
-                                 min_clearance_m=self.clearance_m)
+        # The target itself is not an obstacle: its surroundings are ignored.
+        clearance, side = self.detour.clearance(self.robot, ignore_near=(gx, gy), ignore_radius_m=0.5)
+        wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate,
+                                stop_short_m=self.stop_distance_m)
+        command, note = self.detour.steer(self.robot.now(), clearance, side, wanted)
         self.robot.command(command)
-        self.feedback_message = f"{distance:.2f} m to the sighting"
+        self.feedback_message = note or f"{distance:.2f} m to the sighting"
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:

@@ -21,9 +21,9 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
+from behaviours.avoidance import Detour
 from behaviours.robot import Robot
 from perception.control import ServoError, ServoGains, pd_law, servo_error
-from perception.geometry import corridor_clearance, depth_to_points
 from perception.types import Observation, TargetTrack, Twist
 
 
@@ -62,11 +62,8 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         self._previous_stamp = 0.0
         self._command = Twist.zero()
         self.watchdog_trips = 0
-        self.clearance_m = clearance_m
-        self.robot_half_width_m = robot_half_width_m
-        self._detour_until = -math.inf
-        self._detour_side = 1.0
-        self._blocked = False
+        self.detour = Detour(clearance_m=clearance_m, turn_rate=0.6 * self.gains.max_wz,
+                             detour_speed=0.6 * self.gains.max_vx, half_width_m=robot_half_width_m)
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
         keys.register(self.blackboard, keys.OBSERVATION)
@@ -74,18 +71,7 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
     def initialise(self) -> None:
         self._previous = None
         self._command = Twist.zero()
-        self._detour_until = -math.inf
-        self._blocked = False
-
-    def _clearance(self, track: TargetTrack) -> tuple[float, float]:
-        """Free distance ahead (ignoring the target itself) and the freer side."""
-        observation = self.robot.observe()
-        points = depth_to_points(observation.depth, observation.intrinsics, observation.camera_pose)
-        if track.world_point is not None and points.size:
-            tx, ty = track.world_point[0], track.world_point[1]
-            points = points[(points[:, 0] - tx) ** 2 + (points[:, 1] - ty) ** 2 > 0.35 ** 2]
-        pose = self.robot.pose()
-        return corridor_clearance(points, pose.x, pose.y, pose.yaw, self.robot_half_width_m)
+        self.detour.reset()
 
     def _reset(self, reason: str) -> None:
         if self._previous is not None or not self._command.is_zero():
@@ -102,12 +88,8 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         if track is None or observation is None:
             self._reset("watchdog: no target")
             return py_trees.common.Status.RUNNING
-        if now < self._detour_until:
-            self.robot.command(Twist(0.6 * self.gains.max_vx, 0.0))
-            self.feedback_message = "detour around an obstacle"
-            return py_trees.common.Status.RUNNING
         unseen = now - track.last_seen
-        if unseen > self.watchdog_s:
+        if unseen > self.watchdog_s and not self.detour.engaged(now):
             self._reset(f"watchdog: target unseen for {unseen:.1f}s")
             return py_trees.common.Status.RUNNING
         if self._previous is None or track.stamp > self._previous_stamp:
@@ -121,21 +103,13 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
             self.feedback_message = (f"bearing {math.degrees(error.bearing):+.1f} deg, range err "
                                      f"{error.range:+.2f} m -> vx {self._command.vx:+.2f} wz {self._command.wz:+.2f}")
         command = self._command
-        if command.vx > 0.0:
-            clearance, side = self._clearance(track)
-            if clearance < self.clearance_m:
-                # Blocked: turn towards the freer side; once the corridor is clear, detour.
-                self._detour_side = side
-                command = Twist(0.0, side * 0.6 * self.gains.max_wz)
-                self.feedback_message = f"obstacle {clearance:.2f} m ahead, turning away"
-                self._previous = None
-                self._blocked = True
-            elif self._blocked:
-                self._blocked = False
-                self._detour_until = now + 1.5
-                command = Twist(0.6 * self.gains.max_vx, 0.0)
-            else:
-                command = Twist(min(command.vx, max(0.0, clearance - self.clearance_m)), command.wz)
+        if command.vx > 0.0 or self.detour.engaged(now):
+            ignore = None if track.world_point is None else (track.world_point[0], track.world_point[1])
+            clearance, side = self.detour.clearance(self.robot, ignore_near=ignore)
+            command, note = self.detour.steer(now, clearance, side, command)
+            if note:
+                self._previous = None  # the PD history is meaningless across a detour
+                self.feedback_message = note
         self.robot.command(command)
         return py_trees.common.Status.RUNNING
 

@@ -8,9 +8,9 @@ elsewhere. The exploration rule is deliberately simple and documented:
     counts as visited once the robot has been within ``arrive_radius_m`` of it, or has tried
     for ``leg_timeout_s`` robot seconds. When none is left the search has failed.
 
-On the way the leaf avoids obstacles with the depth image: points between 5 cm and 60 cm
-above the floor within the robot's corridor are obstacles; if one is nearer than
-``clearance_m`` the robot turns towards the freer side and then drives on a short detour.
+On the way the leaf avoids obstacles with the depth image (``behaviours.avoidance``): if
+one is nearer than ``clearance_m`` ahead the robot turns towards the freer side and then
+drives on a short detour.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from typing import Optional, Sequence
 import py_trees
 
 from behaviours import keys
+from behaviours.avoidance import Detour
 from behaviours.robot import Robot
 from perception.control import drive_to_point
-from perception.geometry import corridor_clearance, depth_to_points
 from perception.types import Twist
 
 
@@ -69,8 +69,8 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
         self.visited: set[int] = set()
         self._goal: Optional[int] = None
         self._leg_start = 0.0
-        self._detour_until = -math.inf
-        self._detour_side = 1.0
+        self.detour = Detour(clearance_m=clearance_m, turn_rate=0.6 * max_yaw_rate, detour_speed=0.6 * max_speed,
+                             half_width_m=robot_half_width_m)
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.VANTAGE, write=True)
         keys.register(self.blackboard, keys.VANTAGES_LEFT, write=True)
@@ -89,7 +89,7 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
     def initialise(self) -> None:
         self._goal = self._next_goal()
         self._leg_start = self.robot.now()
-        self._detour_until = -math.inf
+        self.detour.reset()
         self.blackboard.set(keys.VANTAGE.name,
                             None if self._goal is None else (self._goal, self.points[self._goal]), overwrite=True)
 
@@ -116,23 +116,10 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
             return self._arrived(self._goal)
 
         # The robot caches one observation per state, so this shares the detector's frame.
-        observation = self.robot.observe()
-        points = depth_to_points(observation.depth, observation.intrinsics, observation.camera_pose)
-        clearance, free_side = corridor_clearance(points, pose.x, pose.y, pose.yaw, self.robot_half_width_m)
-
-        if clearance < self.clearance_m:
-            # Blocked: turn towards the freer side, then drive a short detour before re-aiming.
-            self._detour_side = free_side
-            self._detour_until = now + 1.5
-            command = Twist(0.0, free_side * self.max_yaw_rate * 0.6)
-            self.feedback_message = f"obstacle {clearance:.2f} m ahead, turning"
-        elif now < self._detour_until:
-            command = Twist(0.6 * self.max_speed, 0.0)
-            self.feedback_message = "detour"
-        else:
-            command = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate,
-                                     clearance_m=clearance, min_clearance_m=self.clearance_m)
-            self.feedback_message = f"vantage {self._goal}: {distance:.1f} m"
+        clearance, free_side = self.detour.clearance(self.robot)
+        wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate)
+        command, note = self.detour.steer(now, clearance, free_side, wanted)
+        self.feedback_message = note or f"vantage {self._goal}: {distance:.1f} m"
         self.robot.command(command)
         return py_trees.common.Status.RUNNING
 

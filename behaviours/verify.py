@@ -34,32 +34,41 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         vlm: the VLM client.
         description: what the target must be ("red ball").
         min_confidence: a "yes" below this counts as inconclusive and is asked again.
-        votes: agreeing answers that decide, either way: with ``votes=2`` the VLM is asked
-            until two say yes (confirmed) or two say no (rejected), best of three, so one wrong
-            answer decides nothing.
+        votes: agreeing "yes" answers that confirm: with ``votes=2`` (and the default
+            ``votes_to_reject``) the VLM is asked until two say yes or two say no, best of
+            three, so one wrong answer decides nothing.
+        votes_to_reject: agreeing "no" answers that reject (default: ``votes``). A rejection
+            lasts the whole mission, so it may ask for more agreement than a confirmation.
         max_attempts: unusable answers (rejected, timed out, VLM down) before giving up.
+        retry_delay_s: robot seconds to wait after an unusable answer before asking again
+            (a VLM server that is down is not hammered).
         source: ``"track"`` verifies ``/target_track``'s box; ``"sighting"`` verifies
             ``/vlm_sighting``'s box, once the camera stands where that frame was taken
             (for missions without a detector).
 
     Returns:
-        RUNNING while waiting; SUCCESS once confirmed; FAILURE when the VLM says no ``votes``
-        times (the candidate is rejected for the rest of the mission), when there is no target, or after
+        RUNNING while waiting; SUCCESS once confirmed; FAILURE when the VLM says no
+        ``votes_to_reject`` times (the candidate is rejected for the rest of the mission), when there is no target, or after
         ``max_attempts`` unusable answers (nothing is concluded then).
     """
 
     def __init__(self, robot: Robot, vlm: Vlm, description: str, min_confidence: float = 0.6, votes: int = 1,
-                 max_attempts: int = 3, source: str = "track", name: str = "VerifyTarget") -> None:
+                 max_attempts: int = 3, source: str = "track", retry_delay_s: float = 2.0,
+                 votes_to_reject: Optional[int] = None, name: str = "VerifyTarget") -> None:
         super().__init__(name=name)
         if not description.strip():
             raise ValueError("VerifyTarget needs a non-empty description")
         if not 0.0 <= min_confidence <= 1.0:
             raise ValueError(f"min_confidence must be in [0, 1], got {min_confidence!r}")
-        if votes < 1 or max_attempts < 1:
-            raise ValueError("votes and max_attempts must be >= 1")
+        votes_to_reject = votes if votes_to_reject is None else votes_to_reject
+        if votes < 1 or max_attempts < 1 or votes_to_reject < 1:
+            raise ValueError("votes, votes_to_reject and max_attempts must be >= 1")
+        self.votes_to_reject = votes_to_reject
         if source not in ("track", "sighting"):
             raise ValueError(f"source must be 'track' or 'sighting', got {source!r}")
         self.source = source
+        self.retry_delay_s = retry_delay_s
+        self._retry_at = -math.inf
         self.robot = robot
         self.vlm = vlm
         self.description = description
@@ -119,6 +128,9 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
 
     def update(self) -> py_trees.common.Status:
         if self._pending is None:
+            if self.robot.now() < self._retry_at:
+                self.feedback_message = f"VLM answer unusable; asking again at t={self._retry_at:.1f}s"
+                return py_trees.common.Status.RUNNING
             observation = self.robot.observe()
             subject, why = self._subject(observation)
             if subject is None:
@@ -138,6 +150,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         assert asked is not None
         if answer.rejected or (answer.match and answer.confidence < self.min_confidence):
             self._failures += 1
+            self._retry_at = self.robot.now() + self.retry_delay_s
             why = answer.rejected or f"low confidence {answer.confidence:.2f}"
             self.feedback_message = f"unusable answer ({why}), attempt {self._failures}/{self.max_attempts}"
             if self._failures >= self.max_attempts:
@@ -145,8 +158,8 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.RUNNING
         if not answer.match:
             self._no += 1
-            if self._no < self.votes:
-                self.feedback_message = f"VLM: no ({self._no}/{self.votes} votes, {self._yes} yes)"
+            if self._no < self.votes_to_reject:
+                self.feedback_message = f"VLM: no ({self._no}/{self.votes_to_reject} votes, {self._yes} yes)"
                 return py_trees.common.Status.RUNNING
             self._record(asked, False, answer.confidence, answer.reason)
             self.feedback_message = f"VLM: no ({answer.reason})"

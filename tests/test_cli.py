@@ -44,12 +44,39 @@ def test_scenarios_lists_names():
     (["run", "--arg", "budget_s=-3"], "budget_s must be > 0"),
     (["run", "--arg", "colour=red"], "has no parameter 'colour'"),
     (["run", "--detector", "sonar"], "unknown detector 'sonar'"),
+    (["run", "--detector", "/nowhere/model.onnx"], "model file not found"),
+    (["run", "--query", "red ball", "--pattern", "telepathy"], "unknown pattern 'telepathy'"),
+    (["run", "--vlm", "openai", "--query", "red ball"], "no VLM URL"),
+    (["run", "--vlm-url", "http://127.0.0.1:1/v1"], "need --vlm openai"),
 ])
 def test_bad_input_is_one_clear_line(args, message):
     proc = treehound(*args)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], proc.stderr
+
+
+def test_vlm_mission_summary_has_vlm_fields():
+    proc = treehound("run", "--scenario", "red_among_distractors", "--detector", "truth", "--quiet", "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["pattern"] == "sequential" and summary["outcome"] == "success"
+    assert summary["vlm_calls"] >= 2 and summary["vlm_rejections"] >= 0
+
+
+def test_vlm_server_down_stops_safely():
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    proc = treehound("run", "--scenario", "red_among_distractors", "--detector", "truth", "--vlm", "openai",
+                     "--vlm-url", f"http://127.0.0.1:{port}/v1", "--vlm-model", "gpt-4o", "--arg", "budget_s=40",
+                     "--quiet", "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["outcome"] in ("failure", "timeout") and summary["stopped"]
+    assert summary["vlm_rejections"] >= 1
 
 
 def test_malformed_scenario_file_names_the_field(tmp_path):

@@ -20,12 +20,14 @@ def check_candidate(robot: Robot, vlm: Vlm, description: str, min_side_px: float
     """Lets the approach go on while the candidate is verified or still too small to judge;
     otherwise stops and asks the VLM (RUNNING meanwhile).
 
-    A "no" puts the candidate on ``/rejected_points``: the next tick drops its track and the
-    mission searches again.
+    One "yes" lets the approach go on (the close-up verification checks again); two "no"s put
+    the candidate on ``/rejected_points`` for the rest of the mission: the next tick drops its
+    track and the mission searches again.
     """
     ask = py_trees.composites.Sequence(name="StopAndAsk", memory=True, children=[
         Stop(robot),
-        VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=1, name="VerifyCandidate"),
+        VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=1, votes_to_reject=2,
+                     name="VerifyCandidate"),
     ])
     return py_trees.composites.Selector(name=name, memory=False, children=[
         TargetVerified(),
