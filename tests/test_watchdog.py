@@ -12,7 +12,7 @@ import numpy as np
 
 
 class ClockRobot:
-    """A minimal Robot-protocol double: a settable clock, a fixed pose, recorded commands."""
+    """A minimal Robot-protocol double: a settable clock, a fixed pose, an empty view, recorded commands."""
 
     def __init__(self) -> None:
         self.t = 0.0
@@ -27,8 +27,10 @@ class ClockRobot:
     def command(self, twist: Twist) -> None:
         self.commands.append(twist)
 
-    def observe(self) -> Observation:  # pragma: no cover - not used by the servo
-        raise NotImplementedError
+    def observe(self) -> Observation:
+        # An empty view: no valid depth, so nothing blocks the way.
+        return Observation(self.t, Pose3D(np.zeros(3), np.eye(3)), K, np.zeros((240, 320, 3), np.uint8),
+                           np.zeros((240, 320), np.float32))
 
 
 K = CameraIntrinsics.from_vertical_fov(320, 240, 60.0)

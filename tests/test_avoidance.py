@@ -1,0 +1,36 @@
+"""The shared obstacle rule: cap speed before an obstacle, turn away when blocked, then detour."""
+
+from __future__ import annotations
+
+import math
+
+from behaviours.avoidance import Detour
+from perception.types import Twist
+
+
+def test_clear_way_passes_the_command():
+    rule = Detour(clearance_m=0.5)
+    assert rule.steer(0.0, math.inf, 1.0, Twist(0.4, 0.2)) == (Twist(0.4, 0.2), "")
+
+
+def test_speed_capped_before_an_obstacle():
+    rule = Detour(clearance_m=0.5)
+    command, note = rule.steer(0.0, 0.7, 1.0, Twist(0.4, 0.0))
+    assert abs(command.vx - 0.2) < 1e-9
+    assert note == ""
+
+
+def test_blocked_turns_to_the_free_side_then_detours():
+    rule = Detour(clearance_m=0.5, detour_s=1.5, detour_speed=0.25, turn_rate=0.6)
+    command, note = rule.steer(0.0, 0.4, -1.0, Twist(0.4, 0.0))
+    assert command == Twist(0.0, -0.6) and "turning" in note and rule.engaged(0.0)
+    command, note = rule.steer(0.1, 2.0, -1.0, Twist(0.4, 0.0))  # corridor clear now
+    assert command == Twist(0.25, 0.0) and "detour" in note
+    assert rule.steer(1.0, 2.0, 1.0, Twist(0.1, 0.3))[0] == Twist(0.25, 0.0)  # still detouring
+    assert rule.steer(1.7, 2.0, 1.0, Twist(0.1, 0.3)) == (Twist(0.1, 0.3), "")  # handed back
+    assert not rule.engaged(1.7)
+
+
+def test_turning_in_place_is_never_blocked():
+    rule = Detour(clearance_m=0.5)
+    assert rule.steer(0.0, 0.1, 1.0, Twist(0.0, 0.8)) == (Twist(0.0, 0.8), "")
