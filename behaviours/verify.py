@@ -1,8 +1,9 @@
 """VerifyTarget: ask the VLM whether the tracked target is what the user described.
 
 Why: YOLO says "a sports ball"; the user asked for "the red ball". The VLM is slow and not
-always right, so this leaf asks without blocking (submit, RUNNING, poll; the request is
-cancelled in ``terminate()``), can ask for several agreeing votes, and records the outcome
+always right, so this leaf asks without blocking (submit, RUNNING, poll; requests are
+cancelled in ``terminate()``), asks for several agreeing votes (sent at once, so they cost
+one latency, not several), and records the outcome
 on the blackboard: a rejected candidate's world point goes on ``/rejected_points`` so the
 mission never selects it again; a confirmed one goes on ``/verified_points``.
 """
@@ -75,7 +76,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         self.min_confidence = min_confidence
         self.votes = votes
         self.max_attempts = max_attempts
-        self._pending: Optional[PendingAnswer] = None
+        self._pending: list[PendingAnswer] = []
         self._asked_about: Optional[tuple[int, float, Optional[tuple[float, float, float]]]] = None
         self._yes = 0
         self._no = 0
@@ -92,7 +93,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
                 self.blackboard.set(key.name, value, overwrite=True)
 
     def initialise(self) -> None:
-        self._pending = None
+        self._pending = []
         self._yes = 0
         self._no = 0
         self._failures = 0
@@ -126,26 +127,29 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
             return None, "waiting for a sighting from where the robot stands"
         return (sighting.box, (0, sighting.stamp, sighting.world_point)), ""
 
-    def update(self) -> py_trees.common.Status:
-        if self._pending is None:
-            if self.robot.now() < self._retry_at:
-                self.feedback_message = f"VLM answer unusable; asking again at t={self._retry_at:.1f}s"
-                return py_trees.common.Status.RUNNING
-            observation = self.robot.observe()
-            subject, why = self._subject(observation)
-            if subject is None:
-                self.feedback_message = why
-                if why.startswith("no "):
-                    return py_trees.common.Status.FAILURE
-                return py_trees.common.Status.RUNNING
-            box, self._asked_about = subject
-            self._pending = self.vlm.verify(observation.rgb, box, self.description)
-            self.feedback_message = f"asked: is it {self.description}?"
+    def _wave_size(self) -> int:
+        """How many questions to send at once: the first wave asks as many as could be needed
+        to decide either way (they run concurrently on the server); later waves ask one."""
+        if self._yes == 0 and self._no == 0:
+            return max(self.votes, self.votes_to_reject)
+        return 1
+
+    def _ask(self) -> py_trees.common.Status:
+        if self.robot.now() < self._retry_at:
+            self.feedback_message = f"VLM answer unusable; asking again at t={self._retry_at:.1f}s"
             return py_trees.common.Status.RUNNING
-        answer = self._pending.poll()
-        if answer is None:
-            return py_trees.common.Status.RUNNING
-        self._pending = None
+        observation = self.robot.observe()
+        subject, why = self._subject(observation)
+        if subject is None:
+            self.feedback_message = why
+            return py_trees.common.Status.FAILURE if why.startswith("no ") else py_trees.common.Status.RUNNING
+        box, self._asked_about = subject
+        self._pending = [self.vlm.verify(observation.rgb, box, self.description) for _ in range(self._wave_size())]
+        self.feedback_message = f"asked ({len(self._pending)}x): is it {self.description}?"
+        return py_trees.common.Status.RUNNING
+
+    def _count(self, answer) -> Optional[py_trees.common.Status]:
+        """Folds one answer in; returns the leaf's final status once the votes decide."""
         asked = self._asked_about
         assert asked is not None
         if answer.rejected or (answer.match and answer.confidence < self.min_confidence):
@@ -153,29 +157,44 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
             self._retry_at = self.robot.now() + self.retry_delay_s
             why = answer.rejected or f"low confidence {answer.confidence:.2f}"
             self.feedback_message = f"unusable answer ({why}), attempt {self._failures}/{self.max_attempts}"
-            if self._failures >= self.max_attempts:
-                return py_trees.common.Status.FAILURE
-            return py_trees.common.Status.RUNNING
-        if not answer.match:
+            return py_trees.common.Status.FAILURE if self._failures >= self.max_attempts else None
+        if answer.match:
+            self._yes += 1
+            if self._yes >= self.votes:
+                self._record(asked, True, answer.confidence, answer.reason)
+                self.feedback_message = f"VLM: yes, {answer.confidence:.2f} ({answer.reason})"
+                return py_trees.common.Status.SUCCESS
+        else:
             self._no += 1
-            if self._no < self.votes_to_reject:
-                self.feedback_message = f"VLM: no ({self._no}/{self.votes_to_reject} votes, {self._yes} yes)"
-                return py_trees.common.Status.RUNNING
-            self._record(asked, False, answer.confidence, answer.reason)
-            self.feedback_message = f"VLM: no ({answer.reason})"
-            return py_trees.common.Status.FAILURE
-        self._yes += 1
-        if self._yes < self.votes:
-            self.feedback_message = f"VLM: yes ({self._yes}/{self.votes} votes, {self._no} no)"
-            return py_trees.common.Status.RUNNING
-        self._record(asked, True, answer.confidence, answer.reason)
-        self.feedback_message = f"VLM: yes, {answer.confidence:.2f} ({answer.reason})"
-        return py_trees.common.Status.SUCCESS
+            if self._no >= self.votes_to_reject:
+                self._record(asked, False, answer.confidence, answer.reason)
+                self.feedback_message = f"VLM: no ({answer.reason})"
+                return py_trees.common.Status.FAILURE
+        self.feedback_message = f"VLM: {self._yes} yes / {self._no} no so far"
+        return None
+
+    def update(self) -> py_trees.common.Status:
+        if not self._pending:
+            return self._ask()
+        still_waiting = []
+        for pending in self._pending:
+            answer = pending.poll()
+            if answer is None:
+                still_waiting.append(pending)
+                continue
+            decided = self._count(answer)
+            if decided is not None:
+                for other in self._pending:
+                    other.cancel()
+                self._pending = []
+                return decided
+        self._pending = still_waiting
+        return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        if self._pending is not None:
-            self._pending.cancel()
-            self._pending = None
+        for pending in self._pending:
+            pending.cancel()
+        self._pending = []
 
 
 class TargetVerified(py_trees.behaviour.Behaviour):

@@ -37,9 +37,11 @@ def main() -> None:
     parser.add_argument("--empty", type=int, default=5, help="seeded worlds without one")
     parser.add_argument("--detector", default="yolo")
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--patterns", default=",".join(PATTERNS))
     ns = parser.parse_args()
-    jobs = [(p, seed, True, ns.detector) for p in PATTERNS for seed in range(ns.worlds)]
-    jobs += [(p, 1000 + seed, False, ns.detector) for p in PATTERNS for seed in range(ns.empty)]
+    patterns = [p for p in ns.patterns.split(",") if p]
+    jobs = [(p, seed, True, ns.detector) for p in patterns for seed in range(ns.worlds)]
+    jobs += [(p, 1000 + seed, False, ns.detector) for p in patterns for seed in range(ns.empty)]
     with ProcessPoolExecutor(max_workers=ns.jobs) as pool:
         rows = list(pool.map(one, jobs))
 
@@ -49,7 +51,7 @@ def main() -> None:
               f"{'VLM calls':>10s} {'refused (no red)':>17s}")
     print(header)
     print("-" * len(header))
-    for pattern in PATTERNS:
+    for pattern in patterns:
         mine = [r for r in rows if r["pattern"] == pattern]
         with_goal = [r for r in mine if r["goal"]]
         empty = [r for r in mine if not r["goal"]]
