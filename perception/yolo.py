@@ -93,8 +93,8 @@ def nms(xyxy: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarra
 
 
 def decode_output(output: np.ndarray, conf_threshold: float, iou_threshold: float,
-                  class_filter: Optional[Sequence[int]] = None, max_detections: int = 100
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  class_filter: Optional[Sequence[int]] = None, max_detections: int = 100,
+                  agnostic: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Decodes an Ultralytics detection head.
 
     Args:
@@ -103,6 +103,8 @@ def decode_output(output: np.ndarray, conf_threshold: float, iou_threshold: floa
         iou_threshold: NMS overlap threshold (per class).
         class_filter: class indices to keep (default all).
         max_detections: cap on the result.
+        agnostic: after per-class NMS, also suppress overlapping boxes of *other* classes, so
+            one object gets one label (the best-scoring one).
 
     Returns:
         ``(xyxy (K, 4), scores (K,), class ids (K,))`` in model-input pixels, best first.
@@ -123,7 +125,10 @@ def decode_output(output: np.ndarray, conf_threshold: float, iou_threshold: floa
     for cls in np.unique(class_ids):
         idx = np.flatnonzero(class_ids == cls)
         kept.extend(idx[nms(xyxy[idx], scores[idx], iou_threshold)])
-    kept = np.array(sorted(kept, key=lambda i: (-scores[i], i)), dtype=np.int64)[:max_detections]
+    kept = np.array(sorted(kept, key=lambda i: (-scores[i], i)), dtype=np.int64)
+    if agnostic and kept.size:
+        kept = kept[nms(xyxy[kept], scores[kept], iou_threshold)]
+    kept = kept[:max_detections]
     if kept.size == 0:
         return np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=np.int64)
     return xyxy[kept], scores[kept], class_ids[kept]
@@ -189,6 +194,9 @@ class YoloOnnxDetector:
         classes: class names to report (default all); unknown names are an error.
         names: class names overriding the model's metadata: a list, or a names file path.
         threads: onnxruntime intra-op threads (default 2: these machines have 2 cores).
+        agnostic_nms: one label per object: overlapping boxes of different classes keep only
+            the best-scoring one (a robot acting on "the ball" must not act on a cup that the
+            model also half-believes is a ball).
 
     Raises:
         ModelError: missing file, not an ONNX model, no class names, or not a detection head.
@@ -199,7 +207,8 @@ class YoloOnnxDetector:
 
     def __init__(self, model_path: Union[str, Path] = DEFAULT_MODEL, conf_threshold: float = 0.25,
                  iou_threshold: float = 0.45, classes: Optional[Sequence[str]] = None,
-                 names: Union[Sequence[str], str, Path, None] = None, threads: int = 2) -> None:
+                 names: Union[Sequence[str], str, Path, None] = None, threads: int = 2,
+                 agnostic_nms: bool = True) -> None:
         if not 0.0 <= conf_threshold <= 1.0:
             raise ValueError(f"conf_threshold must be in [0, 1], got {conf_threshold!r}")
         if not 0.0 <= iou_threshold <= 1.0:
@@ -255,6 +264,7 @@ class YoloOnnxDetector:
             self.class_filter = None
         self.conf_threshold = conf_threshold
         self.iou_threshold = iou_threshold
+        self.agnostic_nms = agnostic_nms
         self.model_path = path
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, float, tuple[float, float]]:
@@ -268,7 +278,8 @@ class YoloOnnxDetector:
         """Detects objects in an ``(H, W, 3) uint8`` RGB frame."""
         tensor, scale, pad = self.preprocess(image)
         output = self.session.run(None, {self.input_name: tensor})[0]
-        xyxy, scores, class_ids = decode_output(output, self.conf_threshold, self.iou_threshold, self.class_filter)
+        xyxy, scores, class_ids = decode_output(output, self.conf_threshold, self.iou_threshold, self.class_filter,
+                                                agnostic=self.agnostic_nms)
         boxes = unletterbox_boxes(xyxy, scale, pad, image.shape[:2])
         return [Detection(box=Box(*map(float, b)), label=self.class_names[int(c)], score=float(s), source=self.source)
                 for b, s, c in zip(boxes, scores, class_ids) if b[2] > b[0] and b[3] > b[1]]

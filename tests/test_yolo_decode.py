@@ -39,6 +39,9 @@ def test_nms_suppresses_duplicates_per_class():
     xyxy, scores, cls = decode_output(out, 0.25, 0.45)
     assert scores == pytest.approx([0.9, 0.7, 0.5])
     assert cls.tolist() == [0, 1, 0]
+    # Class-agnostic: the other class at the same place goes too (one object, one label).
+    _, scores, cls = decode_output(out, 0.25, 0.45, agnostic=True)
+    assert scores == pytest.approx([0.9, 0.5]) and cls.tolist() == [0, 0]
 
 
 def test_class_filter():
