@@ -82,6 +82,7 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--imgsz", type=int, default=320)
     train.add_argument("--batch", type=int, default=16)
     train.add_argument("--hours", type=float, default=None)
+    train.add_argument("--init", default=None, help="continue from one of our own .pt checkpoints")
     train.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "perception" / "models"))
     return parser
 
@@ -186,7 +187,7 @@ def _cmd_train(ns: argparse.Namespace) -> int:
     if ns.epochs < 1 or ns.imgsz < 32 or ns.imgsz % 32:
         raise UsageError("--epochs must be >= 1 and --imgsz a multiple of 32")
     report = train_detector(Path(ns.data), Path(ns.out), epochs=ns.epochs, imgsz=ns.imgsz, batch=ns.batch,
-                            hours=ns.hours)
+                            hours=ns.hours, init_weights=Path(ns.init) if ns.init else None)
     print(json.dumps(report, indent=2))
     return 0
 

@@ -37,13 +37,18 @@ def prepare_offline(config_dir: Path) -> None:
             shutil.copyfile(font, target)
 
 
-def _import_ultralytics() -> Any:
-    try:
-        import ultralytics  # noqa: F401  (AGPL-3.0; only for training)
-    except ImportError:
+def require_ultralytics() -> None:
+    """Exits with a clear message when the optional ``[train]`` extra is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("ultralytics") is None:
         raise SystemExit("train-detector needs the [train] extra: pip install -e '.[train]' "
-                         "(Ultralytics, AGPL-3.0, with torch==2.14.1 torchvision==0.29.1)") from None
-    from ultralytics import YOLO, settings
+                         "(Ultralytics, AGPL-3.0, with torch==2.14.1 torchvision==0.29.1)")
+
+
+def _import_ultralytics() -> Any:
+    require_ultralytics()
+    from ultralytics import YOLO, settings  # AGPL-3.0; only for training
 
     settings.update({"sync": False})
     return YOLO
@@ -51,37 +56,70 @@ def _import_ultralytics() -> Any:
 
 def train_detector(data_yaml: Path, out_dir: Path, epochs: int = 40, imgsz: int = 320, batch: int = 16,
                    seed: int = 0, run_dir: Path = Path("train_runs"), name: str = "sim_yolo11n",
-                   hours: Optional[float] = None) -> dict:
+                   hours: Optional[float] = None, init_weights: Optional[Path] = None,
+                   export_shape: tuple[int, int] = (256, 320)) -> dict:
     """Trains, exports and evaluates the sim detector.
 
     Args:
         data_yaml: the dataset's ``data.yaml`` (from ``treehound make-dataset``).
         out_dir: where ``<name>.onnx`` and ``<name>.report.json`` are written.
         epochs: training epochs.
-        imgsz: square training/export input size.
+        imgsz: square training input size.
         batch: batch size.
         seed: training seed.
         run_dir: Ultralytics' project folder for checkpoints and logs.
         name: the model's file stem.
         hours: optional wall-clock cap on training (Ultralytics' ``time``).
+        init_weights: continue from one of our own checkpoints instead of ``yolo11n.yaml``.
+        export_shape: fixed ONNX input ``(height, width)``; 256x320 fits 4:3 frames with
+            little padding.
 
     Returns:
         The report (also written as JSON).
     """
+    require_ultralytics()
     prepare_offline(Path(run_dir) / "yolo_config")
     YOLO = _import_ultralytics()
-    model = YOLO("yolo11n.yaml")
+    model = YOLO(str(init_weights) if init_weights else "yolo11n.yaml")
     start = time.perf_counter()
     train_kwargs: dict[str, Any] = dict(
         data=str(data_yaml), epochs=epochs, imgsz=imgsz, batch=batch, workers=0, plots=False, device="cpu",
         seed=seed, deterministic=True, pretrained=False, amp=False, project=str(Path(run_dir).resolve()),
-        name=name, exist_ok=True, verbose=True, patience=100, close_mosaic=5)
+        name=name, exist_ok=True, verbose=True, patience=100, close_mosaic=min(10, max(1, epochs // 4)))
     if hours is not None:
         train_kwargs["time"] = hours
     model.train(**train_kwargs)
     train_seconds = time.perf_counter() - start
     best = Path(run_dir).resolve() / name / "weights" / "best.pt"
-    trained = YOLO(str(best))
+    return export_and_report(best, data_yaml, out_dir, name=name, imgsz=imgsz, export_shape=export_shape,
+                             batch=batch, train_seconds=train_seconds,
+                             history=[{"epochs": epochs, "data": str(data_yaml), "seconds": round(train_seconds, 1),
+                                       "init": str(init_weights) if init_weights else "yolo11n.yaml"}])
+
+
+def export_and_report(weights: Path, data_yaml: Path, out_dir: Path, name: str = "sim_yolo11n", imgsz: int = 320,
+                      export_shape: tuple[int, int] = (256, 320), batch: int = 16, train_seconds: float = 0.0,
+                      history: Optional[list] = None) -> dict:
+    """Evaluates a checkpoint on the test split, exports it to ONNX and writes the report.
+
+    Args:
+        weights: the ``.pt`` checkpoint.
+        data_yaml: the dataset (its ``test`` split is evaluated).
+        out_dir: where ``<name>.onnx`` and ``<name>.report.json`` go.
+        name: file stem.
+        imgsz: evaluation size.
+        export_shape: fixed ONNX input ``(height, width)``.
+        batch: evaluation batch.
+        train_seconds: total training time, for the report.
+        history: the training stages, for the report.
+
+    Returns:
+        The report.
+    """
+    require_ultralytics()
+    prepare_offline(Path(weights).parent / "yolo_config")
+    YOLO = _import_ultralytics()
+    trained = YOLO(str(weights))
     metrics = trained.val(data=str(data_yaml), split="test", imgsz=imgsz, batch=batch, workers=0, plots=False,
                           device="cpu", verbose=False)
     names = trained.names
@@ -90,24 +128,24 @@ def train_detector(data_yaml: Path, out_dir: Path, epochs: int = 40, imgsz: int 
         p, r, ap50, ap = metrics.box.class_result(i)
         per_class[names[int(cls_index)]] = {"precision": round(float(p), 4), "recall": round(float(r), 4),
                                             "mAP50": round(float(ap50), 4), "mAP50-95": round(float(ap), 4)}
-    onnx_path = Path(trained.export(format="onnx", opset=12, imgsz=imgsz, dynamic=False, simplify=True,
-                                    device="cpu"))
+    onnx_path = Path(trained.export(format="onnx", opset=12, imgsz=list(export_shape), dynamic=False,
+                                    simplify=True, device="cpu"))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.onnx"
     shutil.copyfile(onnx_path, target)
     report = {
         "model": target.name,
-        "architecture": "yolo11n (from yolo11n.yaml, no pretrained weights)",
+        "architecture": "yolo11n (built from yolo11n.yaml, no pretrained weights)",
         "classes": [names[i] for i in sorted(names)],
-        "imgsz": imgsz,
-        "epochs": epochs,
-        "batch": batch,
-        "seed": seed,
+        "train_imgsz": imgsz,
+        "onnx_input_hw": list(export_shape),
+        "opset": 12,
         "train_seconds": round(train_seconds, 1),
-        "test_split": {"mAP50": round(float(metrics.box.map50), 4), "mAP50-95": round(float(metrics.box.map), 4),
-                       "per_class": per_class},
-        "dataset": str(data_yaml),
+        "training": history or [],
+        "test_split": {"images": "images/test", "mAP50": round(float(metrics.box.map50), 4),
+                       "mAP50-95": round(float(metrics.box.map), 4), "per_class": per_class},
+        "dataset": Path(data_yaml).name,
         "trainer": "Ultralytics (AGPL-3.0), training only; the runtime uses onnxruntime",
     }
     (out_dir / f"{name}.report.json").write_text(json.dumps(report, indent=2) + "\n")

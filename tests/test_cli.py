@@ -85,3 +85,22 @@ def test_malformed_scenario_file_names_the_field(tmp_path):
     proc = treehound("run", "--scenario", str(path))
     assert proc.returncode == 2
     assert "objects[0].y" in proc.stderr
+
+
+def test_train_detector_without_the_extra_says_how_to_get_it(tmp_path):
+    import importlib.util
+
+    if importlib.util.find_spec("ultralytics") is not None:
+        pytest.skip("Ultralytics is installed here; this checks the message shown without it")
+    data = tmp_path / "data.yaml"
+    data.write_text("path: .\ntrain: images/train\nval: images/val\nnames: {0: ball}\n")
+    proc = treehound("train-detector", "--data", str(data))
+    assert proc.returncode != 0
+    assert "[train] extra" in proc.stderr and "AGPL-3.0" in proc.stderr
+
+
+def test_make_dataset_writes_a_small_dataset(tmp_path):
+    proc = treehound("make-dataset", str(tmp_path / "ds"), "--train", "2", "--val", "1", "--test", "1")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "ds" / "data.yaml").is_file()
+    assert len(list((tmp_path / "ds" / "images" / "train").glob("*.png"))) == 2
