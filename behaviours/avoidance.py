@@ -8,6 +8,11 @@ all meet the same crates and suitcases. The rule is deliberately simple and docu
     obstacle points until the corridor is clear, then drive straight for ``detour_s`` before
     handing control back. Otherwise the leaf's own command goes through, its forward speed
     capped so the robot stops ``clearance_m`` short of what is ahead.
+
+    The camera cannot see beside the robot's shoulders, so a corner can still pin it. If the
+    robot has been told to drive forward for ``stuck_s`` and odometry shows it moved less
+    than 3 cm, it backs up for ``backup_s`` (like Nav2's back-up recovery), turns towards the
+    freer side for as long, and drives its detour.
 """
 
 from __future__ import annotations
@@ -34,7 +39,8 @@ class Detour:
     """
 
     def __init__(self, clearance_m: float = 0.55, turn_rate: float = 0.6, detour_speed: float = 0.25,
-                 detour_s: float = 1.5, half_width_m: float = 0.3) -> None:
+                 detour_s: float = 1.5, half_width_m: float = 0.3, stuck_s: float = 2.0,
+                 backup_s: float = 1.0) -> None:
         if not (math.isfinite(clearance_m) and clearance_m > 0):
             raise ValueError(f"clearance_m must be > 0, got {clearance_m!r}")
         self.clearance_m = clearance_m
@@ -42,15 +48,32 @@ class Detour:
         self.detour_speed = detour_speed
         self.detour_s = detour_s
         self.half_width_m = half_width_m
+        self.stuck_s = stuck_s
+        self.backup_s = backup_s
         self.reset()
 
     def reset(self) -> None:
         self._blocked = False
         self._until = -math.inf
+        self._backup_until = -math.inf
+        self._turn_until = -math.inf
+        self._turn_side = 1.0
+        self._progress: Optional[tuple[float, float, float]] = None  # (time, x, y) of the last progress
+        self.recoveries = 0
+
+    def _stuck(self, now: float, position: Optional[tuple[float, float]], driving: bool) -> bool:
+        if position is None or not driving:
+            self._progress = None
+            return False
+        if self._progress is None or math.hypot(position[0] - self._progress[1],
+                                                position[1] - self._progress[2]) > 0.03:
+            self._progress = (now, position[0], position[1])
+            return False
+        return now - self._progress[0] > self.stuck_s
 
     def engaged(self, now: float) -> bool:
-        """Whether the rule is steering now (turning away, or on its detour)."""
-        return self._blocked or now < self._until
+        """Whether the rule is steering now (backing up, turning away, or on its detour)."""
+        return self._blocked or now < self._until or now < self._backup_until or now < self._turn_until
 
     def clearance(self, robot: Robot, ignore_near: Optional[tuple[float, float]] = None,
                   ignore_radius_m: float = 0.35) -> tuple[float, float]:
@@ -69,18 +92,44 @@ class Detour:
         pose = robot.pose()
         return corridor_clearance(points, pose.x, pose.y, pose.yaw, self.half_width_m)
 
-    def steer(self, now: float, clearance: float, free_side: float, wanted: Twist) -> tuple[Twist, str]:
+    def steer(self, now: float, clearance: float, free_side: float, wanted: Twist,
+              position: Optional[tuple[float, float]] = None) -> tuple[Twist, str]:
         """The command to send: ``wanted`` unless an obstacle is in the way.
+
+        Args:
+            now: robot time.
+            clearance: free distance ahead (see :meth:`clearance`).
+            free_side: +1 to turn left around the obstacle, -1 right.
+            wanted: the leaf's own command.
+            position: the robot's odometry ``(x, y)``, for stuck detection (None: off).
 
         Returns:
             ``(command, note)``; ``note`` is empty when ``wanted`` went through.
         """
+        if now < self._backup_until:
+            self._turn_side = free_side  # what backing up revealed decides the turn
+            return Twist(-0.5 * self.detour_speed, 0.0), "stuck: backing up"
+        if self._backup_until > -math.inf:
+            self._backup_until = -math.inf
+            self._turn_until = now + self.backup_s
+        if now < self._turn_until:
+            return Twist(0.0, self._turn_side * self.turn_rate), "stuck: turning away"
+        if self._turn_until > -math.inf:
+            self._turn_until = -math.inf
+            self._until = now + self.detour_s
+        driving = wanted.vx > 0.05 or (now < self._until and not self._blocked)
+        if self._stuck(now, position, driving):
+            self.recoveries += 1
+            self._progress = None
+            self._until = -math.inf
+            self._backup_until = now + self.backup_s
+            return Twist(-0.5 * self.detour_speed, 0.0), "stuck: backing up"
         if now < self._until:
             if clearance < self.clearance_m:
                 self._until = -math.inf  # blocked again mid-detour: turn again
             else:
                 return Twist(self.detour_speed, 0.0), "detour around an obstacle"
-        if wanted.vx > 0.0 and clearance < self.clearance_m:
+        if (wanted.vx > 0.0 and clearance < self.clearance_m) or (self._blocked and clearance < self.clearance_m):
             self._blocked = True
             return Twist(0.0, free_side * self.turn_rate), f"obstacle {clearance:.2f} m ahead, turning away"
         if self._blocked:

@@ -126,7 +126,7 @@ class GoToSighting(py_trees.behaviour.Behaviour):
         clearance, side = self.detour.clearance(self.robot, ignore_near=(gx, gy), ignore_radius_m=0.5)
         wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate,
                                 stop_short_m=self.stop_distance_m)
-        command, note = self.detour.steer(self.robot.now(), clearance, side, wanted)
+        command, note = self.detour.steer(self.robot.now(), clearance, side, wanted, (pose.x, pose.y))
         self.robot.command(command)
         self.feedback_message = note or f"{distance:.2f} m to the sighting"
         return py_trees.common.Status.RUNNING

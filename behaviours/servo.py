@@ -106,7 +106,8 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         if command.vx > 0.0 or self.detour.engaged(now):
             ignore = None if track.world_point is None else (track.world_point[0], track.world_point[1])
             clearance, side = self.detour.clearance(self.robot, ignore_near=ignore)
-            command, note = self.detour.steer(now, clearance, side, command)
+            pose = self.robot.pose()
+            command, note = self.detour.steer(now, clearance, side, command, (pose.x, pose.y))
             if note:
                 self._previous = None  # the PD history is meaningless across a detour
                 self.feedback_message = note

@@ -118,7 +118,7 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
         # The robot caches one observation per state, so this shares the detector's frame.
         clearance, free_side = self.detour.clearance(self.robot)
         wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate)
-        command, note = self.detour.steer(now, clearance, free_side, wanted)
+        command, note = self.detour.steer(now, clearance, free_side, wanted, (pose.x, pose.y))
         self.feedback_message = note or f"vantage {self._goal}: {distance:.1f} m"
         self.robot.command(command)
         return py_trees.common.Status.RUNNING

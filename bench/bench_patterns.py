@@ -1,10 +1,10 @@
 """Benchmark of the hybrid mission patterns: prints a table, asserts nothing.
 
-Each pattern and both baselines run over the same seeded "find the red ball" worlds
-(``sim.scenarios.seeded_colour_scenario``: the red ball among one to three balls of other
-colours, some with a crate in the way) plus a few worlds with no red ball at all, with the
+Each pattern and both baselines run over the same seeded "find the <colour> ball" worlds
+(``sim.scenarios.seeded_colour_scenario``: the goal ball among one to three balls of other
+colours, some with a crate in the way) plus a few worlds without the goal ball, with the
 simulated VLM at its default latency and error rates. Per pattern it prints the success
-rate over the worlds with a red ball, false successes over all worlds, the median sim time
+rate over the worlds with the goal ball, false successes over all worlds, the median sim time
 to success, and VLM calls per mission.
 
 Run: ``.venv/bin/python bench/bench_patterns.py [--worlds 20] [--empty 5] [--detector yolo] [--jobs 2]``
@@ -33,7 +33,7 @@ def one(job: tuple[str, int, bool, str]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--worlds", type=int, default=20, help="seeded worlds with a red ball")
+    parser.add_argument("--worlds", type=int, default=20, help="seeded worlds with the goal ball")
     parser.add_argument("--empty", type=int, default=5, help="seeded worlds without one")
     parser.add_argument("--detector", default="yolo")
     parser.add_argument("--jobs", type=int, default=2)
@@ -45,10 +45,10 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=ns.jobs) as pool:
         rows = list(pool.map(one, jobs))
 
-    print(f"worlds: {ns.worlds} with a red ball + {ns.empty} without; detector: {ns.detector}; simulated VLM "
+    print(f"worlds: {ns.worlds} with the goal ball + {ns.empty} without; detector: {ns.detector}; simulated VLM "
           "(3 s +- 1 s latency, 3 % misses / wrong answers / hallucinations / malformed text)")
     header = (f"{'pattern':12s} {'success':>9s} {'false succ.':>11s} {'median t (s)':>13s} "
-              f"{'VLM calls':>10s} {'refused (no red)':>17s}")
+              f"{'VLM calls':>10s} {'refused (no goal)':>17s}")
     print(header)
     print("-" * len(header))
     for pattern in patterns:

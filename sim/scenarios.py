@@ -57,7 +57,7 @@ COLORS: dict[str, tuple[float, float, float]] = {
     "white": (0.92, 0.92, 0.92),
     "black": (0.08, 0.08, 0.08),
     "brown": (0.45, 0.3, 0.15),
-    "grey": (0.5, 0.5, 0.5),
+    "grey": (0.45, 0.45, 0.45),
 }
 
 
@@ -365,8 +365,9 @@ def register_scenario(data: dict) -> Scenario:
 
 
 def seeded_colour_scenario(seed: int, with_goal: bool = True) -> Scenario:
-    """A random "find the red ball" world: the red ball (unless ``with_goal`` is False), one to
-    three balls of other colours, a few other objects and maybe a crate, the robot anywhere.
+    """A random "find the <colour> ball" world: the goal ball (unless ``with_goal`` is False)
+    in a seeded colour, one to three balls of other colours, a few other objects and maybe a
+    crate, the robot anywhere. The query names the goal's colour.
 
     Used by the pattern benchmark and the generalisation tests; layouts never repeat a named one.
     """
@@ -390,10 +391,12 @@ def seeded_colour_scenario(seed: int, with_goal: bool = True) -> Scenario:
         cx, cy = free_spot(1.6)
         obstacles.append({"name": "crate", "x": cx, "y": cy,
                           "size": [float(rng.uniform(0.6, 1.2)), float(rng.uniform(0.6, 1.6)), 0.9]})
+    palette = ["red", "blue", "green", "yellow", "purple", "orange", "white"]
+    target = palette[int(rng.integers(len(palette)))]
     if with_goal:
         x, y = free_spot(1.2)
-        objects.append(_ball("red", x, y, "red"))
-    others = ["blue", "green", "yellow", "purple", "orange", "white"]
+        objects.append(_ball(target, x, y, target))
+    others = [c for c in palette if c != target]
     rng.shuffle(others)
     for colour in others[:int(rng.integers(1, 4))]:
         x, y = free_spot(1.2)
@@ -407,5 +410,5 @@ def seeded_colour_scenario(seed: int, with_goal: bool = True) -> Scenario:
         "description": "seeded layout for the pattern benchmark",
         "robot": {"x": robot_x, "y": robot_y, "yaw_deg": float(rng.uniform(-180, 180))},
         "objects": objects, "obstacles": obstacles,
-        "goal": "red" if with_goal else None, "query": "red ball", "time_limit_s": 180.0,
+        "goal": target if with_goal else None, "query": f"{target} ball", "time_limit_s": 180.0,
     })

@@ -60,15 +60,24 @@ def describe_terms(description: str) -> tuple[Optional[str], Optional[str], bool
     return colour, cls, cls is not None
 
 
+def surface_color(pixels: np.ndarray) -> np.ndarray:
+    """The colour an observer would name for an object's pixels: the mean of its brightest
+    third (the lit side shows the surface colour; the shaded side only darkens it)."""
+    pixels = np.asarray(pixels, dtype=np.float64).reshape(-1, 3)
+    value = pixels.max(axis=1)
+    cut = np.quantile(value, 2.0 / 3.0)
+    return pixels[value >= cut].mean(axis=0)
+
+
 def color_name(rgb: np.ndarray) -> str:
-    """The basic colour name of a mean RGB (0-255), by hue, saturation and value."""
+    """The basic colour name of an RGB (0-255), by hue, saturation and value."""
     r, g, b = (float(c) / 255.0 for c in rgb)
     h, s, v = colorsys.rgb_to_hsv(r, g, b)
     hue = h * 360.0
     if v < 0.18:
         return "black"
     if s < 0.22:
-        return "white" if v > 0.65 else "grey"
+        return "white" if v > 0.6 else "grey"
     if hue < 15 or hue >= 340:
         return "red" if v > 0.35 or s > 0.6 else "brown"
     if hue < 40:
@@ -158,7 +167,7 @@ class SimulatedVlm:
                 continue
             rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
             box = Box(float(cols[0]), float(rows[0]), float(cols[-1] + 1), float(rows[-1] + 1))
-            seen[name] = (count, box, color_name(image[mask].mean(axis=0)))
+            seen[name] = (count, box, color_name(surface_color(image[mask])))
         return seen
 
     def _matches(self, description: str, name: str, colour: str) -> bool:

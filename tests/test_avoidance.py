@@ -34,3 +34,24 @@ def test_blocked_turns_to_the_free_side_then_detours():
 def test_turning_in_place_is_never_blocked():
     rule = Detour(clearance_m=0.5)
     assert rule.steer(0.0, 0.1, 1.0, Twist(0.0, 0.8)) == (Twist(0.0, 0.8), "")
+
+
+def test_stuck_robot_backs_up_then_turns_then_detours():
+    rule = Detour(clearance_m=0.5, stuck_s=2.0, backup_s=1.0, turn_rate=0.6, detour_speed=0.25)
+    notes = []
+    for i in range(60):  # told to drive forward, but odometry never moves (pinned on a corner)
+        t = 0.1 * i
+        command, note = rule.steer(t, 3.0, -1.0, Twist(0.3, 0.0), position=(1.0, 2.0))
+        notes.append((round(t, 1), command, note))
+    backing = [t for t, c, n in notes if n == "stuck: backing up"]
+    turning = [t for t, c, n in notes if n == "stuck: turning away"]
+    assert backing and backing[0] >= 2.0 and all(c.vx < 0 for t, c, n in notes if n == "stuck: backing up")
+    assert turning and min(turning) > max(backing[:10]) and all(c.wz < 0 for t, c, n in notes if n == "stuck: turning away")
+    assert rule.recoveries >= 1
+
+
+def test_moving_robot_is_not_stuck():
+    rule = Detour(stuck_s=1.0)
+    for i in range(40):
+        command, note = rule.steer(0.1 * i, 3.0, 1.0, Twist(0.3, 0.0), position=(0.03 * i, 0.0))
+        assert note == "" and command == Twist(0.3, 0.0)
