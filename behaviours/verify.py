@@ -128,10 +128,11 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         return (sighting.box, (0, sighting.stamp, sighting.world_point)), ""
 
     def _wave_size(self) -> int:
-        """How many questions to send at once: the first wave asks as many as could be needed
-        to decide either way (they run concurrently on the server); later waves ask one."""
+        """How many questions to send at once: the first wave asks for the ``votes`` that
+        confirm (they run concurrently on the server, one latency for all); later waves,
+        needed only when answers disagree or reject, ask one at a time."""
         if self._yes == 0 and self._no == 0:
-            return max(self.votes, self.votes_to_reject)
+            return self.votes
         return 1
 
     def _ask(self) -> py_trees.common.Status:
