@@ -69,11 +69,9 @@ def render_rates(scenario, frames: int = 300) -> tuple[float, float]:
 
 
 def tick_overheads(scenario_name: str, seed: int = 0) -> list[float]:
-    import py_trees
-
+    from sim.episode import arena_vantage_points
     from sim.runner import run_tree
     from trees.missions import find_object
-    from sim.episode import arena_vantage_points
 
     scenario = get_scenario(scenario_name)
     overheads: list[float] = []
@@ -90,7 +88,6 @@ def tick_overheads(scenario_name: str, seed: int = 0) -> list[float]:
 
         root.tick_once = timed_tick  # type: ignore[method-assign]
         run_tree(root, robot, time_limit_s=scenario.time_limit_s)
-        _ = py_trees
     return overheads
 
 

@@ -6,10 +6,9 @@ import math
 
 import pytest
 
-from perception.types import Box
 from perception.vlm import Vlm
 from sim.robot import SimRobot
-from sim.scenarios import get_scenario, scenario_from_dict
+from sim.scenarios import get_scenario
 from sim.sim_vlm import SimulatedVlm, color_name, describe_terms
 from sim.truth_detector import GroundTruthDetector
 
