@@ -78,6 +78,7 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
             self.watchdog_trips += 1
         self._previous = None
         self._command = Twist.zero()
+        self.detour.reset()  # standing still is not being stuck
         self.robot.command(self._command)
         self.feedback_message = reason
 
