@@ -45,8 +45,11 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=100)
     parser.add_argument("--pt", default=None, help="an Ultralytics .pt checkpoint to time as well")
     parser.add_argument("--missions", default="ball_in_view,ball_behind_robot,ball_far")
+    parser.add_argument("--dump", default=None, help="also write the frames to this .npz (for bench_yolo_pt.py)")
     ns = parser.parse_args()
     frames = [render_labelled(950_000 + i).rgb for i in range(ns.frames)]
+    if ns.dump:
+        np.savez_compressed(ns.dump, frames=np.stack(frames))
 
     ort_detector = YoloOnnxDetector(DEFAULT_MODEL)
     rows = [describe(f"onnxruntime {ort_detector.input_shape[1]}x{ort_detector.input_shape[0]}",
@@ -61,13 +64,14 @@ def main() -> None:
         tensor, scale, pad = ort_detector.preprocess(frame)
         net.setInput(tensor)
         output = net.forward()
-        xyxy, scores, cls = decode_output(output, 0.25, 0.45)
+        xyxy, scores, cls = decode_output(output, 0.25, 0.45, agnostic=ort_detector.agnostic_nms)
         return unletterbox_boxes(xyxy, scale, pad, frame.shape[:2]), scores, cls
 
     rows.append(describe("opencv dnn (same .onnx)", latencies(opencv_detect, frames)))
     # The two backends should agree on what they see.
     agree = sum(len(ort_detector.detect(f)) == len(opencv_detect(f)[1]) for f in frames[:20])
     if ns.pt:
+        # Needs Ultralytics (the [train] extra) in this environment.
         try:
             from perception.yolo import UltralyticsDetector
 
