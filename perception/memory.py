@@ -1,0 +1,522 @@
+"""Spatial memory: what was seen where, kept in one SQLite file across missions.
+
+Why: a robot that verified the red ball ten minutes ago should go back to where it was
+instead of searching blindly. The memory is an embedded SQLite database (one file, WAL
+mode, no server), so it survives the process and a crash: every observation whose write
+returned is in the file, and a reopened file passes ``PRAGMA integrity_check``.
+
+What is kept per observation: a label (the detector class), a description (the user's
+words, e.g. "red ball"), a world position and its frame, the robot-clock stamp, the source
+(``yolo`` sighting or ``vlm_verified``), a confidence, and a stale flag ("looked there, it
+was gone"). Descriptions are stored once each with their text embedding
+(``perception.text_similarity``), so a text query compares the query against the distinct
+descriptions, not against every observation.
+
+Queries:
+
+* :meth:`SpatialMemory.query_text` — best matches for words, recency-weighted:
+  ``score = similarity * 0.5 ** (age / half_life_s)``.
+* :meth:`SpatialMemory.query_near` — what is within ``r`` metres of a point (a grid index
+  of 1 m cells; no SQLite extension needed).
+* :meth:`SpatialMemory.latest_verified` — the latest VLM-verified, not-stale sighting of a
+  description: among the descriptions within ``margin`` of the best match.
+
+The file is checked before anything is written: a file that is not SQLite, a SQLite file
+of another application, or one written by a newer schema than this code knows raises
+:class:`MemoryFileError` and is left untouched. Older schemas are migrated in place, one
+step at a time (:data:`MIGRATIONS`).
+
+Times are the robot's clock (sim seconds in simulation); this module never reads a clock.
+"""
+
+from __future__ import annotations
+
+import math
+import sqlite3
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Optional, Sequence, Union
+
+import numpy as np
+
+from perception.text_similarity import TextEmbedder, default_embedder
+
+#: ``PRAGMA application_id`` of a treehound memory file ("THMM").
+APPLICATION_ID = 0x54484D4D
+SCHEMA_VERSION = 2
+SOURCES = ("yolo", "vlm_verified")
+CELL_M = 1.0
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+#: One list of statements per schema version; version ``i + 1`` is reached by ``MIGRATIONS[i]``.
+MIGRATIONS: tuple[tuple[str, ...], ...] = (
+    (  # 1: descriptions with their embeddings, observations on a 1 m grid
+        "CREATE TABLE descriptions (id INTEGER PRIMARY KEY, text TEXT NOT NULL UNIQUE)",
+        "CREATE TABLE embeddings (description_id INTEGER NOT NULL REFERENCES descriptions(id), "
+        "model TEXT NOT NULL, vector BLOB NOT NULL, PRIMARY KEY (description_id, model))",
+        "CREATE TABLE observations (id INTEGER PRIMARY KEY, description_id INTEGER NOT NULL "
+        "REFERENCES descriptions(id), label TEXT NOT NULL, x REAL NOT NULL, y REAL NOT NULL, z REAL NOT NULL, "
+        "cell_x INTEGER NOT NULL, cell_y INTEGER NOT NULL, stamp REAL NOT NULL, "
+        "source TEXT NOT NULL CHECK (source IN ('yolo', 'vlm_verified')), "
+        "confidence REAL NOT NULL CHECK (confidence >= 0 AND confidence <= 1), "
+        "stale INTEGER NOT NULL DEFAULT 0, stale_stamp REAL)",
+        "CREATE INDEX observations_by_description ON observations (description_id, stale, stamp)",
+        "CREATE INDEX observations_by_cell ON observations (cell_x, cell_y)",
+    ),
+    (  # 2: the frame a position is in ("world" in simulation, "map" on a robot with SLAM)
+        "ALTER TABLE observations ADD COLUMN frame TEXT NOT NULL DEFAULT 'world'",
+    ),
+)
+assert len(MIGRATIONS) == SCHEMA_VERSION
+
+
+class MemoryFileError(Exception):
+    """The file at the memory path cannot be used (corrupt, foreign or newer); it was not modified."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One remembered sighting.
+
+    Attributes:
+        id: row id in the store.
+        label: detector class (``"sports ball"``).
+        description: the words it was found by (``"red ball"``).
+        position: ``(x, y, z)`` in ``frame``, metres.
+        stamp: robot-clock seconds when it was seen.
+        source: ``"yolo"`` or ``"vlm_verified"``.
+        confidence: in [0, 1].
+        stale: True once someone looked there and it was gone.
+        frame: the position's frame.
+    """
+
+    id: int
+    label: str
+    description: str
+    position: tuple[float, float, float]
+    stamp: float
+    source: str
+    confidence: float
+    stale: bool = False
+    frame: str = "world"
+
+    @property
+    def xy(self) -> tuple[float, float]:
+        return self.position[0], self.position[1]
+
+
+@dataclass(frozen=True)
+class MemoryHit:
+    """An observation found by a text query, with how well it matched."""
+
+    observation: Observation
+    similarity: float
+    score: float
+
+
+def recency_weight(age_s: float, half_life_s: float) -> float:
+    """``0.5 ** (age / half_life)``; an age below zero (a clock reset) counts as zero."""
+    return 0.5 ** (max(0.0, age_s) / half_life_s)
+
+
+def _cell(value: float) -> int:
+    return int(math.floor(value / CELL_M))
+
+
+def check_memory_file(path: Path) -> None:
+    """Raises :class:`MemoryFileError` when ``path`` exists and is not a SQLite file (reads 16 bytes)."""
+    if path.is_dir():
+        raise MemoryFileError(f"memory path {path} is a directory")
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    with open(path, "rb") as handle:
+        head = handle.read(len(SQLITE_MAGIC))
+    if head != SQLITE_MAGIC:
+        raise MemoryFileError(f"{path} is not a treehound memory file (not SQLite: corrupt or foreign); "
+                              "it was left untouched")
+
+
+_OBS_COLUMNS = ("o.id, o.label, d.text, o.x, o.y, o.z, o.stamp, o.source, o.confidence, o.stale, o.frame")
+
+
+def _row_to_observation(row: Sequence) -> Observation:
+    return Observation(id=int(row[0]), label=row[1], description=row[2], position=(row[3], row[4], row[5]),
+                       stamp=float(row[6]), source=row[7], confidence=float(row[8]), stale=bool(row[9]),
+                       frame=row[10])
+
+
+class SpatialMemory:
+    """The SQLite spatial memory (see the module docstring).
+
+    Args:
+        path: the database file (created, with its folder, when missing).
+        embedder: text embedder (default :func:`perception.text_similarity.default_embedder`).
+        durable: ``synchronous=FULL`` (a returned write survives power loss, not just a
+            process crash); False uses ``NORMAL`` (survives a crash, faster bulk writes).
+
+    Raises:
+        MemoryFileError: the file is not SQLite, is another application's database, is
+            corrupt, or has a newer schema version than :data:`SCHEMA_VERSION`.
+    """
+
+    def __init__(self, path: Union[str, Path], embedder: Optional[TextEmbedder] = None,
+                 durable: bool = True) -> None:
+        self.path = Path(path)
+        check_memory_file(self.path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.embedder = embedder if embedder is not None else default_embedder()
+        try:
+            self._db = sqlite3.connect(str(self.path), isolation_level=None)
+        except sqlite3.Error as error:
+            raise MemoryFileError(f"cannot open memory file {self.path}: {error}") from None
+        try:
+            self._check_and_migrate()
+            self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._load_descriptions()
+        except MemoryFileError:
+            self._db.close()
+            raise
+        except sqlite3.DatabaseError as error:
+            self._db.close()
+            raise MemoryFileError(f"{self.path} is corrupt ({error}); it was left untouched") from None
+
+    # ------------------------------------------------------------------ opening
+
+    def _check_and_migrate(self) -> None:
+        db = self._db
+        app_id = db.execute("PRAGMA application_id").fetchone()[0]
+        version = db.execute("PRAGMA user_version").fetchone()[0]
+        tables = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")]
+        if app_id != APPLICATION_ID and (app_id != 0 or tables):
+            raise MemoryFileError(f"{self.path} is a SQLite database of another application "
+                                  f"(application_id {app_id:#x}); it was left untouched")
+        if version > SCHEMA_VERSION:
+            raise MemoryFileError(f"{self.path} has memory schema version {version}, newer than this treehound "
+                                  f"knows ({SCHEMA_VERSION}); upgrade treehound to read it. It was left untouched")
+        if tables:
+            check = db.execute("PRAGMA quick_check").fetchone()[0]
+            if check != "ok":
+                raise MemoryFileError(f"{self.path} is corrupt ({check}); it was left untouched")
+        if db.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+            db.execute("PRAGMA journal_mode=WAL")
+        migrate(db, version, SCHEMA_VERSION)
+
+    def _load_descriptions(self) -> None:
+        rows = self._db.execute("SELECT id, text FROM descriptions ORDER BY id").fetchall()
+        self._description_ids: list[int] = [r[0] for r in rows]
+        self._texts: list[str] = [r[1] for r in rows]
+        self._id_of_text: dict[str, int] = {text: i for i, text in rows}
+        stored = dict(self._db.execute("SELECT description_id, vector FROM embeddings WHERE model = ?",
+                                       (self.embedder.name,)).fetchall())
+        missing = [(i, t) for i, t in rows if i not in stored or len(stored[i]) != 4 * self.embedder.dim]
+        if missing:  # descriptions written with another embedder: embed them once, keep the vectors
+            vectors = self.embedder.encode([t for _, t in missing])
+            with self._transaction():
+                self._db.executemany("INSERT OR REPLACE INTO embeddings VALUES (?, ?, ?)",
+                                     [(i, self.embedder.name, v.astype(np.float32).tobytes())
+                                      for (i, _), v in zip(missing, vectors)])
+            stored.update({i: v.astype(np.float32).tobytes() for (i, _), v in zip(missing, vectors)})
+        self._matrix = (np.stack([np.frombuffer(stored[i], dtype=np.float32) for i in self._description_ids])
+                        if rows else np.zeros((0, self.embedder.dim), dtype=np.float32))
+
+    def _transaction(self):
+        return _Transaction(self._db)
+
+    def close(self) -> None:
+        """Closes the database (the WAL is checkpointed into the main file)."""
+        self._db.close()
+
+    def __enter__(self) -> "SpatialMemory":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ writing
+
+    def _description_id(self, text: str, vectors: dict[str, np.ndarray]) -> int:
+        found = self._id_of_text.get(text)
+        if found is not None:
+            return found
+        vector = vectors[text]
+        cursor = self._db.execute("INSERT INTO descriptions (text) VALUES (?)", (text,))
+        new_id = int(cursor.lastrowid)
+        self._db.execute("INSERT INTO embeddings VALUES (?, ?, ?)", (new_id, self.embedder.name, vector.tobytes()))
+        self._pending_descriptions.append((new_id, text, vector))
+        self._id_of_text[text] = new_id
+        return new_id
+
+    def remember(self, label: str, description: str, position: Sequence[float], stamp: float, source: str,
+                 confidence: float, frame: str = "world") -> Observation:
+        """Stores one observation; when this returns, it is in the file.
+
+        Args:
+            label: detector class.
+            description: the words it was found by (stripped; lower case is kept as given).
+            position: ``(x, y, z)`` metres in ``frame``.
+            stamp: robot-clock seconds.
+            source: ``"yolo"`` or ``"vlm_verified"``.
+            confidence: in [0, 1].
+            frame: the position's frame.
+
+        Returns:
+            The stored :class:`Observation`.
+
+        Raises:
+            ValueError: empty text, a non-finite position or stamp, an unknown source, or a
+                confidence outside [0, 1].
+        """
+        return self.remember_many([(label, description, position, stamp, source, confidence, frame)])[0]
+
+    def remember_many(self, rows: Iterable[tuple]) -> list[Observation]:
+        """Stores many observations in one transaction (rows as :meth:`remember`'s arguments)."""
+        checked = [_validated(*row) for row in rows]
+        new_texts = list(dict.fromkeys(row[1] for row in checked if row[1] not in self._id_of_text))
+        vectors = dict(zip(new_texts, self.embedder.encode(new_texts).astype(np.float32))) if new_texts else {}
+        self._pending_descriptions: list[tuple[int, str, np.ndarray]] = []
+        stored = []
+        try:
+            with self._transaction():
+                for label, text, (x, y, z), stamp, source, confidence, frame in checked:
+                    description_id = self._description_id(text, vectors)
+                    cursor = self._db.execute(
+                        "INSERT INTO observations (description_id, label, x, y, z, cell_x, cell_y, stamp, source, "
+                        "confidence, frame) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                        (description_id, label, x, y, z, _cell(x), _cell(y), stamp, source, confidence, frame))
+                    stored.append(Observation(id=int(cursor.lastrowid), label=label, description=text,
+                                              position=(x, y, z), stamp=stamp, source=source,
+                                              confidence=confidence, frame=frame))
+        except BaseException:
+            for _, text, _ in self._pending_descriptions:  # rolled back: forget them here too
+                self._id_of_text.pop(text, None)
+            raise
+        if self._pending_descriptions:
+            self._description_ids.extend(i for i, _, _ in self._pending_descriptions)
+            self._texts.extend(t for _, t, _ in self._pending_descriptions)
+            self._matrix = np.vstack([self._matrix] + [v[None, :] for _, _, v in self._pending_descriptions])
+        return stored
+
+    def mark_stale(self, observation_id: int, stamp: float) -> None:
+        """Marks an observation stale ("looked there, it is gone"); it stays in the file.
+
+        Raises:
+            KeyError: no such observation.
+        """
+        with self._transaction():
+            cursor = self._db.execute("UPDATE observations SET stale = 1, stale_stamp = ? WHERE id = ?",
+                                      (float(stamp), int(observation_id)))
+            if cursor.rowcount == 0:
+                raise KeyError(f"no observation with id {observation_id}")
+
+    # ------------------------------------------------------------------ reading
+
+    def __len__(self) -> int:
+        return int(self._db.execute("SELECT COUNT(*) FROM observations").fetchone()[0])
+
+    def latest_stamp(self) -> float:
+        """The newest stamp in the store (0 when it is empty)."""
+        value = self._db.execute("SELECT MAX(stamp) FROM observations").fetchone()[0]
+        return 0.0 if value is None else float(value)
+
+    def get(self, observation_id: int) -> Observation:
+        """The observation with this id (KeyError when there is none)."""
+        row = self._db.execute(f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d "
+                               "ON d.id = o.description_id WHERE o.id = ?", (int(observation_id),)).fetchone()
+        if row is None:
+            raise KeyError(f"no observation with id {observation_id}")
+        return _row_to_observation(row)
+
+    def all(self) -> list[Observation]:
+        """Every observation, oldest first."""
+        rows = self._db.execute(f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d "
+                                "ON d.id = o.description_id ORDER BY o.id").fetchall()
+        return [_row_to_observation(r) for r in rows]
+
+    def similarities(self, text: str) -> dict[str, float]:
+        """Similarity of ``text`` to every stored description."""
+        sims = self._similarity_vector(text)
+        return {t: float(s) for t, s in zip(self._texts, sims)}
+
+    def _similarity_vector(self, text: str) -> np.ndarray:
+        if not self._texts:
+            return np.zeros(0, dtype=np.float32)
+        query = self.embedder.encode([text.strip()])[0]
+        return self._matrix @ query
+
+    def _candidates(self, text: str, min_similarity: Optional[float], margin: Optional[float],
+                    max_descriptions: int) -> list[tuple[int, float]]:
+        sims = self._similarity_vector(text)
+        if sims.size == 0:
+            return []
+        threshold = self.embedder.default_min_similarity if min_similarity is None else min_similarity
+        if margin is not None:
+            threshold = max(threshold, float(sims.max()) - margin)
+        order = np.argsort(-sims, kind="stable")[:max_descriptions]
+        return [(self._description_ids[i], float(sims[i])) for i in order if sims[i] >= threshold]
+
+    def _latest_of(self, description_id: int, limit: int, source: Optional[str], label: Optional[str],
+                   include_stale: bool) -> list[Observation]:
+        sql = (f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d ON d.id = o.description_id "
+               "WHERE o.description_id = ?")
+        params: list = [description_id]
+        if not include_stale:
+            sql += " AND o.stale = 0"
+        if source is not None:
+            sql += " AND o.source = ?"
+            params.append(source)
+        if label is not None:
+            sql += " AND o.label = ?"
+            params.append(label)
+        sql += " ORDER BY o.stamp DESC, o.id DESC LIMIT ?"
+        params.append(limit)
+        return [_row_to_observation(r) for r in self._db.execute(sql, params)]
+
+    def query_text(self, text: str, now: float, k: int = 5, min_similarity: Optional[float] = None,
+                   half_life_s: float = 3600.0, source: Optional[str] = None, label: Optional[str] = None,
+                   include_stale: bool = False, max_descriptions: int = 32) -> list[MemoryHit]:
+        """The ``k`` best observations for ``text``, by similarity times recency.
+
+        Args:
+            text: the words to look for.
+            now: robot-clock seconds (ages are ``now - stamp``).
+            k: how many hits at most.
+            min_similarity: descriptions less similar are ignored (default: the embedder's).
+            half_life_s: an observation this old counts half.
+            source: only this source.
+            label: only this detector class.
+            include_stale: also observations marked stale.
+            max_descriptions: how many of the best-matching descriptions are looked at.
+
+        Returns:
+            Hits, best first (ties: newer first, then higher id).
+        """
+        _check_query(text, k, half_life_s, source)
+        hits = []
+        for description_id, similarity in self._candidates(text, min_similarity, None, max_descriptions):
+            for observation in self._latest_of(description_id, k, source, label, include_stale):
+                score = similarity * recency_weight(now - observation.stamp, half_life_s)
+                hits.append(MemoryHit(observation, similarity, score))
+        hits.sort(key=lambda h: (-h.score, -h.observation.stamp, -h.observation.id))
+        return hits[:k]
+
+    def latest_verified(self, description: str, min_similarity: Optional[float] = None, margin: float = 0.05,
+                        label: Optional[str] = None) -> Optional[MemoryHit]:
+        """The latest VLM-verified, not-stale sighting of a description, or None.
+
+        Only the descriptions within ``margin`` of the best match count, so "red ball" does
+        not return a newer "blue ball" (embeddings put the two close together).
+
+        Args:
+            description: the words.
+            min_similarity: the least similarity that counts (default: the embedder's).
+            margin: how far below the best match a description may be.
+            label: only this detector class.
+        """
+        _check_query(description, 1, 1.0, None)
+        best: Optional[MemoryHit] = None
+        for description_id, similarity in self._candidates(description, min_similarity, margin, 32):
+            for observation in self._latest_of(description_id, 1, "vlm_verified", label, False):
+                if best is None or (observation.stamp, observation.id) > (best.observation.stamp, best.observation.id):
+                    best = MemoryHit(observation, similarity, similarity)
+        return best
+
+    def query_near(self, x: float, y: float, radius_m: float, include_stale: bool = False,
+                   label: Optional[str] = None, source: Optional[str] = None) -> list[Observation]:
+        """Observations within ``radius_m`` (planar) of ``(x, y)``, nearest first.
+
+        Raises:
+            ValueError: a non-finite point or a radius that is not > 0.
+        """
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"point must be finite, got ({x!r}, {y!r})")
+        if not (math.isfinite(radius_m) and radius_m > 0):
+            raise ValueError(f"radius_m must be > 0, got {radius_m!r}")
+        sql = (f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d ON d.id = o.description_id "
+               "WHERE o.cell_x BETWEEN ? AND ? AND o.cell_y BETWEEN ? AND ? "
+               "AND (o.x - ?) * (o.x - ?) + (o.y - ?) * (o.y - ?) <= ?")
+        params: list = [_cell(x - radius_m), _cell(x + radius_m), _cell(y - radius_m), _cell(y + radius_m),
+                        x, x, y, y, radius_m * radius_m]
+        if not include_stale:
+            sql += " AND o.stale = 0"
+        if label is not None:
+            sql += " AND o.label = ?"
+            params.append(label)
+        if source is not None:
+            sql += " AND o.source = ?"
+            params.append(source)
+        found = [_row_to_observation(r) for r in self._db.execute(sql, params)]
+        found.sort(key=lambda o: (math.hypot(o.position[0] - x, o.position[1] - y), o.id))
+        return found
+
+    def integrity_check(self) -> str:
+        """``PRAGMA integrity_check``: ``"ok"`` for a sound file."""
+        return str(self._db.execute("PRAGMA integrity_check").fetchone()[0])
+
+
+class _Transaction:
+    """``BEGIN IMMEDIATE`` ... ``COMMIT`` (rollback on error) on an autocommit connection."""
+
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self.db = db
+
+    def __enter__(self) -> None:
+        self.db.execute("BEGIN IMMEDIATE")
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.db.execute("COMMIT" if exc_type is None else "ROLLBACK")
+
+
+def migrate(db: sqlite3.Connection, from_version: int, to_version: int) -> None:
+    """Brings a database from one schema version to another, one step per transaction.
+
+    Args:
+        db: an autocommit connection.
+        from_version: its ``user_version`` now.
+        to_version: the version wanted (at most :data:`SCHEMA_VERSION`).
+    """
+    for version in range(from_version, to_version):
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            for statement in MIGRATIONS[version]:
+                db.execute(statement)
+            db.execute(f"PRAGMA application_id={APPLICATION_ID}")
+            db.execute(f"PRAGMA user_version={version + 1}")
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+
+
+def _check_query(text: str, k: int, half_life_s: float, source: Optional[str]) -> None:
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError("a memory query needs non-empty text")
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k!r}")
+    if not (math.isfinite(half_life_s) and half_life_s > 0):
+        raise ValueError(f"half_life_s must be > 0, got {half_life_s!r}")
+    if source is not None and source not in SOURCES:
+        raise ValueError(f"unknown source {source!r} (known: {', '.join(SOURCES)})")
+
+
+def _validated(label: str, description: str, position: Sequence[float], stamp: float, source: str,
+               confidence: float, frame: str = "world") -> tuple:
+    if not isinstance(label, str) or not label.strip():
+        raise ValueError("an observation needs a non-empty label")
+    if not isinstance(description, str) or not description.strip():
+        raise ValueError("an observation needs a non-empty description")
+    if source not in SOURCES:
+        raise ValueError(f"unknown source {source!r} (known: {', '.join(SOURCES)})")
+    try:
+        x, y, z = (float(v) for v in position)
+    except (TypeError, ValueError):
+        raise ValueError(f"position must be (x, y, z), got {position!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, z)):
+        raise ValueError(f"position must be finite, got {position!r}")
+    if not math.isfinite(float(stamp)):
+        raise ValueError(f"stamp must be finite, got {stamp!r}")
+    if not (0.0 <= float(confidence) <= 1.0):
+        raise ValueError(f"confidence must be in [0, 1], got {confidence!r}")
+    if not isinstance(frame, str) or not frame.strip():
+        raise ValueError("frame must be a non-empty string")
+    return label.strip(), description.strip(), (x, y, z), float(stamp), source, float(confidence), frame.strip()
