@@ -48,8 +48,14 @@ REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...
 MISSION_PHASE = Key("/mission_phase", "str", "PhaseTransition",
                     "the adaptive mission's phase, kept by its transitions state machine")
 
+MEMORY_HIT = Key("/memory_hit", "perception.memory.MemoryHit | None", "Recall",
+                 "the remembered sighting the mission went back to (None: memory had nothing)")
+GOAL_POINT = Key("/goal_point", "tuple[float, float] | None", "Recall",
+                 "world point GoToPoint drives to: where the recalled object was")
+
 ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, TARGET_TRACK, VANTAGE, VANTAGES_LEFT,
-                             VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, MISSION_PHASE)
+                             VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, MISSION_PHASE,
+                             MEMORY_HIT, GOAL_POINT)
 
 
 def register(client, key: Key, write: bool = False) -> None:

@@ -8,7 +8,9 @@ second ball does not steal the track), and publishes the filtered track with its
 Two inputs from the VLM shape the choice: candidates near a world point the VLM rejected are
 never selected again (and a track that turns out to sit on one is dropped), and with
 ``require_sighting`` a track may only start on a candidate near the VLM's latest sighting
-(the parallel and adaptive patterns, where the VLM says *which* ball).
+(the parallel and adaptive patterns, where the VLM says *which* ball). With ``near_goal_m``
+a track may only start near ``/goal_point``: a memory-first mission looking at the place
+where the object was remembered ignores the other balls in view.
 """
 
 from __future__ import annotations
@@ -43,8 +45,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
     """Tracks the best detection of ``target_label`` through the frames.
 
     Blackboard:
-        reads ``/observation``, ``/detections``, ``/rejected_points``, ``/vlm_sighting``;
-        writes ``/target_track``.
+        reads ``/observation``, ``/detections``, ``/rejected_points``, ``/vlm_sighting``,
+        ``/goal_point``; writes ``/target_track``.
 
     Parameters:
         target_label: the detector class of the target (e.g. ``"sports ball"``).
@@ -53,6 +55,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         exclusion_radius_m: candidates this close to a rejected point are ignored.
         require_sighting: only start a track near the VLM's latest sighting.
         sighting_radius_m: how near counts, metres.
+        near_goal_m: only start a track within this of ``/goal_point`` (None: anywhere).
 
     Returns:
         SUCCESS every tick; whether a target exists is ``/target_track`` (see ``HaveTarget``).
@@ -60,7 +63,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
 
     def __init__(self, target_label: str, min_score: float = 0.35, max_coast_s: float = 2.0,
                  exclusion_radius_m: float = 0.5, require_sighting: bool = False, sighting_radius_m: float = 0.8,
-                 name: str = "SelectTarget") -> None:
+                 near_goal_m: Optional[float] = None, name: str = "SelectTarget") -> None:
         super().__init__(name=name)
         if not target_label:
             raise ValueError("SelectTarget needs a non-empty target_label")
@@ -72,6 +75,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self.exclusion_radius_m = exclusion_radius_m
         self.require_sighting = require_sighting
         self.sighting_radius_m = sighting_radius_m
+        if near_goal_m is not None and not (math.isfinite(near_goal_m) and near_goal_m > 0):
+            raise ValueError(f"SelectTarget near_goal_m must be > 0, got {near_goal_m!r}")
+        self.near_goal_m = near_goal_m
         self._track_id = 0
         self._last_frame = -float("inf")
         self._world_point: Optional[tuple[float, float, float]] = None
@@ -81,6 +87,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.DETECTIONS)
         keys.register(self.blackboard, keys.REJECTED_POINTS)
         keys.register(self.blackboard, keys.VLM_SIGHTING)
+        keys.register(self.blackboard, keys.GOAL_POINT)
         keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
 
     def setup(self, **kwargs) -> None:
@@ -95,6 +102,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         if self.require_sighting and (sighting is None or sighting.world_point is None):
             return None
+        goal = keys.read(self.blackboard, keys.GOAL_POINT) if self.near_goal_m is not None else None
+        if self.near_goal_m is not None and goal is None:
+            return None
         candidates = [d for d in detections if d.label == self.target_label and d.score >= self.min_score]
         allowed = []
         for det in candidates:
@@ -102,6 +112,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             if near_any(point, rejected, self.exclusion_radius_m):
                 continue
             if self.require_sighting and not near_any(point, [sighting.world_point], self.sighting_radius_m):
+                continue
+            if goal is not None and not near_any(point, [goal], self.near_goal_m):
                 continue
             allowed.append(det)
         return best_candidate(allowed, self.target_label, self.min_score)
