@@ -64,6 +64,9 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="the VLM backend: the simulated VLM, or an OpenAI-compatible server")
     run.add_argument("--vlm-url", default=None, help="server base URL (default: $TREEHOUND_VLM_URL or $OPENAI_BASE_URL)")
     run.add_argument("--vlm-model", default=None, help="served model name (default: $TREEHOUND_VLM_MODEL)")
+    run.add_argument("--memory", default=None, metavar="PATH",
+                     help="spatial memory file (SQLite; created when missing): recall where the object was "
+                          "verified before, go there first, remember a verified success (needs --query)")
     run.add_argument("--arg", action="append", default=[], metavar="KEY=VALUE", help="keyword argument for the tree")
     run.add_argument("--every", type=int, default=0, metavar="N",
                      help="print the tree every N ticks (default: whenever the statuses change)")
@@ -141,8 +144,20 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         state["robot"] = robot
         return robot
 
-    episode = run_episode(scenario, tree=tree, seed=ns.seed, detector=detector, args=args, on_tick=on_tick,
-                          robot_factory=robot_factory, close=ns.save is None, vlm=ns.vlm, vlm_options=vlm_options)
+    memory = None
+    if ns.memory is not None:
+        from perception.memory import SpatialMemory
+
+        if "query" not in args and scenario.query is None:
+            raise UsageError("--memory needs a query (only VLM-verified sightings are remembered): add --query")
+        memory = SpatialMemory(ns.memory)  # MemoryFileError (bad file) is reported as bad input
+    try:
+        episode = run_episode(scenario, tree=tree, seed=ns.seed, detector=detector, args=args, on_tick=on_tick,
+                              robot_factory=robot_factory, close=ns.save is None, vlm=ns.vlm,
+                              vlm_options=vlm_options, memory=memory)
+    finally:
+        if memory is not None:
+            memory.close()
     summary = episode.summary
     if ns.save:
         from sim.pictures import save_pictures
@@ -159,6 +174,12 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         print(f"    robot stopped: {summary['stopped']}; detector calls: {summary['detector_calls']}; "
               f"pattern: {summary['pattern']}; VLM calls: {summary['vlm_calls']} "
               f"({summary['vlm_rejections']} answers rejected); trace sha256 {summary['trace_sha256'][:16]}...")
+        if "memory_recalled" in summary:
+            recalled = summary["memory_recalled"]
+            print("    memory: " + (f"recalled {recalled['description']!r} at {recalled['position'][:2]}"
+                                    if recalled else "nothing recalled")
+                  + f"; marked stale {summary['memory_marked_stale'] or 'none'}; "
+                  f"remembered {[o['position'][:2] for o in summary['memory_remembered']] or 'nothing'}")
     if ns.json:
         print(json.dumps(summary, sort_keys=True))
     return 0 if summary["outcome"] in ("success", "failure", "timeout", "false_success") else 1
@@ -200,6 +221,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     parser = _build_parser()
     ns = parser.parse_args(argv)
+    from perception.memory import MemoryFileError
     from sim.scenarios import ScenarioError
     from trees.loader import TreeLoadError
 
@@ -214,7 +236,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _cmd_train(ns)
         parser.print_help()
         return 2
-    except (UsageError, ScenarioError, TreeLoadError) as error:
+    except (UsageError, ScenarioError, TreeLoadError, MemoryFileError) as error:
         print(f"treehound: error: {error}", file=sys.stderr)
         return 2
     except ValueError as error:  # an impossible parameter rejected by a component

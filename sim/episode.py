@@ -8,11 +8,13 @@ the same summary.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 import py_trees
 
+from perception.memory import SpatialMemory
 from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector, load_detector
 from perception.vlm import Vlm
 from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
@@ -28,6 +30,8 @@ DETECTORS = ("yolo", "truth")
 VLMS = ("sim", "openai")
 #: The README's main job sees through the shipped YOLO model.
 DEFAULT_DETECTOR = "yolo"
+#: Robot seconds between the latest memory stamp and the start of a later episode.
+MEMORY_GAP_S = 600.0
 
 
 @dataclass
@@ -40,6 +44,26 @@ class Episode:
     result: RunResult
     summary: dict
     vlm: Optional[Vlm] = None
+
+
+def memory_summary(root: py_trees.behaviour.Behaviour) -> dict:
+    """What a memory-first mission did with its memory: recalled, marked stale, remembered."""
+    from behaviours.recall import MarkStale, Recall
+    from behaviours.remember import Remember
+
+    summary: dict = {"memory_recalled": None, "memory_marked_stale": [], "memory_remembered": []}
+    for node in root.iterate():
+        if isinstance(node, Recall):
+            hit = py_trees.blackboard.Blackboard.storage.get("/memory_hit")
+            summary["memory_recalled"] = None if hit is None else {
+                "id": hit.observation.id, "description": hit.observation.description,
+                "position": [round(v, 3) for v in hit.observation.position], "similarity": round(hit.similarity, 3)}
+        elif isinstance(node, MarkStale):
+            summary["memory_marked_stale"] = list(node.marked)
+        elif isinstance(node, Remember):
+            summary["memory_remembered"] = [{"id": o.id, "position": [round(v, 3) for v in o.position]}
+                                            for o in node.stored]
+    return summary
 
 
 def arena_vantage_points(scenario: Scenario, count: int = 6, fraction: float = 0.3) -> list[tuple[float, float]]:
@@ -101,7 +125,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                 on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
                 robot_factory: Optional[Callable[[Scenario, int], SimRobot]] = None,
                 close: bool = True, vlm: str = "sim", vlm_options: Optional[Mapping[str, Any]] = None,
-                vlm_timeout_s: float = 20.0) -> Episode:
+                vlm_timeout_s: float = 20.0, memory: "SpatialMemory | str | Path | None" = None,
+                clock_start_s: Optional[float] = None) -> Episode:
     """Runs one episode and summarises it.
 
     Args:
@@ -117,6 +142,11 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         vlm: ``"sim"`` or ``"openai"`` (used only by trees that take a ``vlm``).
         vlm_options: options for the VLM backend (see :func:`make_vlm`).
         vlm_timeout_s: robot seconds a VLM request may take.
+        memory: spatial memory (or its file path) for a memory-first mission; passed to
+            the tree factory as ``memory``.
+        clock_start_s: the robot clock at the start. Default 0, or with ``memory``
+            :data:`MEMORY_GAP_S` after its latest stamp: the robot comes back later, so
+            stamps keep increasing across episodes as they would on a real robot.
 
     Returns:
         The :class:`Episode`.
@@ -124,7 +154,15 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
     if isinstance(scenario, str):
         scenario = get_scenario(scenario)
     robot_seed, detector_seed, vlm_seed = (int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(3))
+    args = dict(args or {})
+    store = None
+    if memory is not None:
+        store = memory if isinstance(memory, SpatialMemory) else SpatialMemory(memory)
+        args["memory"] = store
+        if clock_start_s is None:
+            clock_start_s = store.latest_stamp() + MEMORY_GAP_S if len(store) else 0.0
     robot = (robot_factory or (lambda sc, s: SimRobot(sc, seed=s)))(scenario, robot_seed)
+    robot.clock_start_s = 0.0 if clock_start_s is None else float(clock_start_s)
     try:
         det = make_detector(detector, robot, detector_seed)
         client = make_vlm(vlm, robot, vlm_seed, vlm_options, vlm_timeout_s)
@@ -145,6 +183,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         summary.update({"tree": tree, "seed": seed, "detector": detector,
                         "pattern": getattr(root, "pattern", "custom"),
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections})
+        if store is not None:
+            summary.update(memory_summary(root))
         return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary, vlm=client)
     finally:
         backend_close = getattr(getattr(locals().get("client"), "backend", None), "close", None)
@@ -152,3 +192,5 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
             backend_close()
         if close:
             robot.close()
+        if store is not None and not isinstance(memory, SpatialMemory):
+            store.close()

@@ -137,7 +137,10 @@ class SimRobot:
     def __init__(self, scenario: Scenario, seed: int = 0, width: int = 320, height: int = 240,
                  physics_dt: float = 0.005, limits: BaseLimits = BaseLimits(), depth_noise: float = 0.003,
                  body: RobotBody = RobotBody(), lighting: Lighting = Lighting(),
-                 mjcf: Optional[str] = None) -> None:
+                 mjcf: Optional[str] = None, clock_start_s: float = 0.0) -> None:
+        if not math.isfinite(clock_start_s):
+            raise ValueError(f"clock_start_s must be finite, got {clock_start_s!r}")
+        self.clock_start_s = float(clock_start_s)
         if width < 16 or height < 16 or width > 640 or height > 480:
             raise ValueError(f"camera size {width}x{height} must be within 16x16 .. 640x480")
         if not (math.isfinite(physics_dt) and 0.0 < physics_dt <= 0.05):
@@ -172,8 +175,12 @@ class SimRobot:
     # ------------------------------------------------------------------ the Robot protocol
 
     def now(self) -> float:
-        """Simulated seconds since the start (the one clock)."""
-        return self.steps * self.model.opt.timestep
+        """Simulated seconds (the one clock): ``clock_start_s`` plus the time stepped so far.
+
+        A later episode can start its clock where an earlier one's memory ended, as a real
+        robot's clock would have moved on between two missions.
+        """
+        return self.clock_start_s + self.steps * self.model.opt.timestep
 
     def pose(self) -> Pose2D:
         """Odometry pose (perfect in simulation) in the world frame."""

@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Optional, Union
+from typing import Any, Optional, Sequence, Union
 
 
 class ScenarioError(ValueError):
@@ -326,6 +326,24 @@ _REGISTRY: dict[str, dict] = {
         "query": "red ball",
         "time_limit_s": 150.0,
     },
+    "red_among_distractors_revisit": {
+        "name": "red_among_distractors_revisit",
+        "description": "red_among_distractors visited again, the robot starting by the far wall, facing it.",
+        "robot": {"x": -1.0, "y": 3.8, "yaw_deg": 90.0},
+        "objects": [_ball("blue", 0.2, -0.6, "blue"), _ball("green", 0.8, 1.6, "green"),
+                    _ball("red", 2.4, -2.2, "red")] + _DISTRACTORS,
+        "goal": "red",
+        "query": "red ball",
+    },
+    "red_ball_moved": {
+        "name": "red_ball_moved",
+        "description": "red_among_distractors after the red ball was moved across the room (memory is out of date).",
+        "robot": {"x": -1.0, "y": 3.8, "yaw_deg": 90.0},
+        "objects": [_ball("blue", 0.2, -0.6, "blue"), _ball("green", 0.8, 1.6, "green"),
+                    _ball("red", -1.8, -3.0, "red")] + _DISTRACTORS,
+        "goal": "red",
+        "query": "red ball",
+    },
     "ball_behind_obstacle": {
         "name": "ball_behind_obstacle",
         "description": "A crate hides the ball from every heading at the start; another vantage point sees it.",
@@ -412,3 +430,54 @@ def seeded_colour_scenario(seed: int, with_goal: bool = True) -> Scenario:
         "objects": objects, "obstacles": obstacles,
         "goal": target if with_goal else None, "query": f"{target} ball", "time_limit_s": 180.0,
     })
+
+
+# --------------------------------------------------------------------------- later visits (spatial memory)
+
+def _free_spots(scenario: Scenario, rng, margin: float, away_from: Sequence[tuple[float, float]] = (),
+                away_m: float = 0.0) -> tuple[float, float]:
+    half_x, half_y = 0.5 * scenario.arena[0] - 0.8, 0.5 * scenario.arena[1] - 0.8
+    taken = [(o.x, o.y, margin) for o in scenario.objects]
+    taken += [(o.x, o.y, margin + 0.5 * math.hypot(o.size[0], o.size[1])) for o in scenario.obstacles]
+    for _ in range(500):
+        x, y = float(rng.uniform(-half_x, half_x)), float(rng.uniform(-half_y, half_y))
+        if all(math.hypot(x - tx, y - ty) > m for tx, ty, m in taken) and \
+                all(math.hypot(x - ax, y - ay) > away_m for ax, ay in away_from):
+            return x, y
+    raise ScenarioError(f"{scenario.name}: no free spot for a later visit")
+
+
+def revisit(scenario: Scenario, seed: int, min_move_m: float = 3.0) -> Scenario:
+    """The same world visited again later, the robot starting elsewhere (seeded pose).
+
+    Args:
+        scenario: the world of the first visit.
+        seed: picks the new start pose.
+        min_move_m: the new start is at least this far from the old one.
+
+    Returns:
+        The scenario with a new robot pose (and ``_revisit`` in its name).
+    """
+    import numpy as np
+
+    rng = np.random.default_rng(20_000 + seed)
+    x, y = _free_spots(scenario, rng, 1.0, [scenario.robot[:2]], min_move_m)
+    return replace(scenario, name=f"{scenario.name}_revisit", robot=(x, y, float(rng.uniform(-180.0, 180.0))))
+
+
+def goal_moved(scenario: Scenario, seed: int, min_move_m: float = 3.0) -> Scenario:
+    """The same world after someone moved the goal object at least ``min_move_m`` (seeded place).
+
+    Raises:
+        ScenarioError: the scenario has no goal object.
+    """
+    import numpy as np
+
+    goal = scenario.goal_object
+    if goal is None:
+        raise ScenarioError(f"{scenario.name} has no goal object to move")
+    rng = np.random.default_rng(30_000 + seed)
+    others = replace(scenario, objects=tuple(o for o in scenario.objects if o.name != goal.name))
+    x, y = _free_spots(others, rng, 1.2, [(goal.x, goal.y), scenario.robot[:2]], min_move_m)
+    moved = tuple(replace(o, x=x, y=y) if o.name == goal.name else o for o in scenario.objects)
+    return replace(scenario, name=f"{scenario.name}_moved", objects=moved)

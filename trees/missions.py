@@ -8,6 +8,7 @@ node) plus keyword parameters, and returns the root of a py_trees tree.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Optional, Sequence
 
 import py_trees
@@ -18,10 +19,12 @@ from behaviours.robot import Robot
 from behaviours.select_target import SelectTarget
 from perception.control import ServoGains
 from perception.detector import Detector
+from perception.memory import SpatialMemory
 from perception.vlm import Vlm
 from perception.vocabulary import detector_class_for
 from trees.approach import approach
 from trees.composition import beside_perception, continuous
+from trees.memory import go_there, memory_first
 from trees.patterns import build_pattern
 from trees.search import search, vantage_ring
 
@@ -38,7 +41,10 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
                 min_score: float = 0.35, max_speed: float = 0.4, max_yaw_rate: float = 1.0,
                 scan_yaw_rate: float = 0.6, query: Optional[str] = None, base_class: Optional[str] = None,
                 vlm: Optional[Vlm] = None, pattern: str = "sequential",
-                vlm_rate_hz: float = 0.3) -> py_trees.behaviour.Behaviour:
+                vlm_rate_hz: float = 0.3, memory: "SpatialMemory | str | Path | None" = None,
+                memory_local_budget_s: float = 60.0,
+                memory_stop_short_m: float = 1.5,
+                memory_goal_radius_m: float = 0.8) -> py_trees.behaviour.Behaviour:
     """Find an object, drive to it and stop in front of it.
 
     Without a ``query`` the object is simply the first of ``target_class`` (YOLO only)::
@@ -55,6 +61,11 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
     vlm_only). ``base_class`` is the detector class to look for; when not given it is mapped
     from the query (``perception.vocabulary``), and a query outside the detector's classes
     falls back to VLM locate.
+
+    With ``memory`` (a :class:`perception.memory.SpatialMemory` or a file path) the mission is
+    memory-first (``trees.memory``): recall the last verified sighting of the query, go
+    there, look, and search everywhere only when it is gone (marking the sighting stale);
+    a verified success is remembered. Memory needs a query and a verifying pattern.
 
     Losing the target during the approach makes Search fail its "target selected?" check
     again, which halts the approach (the servo commands zero) and resumes exploring.
@@ -77,6 +88,11 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
         vlm: the VLM client (needed with a query, except for ``yolo_only``).
         pattern: the hybrid pattern used with a query.
         vlm_rate_hz: VLM locate rate of the parallel and adaptive patterns.
+        memory: spatial memory, or the path of its file (opened, created when missing).
+        memory_local_budget_s: robot seconds for going to and looking at the recalled place.
+        memory_stop_short_m: how far from the recalled point the robot stops to look.
+        memory_goal_radius_m: at the recalled place, only candidates this near it count
+            (the object may have been nudged; the depth point is noisy at range).
 
     Returns:
         The mission's root behaviour.
@@ -93,10 +109,37 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
         if base_class is not None and classes and base_class not in classes:
             raise ValueError(f"base_class {base_class!r} is not a detector class ({', '.join(classes)})")
         resolved = base_class or detector_class_for(query, classes)
-        return build_pattern(pattern, robot, detector, vlm, query, resolved, vantage_points, budget_s,
-                             stop_distance_m=stop_distance_m, max_speed=max_speed, max_yaw_rate=max_yaw_rate,
-                             detect_rate_hz=detect_rate_hz, vlm_rate_hz=vlm_rate_hz, scan_yaw_rate=scan_yaw_rate,
-                             min_score=min_score)
+
+        def pattern_tree(points: Sequence[tuple[float, float]], budget: float,
+                         explore: Optional[py_trees.behaviour.Behaviour] = None,
+                         goal_radius_m: Optional[float] = None) -> py_trees.behaviour.Behaviour:
+            return build_pattern(pattern, robot, detector, vlm, query, resolved, points, budget,
+                                 stop_distance_m=stop_distance_m, max_speed=max_speed, max_yaw_rate=max_yaw_rate,
+                                 detect_rate_hz=detect_rate_hz, vlm_rate_hz=vlm_rate_hz,
+                                 scan_yaw_rate=scan_yaw_rate, min_score=min_score, explore=explore,
+                                 goal_radius_m=goal_radius_m)
+
+        if memory is None:
+            return pattern_tree(vantage_points, budget_s)
+        if pattern == "yolo_only":
+            raise ValueError("memory needs a verifying pattern: yolo_only never verifies, so it cannot remember")
+        if not (math.isfinite(memory_local_budget_s) and memory_local_budget_s > 0):
+            raise ValueError(f"memory_local_budget_s must be > 0, got {memory_local_budget_s!r}")
+        store = memory if isinstance(memory, SpatialMemory) else SpatialMemory(memory)
+        local = pattern_tree((), memory_local_budget_s, goal_radius_m=memory_goal_radius_m,
+                             explore=go_there(robot, store, stop_short_m=memory_stop_short_m,
+                                              max_speed=max(max_speed, 0.5), max_yaw_rate=max_yaw_rate,
+                                              scan_yaw_rate=scan_yaw_rate))
+        local.name = "LocalSearch"
+        full = pattern_tree(vantage_points, budget_s)
+        full.name = "FullSearch"
+        plan = memory_first(robot, store, query, resolved or "object", local, full)
+        root = SimTimeout(plan, robot, budget_s, name="MissionBudget")
+        root.pattern = f"{full.pattern}+memory"  # type: ignore[attr-defined]
+        root.memory = store  # type: ignore[attr-defined]
+        return root
+    if memory is not None:
+        raise ValueError("memory needs a query (only VLM-verified sightings are remembered); run with --query")
     if detector is None:
         raise ValueError("find_object without a query needs a detector")
     gains = ServoGains(max_vx=max_speed, max_wz=max_yaw_rate)

@@ -49,8 +49,10 @@ from trees.verify import check_candidate, verify
 PATTERNS = ("sequential", "parallel", "adaptive", "yolo_only", "vlm_only")
 
 
-def _explore(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float
-             ) -> py_trees.behaviour.Behaviour:
+def _explore(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float,
+             explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
+    if explore is not None:
+        return explore
     return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
         name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
                                                     MoveToVantage(robot, vantage_points)]))
@@ -66,26 +68,35 @@ def vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -> flo
     return min(scan_yaw_rate, 0.8 * hfov * vlm_rate_hz)
 
 
-def _search_with_sightings(robot: Robot, vantage_points, scan_yaw_rate: float, name: str = "Search"):
+def _search_with_sightings(robot: Robot, vantage_points, scan_yaw_rate: float, name: str = "Search",
+                           explore: Optional[py_trees.behaviour.Behaviour] = None):
     """Search that turns back to a VLM sighting for the detector to confirm."""
     return py_trees.composites.Selector(name=name, memory=False, children=[
         HaveTarget(name="TargetSelected?"),
         py_trees.composites.Sequence(name="BackToSighting", memory=False, children=[
             HaveSighting(), FaceSighting(robot)]),
-        _explore(robot, vantage_points, scan_yaw_rate),
+        _explore(robot, vantage_points, scan_yaw_rate, explore),
     ])
 
 
 def sequential(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class: str,
                vantage_points: Sequence[tuple[float, float]], gains: ServoGains, stop_distance_m: float,
-               detect_rate_hz: float = 10.0, scan_yaw_rate: float = 0.6, min_score: float = 0.35
-               ) -> py_trees.behaviour.Behaviour:
-    """YOLO candidates, each verified by the VLM, approached on the YOLO track, verified close up."""
+               detect_rate_hz: float = 10.0, scan_yaw_rate: float = 0.6, min_score: float = 0.35,
+               explore: Optional[py_trees.behaviour.Behaviour] = None,
+               goal_radius_m: Optional[float] = None) -> py_trees.behaviour.Behaviour:
+    """YOLO candidates, each verified by the VLM, approached on the YOLO track, verified close up.
+
+    With ``goal_radius_m`` (a memory-first local search) only candidates near ``/goal_point``,
+    where the query was verified before, are taken up; that memory stands in for the candidate
+    check, so they are approached at once, and the close-up verification still decides.
+    """
+    check = check_candidate(robot, vlm, query) if goal_radius_m is None else None
     return beside_perception(
-        continuous([Detect(robot, detector, rate_hz=detect_rate_hz), SelectTarget(base_class, min_score=min_score)]),
+        continuous([Detect(robot, detector, rate_hz=detect_rate_hz),
+                    SelectTarget(base_class, min_score=min_score, near_goal_m=goal_radius_m)]),
         py_trees.composites.Sequence(name="SearchApproachVerify", memory=False, children=[
-            search(robot, vantage_points, scan_yaw_rate=scan_yaw_rate),
-            approach(robot, stop_distance_m=stop_distance_m, gains=gains, check=check_candidate(robot, vlm, query)),
+            search(robot, vantage_points, scan_yaw_rate=scan_yaw_rate, explore=explore),
+            approach(robot, stop_distance_m=stop_distance_m, gains=gains, check=check),
             verify(robot, vlm, query),
         ]), name="Sequential")
 
@@ -93,14 +104,21 @@ def sequential(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_clas
 def parallel(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class: str,
              vantage_points: Sequence[tuple[float, float]], gains: ServoGains, stop_distance_m: float,
              detect_rate_hz: float = 10.0, vlm_rate_hz: float = 0.3, scan_yaw_rate: float = 0.6,
-             min_score: float = 0.35) -> py_trees.behaviour.Behaviour:
-    """YOLO and VLM locate side by side, merged on the blackboard by world position."""
+             min_score: float = 0.35, explore: Optional[py_trees.behaviour.Behaviour] = None,
+             goal_radius_m: Optional[float] = None) -> py_trees.behaviour.Behaviour:
+    """YOLO and VLM locate side by side, merged on the blackboard by world position.
+
+    With ``goal_radius_m`` (memory-first local search) the remembered, verified place stands
+    in for the VLM's sighting: a track may start near ``/goal_point`` without one.
+    """
     return beside_perception(
         continuous([Detect(robot, detector, rate_hz=detect_rate_hz),
                     LocateWithVlm(robot, vlm, query, rate_hz=vlm_rate_hz),
-                    SelectTarget(base_class, min_score=min_score, require_sighting=True)]),
+                    SelectTarget(base_class, min_score=min_score, require_sighting=goal_radius_m is None,
+                                 near_goal_m=goal_radius_m)]),
         py_trees.composites.Sequence(name="SearchApproachVerify", memory=False, children=[
-            _search_with_sightings(robot, vantage_points, vlm_scan_rate(robot, scan_yaw_rate, vlm_rate_hz)),
+            _search_with_sightings(robot, vantage_points, vlm_scan_rate(robot, scan_yaw_rate, vlm_rate_hz),
+                                   explore=explore),
             approach(robot, stop_distance_m=stop_distance_m, gains=gains),
             verify(robot, vlm, query),
         ]), name="Parallel")
@@ -109,7 +127,9 @@ def parallel(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
 def adaptive(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class: str,
              vantage_points: Sequence[tuple[float, float]], gains: ServoGains, stop_distance_m: float,
              detect_rate_hz: float = 10.0, vlm_rate_hz: float = 0.3, scan_yaw_rate: float = 0.6,
-             min_score: float = 0.35, phases: Optional[MissionPhases] = None) -> py_trees.behaviour.Behaviour:
+             min_score: float = 0.35, phases: Optional[MissionPhases] = None,
+             explore: Optional[py_trees.behaviour.Behaviour] = None,
+             goal_radius_m: Optional[float] = None) -> py_trees.behaviour.Behaviour:
     """VLM search -> YOLO approach -> VLM verify, the phase kept by a state machine."""
     phases = phases or MissionPhases(robot.now)
 
@@ -127,7 +147,7 @@ def adaptive(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
             py_trees.composites.Sequence(name="Found", memory=False, children=[HaveTarget(), then("found")]),
             py_trees.composites.Sequence(name="BackToSighting", memory=False, children=[
                 HaveSighting(), FaceSighting(robot)]),
-            _explore(robot, vantage_points, vlm_scan_rate(robot, scan_yaw_rate, vlm_rate_hz)),
+            _explore(robot, vantage_points, vlm_scan_rate(robot, scan_yaw_rate, vlm_rate_hz), explore),
         ]),
     ])
     approach_phase = py_trees.composites.Sequence(name="ApproachPhase", memory=False, children=[
@@ -152,7 +172,8 @@ def adaptive(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
     ])
     root = beside_perception(
         continuous([Detect(robot, detector, rate_hz=detect_rate_hz), vlm_in_search,
-                    SelectTarget(base_class, min_score=min_score, require_sighting=True)]),
+                    SelectTarget(base_class, min_score=min_score, require_sighting=goal_radius_m is None,
+                                 near_goal_m=goal_radius_m)]),
         py_trees.composites.Selector(name="ByPhase", memory=False, children=[
             search_phase, approach_phase, verify_phase, InPhase(phases, "done", name="Done?"),
         ]), name="Adaptive")
@@ -174,14 +195,16 @@ def yolo_only(robot: Robot, detector: Detector, base_class: str, vantage_points:
 
 def vlm_only(robot: Robot, vlm: Vlm, query: str, vantage_points: Sequence[tuple[float, float]],
              stop_distance_m: float, max_speed: float = 0.4, vlm_rate_hz: float = 0.5,
-             look_wait_s: float = 4.0) -> py_trees.behaviour.Behaviour:
+             look_wait_s: float = 4.0, explore: Optional[py_trees.behaviour.Behaviour] = None
+             ) -> py_trees.behaviour.Behaviour:
     """The baseline without a detector: turn a field of view, stand and ask, go to the sighting."""
     look_step = py_trees.composites.Sequence(name="TurnAndLook", memory=True, children=[
         Scan(robot, yaw_rate=0.6, sweep_rad=math.radians(60.0)), SimWait(robot, look_wait_s, name="LookWait")])
-    explore = py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
-        name="LookAroundThenMove", memory=True, children=[
-            py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
-            MoveToVantage(robot, vantage_points)]))
+    if explore is None:
+        explore = py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
+            name="LookAroundThenMove", memory=True, children=[
+                py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
+                MoveToVantage(robot, vantage_points)]))
     search_tree = py_trees.composites.Selector(name="Search", memory=False, children=[HaveSighting(), explore])
     go = py_trees.composites.Sequence(name="Approach", memory=False, children=[
         HaveSighting(), GoToSighting(robot, stop_distance_m=stop_distance_m, max_speed=max_speed), Stop(robot)])
@@ -195,8 +218,14 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
                   base_class: Optional[str], vantage_points: Sequence[tuple[float, float]], budget_s: float,
                   stop_distance_m: float = 0.65, max_speed: float = 0.4, max_yaw_rate: float = 1.0,
                   detect_rate_hz: float = 10.0, vlm_rate_hz: float = 0.3, scan_yaw_rate: float = 0.6,
-                  min_score: float = 0.35) -> py_trees.behaviour.Behaviour:
+                  min_score: float = 0.35, explore: Optional[py_trees.behaviour.Behaviour] = None,
+                  goal_radius_m: Optional[float] = None) -> py_trees.behaviour.Behaviour:
     """Builds one of :data:`PATTERNS` inside the mission's robot-clock budget.
+
+    ``explore`` replaces what the pattern does while it has found nothing (default: scan,
+    then the nearest unvisited vantage point); memory-first missions pass "go to the
+    remembered place, look around, give up" (``trees.memory``), with ``goal_radius_m`` so
+    that only candidates near that place are taken up.
 
     Raises:
         ValueError: unknown pattern, a pattern that needs a VLM without one, or ``yolo_only``
@@ -213,18 +242,21 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
     gains = ServoGains(max_vx=max_speed, max_wz=max_yaw_rate)
     if pattern == "sequential":
         tree = sequential(robot, detector, vlm, query, base_class, vantage_points, gains, stop_distance_m,
-                          detect_rate_hz, scan_yaw_rate, min_score)
+                          detect_rate_hz, scan_yaw_rate, min_score, explore=explore,
+                          goal_radius_m=goal_radius_m)
     elif pattern == "parallel":
         tree = parallel(robot, detector, vlm, query, base_class, vantage_points, gains, stop_distance_m,
-                        detect_rate_hz, vlm_rate_hz, scan_yaw_rate, min_score)
+                        detect_rate_hz, vlm_rate_hz, scan_yaw_rate, min_score, explore=explore,
+                        goal_radius_m=goal_radius_m)
     elif pattern == "adaptive":
         tree = adaptive(robot, detector, vlm, query, base_class, vantage_points, gains, stop_distance_m,
-                        detect_rate_hz, vlm_rate_hz, scan_yaw_rate, min_score)
+                        detect_rate_hz, vlm_rate_hz, scan_yaw_rate, min_score, explore=explore,
+                        goal_radius_m=goal_radius_m)
     elif pattern == "yolo_only":
         tree = yolo_only(robot, detector, base_class, vantage_points, gains, stop_distance_m, detect_rate_hz,
                          scan_yaw_rate, min_score)
     else:
-        tree = vlm_only(robot, vlm, query, vantage_points, stop_distance_m, max_speed)
+        tree = vlm_only(robot, vlm, query, vantage_points, stop_distance_m, max_speed, explore=explore)
     budget = SimTimeout(tree, robot, budget_s, name="MissionBudget")
     budget.pattern = pattern  # type: ignore[attr-defined]
     return budget

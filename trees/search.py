@@ -8,7 +8,7 @@ leaves that run before the subtree.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Optional, Sequence
 
 import py_trees
 
@@ -38,7 +38,8 @@ def vantage_ring(center: tuple[float, float], radius: float, count: int = 6,
 
 
 def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float = 0.6,
-           min_hits: int = 2, name: str = "Search") -> py_trees.behaviour.Behaviour:
+           min_hits: int = 2, name: str = "Search",
+           explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
     """Scan in place, then move to the nearest unvisited vantage point and scan again.
 
     Returns SUCCESS as soon as (and for as long as) a confirmed target is tracked, RUNNING
@@ -50,15 +51,15 @@ def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw
         scan_yaw_rate: rad/s of the in-place scan.
         min_hits: detections a track needs to count as a selected target.
         name: the subtree's name.
+        explore: what to do while no target is selected, instead of scanning and moving
+            between vantage points (memory-first missions go to a remembered place).
 
     Returns:
         The subtree's root.
     """
-    explore = py_trees.composites.Sequence(name="ScanThenMove", memory=True, children=[
-        Scan(robot, yaw_rate=scan_yaw_rate),
-        MoveToVantage(robot, vantage_points),
-    ])
+    if explore is None:
+        explore = py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
+            name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
+                                                        MoveToVantage(robot, vantage_points)]))
     return py_trees.composites.Selector(name=name, memory=False, children=[
-        HaveTarget(min_hits=min_hits, name="TargetSelected?"),
-        py_trees.decorators.Repeat(name="Explore", child=explore, num_success=-1),
-    ])
+        HaveTarget(min_hits=min_hits, name="TargetSelected?"), explore])

@@ -1,0 +1,120 @@
+"""Scenario tests of memory-first missions (SIMULATION, shipped YOLO model, simulated VLM).
+
+Episode 1 finds the red ball and writes the memory file; episode 2 is the same world later,
+the robot starting elsewhere, the file reopened. What is asserted is what the robot did:
+where it ended, what it recalled, marked stale and remembered, how much sim time it took,
+and that one seed gives one trace.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import pytest
+
+from perception.memory import SpatialMemory
+from perception.text_similarity import LexicalEmbedder
+from sim.episode import run_episode
+from sim.scenarios import get_scenario
+
+FIRST, REVISIT, MOVED = "red_among_distractors", "red_among_distractors_revisit", "red_ball_moved"
+
+
+def _near(point, obj, radius: float) -> bool:
+    return math.hypot(point[0] - obj.x, point[1] - obj.y) <= radius
+
+
+@pytest.fixture(scope="module")
+def first_visit(tmp_path_factory):
+    """Episode 1 with an empty memory file; returns the file and the summary."""
+    path = tmp_path_factory.mktemp("memory") / "memory.db"
+    episode = run_episode(FIRST, seed=3, memory=path)
+    return path, episode
+
+
+def _copy(path, tmp_path):
+    target = tmp_path / "memory.db"
+    shutil.copy(path, target)
+    return target
+
+
+def test_episode_one_finds_the_ball_and_writes_memory(first_visit):
+    path, episode = first_visit
+    s = episode.summary
+    assert s["outcome"] == "success" and s["stopped"], s
+    assert s["memory_recalled"] is None and s["memory_marked_stale"] == []
+    with SpatialMemory(path, embedder=LexicalEmbedder()) as memory:
+        (observation,) = memory.all()
+    assert observation.source == "vlm_verified" and observation.description == "red ball"
+    assert observation.label == "sports ball"
+    assert _near(observation.position, episode.scenario.object("red"), 0.5)
+
+
+def test_episode_two_goes_straight_back_and_beats_a_blind_search(first_visit, tmp_path):
+    path, _ = first_visit
+    blind = run_episode(REVISIT, seed=4).summary
+    recall = run_episode(REVISIT, seed=4, memory=_copy(path, tmp_path)).summary
+    assert blind["outcome"] == "success" and recall["outcome"] == "success", (blind, recall)
+    assert recall["stopped"] and recall["final_distance_m"] <= 1.0
+    assert recall["memory_recalled"]["description"] == "red ball"
+    assert recall["memory_marked_stale"] == []
+    ratio = blind["sim_time_s"] / recall["sim_time_s"]  # sim time is deterministic: so is the ratio
+    assert ratio >= 1.2, (blind["sim_time_s"], recall["sim_time_s"])  # measured 48.9 s / 36.8 s
+    assert len(recall["memory_remembered"]) == 1
+
+
+def test_memory_episode_is_deterministic(first_visit, tmp_path):
+    path, _ = first_visit
+    runs = []
+    for i in range(2):
+        folder = tmp_path / str(i)
+        folder.mkdir()
+        runs.append(run_episode(REVISIT, seed=4, memory=_copy(path, folder)).summary)
+    assert runs[0]["trace_sha256"] == runs[1]["trace_sha256"]
+    assert runs[0]["sim_time_s"] == runs[1]["sim_time_s"]
+
+
+def test_a_moved_ball_is_looked_for_marked_stale_searched_for_and_remembered_anew(first_visit, tmp_path):
+    path, first = first_visit
+    copy = _copy(path, tmp_path)
+    with SpatialMemory(copy, embedder=LexicalEmbedder()) as memory:
+        (old,) = memory.all()
+    episode = run_episode(MOVED, seed=5, memory=copy)
+    s = episode.summary
+    assert s["outcome"] == "success" and s["stopped"], s
+    assert s["memory_recalled"]["id"] == old.id
+    assert s["memory_marked_stale"] == [old.id]
+    (new,) = s["memory_remembered"]
+    moved_ball = episode.scenario.object("red")
+    assert _near(new["position"], moved_ball, 0.5)
+    assert not _near(new["position"], first.scenario.object("red"), 2.0)
+    with SpatialMemory(copy, embedder=LexicalEmbedder()) as memory:
+        assert memory.get(old.id).stale
+        latest = memory.latest_verified("red ball")
+        assert latest.observation.id == new["id"] and not latest.observation.stale
+    # It went to the old place first: its path came within the stop-short distance (1.5 m) of it.
+    path_xy = [tuple(float(v) for v in line.split()[-3:-1]) for line in episode.result.trace[1:]]
+    old_place = first.scenario.object("red")
+    assert min(math.hypot(x - old_place.x, y - old_place.y) for x, y in path_xy) <= 1.8
+
+
+def test_an_empty_memory_changes_nothing_but_remembering(tmp_path):
+    plain = run_episode(FIRST, seed=3, detector="truth").summary
+    with_memory = run_episode(FIRST, seed=3, detector="truth", memory=tmp_path / "new.db").summary
+    assert plain["outcome"] == with_memory["outcome"] == "success"
+    assert with_memory["memory_recalled"] is None and len(with_memory["memory_remembered"]) == 1
+
+
+def test_a_mission_that_cannot_verify_cannot_remember(tmp_path):
+    with pytest.raises(ValueError, match="verifying pattern"):
+        run_episode(FIRST, detector="truth", args={"pattern": "yolo_only"}, memory=tmp_path / "m.db")
+    with pytest.raises(ValueError, match="needs a query"):
+        run_episode("ball_in_view", detector="truth", memory=tmp_path / "m.db")
+
+
+def test_the_named_revisit_scenarios_share_the_first_world():
+    first, revisit, moved = (get_scenario(n) for n in (FIRST, REVISIT, MOVED))
+    assert first.objects == revisit.objects and first.robot != revisit.robot
+    assert [o.name for o in moved.objects] == [o.name for o in first.objects]
+    assert not _near((moved.object("red").x, moved.object("red").y), first.object("red"), 3.0)

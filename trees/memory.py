@@ -1,0 +1,83 @@
+"""Memory-first missions: recall, go to the last known place while looking, else search.
+
+Why: a robot that verified an object before should not search blindly for it again. This
+module wraps any verifying mission pattern (``trees.patterns``) in the memory-first plan::
+
+    MemoryFirst (sequence)
+      Find (selector)
+        FromMemory (sequence)
+          Recall            latest verified, not-stale sighting of the query -> /goal_point
+          LocalSearch       the pattern, its explore step replaced by GoThere:
+                              GoToPoint (stop short, face it) -> Scan one turn
+                              -> MarkStale -> NotHere (fail)
+                            Perception runs all the way and only candidates near the
+                            recalled place are taken up, so the object is checked and
+                            approached as soon as it comes into view. Own time budget.
+        FullSearch          the pattern as it runs without memory
+      Remember              the verified target's world point -> memory
+
+When memory holds nothing for the query, Recall fails at once and the mission is the plain
+pattern (plus Remember). Every success is verified by the VLM before it is remembered.
+"""
+
+from __future__ import annotations
+
+import py_trees
+
+from behaviours.go_to_point import GoToPoint
+from behaviours.recall import MarkStale, Recall
+from behaviours.remember import Remember
+from behaviours.robot import Robot
+from behaviours.scan import Scan
+from perception.memory import SpatialMemory
+
+
+def go_there(robot: Robot, memory: SpatialMemory, stop_short_m: float = 1.5, go_timeout_s: float = 40.0,
+             max_speed: float = 0.5, max_yaw_rate: float = 1.0, scan_yaw_rate: float = 0.6
+             ) -> py_trees.behaviour.Behaviour:
+    """The local explore step: drive to the recalled place, look around once, mark it stale, give up.
+
+    Args:
+        robot: the robot.
+        memory: the spatial memory (MarkStale writes it).
+        stop_short_m: GoToPoint stops this far from the recalled point.
+        go_timeout_s: robot seconds GoToPoint may take.
+        max_speed: GoToPoint speed, m/s.
+        max_yaw_rate: GoToPoint yaw rate, rad/s.
+        scan_yaw_rate: rad/s of the look-around.
+
+    Returns:
+        A sequence that never succeeds: it ends in FAILURE ("not here") unless something
+        above pre-empts it because a target was selected.
+    """
+    return py_trees.composites.Sequence(name="GoThere", memory=True, children=[
+        GoToPoint(robot, stop_short_m=stop_short_m, timeout_s=go_timeout_s, max_speed=max_speed,
+                  max_yaw_rate=max_yaw_rate),
+        Scan(robot, yaw_rate=scan_yaw_rate, name="LookAround"),
+        MarkStale(memory, robot),
+        py_trees.behaviours.Failure(name="NotHere"),
+    ])
+
+
+def memory_first(robot: Robot, memory: SpatialMemory, query: str, label: str,
+                 local_search: py_trees.behaviour.Behaviour,
+                 full_search: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
+    """Builds the memory-first plan around two instances of one pattern.
+
+    Args:
+        robot: the robot.
+        memory: the spatial memory (read by Recall, written by Remember).
+        query: the user's words.
+        label: the detector class of the object (recall and remember use it).
+        local_search: the pattern built with :func:`go_there` as its explore step and
+            ``goal_radius_m`` set, bounded in time.
+        full_search: the pattern to run when memory did not help.
+
+    Returns:
+        The plan's root (without a mission budget; the caller adds one).
+    """
+    from_memory = py_trees.composites.Sequence(name="FromMemory", memory=True, children=[
+        Recall(memory, query, label=label), local_search])
+    find = py_trees.composites.Selector(name="Find", memory=True, children=[from_memory, full_search])
+    return py_trees.composites.Sequence(name="MemoryFirst", memory=True, children=[
+        find, Remember(memory, robot, query, label)])
