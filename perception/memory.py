@@ -164,7 +164,6 @@ class SpatialMemory:
         self.path = Path(path)
         check_memory_file(self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.embedder = embedder if embedder is not None else default_embedder()
         try:
             self._db = sqlite3.connect(str(self.path), isolation_level=None)
         except sqlite3.Error as error:
@@ -173,6 +172,8 @@ class SpatialMemory:
             self._check_and_migrate()
             self._db.execute(f"PRAGMA synchronous={'FULL' if durable else 'NORMAL'}")
             self._db.execute("PRAGMA foreign_keys=ON")
+            # The model loads only once the file is known to be good: a bad file fails fast.
+            self.embedder = embedder if embedder is not None else default_embedder()
             self._load_descriptions()
         except MemoryFileError:
             self._db.close()

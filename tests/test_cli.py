@@ -104,3 +104,33 @@ def test_make_dataset_writes_a_small_dataset(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "ds" / "data.yaml").is_file()
     assert len(list((tmp_path / "ds" / "images" / "train").glob("*.png"))) == 2
+
+
+def test_memory_run_remembers_then_recalls(tmp_path):
+    path = tmp_path / "memory.db"
+    first = treehound("run", "--scenario", "red_among_distractors", "--detector", "truth", "--memory", str(path),
+                      "--quiet", "--json")
+    assert first.returncode == 0, first.stderr
+    summary = json.loads(first.stdout.strip().splitlines()[-1])
+    assert summary["outcome"] == "success" and len(summary["memory_remembered"]) == 1
+    second = treehound("run", "--scenario", "red_among_distractors_revisit", "--detector", "truth",
+                       "--memory", str(path))
+    assert second.returncode == 0, second.stderr
+    assert "memory: recalled 'red ball'" in second.stdout and "GoToPoint" in second.stdout
+
+
+@pytest.mark.parametrize("content", [b"not a database at all", b"SQLite format 3\x00" + b"\x00" * 84 + b"junk"])
+def test_bad_memory_file_is_a_one_line_error_and_is_left_alone(tmp_path, content):
+    path = tmp_path / "memory.db"
+    path.write_bytes(content)
+    proc = treehound("run", "--scenario", "red_among_distractors", "--memory", str(path), "--quiet")
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("treehound: error:") and str(path) in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert path.read_bytes() == content
+
+
+def test_memory_without_a_query_is_refused(tmp_path):
+    proc = treehound("run", "--scenario", "ball_in_view", "--memory", str(tmp_path / "m.db"), "--quiet")
+    assert proc.returncode == 2 and "needs a query" in proc.stderr
+    assert not (tmp_path / "m.db").exists()

@@ -8,7 +8,7 @@ module wraps any verifying mission pattern (``trees.patterns``) in the memory-fi
         FromMemory (sequence)
           Recall            latest verified, not-stale sighting of the query -> /goal_point
           LocalSearch       the pattern, its explore step replaced by GoThere:
-                              GoToPoint (stop short, face it) -> Scan one turn
+                              GoToPoint (stop short, face it) -> look for a moment
                               -> MarkStale -> NotHere (fail)
                             Perception runs all the way and only candidates near the
                             recalled place are taken up, so the object is checked and
@@ -18,6 +18,10 @@ module wraps any verifying mission pattern (``trees.patterns``) in the memory-fi
 
 When memory holds nothing for the query, Recall fails at once and the mission is the plain
 pattern (plus Remember). Every success is verified by the VLM before it is remembered.
+
+A sighting is marked stale only when the robot got there and looked at the place without
+finding it (and the VLM rejected nothing there, see ``behaviours.recall``): a leg that timed
+out, or a local budget that ran out, says nothing about whether the object is still there.
 """
 
 from __future__ import annotations
@@ -28,14 +32,19 @@ from behaviours.go_to_point import GoToPoint
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
 from behaviours.robot import Robot
-from behaviours.scan import Scan
+from behaviours.wait import SimWait
 from perception.memory import SpatialMemory
 
 
 def go_there(robot: Robot, memory: SpatialMemory, stop_short_m: float = 1.5, go_timeout_s: float = 40.0,
-             max_speed: float = 0.5, max_yaw_rate: float = 1.0, scan_yaw_rate: float = 0.6
+             max_speed: float = 0.5, max_yaw_rate: float = 1.0, look_s: float = 2.0
              ) -> py_trees.behaviour.Behaviour:
-    """The local explore step: drive to the recalled place, look around once, mark it stale, give up.
+    """The local explore step: drive to the recalled place, look at it, mark it stale, give up.
+
+    Only candidates near the place count in the local search, and from ``stop_short_m``
+    away, facing it, all of them are in view: looking means standing still for ``look_s``
+    (several detector frames), not turning round. The full search that follows starts with
+    a full turn from there, which finds an object moved only a little.
 
     Args:
         robot: the robot.
@@ -44,7 +53,7 @@ def go_there(robot: Robot, memory: SpatialMemory, stop_short_m: float = 1.5, go_
         go_timeout_s: robot seconds GoToPoint may take.
         max_speed: GoToPoint speed, m/s.
         max_yaw_rate: GoToPoint yaw rate, rad/s.
-        scan_yaw_rate: rad/s of the look-around.
+        look_s: robot seconds to look at the place.
 
     Returns:
         A sequence that never succeeds: it ends in FAILURE ("not here") unless something
@@ -53,7 +62,7 @@ def go_there(robot: Robot, memory: SpatialMemory, stop_short_m: float = 1.5, go_
     return py_trees.composites.Sequence(name="GoThere", memory=True, children=[
         GoToPoint(robot, stop_short_m=stop_short_m, timeout_s=go_timeout_s, max_speed=max_speed,
                   max_yaw_rate=max_yaw_rate),
-        Scan(robot, yaw_rate=scan_yaw_rate, name="LookAround"),
+        SimWait(robot, look_s, name="LookThere"),
         MarkStale(memory, robot),
         py_trees.behaviours.Failure(name="NotHere"),
     ])
