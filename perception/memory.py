@@ -360,16 +360,9 @@ class SpatialMemory:
                    include_stale: bool) -> list[Observation]:
         sql = (f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d ON d.id = o.description_id "
                "WHERE o.description_id = ?")
-        params: list = [description_id]
-        if not include_stale:
-            sql += " AND o.stale = 0"
-        if source is not None:
-            sql += " AND o.source = ?"
-            params.append(source)
-        if label is not None:
-            sql += " AND o.label = ?"
-            params.append(label)
-        sql += " ORDER BY o.stamp DESC, o.id DESC LIMIT ?"
+        where, params = _filters(include_stale, source, label)
+        sql += where + " ORDER BY o.stamp DESC, o.id DESC LIMIT ?"
+        params = [description_id] + params
         params.append(limit)
         return [_row_to_observation(r) for r in self._db.execute(sql, params)]
 
@@ -436,23 +429,30 @@ class SpatialMemory:
         sql = (f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d ON d.id = o.description_id "
                "WHERE o.cell_x BETWEEN ? AND ? AND o.cell_y BETWEEN ? AND ? "
                "AND (o.x - ?) * (o.x - ?) + (o.y - ?) * (o.y - ?) <= ?")
-        params: list = [_cell(x - radius_m), _cell(x + radius_m), _cell(y - radius_m), _cell(y + radius_m),
-                        x, x, y, y, radius_m * radius_m]
-        if not include_stale:
-            sql += " AND o.stale = 0"
-        if label is not None:
-            sql += " AND o.label = ?"
-            params.append(label)
-        if source is not None:
-            sql += " AND o.source = ?"
-            params.append(source)
-        found = [_row_to_observation(r) for r in self._db.execute(sql, params)]
+        where, extra = _filters(include_stale, source, label)
+        params = [_cell(x - radius_m), _cell(x + radius_m), _cell(y - radius_m), _cell(y + radius_m),
+                  x, x, y, y, radius_m * radius_m] + extra
+        found = [_row_to_observation(r) for r in self._db.execute(sql + where, params)]
         found.sort(key=lambda o: (math.hypot(o.position[0] - x, o.position[1] - y), o.id))
         return found
 
     def integrity_check(self) -> str:
         """``PRAGMA integrity_check``: ``"ok"`` for a sound file."""
         return str(self._db.execute("PRAGMA integrity_check").fetchone()[0])
+
+
+def _filters(include_stale: bool, source: Optional[str], label: Optional[str]) -> tuple[str, list]:
+    """The optional ``AND`` clauses of an observation query, with their parameters."""
+    where, params = "", []
+    if not include_stale:
+        where += " AND o.stale = 0"
+    if source is not None:
+        where += " AND o.source = ?"
+        params.append(source)
+    if label is not None:
+        where += " AND o.label = ?"
+        params.append(label)
+    return where, params
 
 
 class _Transaction:

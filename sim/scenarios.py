@@ -279,6 +279,10 @@ _DISTRACTORS = [
     {"name": "suitcase", "class": "suitcase", "color": "brown", "x": 3.6, "y": 3.4},
 ]
 
+#: The blue and green balls of red_among_distractors (and its later visits).
+_OTHER_BALLS = [_ball("blue", 0.2, -0.6, "blue"), _ball("green", 0.8, 1.6, "green")]
+_REVISIT_POSE = {"x": -1.0, "y": 3.8, "yaw_deg": 90.0}
+
 _REGISTRY: dict[str, dict] = {
     "ball_in_view": {
         "name": "ball_in_view",
@@ -312,8 +316,7 @@ _REGISTRY: dict[str, dict] = {
         "name": "red_among_distractors",
         "description": "Red, blue and green balls: find the red one and refuse the others.",
         "robot": {"x": -3.0, "y": -1.0, "yaw_deg": 20.0},
-        "objects": [_ball("blue", 0.2, -0.6, "blue"), _ball("green", 0.8, 1.6, "green"),
-                    _ball("red", 2.4, -2.2, "red")] + _DISTRACTORS,
+        "objects": _OTHER_BALLS + [_ball("red", 2.4, -2.2, "red")] + _DISTRACTORS,
         "goal": "red",
         "query": "red ball",
     },
@@ -329,18 +332,16 @@ _REGISTRY: dict[str, dict] = {
     "red_among_distractors_revisit": {
         "name": "red_among_distractors_revisit",
         "description": "red_among_distractors visited again, the robot starting by the far wall, facing it.",
-        "robot": {"x": -1.0, "y": 3.8, "yaw_deg": 90.0},
-        "objects": [_ball("blue", 0.2, -0.6, "blue"), _ball("green", 0.8, 1.6, "green"),
-                    _ball("red", 2.4, -2.2, "red")] + _DISTRACTORS,
+        "robot": _REVISIT_POSE,
+        "objects": _OTHER_BALLS + [_ball("red", 2.4, -2.2, "red")] + _DISTRACTORS,
         "goal": "red",
         "query": "red ball",
     },
     "red_ball_moved": {
         "name": "red_ball_moved",
         "description": "red_among_distractors after the red ball was moved across the room (memory is out of date).",
-        "robot": {"x": -1.0, "y": 3.8, "yaw_deg": 90.0},
-        "objects": [_ball("blue", 0.2, -0.6, "blue"), _ball("green", 0.8, 1.6, "green"),
-                    _ball("red", -1.8, -3.0, "red")] + _DISTRACTORS,
+        "robot": _REVISIT_POSE,
+        "objects": _OTHER_BALLS + [_ball("red", -1.8, -3.0, "red")] + _DISTRACTORS,
         "goal": "red",
         "query": "red ball",
     },
