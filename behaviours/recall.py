@@ -19,7 +19,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.robot import Robot
-from perception.memory import MemoryHit, SpatialMemory
+from perception.memory import MemoryFileError, MemoryHit, MemoryWriteError, SpatialMemory
 
 
 class Recall(py_trees.behaviour.Behaviour):
@@ -36,7 +36,7 @@ class Recall(py_trees.behaviour.Behaviour):
 
     Returns:
         SUCCESS with a hit (its position becomes the goal point); FAILURE when memory holds
-        nothing for the description.
+        nothing for the description, or cannot be read (the mission searches instead).
     """
 
     def __init__(self, memory: SpatialMemory, description: str, label: Optional[str] = None,
@@ -57,11 +57,16 @@ class Recall(py_trees.behaviour.Behaviour):
         self.blackboard.set(keys.GOAL_POINT.name, None, overwrite=True)
 
     def update(self) -> py_trees.common.Status:
-        hit = self.memory.latest_verified(self.description, min_similarity=self.min_similarity, label=self.label)
+        why_not = f"nothing remembered for {self.description!r}"
+        try:
+            hit = self.memory.latest_verified(self.description, min_similarity=self.min_similarity,
+                                              label=self.label)
+        except MemoryFileError as error:
+            hit, why_not = None, f"memory unreadable ({error}); searching instead"
         self.blackboard.set(keys.MEMORY_HIT.name, hit, overwrite=True)
         if hit is None:
             self.blackboard.set(keys.GOAL_POINT.name, None, overwrite=True)
-            self.feedback_message = f"nothing remembered for {self.description!r}"
+            self.feedback_message = why_not
             return py_trees.common.Status.FAILURE
         x, y = hit.observation.xy
         self.blackboard.set(keys.GOAL_POINT.name, (x, y), overwrite=True)
@@ -107,7 +112,11 @@ class MarkStale(py_trees.behaviour.Behaviour):
         if any(math.hypot(p[0] - x, p[1] - y) <= self.keep_radius_m for p in rejected):
             self.feedback_message = "something else is there: sighting kept"
             return py_trees.common.Status.SUCCESS
-        self.memory.mark_stale(hit.observation.id, self.robot.now())
+        try:
+            self.memory.mark_stale(hit.observation.id, self.robot.now())
+        except MemoryWriteError as error:
+            self.feedback_message = f"not there, but could not mark it stale: {error}"
+            return py_trees.common.Status.SUCCESS
         self.marked.append(hit.observation.id)
         self.feedback_message = f"not at ({x:+.2f}, {y:+.2f}) any more: marked stale"
         return py_trees.common.Status.SUCCESS

@@ -13,7 +13,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.robot import Robot
-from perception.memory import Observation, SpatialMemory
+from perception.memory import MemoryWriteError, Observation, SpatialMemory
 from perception.types import Verdict
 
 
@@ -31,8 +31,9 @@ class Remember(py_trees.behaviour.Behaviour):
         frame: the frame of the world points (``"world"`` in simulation).
 
     Returns:
-        SUCCESS once stored; FAILURE when nothing verified has a world point (nothing is
-        written: an unverified place is never remembered as verified).
+        SUCCESS once stored, or when the store refused the write (the object was found; the
+        feedback says what was lost); FAILURE when nothing verified has a world point
+        (nothing is written: an unverified place is never remembered as verified).
     """
 
     def __init__(self, memory: SpatialMemory, robot: Robot, description: str, label: str, frame: str = "world",
@@ -58,8 +59,12 @@ class Remember(py_trees.behaviour.Behaviour):
                 self.feedback_message = "nothing verified to remember"
                 return py_trees.common.Status.FAILURE
             point, confidence = verified[-1], 0.5
-        observation = self.memory.remember(self.label, self.description, point, self.robot.now(), "vlm_verified",
-                                           max(0.0, min(1.0, confidence)), frame=self.frame)
+        try:
+            observation = self.memory.remember(self.label, self.description, point, self.robot.now(),
+                                               "vlm_verified", max(0.0, min(1.0, confidence)), frame=self.frame)
+        except MemoryWriteError as error:
+            self.feedback_message = f"found, but not remembered: {error}"
+            return py_trees.common.Status.SUCCESS
         self.stored.append(observation)
         self.feedback_message = f"remembered {self.description!r} at ({point[0]:+.2f}, {point[1]:+.2f})"
         return py_trees.common.Status.SUCCESS

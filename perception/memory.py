@@ -74,6 +74,10 @@ class MemoryFileError(Exception):
     """The file at the memory path cannot be used (corrupt, foreign or newer); it was not modified."""
 
 
+class MemoryWriteError(Exception):
+    """A write the database refused (disk full, file gone read-only, store closed); nothing of it was kept."""
+
+
 @dataclass(frozen=True)
 class Observation:
     """One remembered sighting.
@@ -112,6 +116,20 @@ class MemoryHit:
     observation: Observation
     similarity: float
     score: float
+
+
+def _reads(method):
+    """Turns SQLite's errors of a read (file corrupted or removed under us, store closed) into
+    :class:`MemoryFileError`, so callers handle one documented error."""
+    import functools
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except sqlite3.Error as error:
+            raise MemoryFileError(f"could not read {self.path}: {error}") from error
+    return wrapper
 
 
 def recency_weight(age_s: float, half_life_s: float) -> float:
@@ -267,6 +285,7 @@ class SpatialMemory:
         Raises:
             ValueError: empty text, a non-finite position or stamp, an unknown source, or a
                 confidence outside [0, 1].
+            MemoryWriteError: the database refused the write (nothing was kept).
         """
         return self.remember_many([(label, description, position, stamp, source, confidence, frame)])[0]
 
@@ -288,9 +307,11 @@ class SpatialMemory:
                     stored.append(Observation(id=int(cursor.lastrowid), label=label, description=text,
                                               position=(x, y, z), stamp=stamp, source=source,
                                               confidence=confidence, frame=frame))
-        except BaseException:
+        except BaseException as error:
             for _, text, _ in self._pending_descriptions:  # rolled back: forget them here too
                 self._id_of_text.pop(text, None)
+            if isinstance(error, sqlite3.Error):
+                raise MemoryWriteError(f"could not write to {self.path}: {error}") from error
             raise
         if self._pending_descriptions:
             self._description_ids.extend(i for i, _, _ in self._pending_descriptions)
@@ -303,12 +324,16 @@ class SpatialMemory:
 
         Raises:
             KeyError: no such observation.
+            MemoryWriteError: the database refused the write.
         """
-        with self._transaction():
-            cursor = self._db.execute("UPDATE observations SET stale = 1, stale_stamp = ? WHERE id = ?",
-                                      (float(stamp), int(observation_id)))
-            if cursor.rowcount == 0:
-                raise KeyError(f"no observation with id {observation_id}")
+        try:
+            with self._transaction():
+                cursor = self._db.execute("UPDATE observations SET stale = 1, stale_stamp = ? WHERE id = ?",
+                                          (float(stamp), int(observation_id)))
+                if cursor.rowcount == 0:
+                    raise KeyError(f"no observation with id {observation_id}")
+        except sqlite3.Error as error:
+            raise MemoryWriteError(f"could not write to {self.path}: {error}") from error
 
     # ------------------------------------------------------------------ reading
 
@@ -320,6 +345,7 @@ class SpatialMemory:
         value = self._db.execute("SELECT MAX(stamp) FROM observations").fetchone()[0]
         return 0.0 if value is None else float(value)
 
+    @_reads
     def get(self, observation_id: int) -> Observation:
         """The observation with this id (KeyError when there is none)."""
         row = self._db.execute(f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d "
@@ -328,6 +354,7 @@ class SpatialMemory:
             raise KeyError(f"no observation with id {observation_id}")
         return _row_to_observation(row)
 
+    @_reads
     def all(self) -> list[Observation]:
         """Every observation, oldest first."""
         rows = self._db.execute(f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d "
@@ -366,6 +393,7 @@ class SpatialMemory:
         params.append(limit)
         return [_row_to_observation(r) for r in self._db.execute(sql, params)]
 
+    @_reads
     def query_text(self, text: str, now: float, k: int = 5, min_similarity: Optional[float] = None,
                    half_life_s: float = 3600.0, source: Optional[str] = None, label: Optional[str] = None,
                    include_stale: bool = False, max_descriptions: int = 32) -> list[MemoryHit]:
@@ -394,6 +422,7 @@ class SpatialMemory:
         hits.sort(key=lambda h: (-h.score, -h.observation.stamp, -h.observation.id))
         return hits[:k]
 
+    @_reads
     def latest_verified(self, description: str, min_similarity: Optional[float] = None, margin: float = 0.05,
                         label: Optional[str] = None) -> Optional[MemoryHit]:
         """The latest VLM-verified, not-stale sighting of a description, or None.
@@ -415,6 +444,7 @@ class SpatialMemory:
                     best = MemoryHit(observation, similarity, similarity)
         return best
 
+    @_reads
     def query_near(self, x: float, y: float, radius_m: float, include_stale: bool = False,
                    label: Optional[str] = None, source: Optional[str] = None) -> list[Observation]:
         """Observations within ``radius_m`` (planar) of ``(x, y)``, nearest first.

@@ -133,3 +133,27 @@ def test_go_to_point_without_a_goal_fails_and_bad_parameters_are_refused():
             GoToPoint(robot, timeout_s=0.0)
         with pytest.raises(ValueError, match="stop_short_m"):
             GoToPoint(robot, stop_short_m=-1.0)
+
+
+def test_a_store_that_refuses_writes_never_crashes_the_tick(tmp_path):
+    memory = SpatialMemory(tmp_path / "memory.db", embedder=LexicalEmbedder())
+    seen = memory.remember("sports ball", "red ball", (1.0, 1.0, 0.15), 5.0, "vlm_verified", 0.9)
+    assert _tick(Recall(memory, "red ball")) == S.SUCCESS
+    memory.close()  # from here on every write fails
+    _board(rejected_points=(), verdict=Verdict(match=True, confidence=0.9, reason="", track_id=1, stamp=6.0,
+                                               world_point=(1.0, 1.0, 0.15)), verified_points=())
+    mark = MarkStale(memory, Clock(9.0))
+    assert _tick(mark) == S.SUCCESS and mark.marked == [] and "could not mark" in mark.feedback_message
+    remember = Remember(memory, Clock(9.0), "red ball", "sports ball")
+    assert _tick(remember) == S.SUCCESS and remember.stored == [] and "not remembered" in remember.feedback_message
+    with SpatialMemory(tmp_path / "memory.db", embedder=LexicalEmbedder()) as reopened:
+        assert [o.id for o in reopened.all()] == [seen.id] and not reopened.get(seen.id).stale
+
+
+def test_an_unreadable_store_makes_recall_fail_so_the_mission_searches(tmp_path):
+    memory = SpatialMemory(tmp_path / "memory.db", embedder=LexicalEmbedder())
+    memory.remember("sports ball", "red ball", (1.0, 1.0, 0.15), 5.0, "vlm_verified", 0.9)
+    memory.close()
+    recall = Recall(memory, "red ball")
+    assert _tick(recall) == S.FAILURE and "memory unreadable" in recall.feedback_message
+    assert py_trees.blackboard.Blackboard.storage[keys.GOAL_POINT.name] is None
