@@ -48,13 +48,14 @@ class Episode:
 
 def memory_summary(root: py_trees.behaviour.Behaviour) -> dict:
     """What a memory-first mission did with its memory: recalled, marked stale, remembered."""
+    from behaviours import keys
     from behaviours.recall import MarkStale, Recall
     from behaviours.remember import Remember
 
     summary: dict = {"memory_recalled": None, "memory_marked_stale": [], "memory_remembered": []}
     for node in root.iterate():
         if isinstance(node, Recall):
-            hit = py_trees.blackboard.Blackboard.storage.get("/memory_hit")
+            hit = py_trees.blackboard.Blackboard.storage.get(keys.MEMORY_HIT.name)
             summary["memory_recalled"] = None if hit is None else {
                 "id": hit.observation.id, "description": hit.observation.description,
                 "position": [round(v, 3) for v in hit.observation.position], "similarity": round(hit.similarity, 3)}
