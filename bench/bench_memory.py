@@ -21,6 +21,7 @@ Run: ``.venv/bin/python bench/bench_memory.py [--sizes 10000,100000] [--worlds 2
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import statistics
 import tempfile
 import time
@@ -124,7 +125,9 @@ def world(job: tuple[int, str, bool]) -> dict:
 
 def mission_bench(worlds: int, moved: int, detector: str, jobs: int) -> None:
     work = [(s, detector, False) for s in range(worlds)] + [(s, detector, True) for s in range(moved)]
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    # spawn, not fork: the store benchmark may have started torch's thread pools in this process,
+    # and a forked child of a threaded torch can hang.
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         rows = list(pool.map(world, work))
     print(f"\nmissions: sequential pattern, detector {detector}, simulated VLM; episode 2 starts the robot elsewhere")
     for label, subset in (("object not moved", [r for r in rows if not r["moved"]]),
