@@ -55,8 +55,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         exclusion_radius_m: candidates this close to a rejected point are ignored.
         require_sighting: only start a track near the VLM's latest sighting.
         sighting_radius_m: how near counts, metres.
-        near_goal_m: only start a track within this of ``/goal_point``, and drop one that
-            moves beyond 1.5 times this from it (None: anywhere).
+        near_goal_m: only start a track within this of ``/goal_point`` (None: anywhere).
 
     Returns:
         SUCCESS every tick; whether a target exists is ``/target_track`` (see ``HaveTarget``).
@@ -141,10 +140,6 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
         if self.tracker.active and near_any(self._world_point, rejected, self.exclusion_radius_m):
             self.tracker.reset()  # the VLM rejected what we were tracking
-        if self.tracker.active and self.near_goal_m is not None and self._world_point is not None:
-            goal = keys.read(self.blackboard, keys.GOAL_POINT)
-            if goal is None or not near_any(self._world_point, [goal], 1.5 * self.near_goal_m):
-                self.tracker.reset()  # the track slid onto another object, away from the goal
         measurement = self._measurement(detections, observation)
         was_active = self.tracker.active
         box = self.tracker.step(observation.stamp, measurement.box if measurement else None)
