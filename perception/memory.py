@@ -254,7 +254,8 @@ class SpatialMemory:
 
     # ------------------------------------------------------------------ writing
 
-    def _description_id(self, text: str, vectors: dict[str, np.ndarray]) -> int:
+    def _description_id(self, text: str, vectors: dict[str, np.ndarray],
+                        added: list[tuple[int, str, np.ndarray]]) -> int:
         found = self._id_of_text.get(text)
         if found is not None:
             return found
@@ -262,7 +263,7 @@ class SpatialMemory:
         cursor = self._db.execute("INSERT INTO descriptions (text) VALUES (?)", (text,))
         new_id = int(cursor.lastrowid)
         self._db.execute("INSERT INTO embeddings VALUES (?, ?, ?)", (new_id, self.embedder.name, vector.tobytes()))
-        self._pending_descriptions.append((new_id, text, vector))
+        added.append((new_id, text, vector))
         self._id_of_text[text] = new_id
         return new_id
 
@@ -294,12 +295,12 @@ class SpatialMemory:
         checked = [_validated(*row) for row in rows]
         new_texts = list(dict.fromkeys(row[1] for row in checked if row[1] not in self._id_of_text))
         vectors = dict(zip(new_texts, self.embedder.encode(new_texts).astype(np.float32))) if new_texts else {}
-        self._pending_descriptions: list[tuple[int, str, np.ndarray]] = []
+        added: list[tuple[int, str, np.ndarray]] = []
         stored = []
         try:
             with self._transaction():
                 for label, text, (x, y, z), stamp, source, confidence, frame in checked:
-                    description_id = self._description_id(text, vectors)
+                    description_id = self._description_id(text, vectors, added)
                     cursor = self._db.execute(
                         "INSERT INTO observations (description_id, label, x, y, z, cell_x, cell_y, stamp, source, "
                         "confidence, frame) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -308,15 +309,15 @@ class SpatialMemory:
                                               position=(x, y, z), stamp=stamp, source=source,
                                               confidence=confidence, frame=frame))
         except BaseException as error:
-            for _, text, _ in self._pending_descriptions:  # rolled back: forget them here too
+            for _, text, _ in added:  # rolled back: forget them here too
                 self._id_of_text.pop(text, None)
             if isinstance(error, sqlite3.Error):
                 raise MemoryWriteError(f"could not write to {self.path}: {error}") from error
             raise
-        if self._pending_descriptions:
-            self._description_ids.extend(i for i, _, _ in self._pending_descriptions)
-            self._texts.extend(t for _, t, _ in self._pending_descriptions)
-            self._matrix = np.vstack([self._matrix] + [v[None, :] for _, _, v in self._pending_descriptions])
+        if added:
+            self._description_ids.extend(i for i, _, _ in added)
+            self._texts.extend(t for _, t, _ in added)
+            self._matrix = np.vstack([self._matrix] + [v[None, :] for _, _, v in added])
         return stored
 
     def mark_stale(self, observation_id: int, stamp: float) -> None:

@@ -128,7 +128,7 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
         store = memory if isinstance(memory, SpatialMemory) else SpatialMemory(memory)
         local = pattern_tree((), memory_local_budget_s, goal_radius_m=memory_goal_radius_m,
                              explore=go_there(robot, store, stop_short_m=memory_stop_short_m,
-                                              max_speed=max(max_speed, 0.5), max_yaw_rate=max_yaw_rate))
+                                              max_yaw_rate=max_yaw_rate))
         local.name = "LocalSearch"
         full = pattern_tree(vantage_points, budget_s)
         full.name = "FullSearch"

@@ -43,7 +43,7 @@ from perception.detector import Detector
 from perception.vlm import Vlm
 from trees.approach import approach
 from trees.composition import beside_perception, continuous
-from trees.search import search
+from trees.search import scan_and_move, search
 from trees.verify import check_candidate, verify
 
 PATTERNS = ("sequential", "parallel", "adaptive", "yolo_only", "vlm_only")
@@ -51,11 +51,7 @@ PATTERNS = ("sequential", "parallel", "adaptive", "yolo_only", "vlm_only")
 
 def _explore(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float,
              explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
-    if explore is not None:
-        return explore
-    return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
-        name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
-                                                    MoveToVantage(robot, vantage_points)]))
+    return explore if explore is not None else scan_and_move(robot, vantage_points, scan_yaw_rate)
 
 
 def vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -> float:

@@ -37,6 +37,15 @@ def vantage_ring(center: tuple[float, float], radius: float, count: int = 6,
              center[1] + radius * math.sin(phase_rad + 2.0 * math.pi * i / count)) for i in range(count)]
 
 
+def scan_and_move(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float = 0.6
+                  ) -> py_trees.behaviour.Behaviour:
+    """The default explore step: scan a full turn, then go to the nearest unvisited vantage
+    point, and again; FAILURE once every vantage point has been scanned from."""
+    return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
+        name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
+                                                    MoveToVantage(robot, vantage_points)]))
+
+
 def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float = 0.6,
            min_hits: int = 2, name: str = "Search",
            explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
@@ -58,8 +67,6 @@ def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw
         The subtree's root.
     """
     if explore is None:
-        explore = py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
-            name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
-                                                        MoveToVantage(robot, vantage_points)]))
+        explore = scan_and_move(robot, vantage_points, scan_yaw_rate)
     return py_trees.composites.Selector(name=name, memory=False, children=[
         HaveTarget(min_hits=min_hits, name="TargetSelected?"), explore])
