@@ -57,7 +57,7 @@ def _import_ultralytics() -> Any:
 def train_detector(data_yaml: Path, out_dir: Path, epochs: int = 40, imgsz: int = 320, batch: int = 16,
                    seed: int = 0, run_dir: Path = Path("train_runs"), name: str = "sim_yolo11n",
                    hours: Optional[float] = None, init_weights: Optional[Path] = None,
-                   export_shape: tuple[int, int] = (256, 320)) -> dict:
+                   export_shape: tuple[int, int] = (256, 320), scale: float = 0.5) -> dict:
     """Trains, exports and evaluates the sim detector.
 
     Args:
@@ -73,6 +73,8 @@ def train_detector(data_yaml: Path, out_dir: Path, epochs: int = 40, imgsz: int 
         init_weights: continue from one of our own checkpoints instead of ``yolo11n.yaml``.
         export_shape: fixed ONNX input ``(height, width)``; 256x320 fits 4:3 frames with
             little padding.
+        scale: Ultralytics' random zoom (+/- this fraction). Its default 0.5 halves far balls
+            below what a labeller keeps; a smaller one keeps training near the camera's scale.
 
     Returns:
         The report (also written as JSON).
@@ -81,11 +83,14 @@ def train_detector(data_yaml: Path, out_dir: Path, epochs: int = 40, imgsz: int 
     prepare_offline(Path(run_dir) / "yolo_config")
     YOLO = _import_ultralytics()
     model = YOLO(str(init_weights) if init_weights else "yolo11n.yaml")
+    # Ultralytics drops a loaded checkpoint's weights when told pretrained=False, so that flag
+    # must follow --init: from scratch without it, from our own checkpoint with it.
     start = time.perf_counter()
     train_kwargs: dict[str, Any] = dict(
         data=str(data_yaml), epochs=epochs, imgsz=imgsz, batch=batch, workers=0, plots=False, device="cpu",
-        seed=seed, deterministic=True, pretrained=False, amp=False, project=str(Path(run_dir).resolve()),
-        name=name, exist_ok=True, verbose=True, patience=100, close_mosaic=min(10, max(1, epochs // 4)))
+        seed=seed, deterministic=True, pretrained=init_weights is not None, amp=False,
+        project=str(Path(run_dir).resolve()),
+        name=name, exist_ok=True, verbose=True, patience=100, close_mosaic=min(10, max(1, epochs // 4)), scale=scale)
     if hours is not None:
         train_kwargs["time"] = hours
     model.train(**train_kwargs)
@@ -94,7 +99,7 @@ def train_detector(data_yaml: Path, out_dir: Path, epochs: int = 40, imgsz: int 
     return export_and_report(best, data_yaml, out_dir, name=name, imgsz=imgsz, export_shape=export_shape,
                              batch=batch, train_seconds=train_seconds,
                              history=[{"epochs": epochs, "data": str(data_yaml), "seconds": round(train_seconds, 1),
-                                       "init": str(init_weights) if init_weights else "yolo11n.yaml"}])
+                                       "init": str(init_weights) if init_weights else "yolo11n.yaml", "scale": scale}])
 
 
 def export_and_report(weights: Path, data_yaml: Path, out_dir: Path, name: str = "sim_yolo11n", imgsz: int = 320,
