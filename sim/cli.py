@@ -12,7 +12,7 @@ Commands:
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--arg key=value ...] [--every N] [--quiet] [--json]
     treehound scenarios
-    treehound make-dataset OUT [--train N --val N --test N]
+    treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
 """
 
@@ -79,12 +79,15 @@ def _build_parser() -> argparse.ArgumentParser:
     data.add_argument("--train", type=int, default=700)
     data.add_argument("--val", type=int, default=100)
     data.add_argument("--test", type=int, default=150)
+    data.add_argument("--far-balls", type=int, default=0, metavar="N",
+                      help="add N training images that each hold a sports ball under 16 px (hard cases)")
     train = sub.add_parser("train-detector", help="train YOLO11n from scratch (needs the [train] extra, AGPL-3.0)")
     train.add_argument("--data", required=True, help="the dataset's data.yaml")
     train.add_argument("--epochs", type=int, default=40)
     train.add_argument("--imgsz", type=int, default=320)
     train.add_argument("--batch", type=int, default=16)
     train.add_argument("--hours", type=float, default=None)
+    train.add_argument("--scale", type=float, default=0.5, help="random zoom augmentation, +/- this fraction")
     train.add_argument("--init", default=None, help="continue from one of our own .pt checkpoints")
     train.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "perception" / "models"))
     return parser
@@ -188,15 +191,15 @@ def _cmd_run(ns: argparse.Namespace) -> int:
 def _cmd_make_dataset(ns: argparse.Namespace) -> int:
     from sim.dataset import write_dataset
 
-    for name in ("train", "val", "test"):
+    for name in ("train", "val", "test", "far_balls"):
         if getattr(ns, name) < 0:
-            raise UsageError(f"--{name} must be >= 0")
+            raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
 
     def progress(split: str, done: int, total: int) -> None:
         if done % 50 == 0 or done == total:
             print(f"{split}: {done}/{total}", flush=True)
 
-    print(write_dataset(Path(ns.out), ns.train, ns.val, ns.test, progress=progress))
+    print(write_dataset(Path(ns.out), ns.train, ns.val, ns.test, progress=progress, far_balls=ns.far_balls))
     return 0
 
 
@@ -207,8 +210,11 @@ def _cmd_train(ns: argparse.Namespace) -> int:
         raise UsageError(f"dataset file not found: {ns.data}")
     if ns.epochs < 1 or ns.imgsz < 32 or ns.imgsz % 32:
         raise UsageError("--epochs must be >= 1 and --imgsz a multiple of 32")
+    if not 0.0 <= ns.scale < 1.0:
+        raise UsageError("--scale must be in [0, 1)")
     report = train_detector(Path(ns.data), Path(ns.out), epochs=ns.epochs, imgsz=ns.imgsz, batch=ns.batch,
-                            hours=ns.hours, init_weights=Path(ns.init) if ns.init else None)
+                            hours=ns.hours, init_weights=Path(ns.init) if ns.init else None,
+                            scale=ns.scale)
     print(json.dumps(report, indent=2))
     return 0
 

@@ -15,6 +15,11 @@ Layout written (``treehound make-dataset OUT``)::
     OUT/labels/{train,val,test}/<seed>.txt   # "class cx cy w h", normalised
 
 Splits are by seed ranges, so a test split never shares a world with training.
+
+Far objects are the detector's hardest case and uniform random worlds hold few of them, so
+``--far-balls N`` adds N training frames that each hold a sports ball under 16 px on its
+shorter side, taken in seed order from the training seeds after the first ``--train``
+(a labeller's "mine the hard cases"; the test split is never filtered).
 """
 
 from __future__ import annotations
@@ -37,6 +42,9 @@ CLASS_NAMES: tuple[str, ...] = tuple(OBJECT_CLASSES)
 
 #: Seed ranges of the splits: worlds in one split are never seen in another.
 SPLIT_SEEDS = {"train": 0, "val": 100_000, "test": 200_000}
+
+#: A ball whose box is shorter than this on its shorter side counts as far.
+FAR_BALL_SIDE_PX = 16.0
 
 
 @dataclass(frozen=True)
@@ -142,6 +150,34 @@ def yolo_label_lines(boxes: tuple[tuple[int, Box], ...], width: int, height: int
     return lines
 
 
+def holds_far_ball(frame: LabelledFrame, max_side_px: float = FAR_BALL_SIDE_PX) -> bool:
+    """Whether a labelled frame holds a sports ball whose shorter box side is under ``max_side_px``."""
+    ball = CLASS_NAMES.index("sports ball")
+    return any(cls == ball and min(box.width, box.height) < max_side_px for cls, box in frame.boxes)
+
+
+def far_ball_frames(first_seed: int, count: int, max_side_px: float = FAR_BALL_SIDE_PX) -> Iterator[LabelledFrame]:
+    """The first ``count`` training frames from ``first_seed`` on that hold a far ball.
+
+    Args:
+        first_seed: the first training seed looked at.
+        count: how many frames to yield.
+        max_side_px: see :func:`holds_far_ball`.
+
+    Returns:
+        An iterator of labelled frames, in seed order.
+    """
+    seed, found = first_seed, 0
+    while found < count:
+        if seed >= SPLIT_SEEDS["val"]:
+            raise ValueError("ran out of training seeds looking for far-ball frames")
+        frame = render_labelled(seed)
+        if holds_far_ball(frame, max_side_px):
+            found += 1
+            yield frame
+        seed += 1
+
+
 def split_seeds(split: str, count: int) -> Iterator[int]:
     """The seeds of a split."""
     if split not in SPLIT_SEEDS:
@@ -150,7 +186,7 @@ def split_seeds(split: str, count: int) -> Iterator[int]:
 
 
 def write_dataset(out: Path, train: int = 600, val: int = 100, test: int = 150,
-                  progress: Optional[callable] = None) -> Path:
+                  progress: Optional[callable] = None, far_balls: int = 0) -> Path:
     """Writes an Ultralytics-format dataset and its ``data.yaml``.
 
     Args:
@@ -159,24 +195,34 @@ def write_dataset(out: Path, train: int = 600, val: int = 100, test: int = 150,
         val: number of validation images.
         test: number of test images.
         progress: called with ``(split, done, total)``.
+        far_balls: extra training images that each hold a far ball (see :func:`far_ball_frames`).
 
     Returns:
         The path of ``data.yaml``.
     """
     import cv2
 
+    if min(train, val, test, far_balls) < 0:
+        raise ValueError("image counts must be >= 0")
     out = Path(out)
+
+    def save(split: str, frame: LabelledFrame) -> None:
+        cv2.imwrite(str(out / "images" / split / f"{frame.seed}.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+        h, w = frame.rgb.shape[:2]
+        (out / "labels" / split / f"{frame.seed}.txt").write_text(
+            "\n".join(yolo_label_lines(frame.boxes, w, h)) + ("\n" if frame.boxes else ""))
+
     for split, count in (("train", train), ("val", val), ("test", test)):
         (out / "images" / split).mkdir(parents=True, exist_ok=True)
         (out / "labels" / split).mkdir(parents=True, exist_ok=True)
         for done, seed in enumerate(split_seeds(split, count), start=1):
-            frame = render_labelled(seed)
-            cv2.imwrite(str(out / "images" / split / f"{seed}.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
-            h, w = frame.rgb.shape[:2]
-            (out / "labels" / split / f"{seed}.txt").write_text(
-                "\n".join(yolo_label_lines(frame.boxes, w, h)) + ("\n" if frame.boxes else ""))
+            save(split, render_labelled(seed))
             if progress is not None:
                 progress(split, done, count)
+    for done, frame in enumerate(far_ball_frames(SPLIT_SEEDS["train"] + train, far_balls), start=1):
+        save("train", frame)
+        if progress is not None:
+            progress("train (far balls)", done, far_balls)
     names = "\n".join(f"  {i}: {name}" for i, name in enumerate(CLASS_NAMES))
     data_yaml = out / "data.yaml"
     data_yaml.write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\ntest: images/test\n"

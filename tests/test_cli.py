@@ -106,6 +106,14 @@ def test_make_dataset_writes_a_small_dataset(tmp_path):
     assert len(list((tmp_path / "ds" / "images" / "train").glob("*.png"))) == 2
 
 
+@pytest.mark.parametrize("flag", ["--train", "--far-balls"])
+def test_make_dataset_refuses_a_negative_count(tmp_path, flag):
+    proc = treehound("make-dataset", str(tmp_path / "ds"), flag, "-1")
+    assert proc.returncode == 2
+    assert f"{flag} must be >= 0" in proc.stderr
+    assert not (tmp_path / "ds").exists()
+
+
 def test_memory_run_remembers_then_recalls(tmp_path):
     path = tmp_path / "memory.db"
     first = treehound("run", "--scenario", "red_among_distractors", "--detector", "truth", "--memory", str(path),

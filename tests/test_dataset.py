@@ -7,7 +7,8 @@ import pytest
 import yaml
 
 from perception.geometry import camera_to_pixel, world_to_camera
-from sim.dataset import CLASS_NAMES, SPLIT_SEEDS, random_world, render_labelled, write_dataset
+from sim.dataset import (CLASS_NAMES, FAR_BALL_SIDE_PX, SPLIT_SEEDS, far_ball_frames, holds_far_ball, random_world,
+                         render_labelled, write_dataset)
 from sim.robot import SimRobot
 from sim.scene import build_mjcf
 from sim.truth_detector import object_geoms
@@ -79,3 +80,25 @@ def test_write_dataset_layout(tmp_path):
     frame = render_labelled(SPLIT_SEEDS["train"])
     lines = (tmp_path / "ds" / "labels" / "train" / f"{SPLIT_SEEDS['train']}.txt").read_text().splitlines()
     assert len(lines) == len(frame.boxes)
+
+
+def test_far_ball_frames_are_the_first_seeds_holding_a_small_ball():
+    frames = list(far_ball_frames(SPLIT_SEEDS["train"], 2))
+    seeds = [f.seed for f in frames]
+    assert seeds == sorted(seeds) and len(set(seeds)) == 2
+    ball = CLASS_NAMES.index("sports ball")
+    for frame in frames:
+        assert any(c == ball and min(b.width, b.height) < FAR_BALL_SIDE_PX for c, b in frame.boxes)
+    # Every seed skipped before the second one holds no far ball.
+    for seed in range(SPLIT_SEEDS["train"], seeds[1]):
+        assert holds_far_ball(render_labelled(seed)) == (seed in seeds)
+
+
+def test_write_dataset_adds_far_ball_frames_after_the_training_seeds(tmp_path):
+    write_dataset(tmp_path / "ds", train=2, val=0, test=0, far_balls=1)
+    seeds = sorted(int(p.stem) for p in (tmp_path / "ds" / "images" / "train").glob("*.png"))
+    assert seeds[:2] == [SPLIT_SEEDS["train"], SPLIT_SEEDS["train"] + 1]
+    assert len(seeds) == 3
+    assert seeds[2] == next(far_ball_frames(SPLIT_SEEDS["train"] + 2, 1)).seed
+    with pytest.raises(ValueError):
+        write_dataset(tmp_path / "bad", train=1, val=0, test=0, far_balls=-1)
