@@ -11,10 +11,12 @@ from perception.metrics import evaluate, mean_ap
 from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector
 from sim.dataset import CLASS_NAMES, SPLIT_SEEDS, render_labelled
 
-# Disjoint from every split's seed range. 200 frames (133 balls): a smaller sample flatters or
-# punishes a model by chance (the first 80 frames alone give ball recall 0.913 for the shipped model).
-HELD_OUT_SEEDS = range(900_000, 900_200)
-assert all(not (start <= HELD_OUT_SEEDS[0] < start + 100_000) for start in SPLIT_SEEDS.values())
+# Disjoint from every split's seed range. 1000 frames (747 balls): a small sample flatters or
+# punishes a model by chance (for the shipped model the first 200 frames give ball recall 0.902,
+# the next 800 give 0.946).
+HELD_OUT_SEEDS = range(900_000, 901_000)
+assert all(not (start <= seed < start + 100_000) for start in SPLIT_SEEDS.values()
+           for seed in (HELD_OUT_SEEDS[0], HELD_OUT_SEEDS[-1]))
 
 
 @pytest.fixture(scope="module")
@@ -48,16 +50,10 @@ def _ball_recall(held_out, threshold: float = 0.25):
     return evaluate(operating, truths, iou_threshold=0.5)["sports ball"]
 
 
-def test_sports_ball_recall_does_not_regress(held_out):
-    ball = _ball_recall(held_out)
-    assert ball.ground_truth >= 100
-    assert ball.recall >= 0.84, ball  # measured 0.850 for the shipped model (the previous one: 0.812)
-
-
-@pytest.mark.xfail(reason="issue 3 target not reached yet: the shipped model's sports-ball recall on 200 held-out "
-                          "frames is 0.850 (mAP50 0.907); the misses are mostly balls under 16 px", strict=False)
 def test_sports_ball_recall_target(held_out):
-    assert _ball_recall(held_out).recall >= 0.9
+    ball = _ball_recall(held_out)
+    assert ball.ground_truth >= 700
+    assert ball.recall >= 0.9, ball
 
 
 def test_detector_is_deterministic():
