@@ -31,6 +31,7 @@ Times are the robot's clock (sim seconds in simulation); this module never reads
 
 from __future__ import annotations
 
+import functools
 import math
 import sqlite3
 from dataclasses import dataclass
@@ -121,8 +122,6 @@ class MemoryHit:
 def _reads(method):
     """Turns SQLite's errors of a read (file corrupted or removed under us, store closed) into
     :class:`MemoryFileError`, so callers handle one documented error."""
-    import functools
-
     @functools.wraps(method)
     def wrapper(self, *args, **kwargs):
         try:

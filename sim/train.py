@@ -88,9 +88,9 @@ def train_detector(data_yaml: Path, out_dir: Path, epochs: int = 40, imgsz: int 
     start = time.perf_counter()
     train_kwargs: dict[str, Any] = dict(
         data=str(data_yaml), epochs=epochs, imgsz=imgsz, batch=batch, workers=0, plots=False, device="cpu",
-        seed=seed, deterministic=True, pretrained=init_weights is not None, amp=False,
-        project=str(Path(run_dir).resolve()),
-        name=name, exist_ok=True, verbose=True, patience=100, close_mosaic=min(10, max(1, epochs // 4)), scale=scale)
+        seed=seed, deterministic=True, pretrained=init_weights is not None, amp=False, scale=scale,
+        project=str(Path(run_dir).resolve()), name=name, exist_ok=True, verbose=True, patience=100,
+        close_mosaic=min(10, max(1, epochs // 4)))
     if hours is not None:
         train_kwargs["time"] = hours
     model.train(**train_kwargs)
