@@ -10,8 +10,9 @@ presets), the locate question is asked the way the family was trained to answer 
 parser (``perception.vlm_parse``) reads that family's native answer.
 
 Every locate prompt here starts ``"<Verb> <description> in the image"`` (Verb: Find, Locate
-or Detect), except PaliGemma's, which is its task prefix ``"detect <description>"``; the
-simulated VLM reads the description back the way a model would, from the words.
+or Detect), except PaliGemma's, which is its task prefix ``"detect <description>"``; every
+verify prompt contains ``"in this image <description>?"``. The simulated VLM reads the
+description back the way a model would, from the words.
 
 Sources (``../shared/VLM_FIGURES.md`` section 6): Qwen2.5-VL tech report (arXiv 2502.13923),
 qwen-vl-utils ``smart_resize``, Qwen3-VL grounding cookbook, Vertex AI bounding-box docs,
@@ -111,11 +112,11 @@ def locate_prompt(description: str, family: str, box_format: str = "xyxy_norm") 
         description: what to find ("red ball").
         family: one of :data:`FAMILIES`.
         box_format: the box convention asked for by the ``canonical`` family
-            (``perception.vlm.BOX_FORMATS``); native families answer in their own.
+            (``perception.vlm_parse.BOX_FORMATS``); native families answer in their own.
     """
     check_family(family)
     if family == "canonical":
-        from perception.vlm import BOX_FORMATS  # the canonical shape is the client's own
+        from perception.vlm_parse import BOX_FORMATS  # the canonical shape is the parser's own
 
         return (f"Find {description} in the image. Reply with one JSON object and nothing else: "
                 f'{{"found": true, "box": [a, b, c, d]}} where the box is {BOX_FORMATS[box_format]}, '
@@ -127,3 +128,16 @@ def locate_prompt(description: str, family: str, box_format: str = "xyxy_norm") 
         return (f"Detect {description} in the image. Output a JSON list where each entry has \"box_2d\" "
                 f"[ymin, xmin, ymax, xmax] normalised to 0-1000 and \"label\". Output [] if there is none.")
     return f"detect {description}"
+
+
+def verify_prompt(description: str, family: str = "canonical") -> str:
+    """The verify question on a crop: the canonical verify JSON for chat models.
+
+    PaliGemma is not a chat model: it answers short text to its ``answer en`` task prefix
+    (the parser reads a leading yes/no), so it gets the bare question.
+    """
+    check_family(family)
+    if family == "paligemma":
+        return f"answer en Is the main object in this image {description}?"
+    return (f"Is the main object in this image {description}? Reply with one JSON object and nothing else: "
+            f'{{"match": true or false, "confidence": a number from 0 to 1, "reason": "a few words"}}.')
