@@ -1,17 +1,39 @@
 """An OpenAI-compatible chat-completions backend for the VLM (vLLM, Ollama, llama.cpp, hosted).
 
 Why: most VLM servers speak the OpenAI chat-completions protocol, so one client serves
-Gemma, Qwen-VL and GPT-4-class endpoints alike. The request carries the frame (or crop) as a
-downscaled JPEG in a base64 data URL, ``temperature: 0`` and, where the server supports it,
-``response_format: {"type": "json_object"}``. It runs on a small thread pool: a tick only
-submits and polls, never waits on the network. The wall-clock timeout here is the HTTP
-client's network timeout (the one wall-clock exception of the house rules); the mission's
-own timeout is in robot seconds (``perception.vlm.Vlm``).
+Gemma, Qwen-VL and GPT-class endpoints alike. The request carries the frame (or crop) as a
+downscaled JPEG in a base64 data URL and ``temperature: 0``. It runs on a few daemon worker
+threads: a tick only submits and polls, never waits on the network, and ``close()`` neither
+waits for a slow server nor keeps the process alive after a mission. The wall-clock timeout
+here is the HTTP client's network timeout (the one wall-clock exception of the house
+rules); the mission's own timeout is in robot seconds (``perception.vlm.Vlm``).
+
+"Compatible" servers differ in what they refuse, so the wire adapts, once per backend,
+and keeps what it learned for the session:
+
+* Token cap: ``max_tokens`` is what vLLM, Ollama and llama.cpp document; OpenAI's newer
+  and reasoning models answer 400 ``unsupported_parameter`` naming it ("Use
+  'max_completion_tokens' instead"). A refusal that names the parameter sent switches to
+  the other name (either way round, once).
+* Structured output, tried in this order: ``response_format`` ``json_schema`` (the JSON
+  Schema of the canonical locate/verify answer, ``strict: true``: every property required,
+  no others), then ``json_object``, then none. A refusal naming ``response_format`` /
+  ``json_schema`` / ``json_object`` steps one rung down. A refusal is a 400/422 whose error
+  names the field, or a 5xx that says it is unsupported (llama.cpp answers 500 "response_format
+  type must be one of ..."). Structured fields (``param``, pydantic ``loc``) are preferred
+  over the message, and echoed request bodies are never searched.
+* Native families (``perception.vlm_families``) are not constrained on *locate*: Qwen and
+  Gemini answer a JSON list, which ``json_object`` forbids outright, and a grammar of their
+  native list only restates what their training already produces while it rewrites their
+  special tokens (Qwen2-VL's ``<|box_start|>``, PaliGemma's ``<locNNNN>`` are not JSON).
+  Their *verify* answer is the canonical verify object, so it uses the ladder. PaliGemma
+  gets no ``response_format`` and no system message at all (it is not a chat model).
 
 Settings come from the environment, never from code: ``TREEHOUND_VLM_URL`` (or
 ``OPENAI_BASE_URL``), ``TREEHOUND_VLM_MODEL`` (or ``OPENAI_MODEL``), ``OPENAI_API_KEY``
-(optional), ``TREEHOUND_VLM_BOX_FORMAT`` (default: by model family, see
-``perception.vlm.box_format_for_model``).
+(optional), ``TREEHOUND_VLM_BOX_FORMAT`` (default: by model name, see
+``perception.vlm_parse.box_format_for_model``), ``TREEHOUND_VLM_FAMILY`` (default: by model
+name, see ``perception.vlm_families.family_for_model``).
 """
 
 from __future__ import annotations
@@ -20,17 +42,51 @@ import base64
 import json
 import math
 import os
+import queue
+import re
 import threading
 import urllib.error
 import urllib.request
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
 from perception.types import Box
-from perception.vlm import BOX_FORMATS, VlmUnavailable, box_format_for_model
+from perception.vlm import VlmUnavailable
+from perception.vlm_families import check_family, family_for_model
+from perception.vlm_parse import BOX_FORMATS, box_format_for_model
+
+#: The two names of the token cap.
+TOKEN_PARAMS = ("max_tokens", "max_completion_tokens")
+#: ``response_format`` rungs, tried in this order.
+RESPONSE_FORMATS = ("json_schema", "json_object", "none")
+#: Bytes of a server reply read at most (an error body can echo the whole request, images included).
+MAX_REPLY_BYTES = 4 * 1024 * 1024
+
+#: JSON Schema of the canonical locate answer (strict mode: every property required, no others).
+LOCATE_SCHEMA = {
+    "type": "object",
+    "properties": {
+        "found": {"type": "boolean"},
+        "box": {"type": ["array", "null"], "items": {"type": "number"}},
+    },
+    "required": ["found", "box"],
+    "additionalProperties": False,
+}
+#: JSON Schema of the verify answer.
+VERIFY_SCHEMA = {
+    "type": "object",
+    "properties": {
+        "match": {"type": "boolean"},
+        "confidence": {"type": "number"},
+        "reason": {"type": "string"},
+    },
+    "required": ["match", "confidence", "reason"],
+    "additionalProperties": False,
+}
+SYSTEM_PROMPT = "You are a vision system on a robot. Answer only with JSON."
 
 
 @dataclass(frozen=True)
@@ -41,26 +97,32 @@ class OpenAIVlmSettings:
         base_url: e.g. ``http://localhost:8000/v1`` (``/chat/completions`` is appended).
         model: the served model's name.
         api_key: bearer token, if the server wants one.
-        box_format: the model's box convention (default: by model family).
+        box_format: the box convention the ``canonical`` family is asked for (default: by model name).
+        family: the model family whose native answers are expected (default: by model name;
+            ``canonical`` for unknown models).
         timeout_s: wall-clock network timeout of one HTTP attempt.
         retries: extra attempts after a connection error or a 5xx answer.
         max_image_side: frames are downscaled so their longer side is at most this.
         jpeg_quality: JPEG quality of the sent image.
-        json_mode: send ``response_format: json_object`` (turned off for the session if the
-            server answers 400 to it).
+        json_mode: ask for structured output (``response_format``, see the module docstring);
+            rungs the server refuses are dropped for the session.
         max_tokens: cap on the answer length.
+        token_param: the name the cap is first sent under (``max_tokens`` or
+            ``max_completion_tokens``); switched once if the server refuses it.
     """
 
     base_url: str
     model: str
     api_key: str = ""
     box_format: str = ""
+    family: str = ""
     timeout_s: float = 30.0
     retries: int = 1
     max_image_side: int = 512
     jpeg_quality: int = 85
     json_mode: bool = True
     max_tokens: int = 200
+    token_param: str = "max_tokens"
 
     def __post_init__(self) -> None:
         if not self.base_url.startswith(("http://", "https://")):
@@ -69,10 +131,16 @@ class OpenAIVlmSettings:
             raise ValueError("VLM model name is empty (set TREEHOUND_VLM_MODEL or pass --vlm-model)")
         if self.box_format and self.box_format not in BOX_FORMATS:
             raise ValueError(f"unknown box format {self.box_format!r} (known: {', '.join(BOX_FORMATS)})")
+        if self.family:
+            check_family(self.family)
         if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
             raise ValueError(f"timeout_s must be > 0, got {self.timeout_s!r}")
         if self.retries < 0:
             raise ValueError("retries must be >= 0")
+        if self.max_tokens < 1:
+            raise ValueError(f"max_tokens must be >= 1, got {self.max_tokens!r}")
+        if self.token_param not in TOKEN_PARAMS:
+            raise ValueError(f"token_param must be one of {', '.join(TOKEN_PARAMS)}, got {self.token_param!r}")
 
     @staticmethod
     def from_env(base_url: Optional[str] = None, model: Optional[str] = None, **overrides) -> "OpenAIVlmSettings":
@@ -84,6 +152,7 @@ class OpenAIVlmSettings:
             raise ValueError("no VLM URL: set TREEHOUND_VLM_URL (or OPENAI_BASE_URL) or pass --vlm-url")
         return OpenAIVlmSettings(base_url=url, model=name, api_key=env.get("OPENAI_API_KEY", ""),
                                  box_format=overrides.pop("box_format", env.get("TREEHOUND_VLM_BOX_FORMAT", "")),
+                                 family=overrides.pop("family", env.get("TREEHOUND_VLM_FAMILY", "")),
                                  **overrides)
 
 
@@ -104,8 +173,154 @@ def encode_image(image: np.ndarray, max_side: int, quality: int) -> tuple[str, t
     return url, (sent_w, sent_h), width / float(sent_w)
 
 
+# --------------------------------------------------------------------------- refusals
+
+_REFUSAL_WORDS = re.compile(
+    r"unsupported|not supported|unrecogni[sz]ed|unknown (?:field|param|arg)|not (?:permitted|allowed)|"
+    r"extra (?:inputs|fields)|must be one of|does not support|doesn't support|use '?max_|instead")
+
+
+def error_fields(body: str) -> tuple[str, set[str], str]:
+    """``(message text, parameter names, code)`` of an error body, lower case.
+
+    Reads OpenAI's ``{"error": {"message", "param", "code"}}``, vLLM's older top-level
+    ``{"object": "error", "message", "param"}``, llama.cpp's ``{"error": {"code", "message"}}``,
+    pydantic's ``{"detail": [{"loc": [...], "msg"}]}`` and plain text. Fields that echo the
+    request (pydantic's ``input``) are not read, so a request body quoted back does not look
+    like a refusal of every field it contains.
+    """
+    try:
+        data = json.loads(body[:65536])
+    except ValueError:
+        return body[:2000].lower(), set(), ""
+    texts: list[str] = []
+    params: set[str] = set()
+    code = ""
+    records = [data] if isinstance(data, dict) else []
+    if isinstance(data, dict):
+        if isinstance(data.get("error"), dict):
+            records.append(data["error"])
+        elif isinstance(data.get("error"), str):
+            texts.append(data["error"])
+        detail = data.get("detail")
+        if isinstance(detail, str):
+            texts.append(detail)
+        elif isinstance(detail, list):
+            for item in detail[:20]:
+                if isinstance(item, dict):
+                    if isinstance(item.get("msg"), str):
+                        texts.append(item["msg"])
+                    if isinstance(item.get("loc"), list):
+                        params.update(str(part) for part in item["loc"][:6])
+    for record in records:
+        if isinstance(record.get("message"), str):
+            texts.append(record["message"])
+        if isinstance(record.get("param"), str):
+            params.add(record["param"])
+        if isinstance(record.get("code"), str):
+            code = record["code"]
+    return " ".join(texts)[:2000].lower(), {p.lower() for p in params}, code.lower()
+
+
+_SUGGESTION = re.compile(r"use '?[a-z_]+'?(?: instead)?")
+
+
+def _names(text: str, params: set[str], name: str) -> bool:
+    """Whether the error is about the field ``name``.
+
+    A structured ``param``/``loc`` is believed over the message; in a message, a suggestion
+    ("Use 'max_completion_tokens' instead") does not name the suggested field.
+    """
+    if params - {"body"}:
+        return name in params
+    text = _SUGGESTION.sub(" ", text)
+    return re.search(rf"(?<![a-z_]){re.escape(name)}(?![a-z_])", text) is not None
+
+
+def refuses_token_param(status: int, body: str, name: str) -> bool:
+    """Whether an error answer refuses the token-cap parameter ``name`` (not merely its value)."""
+    if status < 400:
+        return False
+    text, params, code = error_fields(body)
+    return _names(text, params, name) and (code == "unsupported_parameter" or _REFUSAL_WORDS.search(text) is not None)
+
+
+def refuses_response_format(status: int, body: str, sent: str) -> bool:
+    """Whether an error answer refuses the ``response_format`` rung ``sent``.
+
+    A 400/422 that names the field is a refusal (the value we send is well-formed, so the
+    server does not take it); a 5xx must also say it is unsupported.
+    """
+    if status < 400 or sent == "none":
+        return False
+    text, params, _ = error_fields(body)
+    if not any(_names(text, params, n) for n in ("response_format", sent)):
+        return False
+    return status in (400, 422) or _REFUSAL_WORDS.search(text) is not None
+
+
+# --------------------------------------------------------------------------- workers
+
+class _Workers:
+    """A few daemon threads running queued calls into futures.
+
+    Why not ``ThreadPoolExecutor``: its threads are joined at interpreter exit, so a request
+    stuck on a slow server kept the process alive for the whole network timeout after the
+    mission had ended. Daemon threads never hold the process; ``close()`` cancels what has
+    not started and returns at once (a call already on the wire finishes or times out in
+    the background and its answer is dropped).
+    """
+
+    def __init__(self, count: int, name: str) -> None:
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self._closed = False
+        self.threads = [threading.Thread(target=self._run, name=f"{name}-{i}", daemon=True) for i in range(count)]
+        for thread in self.threads:
+            thread.start()
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
+        future: Future = Future()
+        with self._lock:
+            if not self._closed:
+                self._jobs.put((future, fn, args))
+                return future
+        future.set_exception(VlmUnavailable("the VLM backend is closed"))
+        return future
+
+    def _run(self) -> None:
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            future, fn, args = job
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                result = fn(*args)
+            except BaseException as error:  # handed to the poller, never lost in a thread
+                future.set_exception(error)
+            else:
+                future.set_result(result)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        while True:
+            try:
+                job = self._jobs.get_nowait()
+            except queue.Empty:
+                break
+            if job is not None:
+                job[0].cancel()
+        for _ in self.threads:
+            self._jobs.put(None)
+
+
 class _HttpRequest:
-    """A thread-pool future for one chat completion, as a :class:`perception.vlm.RawRequest`."""
+    """A worker future for one chat completion, as a :class:`perception.vlm.RawRequest`."""
 
     def __init__(self, future: Future) -> None:
         self._future = future
@@ -114,6 +329,8 @@ class _HttpRequest:
         return self._future.done()
 
     def text(self) -> str:
+        if self._future.cancelled():
+            raise VlmUnavailable("the request was cancelled (backend closed)")
         error = self._future.exception()
         if error is not None:
             raise VlmUnavailable(str(error)) from None
@@ -124,38 +341,75 @@ class _HttpRequest:
         self._future.cancel()
 
 
+# --------------------------------------------------------------------------- backend
+
 class OpenAIVlmBackend:
     """Chat-completions client (``POST {base_url}/chat/completions``).
 
     Args:
         settings: server, model and limits.
         workers: concurrent requests.
+
+    Attributes:
+        box_format: convention the ``canonical`` family is asked for.
+        family: the model family (``perception.vlm_families``) the client reads answers in.
+        http_calls: HTTP requests made (adaptations included).
+        adaptations: what the wire learned about the server, in order (e.g.
+            ``"max_tokens -> max_completion_tokens"``).
     """
 
     def __init__(self, settings: OpenAIVlmSettings, workers: int = 2) -> None:
         self.settings = settings
         self.box_format = settings.box_format or box_format_for_model(settings.model)
-        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="treehound-vlm")
-        self._json_mode = settings.json_mode
+        self.family = check_family(settings.family or family_for_model(settings.model))
+        self._workers = _Workers(max(1, workers), "treehound-vlm")
         self._lock = threading.Lock()
+        self._token_param = settings.token_param
+        self._token_switched = False
+        self._format_rung = 0 if settings.json_mode else RESPONSE_FORMATS.index("none")
         self.http_calls = 0
+        self.adaptations: list[str] = []
 
-    def _payload(self, prompt: str, data_url: str, json_mode: bool) -> bytes:
-        body = {
+    # ------------------------------------------------------------------ what is sent
+
+    @property
+    def token_param(self) -> str:
+        """The name the token cap is sent under now."""
+        return self._token_param
+
+    @property
+    def response_format(self) -> str:
+        """The ``response_format`` rung in use now (``json_schema``, ``json_object`` or ``none``)."""
+        return RESPONSE_FORMATS[self._format_rung]
+
+    def _format_for(self, kind: str, rung: str) -> str:
+        if self.family == "paligemma" or (kind == "locate" and self.family != "canonical"):
+            return "none"
+        return rung
+
+    def _payload(self, kind: str, prompt: str, data_url: str, token_param: str, rung: str) -> bytes:
+        messages: list[dict] = []
+        if self.family != "paligemma":
+            messages.append({"role": "system", "content": SYSTEM_PROMPT})
+        messages.append({"role": "user", "content": [
+            {"type": "text", "text": prompt},
+            {"type": "image_url", "image_url": {"url": data_url}},
+        ]})
+        body: dict[str, Any] = {
             "model": self.settings.model,
             "temperature": 0,
-            "max_tokens": self.settings.max_tokens,
-            "messages": [
-                {"role": "system", "content": "You are a vision system on a robot. Answer only with JSON."},
-                {"role": "user", "content": [
-                    {"type": "text", "text": prompt},
-                    {"type": "image_url", "image_url": {"url": data_url}},
-                ]},
-            ],
+            token_param: self.settings.max_tokens,
+            "messages": messages,
         }
-        if json_mode:
+        if rung == "json_schema":
+            schema = LOCATE_SCHEMA if kind == "locate" else VERIFY_SCHEMA
+            body["response_format"] = {"type": "json_schema", "json_schema": {
+                "name": f"treehound_{kind}", "schema": schema, "strict": True}}
+        elif rung == "json_object":
             body["response_format"] = {"type": "json_object"}
         return json.dumps(body).encode("utf-8")
+
+    # ------------------------------------------------------------------ the wire
 
     def _post(self, payload: bytes) -> tuple[int, str]:
         url = self.settings.base_url.rstrip("/") + "/chat/completions"
@@ -167,25 +421,55 @@ class OpenAIVlmBackend:
             self.http_calls += 1
         try:
             with urllib.request.urlopen(request, timeout=self.settings.timeout_s) as response:
-                return response.status, response.read().decode("utf-8", errors="replace")
+                data = response.read(MAX_REPLY_BYTES + 1)
+                if len(data) > MAX_REPLY_BYTES:
+                    raise VlmUnavailable(f"the server's reply is larger than {MAX_REPLY_BYTES} bytes")
+                return response.status, data.decode("utf-8", errors="replace")
         except urllib.error.HTTPError as error:
-            return error.code, error.read().decode("utf-8", errors="replace")
+            return error.code, error.read(65536).decode("utf-8", errors="replace")
 
-    def _complete(self, prompt: str, data_url: str) -> str:
-        attempts = 1 + self.settings.retries
+    def _adapt(self, status: int, body: str, token_param: str, rung: str) -> bool:
+        """Learns from a refusal; ``True`` when the request should be sent again as the wire is now."""
+        with self._lock:
+            if refuses_token_param(status, body, token_param):
+                if self._token_param != token_param:
+                    return True  # another request already switched
+                if not self._token_switched:
+                    other = TOKEN_PARAMS[1 - TOKEN_PARAMS.index(token_param)]
+                    self._token_param, self._token_switched = other, True
+                    self.adaptations.append(f"{token_param} -> {other}")
+                    return True
+                return False
+            if refuses_response_format(status, body, rung):
+                sent = RESPONSE_FORMATS.index(rung)
+                if self._format_rung > sent:
+                    return True
+                if sent + 1 < len(RESPONSE_FORMATS):
+                    self._format_rung = sent + 1
+                    self.adaptations.append(f"response_format {rung} -> {RESPONSE_FORMATS[sent + 1]}")
+                    return True
+            return False
+
+    def _complete(self, kind: str, prompt: str, data_url: str) -> str:
+        transport_tries = 1 + self.settings.retries
+        resends = len(TOKEN_PARAMS) + len(RESPONSE_FORMATS)  # each lesson is learnt once per backend
         last_error = "no attempt made"
-        for _ in range(attempts):
+        while transport_tries > 0:
+            with self._lock:
+                token_param, rung = self._token_param, self._format_for(kind, RESPONSE_FORMATS[self._format_rung])
             try:
-                status, body = self._post(self._payload(prompt, data_url, self._json_mode))
+                status, body = self._post(self._payload(kind, prompt, data_url, token_param, rung))
             except (urllib.error.URLError, OSError, TimeoutError) as error:
                 reason = getattr(error, "reason", error)
                 last_error = f"cannot reach {self.settings.base_url}: {reason}"
+                transport_tries -= 1
                 continue
-            if status == 400 and self._json_mode and "response_format" in body:
-                self._json_mode = False  # this server has no JSON mode; ask again without it
-                status, body = self._post(self._payload(prompt, data_url, False))
+            if status != 200 and resends > 0 and self._adapt(status, body, token_param, rung):
+                resends -= 1
+                continue
             if status >= 500:
                 last_error = f"HTTP {status} from the VLM server"
+                transport_tries -= 1
                 continue
             if status != 200:
                 raise VlmUnavailable(f"HTTP {status} from the VLM server: {body[:200]}")
@@ -194,7 +478,8 @@ class OpenAIVlmBackend:
             except (ValueError, KeyError, IndexError, TypeError):
                 raise VlmUnavailable("the server's reply is not a chat completion") from None
             if isinstance(content, list):  # some servers return content parts
-                content = "".join(part.get("text", "") for part in content if isinstance(part, dict))
+                content = "".join(part.get("text", "") for part in content
+                                  if isinstance(part, dict) and isinstance(part.get("text"), str))
             return content if isinstance(content, str) else ""
         raise VlmUnavailable(last_error)
 
@@ -205,8 +490,9 @@ class OpenAIVlmBackend:
             x2, y2 = int(math.ceil(region.x2)), int(math.ceil(region.y2))
             image = image[y1:max(y2, y1 + 1), x1:max(x2, x1 + 1)]
         data_url, sent_size, scale = encode_image(image, self.settings.max_image_side, self.settings.jpeg_quality)
-        future = self._pool.submit(self._complete, prompt, data_url)
+        future = self._workers.submit(self._complete, kind, prompt, data_url)
         return _HttpRequest(future), sent_size, scale
 
     def close(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        """Stops the workers without waiting for requests on the wire (their answers are dropped)."""
+        self._workers.close()

@@ -1,11 +1,20 @@
-"""The OpenAI-compatible backend against a real HTTP server on loopback with scripted answers."""
+"""The OpenAI-compatible backend against a real HTTP server on loopback with scripted answers.
+
+The servers here also play the refusals real ones send (OpenAI's unsupported_parameter 400,
+llama.cpp's 500 for json_schema, pydantic's 422, a server with no response_format at all):
+the backend must adapt once and keep working.
+"""
 
 from __future__ import annotations
 
 import json
 import socket
+import subprocess
+import sys
+import textwrap
 import threading
 import time
+from pathlib import Path
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
@@ -13,17 +22,25 @@ import pytest
 
 from perception.types import Box
 from perception.vlm import Vlm
-from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
+from perception.vlm_families import locate_prompt
+from perception.vlm_openai import (LOCATE_SCHEMA, VERIFY_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, error_fields,
+                                   refuses_response_format, refuses_token_param)
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 
 
 class ScriptedServer:
-    """Answers POST /v1/chat/completions from a script of (status, content or raw body, hold event)."""
+    """Answers POST /v1/chat/completions from a script of (status, content or raw body, hold event).
+
+    ``refuse(body)`` plays a server's capabilities: it returns ``(status, error body)`` for a
+    request the server does not take (without using up a script step), or ``None``.
+    """
 
     def __init__(self) -> None:
         self.script: list[dict] = []
         self.requests: list[dict] = []
+        self.refuse = None
+        self.received = threading.Event()
         outer = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -33,13 +50,15 @@ class ScriptedServer:
             def do_POST(self) -> None:
                 body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
                 outer.requests.append({"path": self.path, "body": body, "auth": self.headers.get("Authorization")})
-                step = outer.script.pop(0) if outer.script else {"status": 500, "raw": "script exhausted"}
+                outer.received.set()
+                refusal = outer.refuse(body) if outer.refuse else None
+                step = {} if refusal else (outer.script.pop(0) if outer.script else {"status": 500, "raw": "script exhausted"})
                 if "hold" in step:
-                    step["hold"].wait(timeout=10.0)
+                    step["hold"].wait(timeout=step.get("hold_s", 10.0))
                 if "sleep" in step:
                     time.sleep(step["sleep"])
-                if step.get("reject_json_mode") and "response_format" in body:
-                    payload, status = json.dumps({"error": "response_format is not supported"}), 400
+                if refusal:
+                    status, payload = refusal[0], json.dumps(refusal[1])
                 elif "raw" in step:
                     payload, status = step["raw"], step["status"]
                 else:
@@ -72,9 +91,10 @@ def server():
     s.close()
 
 
-def client(url: str, model: str = "gpt-4o", timeout_s: float = 5.0, retries: int = 1, api_key: str = ""):
+def client(url: str, model: str = "gpt-4o", timeout_s: float = 5.0, retries: int = 1, api_key: str = "",
+           **settings):
     backend = OpenAIVlmBackend(OpenAIVlmSettings(base_url=url, model=model, api_key=api_key, timeout_s=timeout_s,
-                                                 retries=retries))
+                                                 retries=retries, **settings))
     clock = [0.0]
     return Vlm(backend, lambda: clock[0], timeout_s=30.0), backend, clock
 
@@ -98,7 +118,7 @@ def wait(pending, limit_s: float = 10.0):
 ])
 def test_good_json_in_each_convention(server, model, box):
     server.script.append({"content": json.dumps({"found": True, "box": box})})
-    vlm, backend, _ = client(server.url, model=model)
+    vlm, backend, _ = client(server.url, model=model, family="canonical")  # the JSON we ask for, not the native one
     answer = wait(vlm.locate(FRAME, "red ball"))
     assert answer.ok and answer.found
     assert (answer.box.x1, answer.box.y1, answer.box.x2, answer.box.y2) == pytest.approx((80, 120, 160, 180), abs=0.5)
@@ -106,7 +126,9 @@ def test_good_json_in_each_convention(server, model, box):
     assert request["path"] == "/v1/chat/completions"
     body = request["body"]
     assert body["model"] == model and body["temperature"] == 0
-    assert body["response_format"] == {"type": "json_object"}
+    assert body["response_format"] == {"type": "json_schema", "json_schema": {
+        "name": "treehound_locate", "schema": LOCATE_SCHEMA, "strict": True}}
+    assert body["max_tokens"] == 200 and "max_completion_tokens" not in body
     image = body["messages"][-1]["content"][1]["image_url"]["url"]
     assert image.startswith("data:image/jpeg;base64,")
     backend.close()
@@ -158,15 +180,6 @@ def test_http_500_then_success(server):
     vlm, backend, _ = client(server.url, retries=1)
     answer = wait(vlm.locate(FRAME, "red ball"))
     assert answer.ok and not answer.found
-    backend.close()
-
-
-def test_server_without_json_mode(server):
-    server.script.append({"reject_json_mode": True, "content": '{"found": false, "box": null}'})
-    server.script.append({"content": '{"found": false, "box": null}'})
-    vlm, backend, _ = client(server.url)
-    assert wait(vlm.locate(FRAME, "red ball")).ok
-    assert "response_format" not in server.requests[-1]["body"]
     backend.close()
 
 
@@ -228,3 +241,244 @@ def test_settings_come_from_the_environment(monkeypatch):
         OpenAIVlmSettings.from_env()
     with pytest.raises(ValueError, match="http"):
         OpenAIVlmSettings(base_url="ftp://x", model="m")
+
+
+# --------------------------------------------------------------------------- the wire adapts to the server
+
+OPENAI_MAX_TOKENS_REFUSAL = {"error": {
+    "message": "Unsupported parameter: 'max_tokens' is not supported with this model. "
+               "Use 'max_completion_tokens' instead.",
+    "type": "invalid_request_error", "param": "max_tokens", "code": "unsupported_parameter"}}
+NOT_FOUND = '{"found": false, "box": null}'
+
+
+def test_server_refusing_max_tokens_switches_once(server):
+    server.refuse = lambda body: (400, OPENAI_MAX_TOKENS_REFUSAL) if "max_tokens" in body else None
+    server.script += [{"content": NOT_FOUND}, {"content": NOT_FOUND}, {"content": NOT_FOUND}]
+    vlm, backend, _ = client(server.url, model="gpt-5-mini")
+    for _ in range(3):
+        answer = wait(vlm.locate(FRAME, "red ball"))
+        assert answer.ok and not answer.found
+    assert len(server.requests) == 4  # one refusal, then every request goes through at once
+    assert [("max_tokens" in r["body"], r["body"].get("max_completion_tokens")) for r in server.requests] == [
+        (True, None), (False, 200), (False, 200), (False, 200)]
+    assert backend.adaptations == ["max_tokens -> max_completion_tokens"]
+    assert backend.token_param == "max_completion_tokens" and vlm.stats.rejections == 0
+    backend.close()
+
+
+def test_server_refusing_max_completion_tokens_switches_back(server):
+    refusal = {"detail": [{"type": "extra_forbidden", "loc": ["body", "max_completion_tokens"],
+                           "msg": "Extra inputs are not permitted", "input": 200}]}
+    server.refuse = lambda body: (422, refusal) if "max_completion_tokens" in body else None
+    server.script += [{"content": NOT_FOUND}, {"content": NOT_FOUND}]
+    vlm, backend, _ = client(server.url, token_param="max_completion_tokens")
+    assert wait(vlm.locate(FRAME, "red ball")).ok and wait(vlm.locate(FRAME, "red ball")).ok
+    assert len(server.requests) == 3 and server.requests[-1]["body"]["max_tokens"] == 200
+    assert backend.adaptations == ["max_completion_tokens -> max_tokens"]
+    backend.close()
+
+
+def test_a_server_refusing_both_names_is_an_error_not_a_loop(server):
+    server.refuse = lambda body: (400, OPENAI_MAX_TOKENS_REFUSAL if "max_tokens" in body else {"error": {
+        "message": "Unsupported parameter: 'max_completion_tokens'", "param": "max_completion_tokens",
+        "code": "unsupported_parameter"}})
+    vlm, backend, _ = client(server.url)
+    answer = wait(vlm.locate(FRAME, "red ball"))
+    assert not answer.ok and "HTTP 400" in answer.rejected and len(server.requests) == 2
+    backend.close()
+
+
+def test_server_with_json_schema_gets_the_schema(server):
+    server.script += [{"content": '{"found": true, "box": [0.25, 0.5, 0.5, 0.75]}'},
+                      {"content": '{"match": true, "confidence": 0.9, "reason": "red"}'}]
+    vlm, backend, _ = client(server.url)
+    assert wait(vlm.locate(FRAME, "red ball")).found
+    assert wait(vlm.verify(FRAME, Box(80, 120, 160, 180), "red ball")).match
+    locate, verify = (r["body"]["response_format"] for r in server.requests)
+    assert locate["type"] == "json_schema" and locate["json_schema"]["schema"] == LOCATE_SCHEMA
+    assert locate["json_schema"]["strict"] is True
+    assert verify["json_schema"] == {"name": "treehound_verify", "schema": VERIFY_SCHEMA, "strict": True}
+    assert len(server.requests) == 2 and backend.adaptations == []
+    backend.close()
+
+
+def test_server_with_json_object_only_steps_down_once(server):
+    # llama.cpp's answer to json_schema: a 500 naming the formats it does take.
+    refusal = {"error": {"code": 500, "type": "server_error",
+                         "message": 'response_format type must be one of "text" or "json_object", but got: json_schema'}}
+    server.refuse = lambda body: (500, refusal) if body.get("response_format", {}).get("type") == "json_schema" else None
+    server.script += [{"content": NOT_FOUND}, {"content": NOT_FOUND}]
+    vlm, backend, _ = client(server.url, retries=0)
+    assert wait(vlm.locate(FRAME, "red ball")).ok and wait(vlm.locate(FRAME, "red ball")).ok
+    assert [r["body"]["response_format"]["type"] for r in server.requests] == ["json_schema", "json_object",
+                                                                                "json_object"]
+    assert backend.adaptations == ["response_format json_schema -> json_object"]
+    backend.close()
+
+
+def test_server_without_any_response_format_steps_down_to_none(server):
+    server.refuse = lambda body: (400, {"error": "response_format is not supported"}) if "response_format" in body \
+        else None
+    server.script += [{"content": NOT_FOUND}, {"content": '{"match": false, "confidence": 0.8, "reason": "blue"}'}]
+    vlm, backend, _ = client(server.url)
+    assert wait(vlm.locate(FRAME, "red ball")).ok
+    assert wait(vlm.verify(FRAME, Box(80, 120, 160, 180), "red ball")).ok
+    assert len(server.requests) == 4  # json_schema, json_object refused once each; never again
+    assert "response_format" not in server.requests[-1]["body"] and backend.response_format == "none"
+    assert backend.adaptations == ["response_format json_schema -> json_object", "response_format json_object -> none"]
+    backend.close()
+
+
+def test_json_mode_off_sends_no_response_format(server):
+    server.script.append({"content": NOT_FOUND})
+    vlm, backend, _ = client(server.url, json_mode=False)
+    assert wait(vlm.locate(FRAME, "red ball")).ok
+    assert "response_format" not in server.requests[0]["body"]
+    backend.close()
+
+
+def test_other_client_errors_are_not_mistaken_for_refusals(server):
+    too_long = {"object": "error", "type": "BadRequestError", "param": None, "code": 400,
+                "message": "'max_tokens' or 'max_completion_tokens' is too large: 200. This model's maximum context "
+                           "length is 128 tokens and your request has 100 input tokens."}
+    server.refuse = lambda body: (400, too_long)
+    vlm, backend, _ = client(server.url)
+    answer = wait(vlm.locate(FRAME, "red ball"))
+    assert not answer.ok and "HTTP 400" in answer.rejected
+    assert len(server.requests) == 1 and backend.adaptations == []
+    backend.close()
+
+
+def test_refusal_detection():
+    assert refuses_token_param(400, json.dumps(OPENAI_MAX_TOKENS_REFUSAL), "max_tokens")
+    assert not refuses_token_param(400, json.dumps(OPENAI_MAX_TOKENS_REFUSAL), "max_completion_tokens")
+    assert not refuses_token_param(200, json.dumps(OPENAI_MAX_TOKENS_REFUSAL), "max_tokens")
+    assert refuses_response_format(400, '{"error": "response_format is not supported"}', "json_object")
+    assert refuses_response_format(400, '{"error": {"message": "Invalid schema for response_format \'x\'"}}',
+                                   "json_schema")
+    assert not refuses_response_format(500, '{"error": {"message": "CUDA out of memory (response_format)"}}',
+                                       "json_object")
+    # pydantic echoes the request under "input": that is not the server naming the field.
+    echo = {"detail": [{"loc": ["body", "messages", 1, "content"], "msg": "Input should be a valid string",
+                        "input": {"response_format": {"type": "json_schema"}, "max_tokens": 200}}]}
+    assert not refuses_response_format(422, json.dumps(echo), "json_schema")
+    assert not refuses_token_param(422, json.dumps(echo), "max_tokens")
+    assert error_fields("plain text: max_tokens unsupported")[0] == "plain text: max_tokens unsupported"
+
+
+# --------------------------------------------------------------------------- native families end to end
+
+RED = Box(80, 120, 160, 180)
+
+
+@pytest.mark.parametrize("model, family, content", [
+    ("Qwen/Qwen2.5-VL-7B-Instruct", "qwen2.5-vl",
+     '```json\n[\n  {"bbox_2d": [77, 126, 154, 189], "label": "red ball"}\n]\n```'),
+    ("Qwen/Qwen2-VL-7B-Instruct", "qwen2-vl",
+     "<|object_ref_start|>red ball<|object_ref_end|><|box_start|>(250,500),(500,750)<|box_end|>"),
+    ("Qwen/Qwen3-VL-8B-Instruct", "qwen3-vl",
+     '<think>\nThe red ball is left of centre.\n</think>\n[{"bbox_2d": [250, 500, 500, 750], "label": "red ball"}]'),
+    ("google/gemma-3-12b-it", "gemini",
+     '```json\n[{"box_2d": [100, 600, 300, 800], "label": "cup"}, {"box_2d": [500, 250, 750, 500], '
+     '"label": "red ball"}]\n```'),
+    ("google/paligemma2-3b-mix-448", "paligemma", "<loc0512><loc0256><loc0768><loc0512> red ball"),
+])
+def test_native_answers_end_to_end(server, model, family, content):
+    server.script.append({"content": content})
+    vlm, backend, _ = client(server.url, model=model)
+    assert backend.family == family and vlm.family == family
+    answer = wait(vlm.locate(FRAME, "red ball"))
+    assert answer.ok and answer.found, answer.rejected
+    assert (answer.box.x1, answer.box.y1, answer.box.x2, answer.box.y2) == pytest.approx(
+        (RED.x1, RED.y1, RED.x2, RED.y2), abs=1.0)
+    body = server.requests[0]["body"]
+    assert body["messages"][-1]["content"][0]["text"] == locate_prompt("red ball", family, backend.box_format)
+    assert "response_format" not in body  # a native answer is not constrained into our JSON
+    assert (body["messages"][0]["role"] == "system") is (family != "paligemma")
+    backend.close()
+
+
+def test_native_family_verify_still_uses_the_schema(server):
+    server.script.append({"content": '{"match": true, "confidence": 0.9, "reason": "red"}'})
+    vlm, backend, _ = client(server.url, model="Qwen/Qwen2.5-VL-7B-Instruct")
+    assert wait(vlm.verify(FRAME, RED, "red ball")).match
+    assert server.requests[0]["body"]["response_format"]["json_schema"]["schema"] == VERIFY_SCHEMA
+    backend.close()
+
+
+def test_paligemma_verify_reads_a_short_answer(server):
+    server.script.append({"content": "yes"})
+    vlm, backend, _ = client(server.url, model="google/paligemma2-3b-mix-448")
+    answer = wait(vlm.verify(FRAME, RED, "red ball"))
+    assert answer.ok and answer.match
+    body = server.requests[0]["body"]
+    assert "response_format" not in body and body["messages"][0]["content"][0]["text"].startswith("answer en ")
+    backend.close()
+
+
+def test_family_setting(monkeypatch):
+    assert OpenAIVlmSettings(base_url="http://x/v1", model="gpt-4o").family == ""
+    monkeypatch.setenv("TREEHOUND_VLM_URL", "http://127.0.0.1:9/v1")
+    monkeypatch.setenv("TREEHOUND_VLM_MODEL", "Qwen/Qwen2.5-VL-7B-Instruct")
+    assert OpenAIVlmBackend(OpenAIVlmSettings.from_env()).family == "qwen2.5-vl"
+    monkeypatch.setenv("TREEHOUND_VLM_FAMILY", "canonical")
+    backend = OpenAIVlmBackend(OpenAIVlmSettings.from_env())
+    assert backend.family == "canonical" and backend.box_format == "xyxy_pixels"
+    backend.close()
+    monkeypatch.setenv("TREEHOUND_VLM_FAMILY", "llava")
+    with pytest.raises(ValueError, match="unknown VLM family 'llava'"):
+        OpenAIVlmSettings.from_env()
+    with pytest.raises(ValueError, match="token_param"):
+        OpenAIVlmSettings(base_url="http://x/v1", model="m", token_param="max_new_tokens")
+
+
+# --------------------------------------------------------------------------- close() never waits for the server
+
+def test_close_does_not_wait_for_a_request_on_the_wire(server):
+    release = threading.Event()
+    server.script += [{"hold": release, "hold_s": 60.0, "content": NOT_FOUND}]
+    backend = OpenAIVlmBackend(OpenAIVlmSettings(base_url=server.url, model="gpt-4o", timeout_s=60.0), workers=1)
+    vlm = Vlm(backend, lambda: 0.0)
+    on_wire = vlm.locate(FRAME, "red ball")
+    queued = vlm.locate(FRAME, "red ball")
+    assert server.received.wait(10.0)
+    backend.close()  # returns although the server still holds the first request
+    assert not release.is_set()
+    assert all(thread.daemon for thread in backend._workers.threads)  # none can keep the process alive
+    answer = wait(queued)
+    assert not answer.ok and "cancelled" in answer.rejected
+    late = vlm.locate(FRAME, "red ball")
+    assert "closed" in wait(late).rejected
+    on_wire.cancel()
+    release.set()
+    assert len(server.requests) == 1
+
+
+def test_the_process_exits_while_a_slow_server_still_holds_a_request(server):
+    release = threading.Event()
+    server.script.append({"hold": release, "hold_s": 60.0, "content": NOT_FOUND})
+    script = textwrap.dedent(f"""
+        import sys
+        import numpy as np
+        from perception.vlm import Vlm
+        from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
+        backend = OpenAIVlmBackend(OpenAIVlmSettings(base_url={server.url!r}, model="gpt-4o", timeout_s=60.0))
+        Vlm(backend, lambda: 0.0).locate(np.zeros((48, 64, 3), np.uint8), "red ball")
+        sys.stdin.readline()  # the parent says when the request is on the wire
+        backend.close()
+    """)
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=root, stdin=subprocess.PIPE, text=True)
+    try:
+        assert server.received.wait(60.0), "the child never sent its request"
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
+        # The server holds the answer for 60 s; a process that waits for its workers is still here.
+        assert proc.wait(timeout=30.0) == 0
+        assert not release.is_set()
+    finally:
+        release.set()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
