@@ -78,7 +78,12 @@ class VlmUnavailable(RuntimeError):
 
 
 class VlmBackend(Protocol):
-    """Where the raw text comes from (an HTTP server, the simulated VLM)."""
+    """Where the raw text comes from (an HTTP server, the simulated VLM).
+
+    ``box_format`` is the convention the ``canonical`` family is asked for. A backend may
+    also have a ``family`` attribute (``perception.vlm_families.FAMILIES``); without one it
+    is ``canonical``, the JSON the client asks for.
+    """
 
     box_format: str
 

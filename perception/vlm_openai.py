@@ -39,6 +39,7 @@ name, see ``perception.vlm_families.family_for_model``).
 from __future__ import annotations
 
 import base64
+import http.client
 import json
 import math
 import os
@@ -459,7 +460,7 @@ class OpenAIVlmBackend:
                 token_param, rung = self._token_param, self._format_for(kind, RESPONSE_FORMATS[self._format_rung])
             try:
                 status, body = self._post(self._payload(kind, prompt, data_url, token_param, rung))
-            except (urllib.error.URLError, OSError, TimeoutError) as error:
+            except (urllib.error.URLError, OSError, TimeoutError, http.client.HTTPException) as error:
                 reason = getattr(error, "reason", error)
                 last_error = f"cannot reach {self.settings.base_url}: {reason}"
                 transport_tries -= 1
