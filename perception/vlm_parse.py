@@ -391,8 +391,9 @@ _QWEN_TOKENS = re.compile(
     rf"\(\s{{0,5}}{_NUM}\s{{0,5}},\s{{0,5}}{_NUM}\s{{0,5}}\)\s{{0,5}},\s{{0,5}}\(\s{{0,5}}{_NUM}\s{{0,5}},"
     rf"\s{{0,5}}{_NUM}\s{{0,5}}\)\s{{0,20}}<\|box_end\|>")
 _QWEN_BARE = re.compile(
-    rf"([^\n;()<>{{}}\[\]]{{0,80}}?)\(\s{{0,5}}{_NUM}\s{{0,5}},\s{{0,5}}{_NUM}\s{{0,5}}\)\s{{0,5}},"
+    rf"\(\s{{0,5}}{_NUM}\s{{0,5}},\s{{0,5}}{_NUM}\s{{0,5}}\)\s{{0,5}},"
     rf"\s{{0,5}}\(\s{{0,5}}{_NUM}\s{{0,5}},\s{{0,5}}{_NUM}\s{{0,5}}\)")
+_LABEL_BEFORE = re.compile(r"[^\n;()<>{}\[\]]{0,80}$")
 _PALI_TOKENS = re.compile(r"<loc(\d{4})><loc(\d{4})><loc(\d{4})><loc(\d{4})>([^;<]{0,200})")
 
 
@@ -402,7 +403,9 @@ def _read_tokens(text: str, family: str) -> list[_Item]:
         items.append(_Candidate([float(g) for g in m.groups()[1:]], "xyxy_1000", (m.group(1) or "").strip()))
     if not items and family in ("qwen2-vl", "qwen3-vl"):
         for m in _QWEN_BARE.finditer(text):
-            items.append(_Candidate([float(g) for g in m.groups()[1:]], "xyxy_1000", m.group(1).strip(" :,-")))
+            before = _LABEL_BEFORE.search(text, max(0, m.start() - 80), m.start())
+            label = before.group().strip(" :,-") if before else ""
+            items.append(_Candidate([float(g) for g in m.groups()], "xyxy_1000", label))
     for m in _PALI_TOKENS.finditer(text):
         items.append(_Candidate([float(g) for g in m.groups()[:4]], "yxyx_1024", m.group(5).strip()))
     return items[:64]
@@ -540,6 +543,9 @@ def _verdict(value: Any) -> Optional[bool]:
             return True
         if word in _NO:
             return False
+        m = _FIRST_WORD.match(value[:200])  # "Yes, it is the red ball."
+        if m:
+            return m.group(1).lower() == "yes"
     return None
 
 
@@ -608,8 +614,9 @@ def parse_verify(text: str, extract_limits: ExtractLimits = ExtractLimits()) -> 
     Accepted, in this order:
 
     * The first JSON object (or object in a list) with a verdict key: ``match``, ``answer``,
-      ``verdict``, ``is_match`` or ``result``. A verdict is a boolean or the string
-      yes/no/true/false (any case, trailing ``.``/``!`` ignored). Several verdict keys that
+      ``verdict``, ``is_match`` or ``result``. A verdict is a boolean, the string
+      yes/no/true/false (any case, trailing ``.``/``!`` ignored) or a string whose first
+      word is yes or no ("Yes, it is red"). Several verdict keys that
       disagree are contradictory and rejected; unreadable ones beside a readable one are
       ignored.
     * ``confidence``: a number in [0, 1]; a number in (10, 100] is a percent (``90`` ->

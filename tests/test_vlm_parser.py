@@ -131,6 +131,7 @@ def test_extract_json_object_reasons():
     ('{"match": true}', True, DEFAULT_CONFIDENCE),
     ('{"match": true, "confidence": null}', True, DEFAULT_CONFIDENCE),
     ('{"match": "Yes.", "answer": "maybe so"}', True, DEFAULT_CONFIDENCE),  # the unreadable one is ignored
+    ('{"answer": "No, it is a blue cup", "confidence": 0.8}', False, 0.8),
     ('```json\n[{"match": true, "confidence": 0.95}]\n```', True, 0.95),
     ('<think>is it red? it might be {"match": false}</think>{"match": true, "confidence": 0.6}', True, 0.6),
     ("Yes.", True, DEFAULT_CONFIDENCE),
