@@ -267,6 +267,17 @@ def test_server_refusing_max_tokens_switches_once(server):
     backend.close()
 
 
+def test_concurrent_refusals_adapt_once(server):
+    server.refuse = lambda body: (400, OPENAI_MAX_TOKENS_REFUSAL) if "max_tokens" in body else None
+    server.script += [{"content": NOT_FOUND} for _ in range(4)]
+    vlm, backend, _ = client(server.url, model="o4-mini")  # two workers: both may meet the refusal
+    pending = [vlm.locate(FRAME, "red ball") for _ in range(4)]
+    assert all(wait(p).ok for p in pending)
+    assert backend.adaptations == ["max_tokens -> max_completion_tokens"]
+    assert 5 <= len(server.requests) <= 6  # at most one refusal per worker in flight
+    backend.close()
+
+
 def test_server_refusing_max_completion_tokens_switches_back(server):
     refusal = {"detail": [{"type": "extra_forbidden", "loc": ["body", "max_completion_tokens"],
                            "msg": "Extra inputs are not permitted", "input": 200}]}
