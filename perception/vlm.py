@@ -30,13 +30,14 @@ import numpy as np
 
 from perception import vlm_families
 from perception.types import Box
+from perception.vlm_trust import TrustPolicy, TrustRecord, control_description
 from perception.vlm_parse import (BOX_FORMATS, MODEL_BOX_PRESETS, LocateAnswer, ValidationLimits, VerifyAnswer,
                                   box_format_for_model, box_to_pixels, extract_json_object, locate_rejection,
                                   parse_locate, parse_verify, pixels_to_box_values, validate_box,
                                   verify_rejection)
 
 __all__ = [
-    "BOX_FORMATS", "MODEL_BOX_PRESETS", "LocateAnswer", "PendingAnswer", "RawRequest", "ValidationLimits",
+    "BOX_FORMATS", "ControlledAnswer", "MODEL_BOX_PRESETS", "LocateAnswer", "PendingAnswer", "RawRequest", "ValidationLimits",
     "VerifyAnswer", "Vlm", "VlmBackend", "VlmStats", "VlmUnavailable", "box_format_for_model", "box_to_pixels",
     "extract_json_object", "locate_prompt", "locate_rejection", "parse_locate", "parse_verify",
     "pixels_to_box_values", "validate_box", "verify_prompt", "verify_rejection",
@@ -165,6 +166,54 @@ class PendingAnswer:
         self.cancelled = True
 
 
+class ControlledAnswer:
+    """A verify answer paired with a control question about the same crop (``perception.vlm_trust``).
+
+    ``poll()`` is ``None`` until both answers are in (they run concurrently, so this costs no
+    extra latency). A "yes" to the control question turns a "yes" to the real question into a
+    rejection: a model that agrees to what the crop cannot be has not looked.
+
+    Args:
+        main: the real verify question.
+        control: the control question on the same crop.
+        control_text: the control description (for the record).
+        trust: the mission's trust record, updated when the control answer comes.
+        stats: counters to update.
+    """
+
+    def __init__(self, main: PendingAnswer, control: PendingAnswer, control_text: str, trust: TrustRecord,
+                 stats: VlmStats) -> None:
+        self._main = main
+        self._control = control
+        self._control_text = control_text
+        self._trust = trust
+        self._stats = stats
+        self.deadline = main.deadline
+        self._answer = None
+        self.cancelled = False
+
+    def poll(self):
+        """The real answer once both are ready (a rejection when the control caught the model)."""
+        if self._answer is not None or self.cancelled:
+            return self._answer
+        main, control = self._main.poll(), self._control.poll()
+        if main is None or control is None:
+            return None
+        caught = (not control.rejected) and self._trust.control_answered(control.match, self._control_text)
+        if caught and main.match and not main.rejected:
+            main = verify_rejection(f"untrusted: the VLM also said yes to the control question "
+                                    f"{self._control_text!r}", main.text)
+            self._stats.reject(main.rejected)
+        self._answer = main
+        return main
+
+    def cancel(self) -> None:
+        """Drops both requests."""
+        self._main.cancel()
+        self._control.cancel()
+        self.cancelled = True
+
+
 class Vlm:
     """The client leaves use: asks locate/verify questions and hands back pending answers.
 
@@ -177,13 +226,16 @@ class Vlm:
         timeout_s: robot seconds a request may take before it counts as timed out.
         limits: box sanity limits.
         verify_padding: fraction of the box added on each side of a verify crop.
+        trust: when verify questions carry a control question and when the VLM is
+            distrusted (``perception.vlm_trust``); the record is :attr:`trust`.
 
     Raises:
         ValueError: a non-positive timeout, an unknown box format or family.
     """
 
     def __init__(self, backend: VlmBackend, clock, timeout_s: float = 20.0,
-                 limits: ValidationLimits = ValidationLimits(), verify_padding: float = 0.15) -> None:
+                 limits: ValidationLimits = ValidationLimits(), verify_padding: float = 0.15,
+                 trust: TrustPolicy = TrustPolicy()) -> None:
         if not (math.isfinite(timeout_s) and timeout_s > 0):
             raise ValueError(f"VLM timeout_s must be > 0, got {timeout_s!r}")
         if backend.box_format not in BOX_FORMATS:
@@ -195,6 +247,7 @@ class Vlm:
         self.limits = limits
         self.verify_padding = verify_padding
         self.stats = VlmStats()
+        self.trust = TrustRecord(policy=trust)
 
     def locate(self, image: np.ndarray, description: str) -> PendingAnswer:
         """Asks where ``description`` is in ``image``; the answer's box is in ``image``'s pixels."""
@@ -208,11 +261,31 @@ class Vlm:
                                                        description=description),
                              locate_rejection, self.stats, self.clock() + self.timeout_s, self.clock)
 
-    def verify(self, image: np.ndarray, box: Box, description: str) -> PendingAnswer:
-        """Asks whether the (padded) crop of ``box`` in ``image`` is ``description``."""
-        self.stats.calls += 1
+    def verify(self, image: np.ndarray, box: Box, description: str) -> "PendingAnswer | ControlledAnswer":
+        """Asks whether the (padded) crop of ``box`` in ``image`` is ``description``.
+
+        Some verify questions carry a control question on the same crop (see
+        ``perception.vlm_trust``); once the VLM is distrusted, its "yes" answers are rejections.
+        """
         height, width = image.shape[:2]
         region = box.padded(self.verify_padding).clipped(width, height)
+        main = self._ask_verify(image, region, description, screen=True)
+        if not self.trust.wants_control():
+            return main
+        control_text = control_description(description, self.trust.controls)
+        self.trust.controls += 1
+        control = self._ask_verify(image, region, control_text, screen=False)
+        return ControlledAnswer(main, control, control_text, self.trust, self.stats)
+
+    def _ask_verify(self, image: np.ndarray, region: Box, description: str, screen: bool) -> PendingAnswer:
+        self.stats.calls += 1
         request, _, _ = self.backend.submit("verify", verify_prompt(description, self.family), image, region)
-        return PendingAnswer(request, parse_verify, verify_rejection, self.stats, self.clock() + self.timeout_s,
-                             self.clock)
+        trust = self.trust
+
+        def parse(text: str) -> VerifyAnswer:
+            answer = parse_verify(text)
+            if screen and trust.distrusted and answer.match and not answer.rejected:
+                return verify_rejection("untrusted: this VLM said yes to control questions", text)
+            return answer
+
+        return PendingAnswer(request, parse, verify_rejection, self.stats, self.clock() + self.timeout_s, self.clock)

@@ -183,7 +183,9 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         summary = summarise(result, robot, scenario)
         summary.update({"tree": tree, "seed": seed, "detector": detector,
                         "pattern": getattr(root, "pattern", "custom"),
-                        "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections})
+                        "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections,
+                        "vlm_control_questions": client.trust.controls, "vlm_control_yes": client.trust.control_yes,
+                        "vlm_distrusted": client.trust.distrusted})
         if store is not None:
             summary.update(memory_summary(root))
         return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary, vlm=client)

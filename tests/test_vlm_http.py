@@ -23,6 +23,7 @@ import pytest
 from perception.types import Box
 from perception.vlm import Vlm
 from perception.vlm_families import locate_prompt
+from perception.vlm_trust import TrustPolicy
 from perception.vlm_openai import (LOCATE_SCHEMA, VERIFY_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, error_fields,
                                    refuses_response_format, refuses_token_param)
 
@@ -96,7 +97,9 @@ def client(url: str, model: str = "gpt-4o", timeout_s: float = 5.0, retries: int
     backend = OpenAIVlmBackend(OpenAIVlmSettings(base_url=url, model=model, api_key=api_key, timeout_s=timeout_s,
                                                  retries=retries, **settings))
     clock = [0.0]
-    return Vlm(backend, lambda: clock[0], timeout_s=30.0), backend, clock
+    # One scripted answer per question: the control questions that some verify questions carry
+    # (perception.vlm_trust) would take answers meant for the wire; they are tested in test_vlm_trust.
+    return Vlm(backend, lambda: clock[0], timeout_s=30.0, trust=TrustPolicy(enabled=False)), backend, clock
 
 
 def wait(pending, limit_s: float = 10.0):
