@@ -11,6 +11,8 @@ Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--arg key=value ...] [--every N] [--quiet] [--json]
+    treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
+                  [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
@@ -73,6 +75,9 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="print only the summary")
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     run.add_argument("--save", default=None, metavar="DIR", help="save the top-down path and the last frame as PNGs")
+    from sim.ask import add_ask_parser
+
+    add_ask_parser(sub)  # treehound ask "follow the ball" | --table (sim/ask.py)
     sub.add_parser("scenarios", help="list the registered scenarios")
     data = sub.add_parser("make-dataset", help="render a labelled Ultralytics dataset from random worlds")
     data.add_argument("out")
@@ -234,6 +239,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         if ns.command == "run":
             return _cmd_run(ns)
+        if ns.command == "ask":
+            from sim.ask import cmd_ask
+
+            return cmd_ask(ns)
         if ns.command == "scenarios":
             return _cmd_scenarios()
         if ns.command == "make-dataset":
