@@ -93,6 +93,8 @@ class MuxLock:
 DEFAULT_SOURCES = (MuxSource("teleop", 0), MuxSource("commander", 1), MuxSource("mission", 2))
 #: The house's locks: an e-stop above everything.
 DEFAULT_LOCKS = (MuxLock("estop", 0),)
+#: Attributes that belong to the mux itself (everything else the wrapped robot has is set on it).
+_OWN_ATTRIBUTES = frozenset({"default_source", "forwarded", "switches"})
 #: The source :meth:`VelocityMux.command` publishes to (what leaves reach through ``robot.command()``).
 MISSION = "mission"
 
@@ -152,6 +154,13 @@ class VelocityMux:
         if name.startswith("_"):
             raise AttributeError(name)
         return getattr(self._robot, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # Settings of the wrapped robot (e.g. SimRobot.clock_start_s) go to it, not to a shadow on the mux.
+        if name.startswith("_") or name in _OWN_ATTRIBUTES or not hasattr(self._robot, name):
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self._robot, name, value)
 
     @property
     def robot(self) -> Robot:

@@ -58,6 +58,10 @@ def test_the_mux_is_a_robot_and_passes_through(mux, robot):
     assert mux.now() == 4.0
     mux.step(0.1)  # not part of the protocol: reached on the wrapped robot
     assert robot.stepped == pytest.approx(0.1)
+    mux.stepped = 5.0  # a setting of the wrapped robot is set on it, not shadowed on the mux
+    assert robot.stepped == 5.0 and mux.stepped == 5.0
+    mux.forwarded = 0  # the mux's own counters stay its own
+    assert not hasattr(robot, "forwarded")
 
 
 def test_command_publishes_to_the_mission_source(mux, robot):
@@ -173,3 +177,25 @@ def test_status_and_config_errors(robot):
         MuxSource("x", -1)
     with pytest.raises(ValueError):
         MuxSource("x", 0, timeout_s=float("nan"))
+
+
+def test_a_mission_through_the_mux_runs_exactly_as_without_it():
+    """Today's leaves call robot.command(); through the mux that is the mission source, so the
+    same episode gives the same trace, bit for bit, and the mux did forward every command."""
+    from sim.episode import run_episode
+    from sim.robot import SimRobot
+
+    muxes = []
+
+    def through_a_mux(scenario, seed):
+        mux = VelocityMux(SimRobot(scenario, seed=seed))
+        muxes.append(mux)
+        return mux
+
+    plain = run_episode("ball_in_view", detector="truth", seed=1, clock_start_s=30.0)
+    muxed = run_episode("ball_in_view", detector="truth", seed=1, robot_factory=through_a_mux, clock_start_s=30.0)
+    assert muxed.summary["outcome"] == plain.summary["outcome"] == "success"
+    assert muxed.summary["trace_sha256"] == plain.summary["trace_sha256"]
+    (mux,) = muxes
+    assert mux.now() > 30.0  # the episode's clock setting reached the robot behind the mux
+    assert mux.forwarded > 0 and [s for _, s in mux.switches] == ["mission"]
