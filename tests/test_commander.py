@@ -271,3 +271,16 @@ def test_cli_ask_with_an_unreachable_server_stays_stopped():
     assert len(lines) == 1 and "LLM unavailable" in lines[0], proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["outcome"] == "stopped" and summary["motion"]["path_m"] < 1e-3
+
+
+def test_a_sentence_naming_an_absent_object_ends_stopped_without_success():
+    from sim.scenarios import scenario_from_dict
+
+    world = scenario_from_dict({"name": "only_a_red_ball", "robot": {"x": -2.0, "y": 0.0, "yaw_deg": 0.0},
+                                "objects": [{"name": "ball", "class": "sports ball", "color": "red",
+                                             "x": 1.0, "y": 0.6}],
+                                "goal": "ball", "time_limit_s": 40})
+    episode = ask_episode("Find the green cup.", world, seed=0, detector="truth")
+    summary = episode.summary
+    assert summary["verdict"]["accepted"] and summary["command"] == "find_object"
+    assert summary["outcome"] in ("failure", "timeout") and summary["stopped"]
