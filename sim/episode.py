@@ -7,6 +7,7 @@ the same summary.
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
@@ -195,3 +196,10 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
             robot.close()
         if store is not None and not isinstance(memory, SpatialMemory):
             store.close()
+        # A py_trees tree is a web of reference cycles (children point at their parent,
+        # composites keep their tick generators), so an episode the caller has dropped is
+        # freed only by the cyclic collector, whose thresholds count Python objects and know
+        # nothing of the native weight hanging off them (MuJoCo models, onnxruntime sessions
+        # with their thread pools). Collecting here frees the previous episode's world,
+        # detector and threads before the next one is built: RSS and threads stay flat.
+        gc.collect()
