@@ -26,12 +26,24 @@ of another application, or one written by a newer schema than this code knows ra
 :class:`MemoryFileError` and is left untouched. Older schemas are migrated in place, one
 step at a time (:data:`MIGRATIONS`).
 
+Several processes may share one file (two robots' processes, a mission beside a query
+tool). SQLite serialises their writes (``BEGIN IMMEDIATE``, with a busy timeout); a
+description another process inserted first is found, not inserted twice; and the cached
+descriptions and their embeddings are refreshed whenever ``PRAGMA data_version`` says
+another connection committed, so text recall and :meth:`SpatialMemory.latest_verified` see
+every write any process made before the query began.
+
+A write the database refuses raises :class:`MemoryWriteError` and is also recorded in
+:attr:`SpatialMemory.write_errors` (and logged as a warning), so a caller that carries on
+(a mission that found its object anyway) can still report what was lost.
+
 Times are the robot's clock (sim seconds in simulation); this module never reads a clock.
 """
 
 from __future__ import annotations
 
 import functools
+import logging
 import math
 import sqlite3
 from dataclasses import dataclass
@@ -48,6 +60,10 @@ SCHEMA_VERSION = 2
 SOURCES = ("yolo", "vlm_verified")
 CELL_M = 1.0
 SQLITE_MAGIC = b"SQLite format 3\x00"
+#: Seconds a write waits for another process's write transaction before giving up.
+BUSY_TIMEOUT_S = 10.0
+
+_log = logging.getLogger(__name__)
 
 #: One list of statements per schema version; version ``i + 1`` is reached by ``MIGRATIONS[i]``.
 MIGRATIONS: tuple[tuple[str, ...], ...] = (
@@ -179,10 +195,16 @@ class SpatialMemory:
     def __init__(self, path: Union[str, Path], embedder: Optional[TextEmbedder] = None,
                  durable: bool = True) -> None:
         self.path = Path(path)
+        #: Messages of the writes the database refused, oldest first (see the module docstring).
+        self.write_errors: list[str] = []
         check_memory_file(self.path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         try:
-            self._db = sqlite3.connect(str(self.path), isolation_level=None)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:  # a file where a folder should be, no permission, ...
+            raise MemoryFileError(f"cannot create the folder of memory file {self.path}: "
+                                  f"{error.strerror or error}") from None
+        try:
+            self._db = sqlite3.connect(str(self.path), isolation_level=None, timeout=BUSY_TIMEOUT_S)
         except sqlite3.Error as error:
             raise MemoryFileError(f"cannot open memory file {self.path}: {error}") from None
         try:
@@ -221,22 +243,67 @@ class SpatialMemory:
         migrate(db, version, SCHEMA_VERSION)
 
     def _load_descriptions(self) -> None:
-        rows = self._db.execute("SELECT id, text FROM descriptions ORDER BY id").fetchall()
-        self._description_ids: list[int] = [r[0] for r in rows]
-        self._texts: list[str] = [r[1] for r in rows]
-        self._id_of_text: dict[str, int] = {text: i for i, text in rows}
-        stored = dict(self._db.execute("SELECT description_id, vector FROM embeddings WHERE model = ?",
+        self._description_ids: list[int] = []
+        self._texts: list[str] = []
+        self._id_of_text: dict[str, int] = {}
+        self._matrix = np.zeros((0, self.embedder.dim), dtype=np.float32)
+        self._data_version = self._current_data_version()
+        self._add_unseen_descriptions()
+
+    def _current_data_version(self) -> int:
+        return int(self._db.execute("PRAGMA data_version").fetchone()[0])
+
+    def _refresh(self) -> None:
+        """Picks up descriptions other connections (other processes) committed since the last look.
+
+        ``PRAGMA data_version`` changes exactly when another connection commits, so the usual
+        case (nobody else wrote) costs one pragma.
+        """
+        version = self._current_data_version()
+        if version != self._data_version:
+            self._data_version = version
+            self._add_unseen_descriptions()
+
+    def _add_unseen_descriptions(self) -> None:
+        known = set(self._description_ids)
+        rows = [(i, t) for i, t in self._db.execute("SELECT id, text FROM descriptions ORDER BY id") if i not in known]
+        if not rows:
+            return
+        wanted = [i for i, _ in rows]
+        stored = dict(self._db.execute(
+            f"SELECT description_id, vector FROM embeddings WHERE model = ? AND description_id IN "
+            f"({', '.join('?' * len(wanted))})", [self.embedder.name] + wanted).fetchall()) if len(wanted) < 900 \
+            else dict(self._db.execute("SELECT description_id, vector FROM embeddings WHERE model = ?",
                                        (self.embedder.name,)).fetchall())
         missing = [(i, t) for i, t in rows if i not in stored or len(stored[i]) != 4 * self.embedder.dim]
         if missing:  # descriptions written with another embedder: embed them once, keep the vectors
             vectors = self.embedder.encode([t for _, t in missing])
-            with self._transaction():
-                self._db.executemany("INSERT OR REPLACE INTO embeddings VALUES (?, ?, ?)",
-                                     [(i, self.embedder.name, v.astype(np.float32).tobytes())
-                                      for (i, _), v in zip(missing, vectors)])
+            try:
+                with self._transaction():
+                    self._db.executemany("INSERT OR REPLACE INTO embeddings VALUES (?, ?, ?)",
+                                         [(i, self.embedder.name, v.astype(np.float32).tobytes())
+                                          for (i, _), v in zip(missing, vectors)])
+            except sqlite3.OperationalError as error:  # read-only file: the vectors live in this process only
+                _log.warning("memory %s: could not store embeddings (%s); kept in this process only",
+                             self.path, error)
             stored.update({i: v.astype(np.float32).tobytes() for (i, _), v in zip(missing, vectors)})
-        self._matrix = (np.stack([np.frombuffer(stored[i], dtype=np.float32) for i in self._description_ids])
-                        if rows else np.zeros((0, self.embedder.dim), dtype=np.float32))
+        self._add_to_cache([(i, t, np.frombuffer(stored[i], dtype=np.float32)) for i, t in rows])
+
+    def _add_to_cache(self, entries: Sequence[tuple[int, str, np.ndarray]]) -> None:
+        known = set(self._description_ids)
+        fresh = [(i, t, v) for i, t, v in entries if i not in known]
+        if not fresh:
+            return
+        self._description_ids.extend(i for i, _, _ in fresh)
+        self._texts.extend(t for _, t, _ in fresh)
+        self._id_of_text.update({t: i for i, t, _ in fresh})
+        self._matrix = np.vstack([self._matrix] + [v[None, :] for _, _, v in fresh])
+
+    def _write_failed(self, error: sqlite3.Error) -> MemoryWriteError:
+        message = f"could not write to {self.path}: {error}"
+        self.write_errors.append(message)
+        _log.warning("memory: %s", message)
+        return MemoryWriteError(message)
 
     def _transaction(self):
         return _Transaction(self._db)
@@ -254,16 +321,20 @@ class SpatialMemory:
     # ------------------------------------------------------------------ writing
 
     def _description_id(self, text: str, vectors: dict[str, np.ndarray],
-                        added: list[tuple[int, str, np.ndarray]]) -> int:
+                        added: dict[str, tuple[int, str, np.ndarray]]) -> int:
         found = self._id_of_text.get(text)
+        if found is None and text in added:
+            found = added[text][0]
         if found is not None:
             return found
         vector = vectors[text]
-        cursor = self._db.execute("INSERT INTO descriptions (text) VALUES (?)", (text,))
-        new_id = int(cursor.lastrowid)
-        self._db.execute("INSERT INTO embeddings VALUES (?, ?, ?)", (new_id, self.embedder.name, vector.tobytes()))
-        added.append((new_id, text, vector))
-        self._id_of_text[text] = new_id
+        # Another process may have inserted the same words since this one last looked: inside
+        # this write transaction the table is stable, so insert-if-absent then read the id.
+        self._db.execute("INSERT OR IGNORE INTO descriptions (text) VALUES (?)", (text,))
+        new_id = int(self._db.execute("SELECT id FROM descriptions WHERE text = ?", (text,)).fetchone()[0])
+        self._db.execute("INSERT OR IGNORE INTO embeddings VALUES (?, ?, ?)",
+                         (new_id, self.embedder.name, vector.tobytes()))
+        added[text] = (new_id, text, vector)
         return new_id
 
     def remember(self, label: str, description: str, position: Sequence[float], stamp: float, source: str,
@@ -292,9 +363,13 @@ class SpatialMemory:
     def remember_many(self, rows: Iterable[tuple]) -> list[Observation]:
         """Stores many observations in one transaction (rows as :meth:`remember`'s arguments)."""
         checked = [_validated(*row) for row in rows]
+        try:
+            self._refresh()
+        except sqlite3.Error as error:
+            raise self._write_failed(error) from error
         new_texts = list(dict.fromkeys(row[1] for row in checked if row[1] not in self._id_of_text))
         vectors = dict(zip(new_texts, self.embedder.encode(new_texts).astype(np.float32))) if new_texts else {}
-        added: list[tuple[int, str, np.ndarray]] = []
+        added: dict[str, tuple[int, str, np.ndarray]] = {}
         stored = []
         try:
             with self._transaction():
@@ -307,16 +382,9 @@ class SpatialMemory:
                     stored.append(Observation(id=int(cursor.lastrowid), label=label, description=text,
                                               position=(x, y, z), stamp=stamp, source=source,
                                               confidence=confidence, frame=frame))
-        except BaseException as error:
-            for _, text, _ in added:  # rolled back: forget them here too
-                self._id_of_text.pop(text, None)
-            if isinstance(error, sqlite3.Error):
-                raise MemoryWriteError(f"could not write to {self.path}: {error}") from error
-            raise
-        if added:
-            self._description_ids.extend(i for i, _, _ in added)
-            self._texts.extend(t for _, t, _ in added)
-            self._matrix = np.vstack([self._matrix] + [v[None, :] for _, _, v in added])
+        except sqlite3.Error as error:  # rolled back: nothing of it was kept, the cache is unchanged
+            raise self._write_failed(error) from error
+        self._add_to_cache(list(added.values()))
         return stored
 
     def mark_stale(self, observation_id: int, stamp: float) -> None:
@@ -333,7 +401,7 @@ class SpatialMemory:
                 if cursor.rowcount == 0:
                     raise KeyError(f"no observation with id {observation_id}")
         except sqlite3.Error as error:
-            raise MemoryWriteError(f"could not write to {self.path}: {error}") from error
+            raise self._write_failed(error) from error
 
     # ------------------------------------------------------------------ reading
 
@@ -361,12 +429,14 @@ class SpatialMemory:
                                 "ON d.id = o.description_id ORDER BY o.id").fetchall()
         return [_row_to_observation(r) for r in rows]
 
+    @_reads
     def similarities(self, text: str) -> dict[str, float]:
         """Similarity of ``text`` to every stored description."""
         sims = self._similarity_vector(text)
         return {t: float(s) for t, s in zip(self._texts, sims)}
 
     def _similarity_vector(self, text: str) -> np.ndarray:
+        self._refresh()
         if not self._texts:
             return np.zeros(0, dtype=np.float32)
         query = self.embedder.encode([text.strip()])[0]

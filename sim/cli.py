@@ -19,7 +19,9 @@ Commands:
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
@@ -33,23 +35,97 @@ class UsageError(ValueError):
     """Bad command-line input."""
 
 
+class MissionError(Exception):
+    """The mission's own code (a tree factory, a leaf's tick) raised or called ``sys.exit``."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``treehound: error: ...`` and exit status 2, no usage dump."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"treehound: error: {message.splitlines()[0] if message else 'bad arguments'}\n")
+
+
+def one_line(error: BaseException, limit: int = 300) -> str:
+    """The first line of an error's message, at most ``limit`` characters (MuJoCo's run to two)."""
+    lines = str(error).strip().splitlines()
+    line = lines[0].strip() if lines else type(error).__name__
+    return line if len(line) <= limit else line[:limit - 3] + "..."
+
+
 def parse_args_kv(pairs: Sequence[str]) -> dict[str, Any]:
-    """Parses ``key=value`` pairs; values are YAML scalars/lists (``0.5``, ``true``, ``[1, 2]``)."""
+    """Parses ``key=value`` pairs; values are YAML scalars/lists (``0.5``, ``1e3``, ``true``, ``[1, 2]``).
+
+    Values are read with the scenario files' bounded YAML 1.2 loader, so ``1e3`` is a number
+    (PyYAML alone reads it as a string) and an alias bomb is refused.
+    """
+    from sim.scenario_file import ScenarioFileError, load_yaml_text
+
     result: dict[str, Any] = {}
     for pair in pairs:
         key, sep, raw = pair.partition("=")
         key = key.strip()
         if not sep or not key.isidentifier():
-            raise UsageError(f"--arg expects key=value with a Python identifier as key, got {pair!r}")
+            raise UsageError(f"--arg expects key=value with a Python identifier as key, got {pair[:60]!r}")
         try:
-            result[key] = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
+            result[key] = load_yaml_text(raw) if raw.strip() else ""
+        except ScenarioFileError as error:
+            if "too large" in str(error) or "aliases" in str(error) or "nested" in str(error):
+                raise UsageError(f"--arg {key}: value refused ({one_line(error)})") from None
             result[key] = raw
     return result
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def check_arg_types(factory: Any, args: dict[str, Any]) -> None:
+    """Refuses ``--arg`` values of the wrong kind for a numeric parameter of the tree factory.
+
+    YAML reads ``true`` as a boolean, and Python's ``True`` is the number 1, so without this
+    ``--arg budget_s=true`` would run a one-second mission. A parameter counts as numeric when
+    its default is a number or its annotation is ``float``/``int``.
+
+    Raises:
+        UsageError: a boolean, string or collection given for a numeric parameter.
+    """
+    try:
+        params = inspect.signature(factory).parameters
+    except (TypeError, ValueError):
+        return
+    for key, value in args.items():
+        param = params.get(key)
+        if param is None:
+            continue
+        annotation = param.annotation if isinstance(param.annotation, str) else getattr(param.annotation, "__name__", "")
+        numeric = _is_number(param.default) or annotation in ("float", "int")
+        if numeric and not _is_number(value):
+            raise UsageError(f"--arg {key}: expected a number, got {value!r:.60}")
+
+
+def check_output_dir(path: Path) -> None:
+    """Checks, before anything runs, that ``path`` is or can become a writable directory.
+
+    Raises:
+        UsageError: ``path`` (or a folder above it) is a file, or the nearest existing folder
+            is not writable.
+    """
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"--save {path}: exists and is not a directory")
+    existing = path
+    while not existing.exists():
+        if existing.parent == existing:
+            break
+        existing = existing.parent
+    if existing.exists() and not existing.is_dir():
+        raise UsageError(f"--save {path}: {existing} is a file, not a directory")
+    if existing.exists() and not os.access(existing, os.W_OK | os.X_OK):
+        raise UsageError(f"--save {path}: {existing} is not writable")
+
+
 def _build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="treehound", description="Behaviour-tree missions in MuJoCo.")
+    parser = _Parser(prog="treehound", description="Behaviour-tree missions in MuJoCo.")
     sub = parser.add_subparsers(dest="command")
     run = sub.add_parser("run", help="run a mission in a simulated scenario and print its tree")
     run.add_argument("tree", nargs="?", default=None,
@@ -111,9 +187,17 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     tree = ns.tree or DEFAULT_TREE
     if ns.every < 0:
         raise UsageError(f"--every must be >= 0, got {ns.every}")
+    if ns.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {ns.seed}")
+    if ns.save is not None:
+        check_output_dir(Path(ns.save))  # before the mission runs, not after
     scenario = get_scenario(ns.scenario)
-    resolve(tree)  # fail fast on a bad spec, before the world is built
+    try:
+        factory = resolve(tree)  # fail fast on a bad spec, before the world is built
+    except SystemExit as stop:
+        raise MissionError(f"{tree}: importing the tree called sys.exit({stop.code!r})") from None
     args = parse_args_kv(ns.arg)
+    check_arg_types(factory, args)
     if ns.query is not None:
         args["query"] = ns.query
     if ns.pattern is not None:
@@ -154,10 +238,24 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         if "query" not in args and scenario.query is None:
             raise UsageError("--memory needs a query (only VLM-verified sightings are remembered): add --query")
         memory = SpatialMemory(ns.memory)  # MemoryFileError (bad file) is reported as bad input
+    from perception.memory import MemoryFileError
+    from perception.yolo import ModelError
+    from sim.scenarios import ScenarioError
+    from trees.loader import TreeLoadError
+
     try:
         episode = run_episode(scenario, tree=tree, seed=ns.seed, detector=detector, args=args, on_tick=on_tick,
                               robot_factory=robot_factory, close=ns.save is None, vlm=ns.vlm,
                               vlm_options=vlm_options, memory=memory)
+    except (UsageError, ScenarioError, TreeLoadError, MemoryFileError, ModelError):
+        raise
+    except SystemExit as stop:
+        raise MissionError(f"the mission {tree} called sys.exit({stop.code!r})") from None
+    except ValueError:
+        raise  # an impossible parameter rejected by a component: reported as bad input
+    except Exception as error:
+        # The tree's factory or one of its leaves raised: the user's code, reported in one line.
+        raise MissionError(f"the mission {tree} raised {type(error).__name__}: {one_line(error)}") from None
     finally:
         if memory is not None:
             memory.close()
@@ -183,6 +281,10 @@ def _cmd_run(ns: argparse.Namespace) -> int:
                                     if recalled else "nothing recalled")
                   + f"; marked stale {summary['memory_marked_stale'] or 'none'}; "
                   f"remembered {[o['position'][:2] for o in summary['memory_remembered']] or 'nothing'}")
+        for message in summary.get("memory_errors", []):
+            print(f"    memory: WRITE FAILED: {message}")
+    for message in summary.get("memory_errors", []):
+        print(f"treehound: warning: memory write failed: {message}", file=sys.stderr)
     if ns.json:
         print(json.dumps(summary, sort_keys=True))
     return 0 if summary["outcome"] in ("success", "failure", "timeout", "false_success") else 1
@@ -242,11 +344,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _cmd_train(ns)
         parser.print_help()
         return 2
-    except (UsageError, ScenarioError, TreeLoadError, MemoryFileError) as error:
-        print(f"treehound: error: {error}", file=sys.stderr)
+    except (UsageError, ScenarioError, TreeLoadError, MemoryFileError, MissionError) as error:
+        print(f"treehound: error: {one_line(error)}", file=sys.stderr)
         return 2
-    except ValueError as error:  # an impossible parameter rejected by a component
-        print(f"treehound: error: {error}", file=sys.stderr)
+    except (ValueError, OverflowError) as error:  # an impossible parameter rejected by a component
+        print(f"treehound: error: {one_line(error)}", file=sys.stderr)
         return 2
 
 

@@ -163,6 +163,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         args["memory"] = store
         if clock_start_s is None:
             clock_start_s = store.latest_stamp() + MEMORY_GAP_S if len(store) else 0.0
+        errors_before = len(store.write_errors)
     robot = (robot_factory or (lambda sc, s: SimRobot(sc, seed=s)))(scenario, robot_seed)
     robot.clock_start_s = 0.0 if clock_start_s is None else float(clock_start_s)
     try:
@@ -187,6 +188,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections})
         if store is not None:
             summary.update(memory_summary(root))
+            summary["memory_errors"] = store.write_errors[errors_before:]  # refused writes, never silent
         return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary, vlm=client)
     finally:
         backend_close = getattr(getattr(locals().get("client"), "backend", None), "close", None)

@@ -28,11 +28,13 @@ File schema (YAML or JSON; every field but ``name`` and ``objects`` has a defaul
 
 from __future__ import annotations
 
-import json
 import math
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Optional, Sequence, Union
+
+from sim.scenario_file import ScenarioFileError, quote, read_scenario_data
 
 
 class ScenarioError(ValueError):
@@ -114,28 +116,62 @@ class Scenario:
 
 # --------------------------------------------------------------------------- parsing
 
-def _number(data: dict, key: str, where: str, default: Optional[float] = None, positive: bool = False) -> float:
+#: Documented ranges of the schema (README "Limits and guarantees"). Everything is checked
+#: before a MuJoCo world is built: MuJoCo takes 1e308 without complaint and then warns of an
+#: unstable simulation mid-run.
+ARENA_RANGE_M = (1.0, 200.0)
+MAX_YAW_DEG = 3600.0
+OBJECT_SCALE_MAX = 20.0
+OBSTACLE_HEIGHT_MAX_M = 10.0
+SUCCESS_RADIUS_MAX_M = 1000.0
+TIME_LIMIT_MAX_S = 86400.0
+MAX_ITEMS = 200
+MAX_TEXT_CHARS = 1000
+#: Names become MJCF names (``obj:<name>:0``): word characters, spaces, dots and dashes.
+NAME_PATTERN = re.compile(r"\w[\w .\-]{0,63}")
+#: Half the diagonal of the robot's footprint: an obstacle nearer the start than this covers it.
+ROBOT_RADIUS_M = 0.3
+
+
+def _number(data: dict, key: str, where: str, default: Optional[float] = None, positive: bool = False,
+            low: Optional[float] = None, high: Optional[float] = None) -> float:
     if key not in data:
         if default is None:
             raise ScenarioError(f"{where}.{key}: required field missing")
         return default
-    value = data[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{where}.{key}: expected a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ScenarioError(f"{where}.{key}: must be > 0, got {value!r}")
-    return float(value)
+    return _finite(data[key], f"{where}.{key}", positive=positive, low=low, high=high)
+
+
+def _finite(value: Any, where: str, positive: bool = False, low: Optional[float] = None,
+            high: Optional[float] = None) -> float:
+    """A finite float within ``[low, high]`` (``> 0`` when ``positive``), or a ScenarioError."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        hint = " (write numbers without quotes)" if isinstance(value, str) else ""
+        raise ScenarioError(f"{where}: expected a finite number, got {quote(value)}{hint}")
+    try:
+        number = float(value)  # an integer beyond float range overflows here
+    except OverflowError:
+        raise ScenarioError(f"{where}: number out of range, got {quote(value)}") from None
+    if not math.isfinite(number):
+        raise ScenarioError(f"{where}: expected a finite number, got {quote(value)}")
+    if positive and number <= 0:
+        raise ScenarioError(f"{where}: must be > 0, got {quote(value)}")
+    if low is not None and number < low:
+        raise ScenarioError(f"{where}: must be >= {low:g}, got {quote(value)}")
+    if high is not None and number > high:
+        raise ScenarioError(f"{where}: must be <= {high:g}, got {quote(value)}")
+    return number
 
 
 def _color(value: Any, where: str) -> tuple[float, float, float]:
     if isinstance(value, str):
         if value not in COLORS:
-            raise ScenarioError(f"{where}: unknown colour {value!r} (known: {', '.join(sorted(COLORS))})")
+            raise ScenarioError(f"{where}: unknown colour {quote(value)} (known: {', '.join(sorted(COLORS))})")
         return COLORS[value]
     if (isinstance(value, (list, tuple)) and len(value) == 3
             and all(isinstance(c, (int, float)) and not isinstance(c, bool) and 0.0 <= c <= 1.0 for c in value)):
         return (float(value[0]), float(value[1]), float(value[2]))
-    raise ScenarioError(f"{where}: expected a colour name or [r, g, b] in [0, 1], got {value!r}")
+    raise ScenarioError(f"{where}: expected a colour name or [r, g, b] in [0, 1], got {quote(value)}")
 
 
 def _mapping(value: Any, where: str) -> dict:
@@ -144,14 +180,58 @@ def _mapping(value: Any, where: str) -> dict:
     return value
 
 
+def _list(value: Any, where: str) -> list:
+    if not isinstance(value, list):
+        raise ScenarioError(f"{where}: expected a list, got {type(value).__name__}")
+    if len(value) > MAX_ITEMS:
+        raise ScenarioError(f"{where}: at most {MAX_ITEMS} entries, got {len(value)}")
+    return value
+
+
 def _check_keys(data: dict, allowed: set[str], where: str) -> None:
-    unknown = sorted(set(data) - allowed)
+    unknown = sorted(quote(k) if not isinstance(k, str) else k[:40] for k in data if k not in allowed)
     if unknown:
-        raise ScenarioError(f"{where}: unknown field(s) {', '.join(unknown)} (allowed: {', '.join(sorted(allowed))})")
+        shown = ", ".join(unknown[:5]) + (", ..." if len(unknown) > 5 else "")
+        raise ScenarioError(f"{where}: unknown field(s) {shown} (allowed: {', '.join(sorted(allowed))})")
+
+
+def _name(value: Any, where: str) -> str:
+    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
+        raise ScenarioError(f"{where}: expected a name of 1-64 letters, digits, spaces, '_', '.' or '-' "
+                            f"(starting with a letter, digit or '_'), got {quote(value)}")
+    return value
+
+
+def _text(value: Any, where: str, max_chars: int = MAX_TEXT_CHARS) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"{where}: expected a string, got {type(value).__name__}")
+    if len(value) > max_chars:
+        raise ScenarioError(f"{where}: at most {max_chars} characters, got {len(value)}")
+    return value
+
+
+def _footprint_half_extents(sx: float, sy: float, yaw_deg: float) -> tuple[float, float]:
+    """Half extents along world x and y of a ``sx`` x ``sy`` rectangle turned by ``yaw_deg``."""
+    c, s = abs(math.cos(math.radians(yaw_deg))), abs(math.sin(math.radians(yaw_deg)))
+    return 0.5 * (sx * c + sy * s), 0.5 * (sx * s + sy * c)
+
+
+def _distance_to_box(px: float, py: float, spec: ObstacleSpec) -> float:
+    """Planar distance from a point to an obstacle's (turned) footprint; 0 inside it."""
+    yaw = math.radians(spec.yaw_deg)
+    dx, dy = px - spec.x, py - spec.y
+    lx, ly = dx * math.cos(yaw) + dy * math.sin(yaw), -dx * math.sin(yaw) + dy * math.cos(yaw)
+    ex, ey = max(0.0, abs(lx) - 0.5 * spec.size[0]), max(0.0, abs(ly) - 0.5 * spec.size[1])
+    return math.hypot(ex, ey)
 
 
 def scenario_from_dict(data: Any) -> Scenario:
     """Validates a scenario mapping (as read from YAML/JSON) and builds a :class:`Scenario`.
+
+    Every number must be finite and within the documented ranges (``ARENA_RANGE_M``,
+    ``MAX_YAW_DEG``, ...), every position inside the arena, obstacles inside the walls and
+    clear of the robot's start. Error messages quote at most a few dozen characters of a
+    value, however large it is.
 
     Args:
         data: the parsed file content.
@@ -165,102 +245,97 @@ def scenario_from_dict(data: Any) -> Scenario:
     data = _mapping(data, "scenario")
     _check_keys(data, {"name", "description", "arena", "robot", "objects", "obstacles", "goal", "query",
                        "success_radius_m", "time_limit_s"}, "scenario")
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise ScenarioError("scenario.name: required, a non-empty string")
+    name = _name(data.get("name"), "scenario.name")
+    lo, hi = ARENA_RANGE_M
     arena_data = _mapping(data.get("arena", {}), "arena")
     _check_keys(arena_data, {"width", "depth"}, "arena")
-    arena = (_number(arena_data, "width", "arena", 10.0, positive=True),
-             _number(arena_data, "depth", "arena", 10.0, positive=True))
+    arena = (_number(arena_data, "width", "arena", 10.0, low=lo, high=hi),
+             _number(arena_data, "depth", "arena", 10.0, low=lo, high=hi))
     half_w, half_d = arena[0] / 2.0, arena[1] / 2.0
     robot_data = _mapping(data.get("robot", {}), "robot")
     _check_keys(robot_data, {"x", "y", "yaw_deg"}, "robot")
-    robot = (_number(robot_data, "x", "robot", 0.0), _number(robot_data, "y", "robot", 0.0),
-             _number(robot_data, "yaw_deg", "robot", 0.0))
+    robot = (_number(robot_data, "x", "robot", 0.0, low=-hi, high=hi),
+             _number(robot_data, "y", "robot", 0.0, low=-hi, high=hi),
+             _number(robot_data, "yaw_deg", "robot", 0.0, low=-MAX_YAW_DEG, high=MAX_YAW_DEG))
     if abs(robot[0]) > half_w - 0.4 or abs(robot[1]) > half_d - 0.4:
         raise ScenarioError(f"robot: start ({robot[0]}, {robot[1]}) is outside the arena or touching a wall")
 
     if "objects" not in data:
         raise ScenarioError("scenario.objects: required field missing (use [] for an empty world)")
-    if not isinstance(data["objects"], list):
-        raise ScenarioError("scenario.objects: expected a list")
     objects = []
     names: set[str] = set()
-    for i, item in enumerate(data["objects"]):
+    for i, item in enumerate(_list(data["objects"], "scenario.objects")):
         where = f"objects[{i}]"
         item = _mapping(item, where)
         _check_keys(item, {"name", "class", "color", "x", "y", "size", "yaw_deg"}, where)
-        obj_name = item.get("name")
-        if not isinstance(obj_name, str) or not obj_name:
-            raise ScenarioError(f"{where}.name: required, a non-empty string")
+        obj_name = _name(item.get("name"), f"{where}.name")
         if obj_name in names:
-            raise ScenarioError(f"{where}.name: duplicate name {obj_name!r}")
+            raise ScenarioError(f"{where}.name: duplicate name {quote(obj_name)}")
         names.add(obj_name)
         cls = item.get("class")
-        if cls not in OBJECT_CLASSES:
-            raise ScenarioError(f"{where}.class: unknown class {cls!r} (known: {', '.join(OBJECT_CLASSES)})")
-        x, y = _number(item, "x", where), _number(item, "y", where)
+        if not isinstance(cls, str) or cls not in OBJECT_CLASSES:
+            raise ScenarioError(f"{where}.class: unknown class {quote(cls)} (known: {', '.join(OBJECT_CLASSES)})")
+        x = _number(item, "x", where, low=-hi, high=hi)
+        y = _number(item, "y", where, low=-hi, high=hi)
         if abs(x) > half_w - 0.1 or abs(y) > half_d - 0.1:
             raise ScenarioError(f"{where}: position ({x}, {y}) is outside the arena")
         objects.append(ObjectSpec(name=obj_name, cls=cls, color=_color(item.get("color", "grey"), f"{where}.color"),
-                                  x=x, y=y, size=_number(item, "size", where, 1.0, positive=True),
-                                  yaw_deg=_number(item, "yaw_deg", where, 0.0)))
+                                  x=x, y=y, size=_number(item, "size", where, 1.0, positive=True,
+                                                         high=OBJECT_SCALE_MAX),
+                                  yaw_deg=_number(item, "yaw_deg", where, 0.0, low=-MAX_YAW_DEG, high=MAX_YAW_DEG)))
 
     obstacles = []
-    raw_obstacles = data.get("obstacles", [])
-    if not isinstance(raw_obstacles, list):
-        raise ScenarioError("scenario.obstacles: expected a list")
-    for i, item in enumerate(raw_obstacles):
+    for i, item in enumerate(_list(data.get("obstacles", []), "scenario.obstacles")):
         where = f"obstacles[{i}]"
         item = _mapping(item, where)
         _check_keys(item, {"name", "x", "y", "size", "yaw_deg", "color"}, where)
-        obs_name = item.get("name", f"obstacle{i}")
-        if not isinstance(obs_name, str) or obs_name in names:
-            raise ScenarioError(f"{where}.name: must be a unique string")
+        obs_name = _name(item.get("name", f"obstacle{i}"), f"{where}.name")
+        if obs_name in names:
+            raise ScenarioError(f"{where}.name: duplicate name {quote(obs_name)}")
         names.add(obs_name)
         size = item.get("size")
-        if not (isinstance(size, (list, tuple)) and len(size) == 3
-                and all(isinstance(s, (int, float)) and not isinstance(s, bool) and s > 0 for s in size)):
-            raise ScenarioError(f"{where}.size: expected [sx, sy, sz] full extents > 0, got {size!r}")
-        obstacles.append(ObstacleSpec(name=obs_name, x=_number(item, "x", where), y=_number(item, "y", where),
-                                      size=(float(size[0]), float(size[1]), float(size[2])),
-                                      yaw_deg=_number(item, "yaw_deg", where, 0.0),
-                                      color=_color(item.get("color", [0.55, 0.45, 0.35]), f"{where}.color")))
+        if not (isinstance(size, (list, tuple)) and len(size) == 3):
+            raise ScenarioError(f"{where}.size: expected [sx, sy, sz] full extents > 0, got {quote(size)}")
+        sx, sy = (_finite(s, f"{where}.size", positive=True, high=max(arena)) for s in size[:2])
+        sz = _finite(size[2], f"{where}.size", positive=True, high=OBSTACLE_HEIGHT_MAX_M)
+        spec = ObstacleSpec(name=obs_name, x=_number(item, "x", where, low=-hi, high=hi),
+                            y=_number(item, "y", where, low=-hi, high=hi), size=(sx, sy, sz),
+                            yaw_deg=_number(item, "yaw_deg", where, 0.0, low=-MAX_YAW_DEG, high=MAX_YAW_DEG),
+                            color=_color(item.get("color", [0.55, 0.45, 0.35]), f"{where}.color"))
+        ex, ey = _footprint_half_extents(sx, sy, spec.yaw_deg)
+        if abs(spec.x) + ex > half_w + 1e-9 or abs(spec.y) + ey > half_d + 1e-9:
+            raise ScenarioError(f"{where}: the box at ({spec.x}, {spec.y}) of size [{sx:g}, {sy:g}] reaches "
+                                f"outside the {arena[0]:g} x {arena[1]:g} m arena")
+        if _distance_to_box(robot[0], robot[1], spec) < ROBOT_RADIUS_M:
+            raise ScenarioError(f"{where}: the box covers the robot's start ({robot[0]}, {robot[1]})")
+        obstacles.append(spec)
 
     goal = data.get("goal")
-    if goal is not None and goal not in {o.name for o in objects}:
-        raise ScenarioError(f"scenario.goal: {goal!r} is not the name of an object")
+    if goal is not None and (not isinstance(goal, str) or goal not in {o.name for o in objects}):
+        raise ScenarioError(f"scenario.goal: {quote(goal)} is not the name of an object")
     query = data.get("query")
-    if query is not None and (not isinstance(query, str) or not query.strip()):
-        raise ScenarioError("scenario.query: expected a non-empty string")
-    return Scenario(name=name, description=str(data.get("description", "")), arena=arena, robot=robot,
-                    objects=tuple(objects), obstacles=tuple(obstacles), goal=goal, query=query,
-                    success_radius_m=_number(data, "success_radius_m", "scenario", 1.0, positive=True),
-                    time_limit_s=_number(data, "time_limit_s", "scenario", 180.0, positive=True))
+    if query is not None and (not isinstance(query, str) or not query.strip() or len(query) > 200):
+        raise ScenarioError("scenario.query: expected a non-empty string of at most 200 characters")
+    return Scenario(name=name, description=_text(data.get("description", ""), "scenario.description"),
+                    arena=arena, robot=robot, objects=tuple(objects), obstacles=tuple(obstacles), goal=goal,
+                    query=query,
+                    success_radius_m=_number(data, "success_radius_m", "scenario", 1.0, positive=True,
+                                             high=SUCCESS_RADIUS_MAX_M),
+                    time_limit_s=_number(data, "time_limit_s", "scenario", 180.0, positive=True,
+                                         high=TIME_LIMIT_MAX_S))
 
 
 def load_scenario_file(path: Union[str, Path]) -> Scenario:
-    """Reads a scenario from a ``.yaml``/``.yml`` or ``.json`` file.
+    """Reads a scenario from a ``.yaml``/``.yml`` or ``.json`` file, within the limits of
+    :mod:`sim.scenario_file` (file size, YAML nodes, aliases, nesting).
 
     Raises:
-        ScenarioError: the file is missing, unreadable, not YAML/JSON, or fails validation.
+        ScenarioError: the file is missing, unreadable, too large, not YAML/JSON, or fails validation.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"scenario file not found: {path}")
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise ScenarioError(f"cannot read scenario file {path}: {error}") from None
-    try:
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            import yaml
-
-            data = yaml.safe_load(text)
-    except Exception as error:  # yaml and json raise different types; both mean "malformed"
-        raise ScenarioError(f"malformed scenario file {path}: {str(error).splitlines()[0]}") from None
+        data = read_scenario_data(path)
+    except ScenarioFileError as error:
+        raise ScenarioError(str(error)) from None
     try:
         return scenario_from_dict(data)
     except ScenarioError as error:
