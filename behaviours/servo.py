@@ -43,7 +43,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
 
     Returns:
         RUNNING always (a ``TargetClose`` condition above it decides when it is done);
-        ``terminate()`` commands zero velocity.
+        ``terminate()`` commands zero velocity. A track whose box has no area (zero-size,
+        inverted, non-finite) commands zero; bad gains or limits are refused here, at
+        construction (``ValueError``).
     """
 
     def __init__(self, robot: Robot, gains: Optional[ServoGains] = None, stop_distance_m: float = 0.65,
@@ -54,6 +56,10 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
             raise ValueError(f"ServoToTarget stop_distance_m must be > 0, got {stop_distance_m!r}")
         if not (math.isfinite(watchdog_s) and watchdog_s > 0.0):
             raise ValueError(f"ServoToTarget watchdog_s must be > 0, got {watchdog_s!r}")
+        if not (math.isfinite(robot_half_width_m) and robot_half_width_m > 0.0):
+            raise ValueError(f"ServoToTarget robot_half_width_m must be > 0, got {robot_half_width_m!r}")
+        if gains is not None and not isinstance(gains, ServoGains):
+            raise TypeError(f"ServoToTarget gains must be ServoGains (validated limits), got {type(gains).__name__}")
         self.robot = robot
         self.gains = gains or ServoGains()
         self.stop_distance_m = stop_distance_m

@@ -4,6 +4,13 @@ Why: the servo is the one place where perception turns into motion. Keeping the 
 (error from a box, PD on the error, clamps) makes its signs and limits testable for any
 input, including NaN, without a tree, a model or a simulator.
 
+Two kinds of bad numbers, two answers. Bad *input* to a running controller (a zero-area
+or inverted box, a NaN range, an infinite yaw from a broken odometry message) is something
+the robot will meet: the law answers with a zero command, never an exception and never
+motion. Bad *configuration* (a NaN or negative speed limit, a negative target size) is a
+programming error: it raises ``ValueError``, at construction where there is one
+(:class:`ServoGains`, the leaves) and otherwise on the first call, before anything moves.
+
 Sign conventions (REP 103): a target left of the image centre has a positive bearing and
 asks for a positive (counter-clockwise) yaw rate; a target farther than the desired range
 has a positive range error and asks for forward speed.
@@ -17,6 +24,20 @@ from typing import Optional
 
 from perception.geometry import box_bearing
 from perception.types import Box, CameraIntrinsics, Twist
+
+
+def check_limits(max_vx: float, max_wz: float, where: str = "limits") -> None:
+    """Rejects velocity limits that would not limit: NaN, infinite or negative.
+
+    ``min(max(v, -nan), nan)`` is ``v`` (every comparison with NaN is false), so a NaN limit
+    lets any speed through, and a negative limit flips the sign of every command.
+
+    Raises:
+        ValueError: naming the bad limit.
+    """
+    for name, value in (("max_vx", max_vx), ("max_wz", max_wz)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise ValueError(f"{where}: {name} must be a finite number >= 0, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -84,11 +105,18 @@ def range_error_from_box(box: Box, image_width: int, image_height: int,
         desired_range_m: the range at which the box has that share.
 
     Returns:
-        Metres still to close (positive: drive forward; negative: back off).
+        Metres still to close (positive: drive forward; negative: back off); NaN when the
+        box has no area (zero-size or inverted) or the settings give no range, so the law
+        commands zero instead of "infinitely far: full speed".
     """
+    if not (math.isfinite(desired_area_fraction) and desired_area_fraction > 0.0
+            and math.isfinite(desired_range_m) and desired_range_m > 0.0 and image_width > 0 and image_height > 0):
+        return math.nan
+    if not all(math.isfinite(v) for v in (box.x1, box.y1, box.x2, box.y2)):
+        return math.nan
     area_fraction = box.area / float(image_width * image_height)
     if not math.isfinite(area_fraction) or area_fraction <= 0.0:
-        return math.inf
+        return math.nan
     return desired_range_m * (math.sqrt(desired_area_fraction / area_fraction) - 1.0)
 
 
@@ -104,8 +132,11 @@ def servo_error(box: Box, intrinsics: CameraIntrinsics, desired_range_m: float,
         desired_area_fraction: the box's image share at ``desired_range_m`` (area fallback).
 
     Returns:
-        The bearing and range errors.
+        The bearing and range errors; both NaN for a box with no area or a non-finite
+        corner (no target to servo on: the law commands zero).
     """
+    if not (all(math.isfinite(v) for v in (box.x1, box.y1, box.x2, box.y2)) and box.width > 0 and box.height > 0):
+        return ServoError(bearing=math.nan, range=math.nan)
     bearing = box_bearing(box, intrinsics)
     if range_m is not None and math.isfinite(range_m):
         err_range = range_m - desired_range_m
@@ -121,7 +152,12 @@ def apply_deadzone(value: float, deadzone: float) -> float:
 
 
 def clamp_twist(twist: Twist, max_vx: float, max_wz: float) -> Twist:
-    """Clamps a command to the limits; a non-finite component becomes zero (stop, never run away)."""
+    """Clamps a command to the limits; a non-finite component becomes zero (stop, never run away).
+
+    Raises:
+        ValueError: a limit that is NaN, infinite or negative (see :func:`check_limits`).
+    """
+    check_limits(max_vx, max_wz, "clamp_twist")
     vx = twist.vx if math.isfinite(twist.vx) else 0.0
     wz = twist.wz if math.isfinite(twist.wz) else 0.0
     return Twist(vx=min(max(vx, -max_vx), max_vx), wz=min(max(wz, -max_wz), max_wz))
@@ -137,13 +173,13 @@ def pd_law(error: ServoError, previous: Optional[ServoError], dt: float, gains: 
         gains: gains, deadzones and clamps.
 
     Returns:
-        The clamped velocity command. Never exceeds the clamps, whatever the input.
+        The clamped velocity command. Never exceeds the clamps, whatever the input; zero
+        when this cycle's bearing or range is not a finite number (nothing to servo on).
     """
-    bearing = apply_deadzone(error.bearing, gains.yaw_deadzone_rad) if math.isfinite(error.bearing) else 0.0
-    rng = error.range
-    if math.isnan(rng):
-        rng = 0.0
-    rng = apply_deadzone(rng, gains.range_deadzone_m)
+    if not (math.isfinite(error.bearing) and math.isfinite(error.range)):
+        return Twist.zero()
+    bearing = apply_deadzone(error.bearing, gains.yaw_deadzone_rad)
+    rng = apply_deadzone(error.range, gains.range_deadzone_m)
 
     d_bearing = d_range = 0.0
     if previous is not None and math.isfinite(dt) and dt > 0.0:
@@ -153,14 +189,10 @@ def pd_law(error: ServoError, previous: Optional[ServoError], dt: float, gains: 
             d_range = (error.range - previous.range) / dt
 
     wz = gains.kp_yaw * bearing + gains.kd_yaw * d_bearing
-    if math.isinf(rng):
-        vx = math.copysign(gains.max_vx, rng)
-    else:
-        vx = gains.kp_range * rng + gains.kd_range * d_range
+    vx = gains.kp_range * rng + gains.kd_range * d_range
     if vx > 0.0:
         # Turn towards the target before driving at it.
-        vx *= max(0.0, 1.0 - abs(error.bearing if math.isfinite(error.bearing) else math.pi)
-                  / gains.turn_first_rad)
+        vx *= max(0.0, 1.0 - abs(error.bearing) / gains.turn_first_rad)
     return clamp_twist(Twist(vx=vx, wz=wz), gains.max_vx, gains.max_wz)
 
 
@@ -183,13 +215,27 @@ def drive_to_point(x: float, y: float, yaw: float, goal_x: float, goal_y: float,
         min_clearance_m: see ``clearance_m``.
 
     Returns:
-        The clamped command (zero once within ``stop_short_m`` and facing the point).
+        The clamped command (zero once within ``stop_short_m`` and facing the point); zero
+        when the pose or the goal is not finite, and no forward speed when the clearance is
+        NaN (unknown is not free).
+
+    Raises:
+        ValueError: bad limits (NaN, infinite or negative speeds, a negative or NaN
+            ``stop_short_m`` or ``min_clearance_m``).
     """
+    check_limits(max_speed, max_yaw_rate, "drive_to_point")
+    for name, value in (("stop_short_m", stop_short_m), ("min_clearance_m", min_clearance_m)):
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"drive_to_point: {name} must be a finite number >= 0, got {value!r}")
+    if not all(math.isfinite(v) for v in (x, y, yaw, goal_x, goal_y)):
+        return Twist.zero()
     heading_error = math.atan2(goal_y - y, goal_x - x) - yaw
     heading_error = math.atan2(math.sin(heading_error), math.cos(heading_error))
     distance = math.hypot(goal_x - x, goal_y - y) - stop_short_m
     wz = 1.5 * heading_error
     vx = max_speed * max(0.0, 1.0 - abs(heading_error) / 0.8) * min(1.0, max(0.0, distance) / 0.6)
-    if math.isfinite(clearance_m):
+    if math.isnan(clearance_m):
+        vx = 0.0
+    elif math.isfinite(clearance_m):
         vx = min(vx, max(0.0, clearance_m - min_clearance_m))
     return clamp_twist(Twist(vx=vx, wz=wz), max_speed, max_yaw_rate)

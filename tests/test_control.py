@@ -66,7 +66,7 @@ def test_derivative_term_damps_a_closing_bearing():
 def test_range_error_from_area_signs():
     assert range_error_from_box(Box(0, 0, 10, 10), 320, 240, 0.04, 1.0) > 0.0
     assert range_error_from_box(Box(0, 0, 300, 200), 320, 240, 0.04, 1.0) < 0.0
-    assert range_error_from_box(Box(0, 0, 0, 0), 320, 240, 0.04, 1.0) == math.inf
+    assert math.isnan(range_error_from_box(Box(0, 0, 0, 0), 320, 240, 0.04, 1.0))  # no area: no range
 
 
 def test_clamp_twist_nan_is_stop():
