@@ -130,7 +130,10 @@ def load_yaml_text(text: str) -> Any:
     """
     if len(text) > MAX_FILE_BYTES:
         raise ScenarioFileError(f"scenario file too large: more than {MAX_FILE_BYTES} characters")
-    loader = BoundedSafeLoader(text)
+    try:
+        loader = BoundedSafeLoader(text)  # the reader already rejects control characters here
+    except yaml.YAMLError as error:
+        raise ScenarioFileError(f"malformed scenario file: not valid YAML: {_first_line(error)}") from None
     try:
         return loader.get_single_data()
     except ScenarioFileError:

@@ -189,7 +189,7 @@ def _list(value: Any, where: str) -> list:
 
 
 def _check_keys(data: dict, allowed: set[str], where: str) -> None:
-    unknown = sorted(quote(k) if not isinstance(k, str) else k[:40] for k in data if k not in allowed)
+    unknown = sorted(quote(k) for k in data if k not in allowed)  # quoted: a key may hold a newline
     if unknown:
         shown = ", ".join(unknown[:5]) + (", ..." if len(unknown) > 5 else "")
         raise ScenarioError(f"{where}: unknown field(s) {shown} (allowed: {', '.join(sorted(allowed))})")
@@ -448,6 +448,19 @@ def get_scenario(name_or_path: str) -> Scenario:
         return load_scenario_file(name_or_path)
     raise ScenarioError(f"unknown scenario {name_or_path!r} (known: {', '.join(_REGISTRY)}; "
                         "or give a .yaml/.json file)")
+
+
+def scenario_definition(name: str) -> dict:
+    """A deep copy of a registered scenario's definition (the mapping a file would hold).
+
+    Raises:
+        ScenarioError: for an unknown name.
+    """
+    import copy
+
+    if name not in _REGISTRY:
+        raise ScenarioError(f"unknown scenario {name!r} (known: {', '.join(_REGISTRY)})")
+    return copy.deepcopy(_REGISTRY[name])
 
 
 def register_scenario(data: dict) -> Scenario:
