@@ -162,10 +162,10 @@ CLI_CASES = {
                                                                "x: 1, y: 1}]\n")], "objects[0].class"),
     "huge int": (lambda t: ["--scenario", _file(t, "i.json", json.dumps(
         {"name": "x", "objects": [{"name": "b", "class": "cup", "x": 10**400, "y": 0}]}))], "objects[0].x"),
-    "time limit": (lambda t: ["--scenario", _file(t, "t.yaml", "name: x\nobjects: []\ntime_limit_s: 1e308\n")],
+    "time limit": (lambda t: ["--scenario", _file(t, "t.json", '{"name": "x", "objects": [], "time_limit_s": 1e308}')],
                    "time_limit_s"),
-    "wide arena": (lambda t: ["--scenario", _file(t, "a.yaml", "name: x\nobjects: []\narena: {width: 1.0e308}\n")],
-                   "arena.width"),
+    "wide arena": (lambda t: ["--scenario", _file(t, "a.json", '{"name": "x", "objects": [], "arena": {"width": 1e308}}'),
+                              "--detector", "truth"], "arena.width"),
     "seed": (lambda t: ["--seed", "abc"], "argument --seed: invalid int value: 'abc'"),
     "memory under a file": (lambda t: ["--query", "red ball", "--memory", _file(t, "f", "") + "/m.db"],
                             "cannot create the folder"),
