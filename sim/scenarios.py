@@ -24,6 +24,15 @@ File schema (YAML or JSON; every field but ``name`` and ``objects`` has a defaul
     query: red ball                  # optional: the user's words for the goal (VLM missions)
     success_radius_m: 1.0            # planar base-to-goal-centre distance that counts as reached
     time_limit_s: 180.0              # robot seconds the runner allows
+
+Ranges (checked before any world is built; see the README's "Limits and guarantees"):
+arena sides in [1, 200] m; the robot at least 0.4 m inside the walls; objects at least
+0.1 m inside; obstacles' footprints (turned by their yaw) inside the walls and at least
+0.3 m from the robot's start; yaw within +/-3600 degrees; object size factor in (0, 20];
+obstacle sides in (0, largest arena side], height in (0, 10] m; success radius in
+(0, 1000] m; time limit in (0, 86400] s; at most 200 objects and 200 obstacles; names of
+1-64 letters, digits, spaces, ``_``, ``.``, ``-``. Files are read within the limits of
+:mod:`sim.scenario_file` (size, YAML nodes, aliases, nesting).
 """
 
 from __future__ import annotations
@@ -146,7 +155,7 @@ def _finite(value: Any, where: str, positive: bool = False, low: Optional[float]
             high: Optional[float] = None) -> float:
     """A finite float within ``[low, high]`` (``> 0`` when ``positive``), or a ScenarioError."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        hint = " (write numbers without quotes)" if isinstance(value, str) else ""
+        hint = " (a number in quotes is text)" if isinstance(value, str) and _parses_as_float(value) else ""
         raise ScenarioError(f"{where}: expected a finite number, got {quote(value)}{hint}")
     try:
         number = float(value)  # an integer beyond float range overflows here
@@ -161,6 +170,14 @@ def _finite(value: Any, where: str, positive: bool = False, low: Optional[float]
     if high is not None and number > high:
         raise ScenarioError(f"{where}: must be <= {high:g}, got {quote(value)}")
     return number
+
+
+def _parses_as_float(text: str) -> bool:
+    try:
+        float(text[:40])
+    except ValueError:
+        return False
+    return True
 
 
 def _color(value: Any, where: str) -> tuple[float, float, float]:
