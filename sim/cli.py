@@ -26,8 +26,6 @@ import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-import yaml
-
 DEFAULT_SCENARIO = "ball_behind_robot"
 
 
@@ -59,7 +57,7 @@ def parse_args_kv(pairs: Sequence[str]) -> dict[str, Any]:
     Values are read with the scenario files' bounded YAML 1.2 loader, so ``1e3`` is a number
     (PyYAML alone reads it as a string) and an alias bomb is refused.
     """
-    from sim.scenario_file import ScenarioFileError, load_yaml_text
+    from sim.scenario_file import InputLimitError, ScenarioFileError, load_yaml_text
 
     result: dict[str, Any] = {}
     for pair in pairs:
@@ -69,9 +67,9 @@ def parse_args_kv(pairs: Sequence[str]) -> dict[str, Any]:
             raise UsageError(f"--arg expects key=value with a Python identifier as key, got {pair[:60]!r}")
         try:
             result[key] = load_yaml_text(raw) if raw.strip() else ""
-        except ScenarioFileError as error:
-            if "too large" in str(error) or "aliases" in str(error) or "nested" in str(error):
-                raise UsageError(f"--arg {key}: value refused ({one_line(error)})") from None
+        except InputLimitError as error:
+            raise UsageError(f"--arg {key}: value refused ({one_line(error)})") from None
+        except ScenarioFileError:  # not YAML: the text as given
             result[key] = raw
     return result
 

@@ -52,6 +52,10 @@ class ScenarioFileError(ValueError):
     """A scenario file that cannot be read within the limits, or is not YAML/JSON."""
 
 
+class InputLimitError(ScenarioFileError):
+    """A document beyond a limit: too many bytes, nodes or aliases, or nested too deep."""
+
+
 def quote(value: Any) -> str:
     """A short, bounded ``repr`` of any parsed value, for error messages.
 
@@ -89,21 +93,21 @@ class BoundedSafeLoader(yaml.SafeLoader):
     def _count(self, nodes: int) -> None:
         self._expanded_nodes += nodes
         if self._expanded_nodes > self.max_nodes:
-            raise ScenarioFileError(f"scenario file too large: more than {self.max_nodes} YAML nodes "
+            raise InputLimitError(f"scenario file too large: more than {self.max_nodes} YAML nodes "
                                     "(aliases expanded)")
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         if self.check_event(yaml.AliasEvent):
             self._aliases += 1
             if self._aliases > self.max_aliases:
-                raise ScenarioFileError(f"scenario file has more than {self.max_aliases} YAML aliases")
+                raise InputLimitError(f"scenario file has more than {self.max_aliases} YAML aliases")
             anchored = self.anchors.get(self.peek_event().anchor)
             # An alias to a collection still being composed (recursive) counts as one node.
             self._count(1 if anchored is None else self._subtree_size.get(id(anchored), 1))
             return super().compose_node(parent, index)
         self._depth += 1
         if self._depth > self.max_depth:
-            raise ScenarioFileError(f"scenario file nested deeper than {self.max_depth} levels")
+            raise InputLimitError(f"scenario file nested deeper than {self.max_depth} levels")
         before = self._expanded_nodes
         self._count(1)
         try:
@@ -129,7 +133,7 @@ def load_yaml_text(text: str) -> Any:
         ScenarioFileError: a limit crossed, or malformed YAML (first line of the parser's message).
     """
     if len(text) > MAX_FILE_BYTES:
-        raise ScenarioFileError(f"scenario file too large: more than {MAX_FILE_BYTES} characters")
+        raise InputLimitError(f"scenario file too large: more than {MAX_FILE_BYTES} characters")
     try:
         loader = BoundedSafeLoader(text)  # the reader already rejects control characters here
     except yaml.YAMLError as error:
@@ -152,7 +156,7 @@ def load_json_text(text: str) -> Any:
         ScenarioFileError: too large, or malformed JSON.
     """
     if len(text) > MAX_FILE_BYTES:
-        raise ScenarioFileError(f"scenario file too large: more than {MAX_FILE_BYTES} characters")
+        raise InputLimitError(f"scenario file too large: more than {MAX_FILE_BYTES} characters")
     try:
         return json.loads(text)
     except (ValueError, RecursionError) as error:  # JSONDecodeError, an integer too long, deep nesting
@@ -180,14 +184,14 @@ def read_scenario_data(path: Union[str, Path]) -> Any:
     try:
         size = path.stat().st_size
         if size > MAX_FILE_BYTES:
-            raise ScenarioFileError(f"scenario file {path} is {size} bytes, more than the limit of "
+            raise InputLimitError(f"scenario file {path} is {size} bytes, more than the limit of "
                                     f"{MAX_FILE_BYTES} bytes")
         with open(path, "rb") as handle:
             raw = handle.read(MAX_FILE_BYTES + 1)
     except OSError as error:
         raise ScenarioFileError(f"cannot read scenario file {path}: {error.strerror or error}") from None
     if len(raw) > MAX_FILE_BYTES:
-        raise ScenarioFileError(f"scenario file {path} is more than the limit of {MAX_FILE_BYTES} bytes")
+        raise InputLimitError(f"scenario file {path} is more than the limit of {MAX_FILE_BYTES} bytes")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as error:
@@ -196,7 +200,7 @@ def read_scenario_data(path: Union[str, Path]) -> Any:
     try:
         return load_json_text(text) if path.suffix.lower() == ".json" else load_yaml_text(text)
     except ScenarioFileError as error:
-        raise ScenarioFileError(f"{path}: {error}") from None
+        raise type(error)(f"{path}: {error}") from None
 
 
 def _first_line(error: BaseException) -> str:
