@@ -57,6 +57,22 @@ def thread_names() -> list[str]:
     return names
 
 
+def rss_report(rss: list[float], skip: int = 5) -> str:
+    """RSS after the first ``skip`` episodes: the band, the end-to-end change and the fitted slope.
+
+    The allocator returns memory in steps (RSS saws up a few MB and falls back), so the
+    least-squares slope over all episodes says more than the two end points.
+    """
+    after = rss[skip:]
+    n = len(after)
+    mean_x, mean_y = (n - 1) / 2.0, statistics.fmean(after)
+    slope = (sum((i - mean_x) * (y - mean_y) for i, y in enumerate(after))
+             / sum((i - mean_x) ** 2 for i in range(n)))
+    return (f"RSS after the first {skip} episodes: {min(after):.1f}..{max(after):.1f} MB; episode {skip} "
+            f"{after[0]:.1f} MB -> last {after[-1]:.1f} MB ({(after[-1] - after[0]) / (n - 1):+.2f} MB per "
+            f"episode end to end); least-squares slope {slope:+.2f} MB per episode")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim-minutes", type=float, default=30.0)
@@ -93,13 +109,9 @@ def main() -> None:
         episode += 1
     memory_dir.cleanup()
     if len(rows) > 6:
-        after = rows[5:]
-        growth = (after[-1][0] - after[0][0]) / (len(after) - 1)
-        steps = [b[0] - a[0] for a, b in zip(after, after[1:])]
         print(f"\n{len(rows)} episodes, {total_sim / 60.0:.1f} simulated minutes ({ns.detector} detector"
               f"{', memory-first' if ns.memory else ''})")
-        print(f"RSS: episode 5 {after[0][0]:.1f} MB -> last {after[-1][0]:.1f} MB: "
-              f"{growth:+.2f} MB per episode after the first five (median step {statistics.median(steps):+.2f} MB)")
+        print(rss_report([r[0] for r in rows]))
         print(f"threads: {min(r[1] for r in after)}..{max(r[1] for r in after)}; "
               f"descriptors: {min(r[2] for r in after)}..{max(r[2] for r in after)} (after the first five)")
 
