@@ -1,14 +1,16 @@
 """Fuzzing scenario files: random YAML/JSON documents and random mutations of the named worlds.
 
 Every outcome must be a world MuJoCo builds and steps without a warning, or a
-:class:`ScenarioError` (a ``ValueError``) whose message is one short line; never another
-exception. The example counts are modest so the file runs in seconds.
+:class:`ScenarioError` (a ``ValueError``) whose message is one short line (the CLI prints it
+as its one line, exit 2); never another exception, and never more than a bounded amount of
+memory. The example counts are modest so the file runs in seconds.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import tracemalloc
 
 import mujoco
 import numpy as np
@@ -36,13 +38,22 @@ documents = st.dictionaries(st.sampled_from(FIELDS), values, max_size=8)
 
 
 def check_outcome(load) -> None:
-    """Runs ``load``; a scenario must build and step cleanly, an error must be one short line."""
+    """Runs ``load``; a scenario must build and step cleanly, an error must be one short line.
+
+    Loading and validating (errors and their messages included) must stay within 32 MB of
+    Python allocations: the limits bound the work, whatever the document.
+    """
+    tracemalloc.start()
     try:
         scenario = load()
     except ScenarioError as error:
         message = str(error)
         assert "\n" not in message and len(message) < 400, message[:500]
         return
+    finally:
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        assert peak < 32 * 2**20, peak
     assert isinstance(scenario, Scenario)
     model = mujoco.MjModel.from_xml_string(build_mjcf(scenario))
     data = mujoco.MjData(model)
@@ -123,4 +134,18 @@ def test_mutated_named_worlds_build_or_fail_clearly(tmp_path_factory, definition
 @pytest.mark.parametrize("name", scenario_names())
 def test_every_named_world_builds_cleanly(name, tmp_path_factory):
     path = _write(tmp_path_factory, yaml.safe_dump(scenario_definition(name)), ".yaml")
+    check_outcome(lambda: load_scenario_file(path))
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(levels=st.integers(1, 12), width=st.integers(1, 12), where=st.sampled_from(["description", "name", "goal",
+                                                                                  "objects", "extra"]))
+def test_alias_pyramids_build_or_fail_clearly(tmp_path_factory, levels, width, where):
+    lines = [f"l0: &l0 [{', '.join(['lol'] * width)}]"]
+    for level in range(1, levels):
+        lines.append(f"l{level}: &l{level} [{', '.join([f'*l{level - 1}'] * width)}]")
+    document = "\n".join(lines) + f"\nname: pyramid\nobjects: []\n{where}: *l{levels - 1}\n"
+    if where in ("name", "objects"):
+        document = document.replace(f"\n{where}: []\n", "\n", 1).replace("name: pyramid\n", "", where == "name")
+    path = _write(tmp_path_factory, document, ".yaml")
     check_outcome(lambda: load_scenario_file(path))
