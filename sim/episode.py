@@ -7,6 +7,7 @@ the same summary.
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
@@ -162,6 +163,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         args["memory"] = store
         if clock_start_s is None:
             clock_start_s = store.latest_stamp() + MEMORY_GAP_S if len(store) else 0.0
+        errors_before = len(store.write_errors)
     robot = (robot_factory or (lambda sc, s: SimRobot(sc, seed=s)))(scenario, robot_seed)
     robot.clock_start_s = 0.0 if clock_start_s is None else float(clock_start_s)
     try:
@@ -188,6 +190,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                         "vlm_distrusted": client.trust.distrusted})
         if store is not None:
             summary.update(memory_summary(root))
+            summary["memory_errors"] = store.write_errors[errors_before:]  # refused writes, never silent
         return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary, vlm=client)
     finally:
         backend_close = getattr(getattr(locals().get("client"), "backend", None), "close", None)
@@ -197,3 +200,10 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
             robot.close()
         if store is not None and not isinstance(memory, SpatialMemory):
             store.close()
+        # A py_trees tree is a web of reference cycles (children point at their parent,
+        # composites keep their tick generators), so an episode the caller has dropped is
+        # freed only by the cyclic collector, whose thresholds count Python objects and know
+        # nothing of the native weight hanging off them (MuJoCo models, onnxruntime sessions
+        # with their thread pools). Collecting here frees the previous episode's world,
+        # detector and threads before the next one is built: RSS and threads stay flat.
+        gc.collect()
