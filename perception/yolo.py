@@ -15,15 +15,25 @@ from __future__ import annotations
 
 import ast
 import json
+import time
 from pathlib import Path
 from typing import Optional, Sequence, Union
 
 import numpy as np
 
+from perception.latency import LatencyMonitor
 from perception.types import Box, Detection
 
 #: The detector shipped with treehound (trained on rendered frames; see the README).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "sim_yolo11n.onnx"
+#: The same model quantised to int8 (static QDQ, per-channel weights; ``treehound quantize-detector``).
+INT8_MODEL = DEFAULT_MODEL.with_name("sim_yolo11n.int8.onnx")
+
+#: onnxruntime's tensor element types that an image input may declare, as numpy dtypes.
+#: Float inputs take pixels scaled to [0, 1]; a uint8 input takes the raw pixels.
+_INPUT_DTYPES = {"tensor(float)": np.float32, "tensor(float16)": np.float16, "tensor(double)": np.float64,
+                 "tensor(uint8)": np.uint8}
+_FLOAT_OUTPUTS = ("tensor(float)", "tensor(float16)", "tensor(double)")
 
 
 class ModelError(ValueError):
@@ -184,6 +194,24 @@ def check_image(image: np.ndarray) -> None:
 
 # --------------------------------------------------------------------------- onnxruntime
 
+def session_options(threads: int = 2):
+    """onnxruntime CPU session options, as measured fastest here (see ``bench/bench_yolo.py``).
+
+    Sequential execution (the graph is one chain; parallel mode only adds scheduling), all
+    graph optimisations (they fuse the int8 model's QDQ pairs into integer kernels), and
+    ``threads`` intra-op threads with one inter-op thread.
+    """
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.log_severity_level = 3
+    return options
+
+
 class YoloOnnxDetector:
     """Runs an Ultralytics-format YOLO ONNX export with onnxruntime (CPU).
 
@@ -194,6 +222,8 @@ class YoloOnnxDetector:
         classes: class names to report (default all); unknown names are an error.
         names: class names overriding the model's metadata: a list, or a names file path.
         threads: onnxruntime intra-op threads (default 2: these machines have 2 cores).
+        monitor: where the pre-processing, inference and post-processing wall times go
+            (``detector_pre``, ``detector_inference``, ``detector_post``, milliseconds); None: nowhere.
         agnostic_nms: one label per object: overlapping boxes of different classes keep only
             the best-scoring one (a robot acting on "the ball" must not act on a cup that the
             model also half-believes is a ball).
@@ -208,7 +238,7 @@ class YoloOnnxDetector:
     def __init__(self, model_path: Union[str, Path] = DEFAULT_MODEL, conf_threshold: float = 0.25,
                  iou_threshold: float = 0.45, classes: Optional[Sequence[str]] = None,
                  names: Union[Sequence[str], str, Path, None] = None, threads: int = 2,
-                 agnostic_nms: bool = True) -> None:
+                 agnostic_nms: bool = True, monitor: Optional[LatencyMonitor] = None) -> None:
         if not 0.0 <= conf_threshold <= 1.0:
             raise ValueError(f"conf_threshold must be in [0, 1], got {conf_threshold!r}")
         if not 0.0 <= iou_threshold <= 1.0:
@@ -218,10 +248,7 @@ class YoloOnnxDetector:
             raise ModelError(f"model file not found: {path}")
         import onnxruntime as ort
 
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-        options.log_severity_level = 3
+        options = session_options(threads)
         try:
             self.session = ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
         except Exception as error:  # onnxruntime raises its own types for unparsable files
@@ -236,6 +263,13 @@ class YoloOnnxDetector:
             raise ModelError(f"{path}: the input size must be fixed (export with dynamic=False), got {shape}")
         if shape[1] != 3:
             raise ModelError(f"{path}: expected 3 input channels, got {shape[1]}")
+        if inputs[0].type not in _INPUT_DTYPES:
+            raise ModelError(f"{path}: the image input is {inputs[0].type}; expected one of "
+                             f"{', '.join(_INPUT_DTYPES)}")
+        if outputs[0].type not in _FLOAT_OUTPUTS:
+            raise ModelError(f"{path}: the output is {outputs[0].type}, not a float detection head")
+        #: The input's element type: frames are fed as the model declares (float16 included).
+        self.input_dtype = np.dtype(_INPUT_DTYPES[inputs[0].type])
         self.input_name = inputs[0].name
         self.input_shape = (int(shape[2]), int(shape[3]))
         out_shape = outputs[0].shape
@@ -266,23 +300,45 @@ class YoloOnnxDetector:
         self.iou_threshold = iou_threshold
         self.agnostic_nms = agnostic_nms
         self.model_path = path
+        self.monitor = monitor
+        # One input buffer for the detector's life: a frame is packed into it, not into a new array.
+        self._tensor = np.empty((1, 3, *self.input_shape), dtype=self.input_dtype)
 
     def preprocess(self, image: np.ndarray) -> tuple[np.ndarray, float, tuple[float, float]]:
-        """Letterboxes and packs an RGB frame into the model's ``[1, 3, H, W]`` float input."""
+        """Letterboxes and packs an RGB frame into the model's ``[1, 3, H, W]`` input.
+
+        Returns:
+            ``(tensor, scale, pad)``; the tensor is the detector's own buffer, overwritten by
+            the next call, in the dtype the model's input declares.
+        """
         check_image(image)
         padded, scale, pad = letterbox(image, self.input_shape)
-        tensor = np.ascontiguousarray(padded.transpose(2, 0, 1)[None], dtype=np.float32) / np.float32(255.0)
-        return tensor, scale, pad
+        chw = padded.transpose(2, 0, 1)
+        if self.input_dtype == np.uint8:
+            self._tensor[0] = chw
+        else:
+            np.divide(chw, self.input_dtype.type(255.0), out=self._tensor[0], casting="unsafe")
+        return self._tensor, scale, pad
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         """Detects objects in an ``(H, W, 3) uint8`` RGB frame."""
+        start = time.perf_counter()
         tensor, scale, pad = self.preprocess(image)
+        inferred = time.perf_counter()
         output = self.session.run(None, {self.input_name: tensor})[0]
+        decoded = time.perf_counter()
         xyxy, scores, class_ids = decode_output(output, self.conf_threshold, self.iou_threshold, self.class_filter,
                                                 agnostic=self.agnostic_nms)
         boxes = unletterbox_boxes(xyxy, scale, pad, image.shape[:2])
-        return [Detection(box=Box(*map(float, b)), label=self.class_names[int(c)], score=float(s), source=self.source)
-                for b, s, c in zip(boxes, scores, class_ids) if b[2] > b[0] and b[3] > b[1]]
+        detections = [Detection(box=Box(*map(float, b)), label=self.class_names[int(c)], score=float(s),
+                                source=self.source)
+                      for b, s, c in zip(boxes, scores, class_ids) if b[2] > b[0] and b[3] > b[1]]
+        if self.monitor is not None:
+            end = time.perf_counter()
+            self.monitor.record("detector_pre", (inferred - start) * 1e3)
+            self.monitor.record("detector_inference", (decoded - inferred) * 1e3)
+            self.monitor.record("detector_post", (end - decoded) * 1e3)
+        return detections
 
 
 # --------------------------------------------------------------------------- optional .pt

@@ -8,12 +8,17 @@ scenario or tree, malformed scenario file, impossible parameter) is one clear li
 and exit status 2.
 
 Commands:
-    treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|PATH]
+    treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
-                  [--arg key=value ...] [--every N] [--quiet] [--json]
+                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency]
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
+    treehound quantize-detector [--model FP32_ONNX] [--out INT8_ONNX] [--calibration N] [--eval N]
+
+A detector that raises on a frame is reported on stderr and counted in the summary
+(``detector_errors``, ``detector_error``); one that raises on 5 frames in a row ends the run
+with outcome ``error``, one line on stderr and exit status 2.
 """
 
 from __future__ import annotations
@@ -56,7 +61,8 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="'package.module:function' or 'file.py:function' (default: trees.missions:find_object)")
     run.add_argument("--scenario", default=DEFAULT_SCENARIO, help="a registered name or a .yaml/.json file")
     run.add_argument("--seed", type=int, default=0)
-    run.add_argument("--detector", default=None, help="truth (simulated ground truth), yolo, or a model path")
+    run.add_argument("--detector", default=None, help="truth (simulated ground truth), yolo (the shipped fp32 "
+                     "model), yolo-int8 (the same model quantised to int8), or a .onnx/.pt model path")
     run.add_argument("--query", default=None, help="describe the object for the VLM, e.g. 'red ball' "
                      "(default: the scenario's query, if it has one)")
     run.add_argument("--pattern", default=None, help="sequential (default), parallel, adaptive, yolo_only, vlm_only")
@@ -73,6 +79,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="print only the summary")
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     run.add_argument("--save", default=None, metavar="DIR", help="save the top-down path and the last frame as PNGs")
+    run.add_argument("--latency", action="store_true",
+                     help="print per-stage latency (median and p95 wall ms) after the summary")
     sub.add_parser("scenarios", help="list the registered scenarios")
     data = sub.add_parser("make-dataset", help="render a labelled Ultralytics dataset from random worlds")
     data.add_argument("out")
@@ -90,6 +98,14 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--scale", type=float, default=0.5, help="random zoom augmentation, +/- this fraction")
     train.add_argument("--init", default=None, help="continue from one of our own .pt checkpoints")
     train.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "perception" / "models"))
+    quant = sub.add_parser("quantize-detector",
+                           help="make the int8 detector (onnxruntime static QDQ, calibrated on rendered frames)")
+    quant.add_argument("--model", default=None, help="the fp32 .onnx (default: the shipped model)")
+    quant.add_argument("--out", default=None, help="the int8 .onnx (default: beside the model, .int8.onnx)")
+    quant.add_argument("--calibration", type=int, default=200, metavar="N",
+                       help="frames to calibrate on (rendered from training-range seeds)")
+    quant.add_argument("--eval", type=int, default=1000, metavar="N",
+                       help="held-out frames to compare fp32 and int8 on (0: skip)")
     return parser
 
 
@@ -162,6 +178,11 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         if memory is not None:
             memory.close()
     summary = episode.summary
+    if summary["outcome"] == "error":
+        raise UsageError(summary["error"])
+    if summary["detector_errors"]:
+        print(f"treehound: warning: the detector raised on {summary['detector_errors']} frame(s); first: "
+              f"{summary['detector_error']}", file=sys.stderr)
     if ns.save:
         from sim.pictures import save_pictures
 
@@ -183,6 +204,12 @@ def _cmd_run(ns: argparse.Namespace) -> int:
                                     if recalled else "nothing recalled")
                   + f"; marked stale {summary['memory_marked_stale'] or 'none'}; "
                   f"remembered {[o['position'][:2] for o in summary['memory_remembered']] or 'nothing'}")
+    if ns.latency and "latency_ms" in summary:
+        from perception.latency import format_table
+
+        print(f"    per-stage latency (wall ms; VLM time-to-answer in robot ms); detector "
+              f"{summary['detector_fps']} FPS at its median")
+        print(format_table(summary["latency_ms"]))
     if ns.json:
         print(json.dumps(summary, sort_keys=True))
     return 0 if summary["outcome"] in ("success", "failure", "timeout", "false_success") else 1
@@ -219,6 +246,22 @@ def _cmd_train(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_quantize(ns: argparse.Namespace) -> int:
+    from perception.yolo import DEFAULT_MODEL
+    from sim.quantize import quantize_detector
+
+    model = Path(ns.model) if ns.model else DEFAULT_MODEL
+    if not model.is_file():
+        raise UsageError(f"model file not found: {model}")
+    if ns.calibration < 1 or ns.eval < 0:
+        raise UsageError("--calibration must be >= 1 and --eval >= 0")
+    out = Path(ns.out) if ns.out else model.with_name(model.stem + ".int8.onnx")
+    report = quantize_detector(model, out, calibration_frames=ns.calibration, eval_frames=ns.eval,
+                               progress=lambda text: print(text, flush=True))
+    print(json.dumps(report, indent=2))
+    return 0
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of the ``treehound`` console script.
 
@@ -240,6 +283,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _cmd_make_dataset(ns)
         if ns.command == "train-detector":
             return _cmd_train(ns)
+        if ns.command == "quantize-detector":
+            return _cmd_quantize(ns)
         parser.print_help()
         return 2
     except (UsageError, ScenarioError, TreeLoadError, MemoryFileError) as error:
