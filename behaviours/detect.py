@@ -3,9 +3,17 @@
 Why its own leaf: the detector is the costly step of a tick. Rate-limiting it here, in sim
 seconds, makes the work per simulated second independent of the tick rate, and every other
 leaf reads its output from the blackboard instead of asking the camera again.
+
+A detector that raises is an error a person must see, not a quiet "nothing found": the leaf
+counts the errors and keeps the first message (the runner puts both in the summary), treats
+the frame as unseen, and after ``max_consecutive_errors`` failed frames in a row FAILs with
+the error, which ends the run as an error rather than a mission outcome.
 """
 
 from __future__ import annotations
+
+import time
+from typing import Optional
 
 import py_trees
 
@@ -26,26 +34,47 @@ class Detect(py_trees.behaviour.Behaviour):
             depth or simulator data may implement ``detect_observation(observation)``,
             which is then preferred over ``detect(image)``.
         rate_hz: detection rate in robot-clock Hz (> 0).
+        max_consecutive_errors: failed frames in a row after which the leaf fails (>= 1).
+
+    Setup:
+        ``monitor`` (keyword of ``setup``): a ``perception.latency.LatencyMonitor`` that
+        gets each detect call's wall milliseconds as ``detector``; optional.
 
     Returns:
-        SUCCESS every tick (between frames the last detections stay on the blackboard);
-        FAILURE if the detector raises, with the error as the feedback message.
+        SUCCESS every tick (between frames the last detections stay on the blackboard; a
+        frame whose detection raised is skipped); FAILURE once the detector has raised on
+        ``max_consecutive_errors`` frames in a row, with the error as the feedback message.
     """
 
-    def __init__(self, robot: Robot, detector: Detector, rate_hz: float = 10.0, name: str = "Detect") -> None:
+    def __init__(self, robot: Robot, detector: Detector, rate_hz: float = 10.0, name: str = "Detect",
+                 max_consecutive_errors: int = 5) -> None:
         super().__init__(name=name)
         if not rate_hz > 0.0:
             raise ValueError(f"Detect rate_hz must be > 0, got {rate_hz!r}")
+        if max_consecutive_errors < 1:
+            raise ValueError(f"Detect max_consecutive_errors must be >= 1, got {max_consecutive_errors!r}")
         self.robot = robot
         self.detector = detector
         self.period = 1.0 / rate_hz
+        self.max_consecutive_errors = max_consecutive_errors
         self.calls = 0
+        #: Frames on which the detector raised, how many of them in a row now, and the first message.
+        self.errors = 0
+        self.consecutive_errors = 0
+        self.first_error: Optional[str] = None
+        self.monitor = None
         self._last = -float("inf")
         self.blackboard = self.attach_blackboard_client(name=name)
         for key in (keys.OBSERVATION, keys.DETECTIONS, keys.DETECTOR_CALLS):
             keys.register(self.blackboard, key, write=True)
 
+    @property
+    def failed(self) -> bool:
+        """Whether the detector has raised on ``max_consecutive_errors`` frames in a row."""
+        return self.consecutive_errors >= self.max_consecutive_errors
+
     def setup(self, **kwargs) -> None:
+        self.monitor = kwargs.get("monitor", self.monitor)
         self.blackboard.set(keys.DETECTIONS.name, (), overwrite=True)
         self.blackboard.set(keys.DETECTOR_CALLS.name, 0, overwrite=True)
 
@@ -58,12 +87,23 @@ class Detect(py_trees.behaviour.Behaviour):
         observation = self.robot.observe()
         try:
             if hasattr(self.detector, "detect_observation"):
+                start = time.perf_counter()
                 detections = self.detector.detect_observation(observation)
             else:
-                detections = self.detector.detect(observation.rgb)
-        except Exception as error:  # a broken detector fails the tick, never the process
-            self.feedback_message = f"detector error: {error}"
-            return py_trees.common.Status.FAILURE
+                image = observation.rgb  # the render is its own stage, not the detector's
+                start = time.perf_counter()
+                detections = self.detector.detect(image)
+        except Exception as error:  # a broken detector is reported, never a crash of the process
+            message = f"{type(error).__name__}: {error}".strip().splitlines()[0]
+            self.errors += 1
+            self.consecutive_errors += 1
+            if self.first_error is None:
+                self.first_error = message
+            self.feedback_message = f"detector error ({self.consecutive_errors} in a row): {message}"
+            return py_trees.common.Status.FAILURE if self.failed else py_trees.common.Status.SUCCESS
+        if self.monitor is not None:
+            self.monitor.record("detector", (time.perf_counter() - start) * 1e3)
+        self.consecutive_errors = 0
         self.calls += 1
         self.blackboard.set(keys.OBSERVATION.name, observation, overwrite=True)
         self.blackboard.set(keys.DETECTIONS.name, tuple(detections), overwrite=True)

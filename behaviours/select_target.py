@@ -91,6 +91,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
 
     def setup(self, **kwargs) -> None:
+        self.monitor = kwargs.get("monitor")
         self.blackboard.set(keys.TARGET_TRACK.name, None, overwrite=True)
 
     def _point_of(self, detection: Detection, observation: Observation) -> Optional[tuple[float, float, float]]:
@@ -132,6 +133,13 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         return min(matching, key=lambda d: (d.box.center[0] - pu) ** 2 + (d.box.center[1] - pv) ** 2)
 
     def update(self) -> py_trees.common.Status:
+        monitor = getattr(self, "monitor", None)  # from setup(monitor=...); timing only, it decides nothing
+        if monitor is None:
+            return self._update()
+        with monitor.time("tracker"):
+            return self._update()
+
+    def _update(self) -> py_trees.common.Status:
         observation: Optional[Observation] = keys.read(self.blackboard, keys.OBSERVATION)
         if observation is None or observation.stamp <= self._last_frame:
             return py_trees.common.Status.SUCCESS

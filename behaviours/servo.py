@@ -68,6 +68,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.TARGET_TRACK)
         keys.register(self.blackboard, keys.OBSERVATION)
 
+    def setup(self, **kwargs) -> None:
+        self.monitor = kwargs.get("monitor")
+
     def initialise(self) -> None:
         self._previous = None
         self._command = Twist.zero()
@@ -83,6 +86,13 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         self.feedback_message = reason
 
     def update(self) -> py_trees.common.Status:
+        monitor = getattr(self, "monitor", None)  # from setup(monitor=...); timing only, it decides nothing
+        if monitor is None:
+            return self._update()
+        with monitor.time("servo"):
+            return self._update()
+
+    def _update(self) -> py_trees.common.Status:
         track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)
         observation: Optional[Observation] = keys.read(self.blackboard, keys.OBSERVATION)
         now = self.robot.now()

@@ -14,8 +14,9 @@ from typing import Any, Callable, Mapping, Optional
 import numpy as np
 import py_trees
 
+from perception.latency import LatencyMonitor
 from perception.memory import SpatialMemory
-from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector, load_detector
+from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, load_detector
 from perception.vlm import Vlm
 from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
 from sim.robot import SimRobot
@@ -26,7 +27,7 @@ from sim.truth_detector import GroundTruthDetector
 from trees.loader import DEFAULT_TREE, load_tree
 from trees.search import vantage_ring
 
-DETECTORS = ("yolo", "truth")
+DETECTORS = ("yolo", "yolo-int8", "truth")
 VLMS = ("sim", "openai")
 #: The README's main job sees through the shipped YOLO model.
 DEFAULT_DETECTOR = "yolo"
@@ -74,26 +75,42 @@ def arena_vantage_points(scenario: Scenario, count: int = 6, fraction: float = 0
     return vantage_ring((0.0, 0.0), radius, count, phase_rad=np.radians(scenario.robot[2]))
 
 
-def make_detector(kind: str, robot: SimRobot, seed: int) -> Any:
+def make_detector(kind: str, robot: SimRobot, seed: int, monitor: Optional[LatencyMonitor] = None) -> Any:
     """Builds the detector named ``kind`` for ``robot``.
 
     Args:
-        kind: ``"yolo"`` (the shipped ONNX model, run by onnxruntime), ``"truth"`` (the
-            simulator's ground truth), or a path to a ``.onnx``/``.pt`` model.
+        kind: ``"yolo"`` (the shipped fp32 ONNX model, run by onnxruntime), ``"yolo-int8"``
+            (the same model quantised to int8), ``"truth"`` (the simulator's ground truth), or
+            a path to a ``.onnx``/``.pt`` model.
         robot: the robot whose frames are detected (the ground-truth detector reads its
             segmentation).
         seed: seeds the ground-truth detector's noise and misses.
+        monitor: gets an ONNX detector's pre/inference/post milliseconds.
 
     Raises:
         ValueError: for an unknown detector kind (``perception.yolo.ModelError`` for a bad model file).
     """
     if kind == "truth":
         return GroundTruthDetector(robot, seed=seed)
-    if kind == "yolo":
-        return YoloOnnxDetector(DEFAULT_MODEL)
-    if kind.lower().endswith((".onnx", ".pt")):
+    if kind in ("yolo", "yolo-int8"):
+        return YoloOnnxDetector(DEFAULT_MODEL if kind == "yolo" else INT8_MODEL, monitor=monitor)
+    if kind.lower().endswith(".onnx"):
+        return load_detector(kind, monitor=monitor)
+    if kind.lower().endswith(".pt"):
         return load_detector(kind)
     raise ValueError(f"unknown detector {kind!r} (known: {', '.join(DETECTORS)}, or a .onnx/.pt path)")
+
+
+def check_detector_class(detector: Any, target_class: Optional[str]) -> None:
+    """Refuses a detector that cannot report the class the mission looks for.
+
+    Raises:
+        ValueError: ``target_class`` is not among the detector's ``class_names``.
+    """
+    names = list(getattr(detector, "class_names", None) or [])
+    if target_class is not None and names and target_class not in names:
+        raise ValueError(f"the detector has no class {target_class!r}, which this mission looks for "
+                         f"(it knows: {', '.join(names)})")
 
 
 def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[str, Any]] = None,
@@ -165,13 +182,19 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
     robot = (robot_factory or (lambda sc, s: SimRobot(sc, seed=s)))(scenario, robot_seed)
     robot.clock_start_s = 0.0 if clock_start_s is None else float(clock_start_s)
     try:
-        det = make_detector(detector, robot, detector_seed)
-        client = make_vlm(vlm, robot, vlm_seed, vlm_options, vlm_timeout_s)
+        monitor = LatencyMonitor()
+        robot.monitor = monitor
+        det = make_detector(detector, robot, detector_seed, monitor)
         goal = scenario.goal_object
+        target_class = goal.cls if goal is not None else "sports ball"
+        # The class the tree will look for: an explicit base class, or without a query the target class.
+        check_detector_class(det, args.get("base_class") or (
+            None if "query" in args or scenario.query is not None else args.get("target_class", target_class)))
+        client = make_vlm(vlm, robot, vlm_seed, vlm_options, vlm_timeout_s)
         context = {
             "robot": robot,
             "detector": det,
-            "target_class": goal.cls if goal is not None else "sports ball",
+            "target_class": target_class,
             "vantage_points": arena_vantage_points(scenario),
             "budget_s": 0.9 * scenario.time_limit_s,
             "vlm": client,
@@ -179,8 +202,9 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         if scenario.query is not None:
             context["query"] = scenario.query
         root = load_tree(tree, context=context, args=args)
-        result = run_tree(root, robot, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick)
-        summary = summarise(result, robot, scenario)
+        result = run_tree(root, robot, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick,
+                          monitor=monitor)
+        summary = summarise(result, robot, scenario, monitor)
         summary.update({"tree": tree, "seed": seed, "detector": detector,
                         "pattern": getattr(root, "pattern", "custom"),
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections})

@@ -18,6 +18,7 @@ How it behaves like the real thing:
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -169,6 +170,8 @@ class SimRobot:
         self._frame: dict[str, np.ndarray] = {}
         self.steps = 0
         self.observations = 0
+        #: A ``perception.latency.LatencyMonitor`` that gets each camera pass's wall ms as ``render``.
+        self.monitor = None
         self.geom_names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, i) or ""
                            for i in range(self.model.ngeom)]
 
@@ -235,6 +238,7 @@ class SimRobot:
         if step != self.steps:
             raise RuntimeError("this observation is from an earlier simulation step; observe() again")
         if name not in self._frame:
+            start = time.perf_counter()
             if name == "segmentation":
                 seg, depth = self.camera.render_segmentation_depth(self.data)
                 self._frame["segmentation"] = seg
@@ -246,6 +250,8 @@ class SimRobot:
                     noise = self._rng.standard_normal(depth.shape).astype(np.float32)
                     depth = depth + noise * np.float32(self.depth_noise) * depth * depth
                 self._frame["depth"] = depth
+            if self.monitor is not None:
+                self.monitor.record("render", (time.perf_counter() - start) * 1e3)
         return self._frame[name]
 
     def segmentation(self, observation: Observation) -> np.ndarray:

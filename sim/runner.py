@@ -5,6 +5,11 @@ advances physics by ``1 / tick_hz`` simulated seconds under the last command, th
 tree once, then appends one line to the trace: every node's status and the robot's pose.
 Same scenario + same seed gives the same trace, bit for bit; its SHA-256 is the run's
 fingerprint.
+
+The runner also watches for a detector that keeps raising (see ``behaviours.detect``): such a
+run ends as an *error* (``RunResult.error``), which the command line reports on stderr with
+exit status 2, instead of a mission outcome. With a ``LatencyMonitor`` it times each tick
+and hands the monitor to every leaf's ``setup(monitor=...)``; the figures never decide anything.
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ from typing import Callable, Optional
 import py_trees
 
 from behaviours import keys
+from behaviours.detect import Detect
+from perception.latency import LatencyMonitor, fps
 from sim.robot import SimRobot
 from sim.scenarios import Scenario
 
@@ -40,6 +47,9 @@ class RunResult:
         sim_time_s: simulated seconds at the end.
         wall_s: wall-clock seconds the loop took (for figures only; it decides nothing).
         trace: one line per tick (line 0 names the nodes).
+        error: why the run could not go on (a detector that failed frame after frame), or None.
+        detector_errors: frames on which a detector raised.
+        first_detector_error: the first of those errors' messages.
     """
 
     status: py_trees.common.Status
@@ -48,6 +58,9 @@ class RunResult:
     sim_time_s: float
     wall_s: float
     trace: list[str] = field(default_factory=list)
+    error: Optional[str] = None
+    detector_errors: int = 0
+    first_detector_error: Optional[str] = None
 
     @property
     def trace_sha256(self) -> str:
@@ -68,7 +81,7 @@ def trace_line(tick: int, robot: SimRobot, root: py_trees.behaviour.Behaviour) -
 def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float = 10.0,
              time_limit_s: float = 180.0,
              on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
-             settle_s: float = 0.5) -> RunResult:
+             settle_s: float = 0.5, monitor: Optional[LatencyMonitor] = None) -> RunResult:
     """Ticks ``root`` against ``robot`` until it succeeds, fails, or the time limit passes.
 
     Args:
@@ -79,6 +92,8 @@ def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float
         on_tick: called after every tick with ``(tick, root)`` (e.g. to print the tree).
         settle_s: simulated seconds stepped after the end with no new command, so the
             robot's final state (stopped or not) is what the tree left it in.
+        monitor: gets each tick's wall milliseconds (``tick``) and is handed to every
+            leaf's ``setup(monitor=...)``; None: nothing is timed.
 
     Returns:
         The :class:`RunResult`.
@@ -90,19 +105,31 @@ def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float
     dt = 1.0 / tick_hz
     # Values from an earlier run in this process must not leak into this one.
     py_trees.blackboard.Blackboard.storage.clear()
-    root.setup_with_descendants()
+    py_trees.trees.setup(root, monitor=monitor)
     trace = ["# " + " ".join(node.name for node in root.iterate())]
+    detects = [node for node in root.iterate() if isinstance(node, Detect)]
     start_wall = time.perf_counter()
     ticks = 0
     timed_out = False
+    error: Optional[str] = None
     max_ticks = int(math.ceil(time_limit_s * tick_hz - 1e-9))
     while True:
         robot.step(dt)
+        tick_start = time.perf_counter()
         root.tick_once()
+        if monitor is not None:
+            monitor.record("tick", (time.perf_counter() - tick_start) * 1e3)
         ticks += 1
         trace.append(trace_line(ticks, robot, root))
         if on_tick is not None:
             on_tick(ticks, root)
+        failed = next((d for d in detects if d.failed), None)
+        if failed is not None:
+            error = (f"the detector raised on {failed.consecutive_errors} frames in a row "
+                     f"(first error: {failed.first_error})")
+            if root.status == py_trees.common.Status.RUNNING:
+                root.stop(py_trees.common.Status.INVALID)
+            break
         if root.status in (py_trees.common.Status.SUCCESS, py_trees.common.Status.FAILURE):
             break
         if ticks >= max_ticks:
@@ -115,16 +142,23 @@ def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float
     if settle_s > 0:
         robot.step(settle_s)
     wall = time.perf_counter() - start_wall
+    first = next((d.first_error for d in detects if d.first_error is not None), None)
     return RunResult(status=status, timed_out=timed_out, ticks=ticks, sim_time_s=ticks * dt, wall_s=wall,
-                     trace=trace)
+                     trace=trace, error=error, detector_errors=sum(d.errors for d in detects),
+                     first_detector_error=first)
 
 
-def summarise(result: RunResult, robot: SimRobot, scenario: Scenario) -> dict:
+def summarise(result: RunResult, robot: SimRobot, scenario: Scenario,
+              monitor: Optional[LatencyMonitor] = None) -> dict:
     """The run's summary, judged against the scenario's ground truth.
 
     ``outcome`` is ``success`` (tree succeeded within the success radius of the goal),
     ``false_success`` (tree succeeded anywhere else, or where there is no goal), ``failure``
-    (tree failed) or ``timeout`` (the runner's limit ended it).
+    (tree failed), ``timeout`` (the runner's limit ended it) or ``error`` (the run could not
+    go on: ``error`` says why). ``detector_errors`` counts frames on which the detector
+    raised, ``detector_error`` is the first message. With a monitor, ``latency_ms`` gives
+    per stage ``median``, ``p95`` and ``n`` and ``detector_fps`` the detector's frame rate at
+    its median latency (wall-clock figures: they differ run to run; the trace does not).
     """
     pose = robot.pose()
     goal = scenario.goal_object
@@ -133,7 +167,9 @@ def summarise(result: RunResult, robot: SimRobot, scenario: Scenario) -> dict:
         gx, gy = robot.object_position(goal.name)[:2]
         distance = pose.distance_to(float(gx), float(gy))
         bearing = math.degrees(pose.bearing_to(float(gx), float(gy)))
-    if result.timed_out:
+    if result.error is not None:
+        outcome = "error"
+    elif result.timed_out:
         outcome = "timeout"
     elif result.status == py_trees.common.Status.SUCCESS:
         outcome = "success" if distance is not None and distance <= scenario.success_radius_m else "false_success"
@@ -141,7 +177,7 @@ def summarise(result: RunResult, robot: SimRobot, scenario: Scenario) -> dict:
         outcome = "failure"
     storage = py_trees.blackboard.Blackboard.storage
     velocity = robot.velocity()
-    return {
+    summary = {
         "scenario": scenario.name,
         "outcome": outcome,
         "sim_time_s": round(result.sim_time_s, 3),
@@ -155,4 +191,12 @@ def summarise(result: RunResult, robot: SimRobot, scenario: Scenario) -> dict:
         "wall_s": round(result.wall_s, 3),
         "real_time_factor": round(result.sim_time_s / result.wall_s, 1) if result.wall_s > 0 else None,
         "trace_sha256": result.trace_sha256,
+        "error": result.error,
+        "detector_errors": result.detector_errors,
+        "detector_error": result.first_detector_error,
     }
+    if monitor is not None:
+        latency = monitor.summary()
+        summary["latency_ms"] = latency
+        summary["detector_fps"] = fps(latency)
+    return summary

@@ -1,4 +1,5 @@
-"""Shared fixtures: headless rendering and a clean blackboard for every test."""
+"""Shared fixtures: headless rendering, a clean blackboard for every test, and the held-out
+detections of the shipped detector in both precisions (rendered once per session)."""
 
 from __future__ import annotations
 
@@ -15,3 +16,32 @@ def clean_blackboard():
     py_trees.blackboard.Blackboard.storage.clear()
     yield
     py_trees.blackboard.Blackboard.storage.clear()
+
+
+#: Held-out seeds, disjoint from every dataset split. 1000 frames (747 balls): a small sample
+#: flatters or punishes a model by chance (for the fp32 model the first 200 frames give ball
+#: recall 0.902, the next 800 give 0.946).
+HELD_OUT_SEEDS = range(900_000, 901_000)
+
+
+@pytest.fixture(scope="session")
+def held_out_detections():
+    """``{"fp32": per-frame detections, "int8": ..., "truths": per-frame (label, box)}`` on the held-out frames.
+
+    Each frame is rendered once and both models see it: the two precisions are compared on the
+    very same pixels, and the suite pays for one rendering of 1000 frames, not two. The mAP
+    protocol: a very low threshold and per-class NMS, so AP sees the whole ranking.
+    """
+    from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector
+    from sim.dataset import CLASS_NAMES, render_labelled
+
+    detectors = {"fp32": YoloOnnxDetector(DEFAULT_MODEL, conf_threshold=0.001, agnostic_nms=False),
+                 "int8": YoloOnnxDetector(INT8_MODEL, conf_threshold=0.001, agnostic_nms=False)}
+    result: dict = {name: [] for name in detectors}
+    result["truths"] = []
+    for seed in HELD_OUT_SEEDS:
+        frame = render_labelled(seed)
+        for name, detector in detectors.items():
+            result[name].append(detector.detect(frame.rgb))
+        result["truths"].append([(CLASS_NAMES[c], box) for c, box in frame.boxes])
+    return result

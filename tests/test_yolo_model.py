@@ -1,4 +1,4 @@
-"""The shipped YOLO model on frames rendered from seeds it never saw (not in any split)."""
+"""The shipped YOLO models (fp32 and int8) on frames rendered from seeds they never saw (not in any split)."""
 
 from __future__ import annotations
 
@@ -8,27 +8,23 @@ import numpy as np
 import pytest
 
 from perception.metrics import evaluate, mean_ap
-from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector
+from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector
 from sim.dataset import CLASS_NAMES, SPLIT_SEEDS, render_labelled
+from tests.conftest import HELD_OUT_SEEDS
 
-# Disjoint from every split's seed range. 1000 frames (747 balls): a small sample flatters or
-# punishes a model by chance (for the shipped model the first 200 frames give ball recall 0.902,
-# the next 800 give 0.946).
-HELD_OUT_SEEDS = range(900_000, 901_000)
 assert all(not (start <= seed < start + 100_000) for start in SPLIT_SEEDS.values()
            for seed in (HELD_OUT_SEEDS[0], HELD_OUT_SEEDS[-1]))
 
 
 @pytest.fixture(scope="module")
-def held_out():
-    # The standard mAP protocol: a very low threshold and per-class NMS, so AP sees the whole ranking.
-    detector = YoloOnnxDetector(DEFAULT_MODEL, conf_threshold=0.001, agnostic_nms=False)
-    detections, truths = [], []
-    for seed in HELD_OUT_SEEDS:
-        frame = render_labelled(seed)
-        detections.append(detector.detect(frame.rgb))
-        truths.append([(CLASS_NAMES[c], box) for c, box in frame.boxes])
-    return detections, truths
+def held_out(held_out_detections):
+    """The fp32 model's held-out detections and the ground truth (see ``tests/conftest.py``)."""
+    return held_out_detections["fp32"], held_out_detections["truths"]
+
+
+@pytest.fixture(scope="module")
+def held_out_int8(held_out_detections):
+    return held_out_detections["int8"], held_out_detections["truths"]
 
 
 def test_model_metadata_names_the_classes():
@@ -54,6 +50,28 @@ def test_sports_ball_recall_target(held_out):
     ball = _ball_recall(held_out)
     assert ball.ground_truth >= 700
     assert ball.recall >= 0.9, ball
+
+
+def test_int8_model_keeps_the_fp32_accuracy(held_out, held_out_int8):
+    fp32 = mean_ap(evaluate(*held_out, iou_threshold=0.5))
+    int8 = mean_ap(evaluate(*held_out_int8, iou_threshold=0.5))
+    assert int8 >= fp32 - 0.01, (int8, fp32)
+    ball = _ball_recall(held_out_int8)
+    assert ball.recall >= 0.9, ball
+
+
+def test_int8_model_is_int8_and_names_the_classes():
+    import onnx
+
+    detector = YoloOnnxDetector(INT8_MODEL)
+    assert detector.class_names == list(CLASS_NAMES)
+    assert detector.input_shape == YoloOnnxDetector(DEFAULT_MODEL).input_shape
+    ops = {n.op_type for n in onnx.load(str(INT8_MODEL)).graph.node}
+    assert {"QuantizeLinear", "DequantizeLinear"} <= ops
+    report = json.loads(INT8_MODEL.with_suffix(".report.json").read_text())
+    assert report["held_out"]["seeds"] == [HELD_OUT_SEEDS[0], HELD_OUT_SEEDS[-1]]
+    calibration = report["calibration"]["seeds"]
+    assert not (calibration[0] <= HELD_OUT_SEEDS[-1] and HELD_OUT_SEEDS[0] <= calibration[1])
 
 
 def test_detector_is_deterministic():
