@@ -13,18 +13,92 @@ all meet the same crates and suitcases. The rule is deliberately simple and docu
     robot has been told to drive forward for ``stuck_s`` and odometry shows it moved less
     than 3 cm, it backs up for ``backup_s`` (like Nav2's back-up recovery), turns towards the
     freer side for as long, and drives its detour.
+
+Cost: the depth image of a frame is read and turned into obstacle points once, whichever
+leaves ask (servo, vantage, go-to-point: see :func:`frame_obstacles`), through pixel rays
+computed once per camera; a tick that brings no new frame costs no depth work at all.
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from typing import Optional
 
 import numpy as np
 
 from behaviours.robot import Robot
-from perception.geometry import corridor_clearance, depth_to_points
-from perception.types import Twist
+from perception.types import CameraIntrinsics, Observation, Twist
+
+#: Pixel stride of the obstacle points, the range beyond which depth is not trusted, and the
+#: band above the floor where a point is an obstacle (the floor itself and things above the
+#: robot are not), as in ``perception.geometry.depth_to_points`` / ``corridor_clearance``.
+POINT_STRIDE = 4
+MAX_RANGE_M = 8.0
+MIN_HEIGHT_M = 0.05
+MAX_HEIGHT_M = 0.6
+
+_rays: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_last_frame: list = [None, None]  # [weak reference to the observation, its obstacle points]
+
+
+def _pixel_rays(shape: tuple[int, int], intrinsics: CameraIntrinsics, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """``((u - cx) / fx, (v - cy) / fy)`` of the strided pixel grid, built once per camera."""
+    key = (shape, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, stride)
+    rays = _rays.get(key)
+    if rays is None:
+        v, u = np.mgrid[0:shape[0]:stride, 0:shape[1]:stride]
+        rays = ((u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy)
+        _rays[key] = rays
+    return rays
+
+
+def frame_obstacles(observation: Observation) -> np.ndarray:
+    """World ``(x, y)`` of the obstacle points in ``observation``'s depth, ``(N, 2)``.
+
+    Every ``POINT_STRIDE``-th pixel with a depth within ``MAX_RANGE_M`` whose world point lies
+    ``MIN_HEIGHT_M``-``MAX_HEIGHT_M`` above the floor. A point is ``position + z * R @ ray``,
+    so a frame costs one pass over the strided depth with per-camera rays; the last frame's
+    result is kept, so every leaf checking clearance on one frame shares it.
+    """
+    cached, points = _last_frame
+    if cached is not None and cached() is observation:
+        return points
+    depth = observation.depth
+    rx, ry = _pixel_rays(depth.shape, observation.intrinsics, POINT_STRIDE)
+    z = depth[::POINT_STRIDE, ::POINT_STRIDE].astype(np.float64)
+    rot, pos = observation.camera_pose.rotation, observation.camera_pose.position
+    height = pos[2] + z * (rot[2, 0] * rx + rot[2, 1] * ry + rot[2, 2])
+    keep = (z > 0.0) & (z < MAX_RANGE_M) & (height > MIN_HEIGHT_M) & (height < MAX_HEIGHT_M)
+    z, rx, ry = z[keep], rx[keep], ry[keep]
+    points = np.empty((z.size, 2))
+    points[:, 0] = pos[0] + z * (rot[0, 0] * rx + rot[0, 1] * ry + rot[0, 2])
+    points[:, 1] = pos[1] + z * (rot[1, 0] * rx + rot[1, 1] * ry + rot[1, 2])
+    _last_frame[0], _last_frame[1] = weakref.ref(observation), points
+    return points
+
+
+def planar_clearance(obstacles: np.ndarray, x: float, y: float, yaw: float, half_width_m: float
+                     ) -> tuple[float, float]:
+    """``perception.geometry.corridor_clearance`` for obstacle points already cut to height, ``(N, 2)``.
+
+    Returns:
+        ``(clearance_m, side)``: forward distance to the nearest obstacle in the corridor
+        (``inf`` when clear), and +1 when the left holds no more nearby points than the right.
+    """
+    if obstacles.size == 0:
+        return math.inf, 1.0
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = obstacles[:, 0] - x, obstacles[:, 1] - y
+    forward = c * dx + s * dy
+    lateral = c * dy - s * dx
+    ahead = forward > 0.0
+    in_corridor = forward[ahead & (np.abs(lateral) <= half_width_m)]
+    clearance = float(in_corridor.min()) if in_corridor.size else math.inf
+    near = ahead & (forward < 2.0)
+    left = int(np.count_nonzero(near & (lateral > 0.0)))
+    right = int(np.count_nonzero(near & (lateral < 0.0)))
+    return clearance, (1.0 if left <= right else -1.0)
 
 
 class Detour:
@@ -84,13 +158,12 @@ class Detour:
             ignore_near: a world point whose surroundings are not obstacles (the goal itself).
             ignore_radius_m: radius around ``ignore_near`` that is ignored.
         """
-        observation = robot.observe()
-        points = depth_to_points(observation.depth, observation.intrinsics, observation.camera_pose)
+        points = frame_obstacles(robot.observe())
         if ignore_near is not None and points.size:
             keep = (points[:, 0] - ignore_near[0]) ** 2 + (points[:, 1] - ignore_near[1]) ** 2 > ignore_radius_m ** 2
-            points = points[keep] if np.any(keep) else points[:0]
+            points = points[keep]
         pose = robot.pose()
-        return corridor_clearance(points, pose.x, pose.y, pose.yaw, self.half_width_m)
+        return planar_clearance(points, pose.x, pose.y, pose.yaw, self.half_width_m)
 
     def steer(self, now: float, clearance: float, free_side: float, wanted: Twist,
               position: Optional[tuple[float, float]] = None) -> tuple[Twist, str]:

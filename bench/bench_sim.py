@@ -4,7 +4,10 @@ Figures (medians over repeats, measured side by side in one run):
     * physics steps per second (the base driving, no rendering);
     * rendered frames per second at 320x240: colour+depth pass, segmentation+depth pass;
     * the mission tree's tick overhead, microseconds: a tick's wall time minus the time spent
-      inside the detector (which includes the lazy render), i.e. the cost of the tree itself;
+      inside the detector (which includes the lazy render), i.e. the cost of the tree itself,
+      obstacle clearance included, in a scenario that drives (servo) and in one that detours;
+    * beside it, a bare py_trees tree of the same shape (same composites, decorators and
+      parallel policies; every leaf a trivial behaviour): what py_trees itself costs;
     * the real-time factor of whole missions (simulated seconds per wall second).
 
 Run: ``.venv/bin/python bench/bench_sim.py [--scenario NAME] [--repeats N]``
@@ -15,6 +18,8 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+
+import py_trees
 
 import sim  # noqa: F401  (headless GL)
 from perception.types import Twist
@@ -91,6 +96,52 @@ def tick_overheads(scenario_name: str, seed: int = 0) -> list[float]:
     return overheads
 
 
+def bare_copy(node: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
+    """A tree of the same shape as ``node`` whose leaves do nothing (RUNNING) and whose
+    decorators pass through: the baseline of what ticking that shape costs in py_trees."""
+    if isinstance(node, py_trees.composites.Parallel):
+        policy = node.policy
+        if isinstance(policy, py_trees.common.ParallelPolicy.SuccessOnSelected):
+            # Selected children are matched by identity: point the policy at the copies.
+            children = [bare_copy(c) for c in node.children]
+            chosen = [children[node.children.index(c)] for c in policy.children]
+            policy = py_trees.common.ParallelPolicy.SuccessOnSelected(children=chosen,
+                                                                      synchronise=policy.synchronise)
+            return py_trees.composites.Parallel(name=node.name, policy=policy, children=children)
+        return py_trees.composites.Parallel(name=node.name, policy=type(policy)(synchronise=policy.synchronise),
+                                            children=[bare_copy(c) for c in node.children])
+    if isinstance(node, py_trees.composites.Composite):
+        return type(node)(name=node.name, memory=node.memory, children=[bare_copy(c) for c in node.children])
+    if isinstance(node, py_trees.decorators.Decorator):
+        return py_trees.decorators.PassThrough(name=node.name, child=bare_copy(node.decorated))
+    return py_trees.behaviours.Running(name=node.name)
+
+
+def bare_tick_times(scenario_name: str, ticks: int = 2000) -> tuple[int, list[float]]:
+    """Node count and per-tick microseconds of a bare tree shaped like the mission's."""
+    from sim.episode import arena_vantage_points
+    from trees.missions import find_object
+
+    scenario = get_scenario(scenario_name)
+    with SimRobot(scenario) as robot:
+        mission = find_object(robot, GroundTruthDetector(robot), vantage_points=arena_vantage_points(scenario))
+        root = bare_copy(mission)
+    nodes = sum(1 for _ in root.iterate())
+    root.setup_with_descendants()
+    times = []
+    for _ in range(ticks):
+        start = time.perf_counter()
+        root.tick_once()
+        times.append((time.perf_counter() - start) * 1e6)
+    return nodes, times
+
+
+def describe_us(values: list[float]) -> str:
+    values = sorted(values)
+    return (f"median {statistics.median(values):10.1f}   p95 {values[int(0.95 * (len(values) - 1))]:.1f}   "
+            f"n={len(values)}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="ball_behind_robot")
@@ -100,9 +151,12 @@ def main() -> None:
 
     steps = [physics_rate(scenario) for _ in range(ns.repeats)]
     renders = [render_rates(scenario) for _ in range(ns.repeats)]
-    overheads = []
+    overheads, detours, bare = [], [], []
     for _ in range(ns.repeats):
         overheads.extend(tick_overheads(ns.scenario))
+        detours.extend(tick_overheads("ball_behind_obstacle"))
+        nodes, times = bare_tick_times(ns.scenario)
+        bare.extend(times)
     rtfs, walls = [], []
     for _ in range(ns.repeats):
         ep = run_episode(ns.scenario, detector="truth")
@@ -117,9 +171,10 @@ def main() -> None:
     print(f"physics steps/s (dt=5 ms)           median {statistics.median(steps):10.0f}")
     print(f"frames/s 320x240 colour+depth       median {statistics.median(r[0] for r in renders):10.1f}")
     print(f"frames/s 320x240 segmentation+depth median {statistics.median(r[1] for r in renders):10.1f}")
-    overheads.sort()
-    print(f"tree tick overhead (us)             median {statistics.median(overheads):10.1f}   "
-          f"p95 {overheads[int(0.95 * (len(overheads) - 1))]:.1f}   n={len(overheads)}")
+    print(f"tree tick overhead (us), {ns.scenario:18s} {describe_us(overheads)}")
+    print(f"tree tick overhead (us), ball_behind_obstacle {describe_us(detours)}")
+    print(f"bare py_trees tree, same {nodes} nodes (us)  {describe_us(bare)}")
+    print(f"mission tick / bare tick (medians)   {statistics.median(overheads) / statistics.median(bare):10.1f}x")
     print(f"mission real-time factor (truth)    median {statistics.median(rtfs):10.1f}x  "
           f"(wall {statistics.median(walls):.2f} s per mission)")
     for name, sim_s, rtf in extra_rtf:

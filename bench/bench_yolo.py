@@ -1,12 +1,17 @@
 """Benchmark of the YOLO detector: prints figures, asserts nothing.
 
-Side by side in one run, on the same frames and the same ``.onnx`` file:
-    * onnxruntime (the runtime backend), per-frame latency median and p95, ms;
-    * OpenCV DNN on the same model;
-    * Ultralytics on the ``.pt`` checkpoint, when Ultralytics is installed and ``--pt`` is given;
-then the real-time factor of whole missions with YOLO at 10 Hz beside the ground-truth detector.
+Side by side in one run, on the same frames, interleaved round by round (so a busy machine
+slows every backend alike and the ratios stay meaningful):
+    * onnxruntime on the shipped fp32 model and on its int8 quantisation (forward pass alone,
+      and a whole ``detect``: letterbox, forward pass, decode), median and p95, ms;
+    * OpenCV DNN on the same fp32 ``.onnx``;
+    * with ``--options``, the onnxruntime CPU settings that were tried (graph optimisation
+      level, one thread, parallel execution mode);
+then mAP50 and ball recall of both precisions on the same held-out frames (the test
+protocol: seeds 900000.., each frame rendered once and seen by both models), and the
+real-time factor of whole missions with each detector at 10 Hz.
 
-Run: ``.venv/bin/python bench/bench_yolo.py [--frames N] [--pt path/to/best.pt]``
+Run: ``.venv/bin/python bench/bench_yolo.py [--frames N] [--rounds N] [--eval N] [--options] [--pt best.pt]``
 """
 
 from __future__ import annotations
@@ -18,31 +23,68 @@ import time
 import numpy as np
 
 import sim  # noqa: F401  (headless GL)
-from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector, decode_output, unletterbox_boxes
-from sim.dataset import render_labelled
+from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, decode_output, unletterbox_boxes
+from sim.dataset import CLASS_NAMES, render_labelled
 from sim.episode import run_episode
+from sim.quantize import HELD_OUT_SEEDS
 
 
-def latencies(fn, frames, warmup: int = 5) -> list[float]:
-    for frame in frames[:warmup]:
-        fn(frame)
+def timed(fn, inputs) -> list[float]:
     out = []
-    for frame in frames:
+    for item in inputs:
         start = time.perf_counter()
-        fn(frame)
+        fn(item)
         out.append((time.perf_counter() - start) * 1e3)
     return out
 
 
-def describe(name: str, values: list[float]) -> str:
+def describe(name: str, values: list[float], reference: float | None = None) -> str:
     values = sorted(values)
-    return (f"{name:34s} median {statistics.median(values):6.2f} ms   p95 {values[int(0.95 * (len(values) - 1))]:6.2f} ms"
-            f"   n={len(values)}")
+    median = statistics.median(values)
+    ratio = f"   {reference / median:5.2f}x opencv" if reference else ""
+    return (f"{name:40s} median {median:6.2f} ms   p95 {values[int(0.95 * (len(values) - 1))]:6.2f} ms"
+            f"   n={len(values)}{ratio}")
+
+
+def session(path, level: str = "all", threads: int = 2, parallel: bool = False):
+    import onnxruntime as ort
+
+    from perception.yolo import session_options
+
+    options = session_options(threads)
+    options.graph_optimization_level = {"basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+                                        "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+                                        "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL}[level]
+    if parallel:
+        options.execution_mode = ort.ExecutionMode.ORT_PARALLEL
+    return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+
+
+def accuracy(count: int) -> dict:
+    from perception.metrics import evaluate, mean_ap
+
+    models = {"fp32": YoloOnnxDetector(DEFAULT_MODEL, conf_threshold=0.001, agnostic_nms=False),
+              "int8": YoloOnnxDetector(INT8_MODEL, conf_threshold=0.001, agnostic_nms=False)}
+    detections: dict = {k: [] for k in models}
+    truths = []
+    for seed in list(HELD_OUT_SEEDS)[:count]:
+        frame = render_labelled(seed)
+        for name, model in models.items():
+            detections[name].append(model.detect(frame.rgb))
+        truths.append([(CLASS_NAMES[c], box) for c, box in frame.boxes])
+    out = {}
+    for name, dets in detections.items():
+        ball = evaluate([[d for d in f if d.score >= 0.25] for f in dets], truths, iou_threshold=0.5)["sports ball"]
+        out[name] = (mean_ap(evaluate(dets, truths, iou_threshold=0.5)), ball.recall, ball.ground_truth)
+    return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=100)
+    parser.add_argument("--frames", type=int, default=50, help="frames per round")
+    parser.add_argument("--rounds", type=int, default=10, help="interleaved rounds (medians over all)")
+    parser.add_argument("--eval", type=int, default=1000, help="held-out frames for mAP50 / ball recall (0: skip)")
+    parser.add_argument("--options", action="store_true", help="also time the onnxruntime settings tried")
     parser.add_argument("--pt", default=None, help="an Ultralytics .pt checkpoint to time as well")
     parser.add_argument("--missions", default="ball_in_view,ball_behind_robot,ball_far")
     parser.add_argument("--dump", default=None, help="also write the frames to this .npz (for bench_yolo_pt.py)")
@@ -51,48 +93,81 @@ def main() -> None:
     if ns.dump:
         np.savez_compressed(ns.dump, frames=np.stack(frames))
 
-    ort_detector = YoloOnnxDetector(DEFAULT_MODEL)
-    rows = [describe(f"onnxruntime {ort_detector.input_shape[1]}x{ort_detector.input_shape[0]}",
-                     latencies(ort_detector.detect, frames))]
-
+    fp32, int8 = YoloOnnxDetector(DEFAULT_MODEL), YoloOnnxDetector(INT8_MODEL)
+    tensors = [fp32.preprocess(f)[0].copy() for f in frames]
     import cv2
 
     net = cv2.dnn.readNetFromONNX(str(DEFAULT_MODEL))
     net.setPreferableBackend(cv2.dnn.DNN_BACKEND_OPENCV)
 
-    def opencv_detect(frame: np.ndarray):
-        tensor, scale, pad = ort_detector.preprocess(frame)
+    def opencv_forward(tensor: np.ndarray) -> np.ndarray:
         net.setInput(tensor)
-        output = net.forward()
-        xyxy, scores, cls = decode_output(output, 0.25, 0.45, agnostic=ort_detector.agnostic_nms)
+        return net.forward()
+
+    def opencv_detect(frame: np.ndarray):
+        tensor, scale, pad = fp32.preprocess(frame)
+        xyxy, scores, cls = decode_output(opencv_forward(tensor), 0.25, 0.45, agnostic=fp32.agnostic_nms)
         return unletterbox_boxes(xyxy, scale, pad, frame.shape[:2]), scores, cls
 
-    rows.append(describe("opencv dnn (same .onnx)", latencies(opencv_detect, frames)))
-    # The two backends should agree on what they see.
-    agree = sum(len(ort_detector.detect(f)) == len(opencv_detect(f)[1]) for f in frames[:20])
+    def forward(sess):
+        name = sess.get_inputs()[0].name
+        return lambda tensor: sess.run(None, {name: tensor})
+
+    forwards = {"onnxruntime fp32 forward": forward(fp32.session),
+                "onnxruntime int8 forward": forward(int8.session),
+                "opencv dnn fp32 forward": opencv_forward}
+    if ns.options:
+        for path, tag in ((DEFAULT_MODEL, "fp32"), (INT8_MODEL, "int8")):
+            forwards[f"  {tag} ORT_ENABLE_EXTENDED (no NCHWc layout)"] = forward(session(path, "extended"))
+            forwards[f"  {tag} ORT_ENABLE_BASIC"] = forward(session(path, "basic"))
+            forwards[f"  {tag} ENABLE_ALL, 1 thread"] = forward(session(path, threads=1))
+            forwards[f"  {tag} ENABLE_ALL, ORT_PARALLEL"] = forward(session(path, parallel=True))
+    detects = {"onnxruntime fp32 detect (pre+fwd+post)": fp32.detect,
+               "onnxruntime int8 detect (pre+fwd+post)": int8.detect,
+               "opencv dnn fp32 detect (pre+fwd+post)": opencv_detect}
+    results: dict[str, list[float]] = {k: [] for k in (*forwards, *detects)}
+    for fn in (*forwards.values(),):
+        fn(tensors[0])  # warm-up
+    for _ in range(ns.rounds):
+        for name, fn in forwards.items():
+            results[name].extend(timed(fn, tensors))
+        for name, fn in detects.items():
+            results[name].extend(timed(fn, frames))
+    ref_fwd = statistics.median(results["opencv dnn fp32 forward"])
+    ref_det = statistics.median(results["opencv dnn fp32 detect (pre+fwd+post)"])
+    h, w = fp32.input_shape
+    print(f"frames: {len(frames)} rendered 320x240 frames (seeds 950000..) x {ns.rounds} interleaved rounds; "
+          f"model input {w}x{h}; threads: 2")
+    for name in forwards:
+        print(describe(name, results[name], ref_fwd))
+    for name in detects:
+        print(describe(name, results[name], ref_det))
+    some = frames[:20]
+    agree = sum(len(fp32.detect(f)) == len(opencv_detect(f)[1]) for f in some)
+    agree8 = sum(len(fp32.detect(f)) == len(int8.detect(f)) for f in some)
+    print(f"detection counts agree: opencv vs fp32 {agree}/{len(some)} frames, int8 vs fp32 {agree8}/{len(some)}")
     if ns.pt:
-        # Needs Ultralytics (the [train] extra) in this environment.
-        try:
+        try:  # optional backend (the [train] extra): report, do not fail the benchmark
             from perception.yolo import UltralyticsDetector
 
-            pt = UltralyticsDetector(ns.pt, imgsz=ort_detector.input_shape[1])
-            rows.append(describe("ultralytics .pt", latencies(pt.detect, frames)))
-        except Exception as error:  # optional backend: report, do not fail the benchmark
-            rows.append(f"ultralytics .pt                    unavailable: {error}")
-    else:
-        rows.append("ultralytics .pt                    skipped (pass --pt; needs the [train] extra)")
-
-    print(f"frames: {len(frames)} rendered 320x240 frames from held-out seeds; threads: 2")
-    for row in rows:
-        print(row)
-    print(f"backends agree on the detection count in {agree}/20 frames")
+            pt = UltralyticsDetector(ns.pt, imgsz=w)
+            print(describe("ultralytics .pt detect", timed(pt.detect, frames * ns.rounds)))
+        except Exception as error:
+            print(f"ultralytics .pt                          unavailable: {error}")
+    if ns.eval:
+        print()
+        print(f"accuracy on {ns.eval} held-out frames (seeds {HELD_OUT_SEEDS[0]}..), both models on the same frames:")
+        for name, (map50, recall, balls) in accuracy(ns.eval).items():
+            print(f"  {name}: mAP50 {map50:.4f}   ball recall {recall:.4f} ({balls} balls, score >= 0.25)")
     print()
-    print(f"{'mission':24s} {'detector':9s} {'outcome':9s} {'sim s':>7s} {'wall s':>7s} {'RTF':>6s}")
-    for name in ns.missions.split(","):
-        for detector in ("yolo", "truth"):
+    print(f"{'mission':24s} {'detector':10s} {'outcome':9s} {'sim s':>7s} {'wall s':>7s} {'RTF':>6s} "
+          f"{'det ms':>7s} {'FPS':>6s}")
+    for name in filter(None, ns.missions.split(",")):
+        for detector in ("yolo", "yolo-int8", "truth"):
             s = run_episode(name, detector=detector).summary
-            print(f"{name:24s} {detector:9s} {s['outcome']:9s} {s['sim_time_s']:7.1f} {s['wall_s']:7.2f} "
-                  f"{s['sim_time_s'] / s['wall_s']:6.1f}x")
+            det = s["latency_ms"].get("detector", {}).get("median", float("nan"))
+            print(f"{name:24s} {detector:10s} {s['outcome']:9s} {s['sim_time_s']:7.1f} {s['wall_s']:7.2f} "
+                  f"{s['sim_time_s'] / s['wall_s']:6.1f}x {det:7.2f} {s['detector_fps']:6.1f}")
 
 
 if __name__ == "__main__":

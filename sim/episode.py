@@ -188,8 +188,10 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         goal = scenario.goal_object
         target_class = goal.cls if goal is not None else "sports ball"
         # The class the tree will look for: an explicit base class, or without a query the target class.
-        check_detector_class(det, args.get("base_class") or (
-            None if "query" in args or scenario.query is not None else args.get("target_class", target_class)))
+        # (The ground truth names only the classes in this world; a world without the object is a test.)
+        if not isinstance(det, GroundTruthDetector):
+            check_detector_class(det, args.get("base_class") or (
+                None if "query" in args or scenario.query is not None else args.get("target_class", target_class)))
         client = make_vlm(vlm, robot, vlm_seed, vlm_options, vlm_timeout_s)
         context = {
             "robot": robot,

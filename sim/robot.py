@@ -29,6 +29,9 @@ from perception.types import CameraIntrinsics, Observation, Pose2D, Pose3D, Twis
 from sim.scenarios import Scenario
 from sim.scene import Lighting, RobotBody, build_mjcf
 
+#: MuJoCo cameras look down -z with +y up; the optical frame is x right, y down, z forward.
+_MUJOCO_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
+
 
 @dataclass(frozen=True)
 class BaseLimits:
@@ -202,9 +205,8 @@ class SimRobot:
         if self._observation is not None and self._observation_step == self.steps:
             return self._observation
         cam_pos = self.data.cam_xpos[self.camera.camera_id].copy()
-        cam_mat = self.data.cam_xmat[self.camera.camera_id].reshape(3, 3).copy()
-        # MuJoCo cameras look down -z with +y up; the optical frame is x right, y down, z forward.
-        optical = cam_mat @ np.diag([1.0, -1.0, -1.0])
+        cam_mat = self.data.cam_xmat[self.camera.camera_id].reshape(3, 3)
+        optical = cam_mat @ _MUJOCO_TO_OPTICAL
         step = self.steps
         self._frame = {}
 
