@@ -57,6 +57,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         sighting_radius_m: how near counts, metres.
         near_goal_m: only start a track within this of ``/goal_point`` (None: anywhere).
 
+    Setup:
+        ``monitor`` (optional): gets each tick's wall milliseconds as ``tracker``.
+
     Returns:
         SUCCESS every tick; whether a target exists is ``/target_track`` (see ``HaveTarget``).
     """

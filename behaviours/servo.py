@@ -41,6 +41,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         clearance_m: an obstacle nearer than this ahead blocks the way.
         robot_half_width_m: half the corridor the robot sweeps.
 
+    Setup:
+        ``monitor`` (optional): gets each tick's wall milliseconds as ``servo``.
+
     Returns:
         RUNNING always (a ``TargetClose`` condition above it decides when it is done);
         ``terminate()`` commands zero velocity.

@@ -9,6 +9,11 @@ The pipeline is the one Ultralytics exports expect, written out as small pure fu
 letterbox the RGB frame into the model's fixed input (grey 114 padding, aspect kept), one
 forward pass, decode the ``[1, 4 + nc, N]`` head (``cx, cy, w, h`` then one score per class),
 confidence threshold, per-class NMS, and boxes mapped back to the original frame.
+
+A model is fed the element type its input declares (an fp32 export, a float16 conversion, a
+uint8-input graph) and its head is read whatever float type it has, so a model of another
+precision is a drop-in file; ``INT8_MODEL`` is the shipped model quantised to int8 (its graph
+takes float32 and quantises inside).
 """
 
 from __future__ import annotations
