@@ -66,3 +66,19 @@ def test_timing_never_changes_the_trace():
                                vantage_points=arena_vantage_points(scenario))
             hashes.append(run_tree(root, robot, time_limit_s=scenario.time_limit_s, monitor=monitor).trace_sha256)
     assert hashes[0] == hashes[1]
+
+
+def test_latency_text_view_on_request():
+    import subprocess
+    import sys
+
+    def run(*extra: str) -> str:
+        proc = subprocess.run([sys.executable, "-m", "sim", "run", "--scenario", "ball_in_view", "--detector", "truth",
+                               "--quiet", *extra], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout
+
+    shown = run("--latency")
+    assert "per-stage latency" in shown and "median ms" in shown
+    assert any(line.split()[:1] == ["tick"] for line in shown.splitlines())
+    assert "per-stage latency" not in run()
