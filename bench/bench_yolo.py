@@ -159,10 +159,12 @@ def main() -> None:
         print(f"accuracy on {ns.eval} held-out frames (seeds {HELD_OUT_SEEDS[0]}..), both models on the same frames:")
         for name, (map50, recall, balls) in accuracy(ns.eval).items():
             print(f"  {name}: mAP50 {map50:.4f}   ball recall {recall:.4f} ({balls} balls, score >= 0.25)")
-    print()
-    print(f"{'mission':24s} {'detector':10s} {'outcome':9s} {'sim s':>7s} {'wall s':>7s} {'RTF':>6s} "
-          f"{'det ms':>7s} {'FPS':>6s}")
-    for name in filter(None, ns.missions.split(",")):
+    missions = [m for m in ns.missions.split(",") if m]
+    if missions:
+        print()
+        print(f"{'mission':24s} {'detector':10s} {'outcome':9s} {'sim s':>7s} {'wall s':>7s} {'RTF':>6s} "
+              f"{'det ms':>7s} {'FPS':>6s}")
+    for name in missions:
         for detector in ("yolo", "yolo-int8", "truth"):
             s = run_episode(name, detector=detector).summary
             det = s["latency_ms"].get("detector", {}).get("median", float("nan"))
