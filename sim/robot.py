@@ -18,6 +18,7 @@ How it behaves like the real thing:
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -27,6 +28,9 @@ import numpy as np
 from perception.types import CameraIntrinsics, Observation, Pose2D, Pose3D, Twist
 from sim.scenarios import Scenario
 from sim.scene import Lighting, RobotBody, build_mjcf
+
+#: MuJoCo cameras look down -z with +y up; the optical frame is x right, y down, z forward.
+_MUJOCO_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -169,6 +173,8 @@ class SimRobot:
         self._frame: dict[str, np.ndarray] = {}
         self.steps = 0
         self.observations = 0
+        #: A ``perception.latency.LatencyMonitor`` that gets each camera pass's wall ms as ``render``.
+        self.monitor = None
         self.geom_names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, i) or ""
                            for i in range(self.model.ngeom)]
 
@@ -199,9 +205,8 @@ class SimRobot:
         if self._observation is not None and self._observation_step == self.steps:
             return self._observation
         cam_pos = self.data.cam_xpos[self.camera.camera_id].copy()
-        cam_mat = self.data.cam_xmat[self.camera.camera_id].reshape(3, 3).copy()
-        # MuJoCo cameras look down -z with +y up; the optical frame is x right, y down, z forward.
-        optical = cam_mat @ np.diag([1.0, -1.0, -1.0])
+        cam_mat = self.data.cam_xmat[self.camera.camera_id].reshape(3, 3)
+        optical = cam_mat @ _MUJOCO_TO_OPTICAL
         step = self.steps
         self._frame = {}
 
@@ -235,6 +240,7 @@ class SimRobot:
         if step != self.steps:
             raise RuntimeError("this observation is from an earlier simulation step; observe() again")
         if name not in self._frame:
+            start = time.perf_counter()
             if name == "segmentation":
                 seg, depth = self.camera.render_segmentation_depth(self.data)
                 self._frame["segmentation"] = seg
@@ -246,6 +252,8 @@ class SimRobot:
                     noise = self._rng.standard_normal(depth.shape).astype(np.float32)
                     depth = depth + noise * np.float32(self.depth_noise) * depth * depth
                 self._frame["depth"] = depth
+            if self.monitor is not None:
+                self.monitor.record("render", (time.perf_counter() - start) * 1e3)
         return self._frame[name]
 
     def segmentation(self, observation: Observation) -> np.ndarray:
