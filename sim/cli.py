@@ -10,6 +10,7 @@ and exit status 2.
 Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
+                  [--vlm-profile realistic|ideal] [--vlm-family FAMILY]
                   [--arg key=value ...] [--every N] [--quiet] [--json]
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
@@ -64,6 +65,12 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="the VLM backend: the simulated VLM, or an OpenAI-compatible server")
     run.add_argument("--vlm-url", default=None, help="server base URL (default: $TREEHOUND_VLM_URL or $OPENAI_BASE_URL)")
     run.add_argument("--vlm-model", default=None, help="served model name (default: $TREEHOUND_VLM_MODEL)")
+    run.add_argument("--vlm-profile", default=None, choices=["realistic", "ideal"],
+                     help="the simulated VLM: realistic (default: deterministic per view, correlated errors, "
+                          "native answer formats) or ideal (exact boxes, independent errors)")
+    run.add_argument("--vlm-family", default=None, metavar="FAMILY",
+                     help="the simulated VLM's answer format: canonical, qwen2.5-vl, qwen2-vl, qwen3-vl, "
+                          "gemini, paligemma (realistic profile only)")
     run.add_argument("--memory", default=None, metavar="PATH",
                      help="spatial memory file (SQLite; created when missing): recall where the object was "
                           "verified before, go there first, remember a verified success (needs --query)")
@@ -123,6 +130,18 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         vlm_options = {"base_url": ns.vlm_url, "model": ns.vlm_model}
     elif ns.vlm_url or ns.vlm_model:
         raise UsageError("--vlm-url and --vlm-model need --vlm openai")
+    if ns.vlm != "sim" and (ns.vlm_profile or ns.vlm_family):
+        raise UsageError("--vlm-profile and --vlm-family are settings of the simulated VLM (--vlm sim)")
+    if ns.vlm_profile:
+        vlm_options["profile"] = ns.vlm_profile
+    if ns.vlm_family:
+        from perception.vlm_families import FAMILIES
+
+        if ns.vlm_family not in FAMILIES:
+            raise UsageError(f"unknown --vlm-family {ns.vlm_family!r} (known: {', '.join(FAMILIES)})")
+        if ns.vlm_profile == "ideal" and ns.vlm_family != "canonical":
+            raise UsageError("the ideal simulated VLM answers in the canonical format only")
+        vlm_options["family"] = ns.vlm_family
     detector = ns.detector or DEFAULT_DETECTOR
     state: dict[str, Any] = {"last": None}
 

@@ -28,6 +28,9 @@ from trees.search import vantage_ring
 
 DETECTORS = ("yolo", "truth")
 VLMS = ("sim", "openai")
+#: The simulated VLM the CLI, the benchmarks and the scenario tests use unless told otherwise.
+DEFAULT_VLM_PROFILE = "realistic"
+DEFAULT_VLM_FAMILY = "canonical"
 #: The README's main job sees through the shipped YOLO model.
 DEFAULT_DETECTOR = "yolo"
 #: Robot seconds between the latest memory stamp and the start of a later episode.
@@ -104,8 +107,10 @@ def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[st
         kind: ``"sim"`` or ``"openai"``.
         robot: the robot (its clock; the simulated VLM reads its frames).
         seed: seeds the simulated VLM.
-        options: keyword arguments for the backend (``SimulatedVlm`` rates and latency, or
-            ``OpenAIVlmSettings.from_env`` fields such as ``base_url`` and ``model``).
+        options: keyword arguments for the backend (``SimulatedVlm`` ``profile``, ``family``,
+            rates and latency, or ``OpenAIVlmSettings.from_env`` fields such as ``base_url``
+            and ``model``). The simulated VLM's profile defaults to :data:`DEFAULT_VLM_PROFILE`
+            and its family to :data:`DEFAULT_VLM_FAMILY`.
         timeout_s: robot seconds a request may take.
 
     Raises:
@@ -113,6 +118,9 @@ def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[st
     """
     options = dict(options or {})
     if kind == "sim":
+        options.setdefault("profile", DEFAULT_VLM_PROFILE)
+        if options["profile"] != "ideal":
+            options.setdefault("family", DEFAULT_VLM_FAMILY)
         backend = SimulatedVlm(robot, seed=seed, **options)
     elif kind == "openai":
         backend = OpenAIVlmBackend(OpenAIVlmSettings.from_env(**options))
@@ -184,6 +192,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         summary.update({"tree": tree, "seed": seed, "detector": detector,
                         "pattern": getattr(root, "pattern", "custom"),
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections})
+        if vlm == "sim":
+            summary.update({"vlm_profile": client.backend.profile, "vlm_family": client.backend.family})
         if store is not None:
             summary.update(memory_summary(root))
         return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary, vlm=client)
