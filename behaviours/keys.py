@@ -43,8 +43,9 @@ VLM_SIGHTING = Key("/vlm_sighting", "perception.types.VlmSighting | None", "Loca
 VERDICT = Key("/verdict", "perception.types.Verdict | None", "VerifyTarget", "the latest VLM verdict on a target")
 VERIFIED_POINTS = Key("/verified_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget",
                       "world points of targets the VLM confirmed")
-REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget",
-                      "world points of candidates the VLM rejected: never selected again this mission")
+REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget, ApproachSighting",
+                      "world points of candidates the VLM rejected, and of VLM sightings found empty on "
+                      "arrival: never selected again this mission")
 MISSION_PHASE = Key("/mission_phase", "str", "PhaseTransition",
                     "the adaptive mission's phase, kept by its transitions state machine")
 

@@ -6,7 +6,8 @@ current frame at most every ``1 / rate_hz`` robot seconds, keeps that frame's de
 and when the answer arrives (seconds later) turns the box into a world point *in that
 frame*. An answer is used only if it passes the parser's schema checks and a depth grounding
 check (something must stand in the box: a hallucinated box on bare floor or wall is
-rejected). The latest good answer is ``/vlm_sighting``.
+rejected), and only if it is not at a place the mission already rejected (a refused
+candidate, or a sighting found empty on arrival). The latest good answer is ``/vlm_sighting``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.robot import Robot
+from behaviours.select_target import near_any
 from perception.geometry import box_grounding, box_to_world
 from perception.types import Observation, VlmSighting
 from perception.vlm import PendingAnswer, Vlm
@@ -27,7 +29,8 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
     """Keeps a VLM locate request in flight at a bounded rate and publishes grounded sightings.
 
     Blackboard:
-        reads ``/target_track`` (with ``pause_while_tracking``); writes ``/vlm_sighting``.
+        reads ``/target_track`` (with ``pause_while_tracking``), ``/rejected_points``; writes
+        ``/vlm_sighting``.
 
     Parameters:
         robot: the robot (clock and camera).
@@ -37,13 +40,15 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         pause_while_tracking: ask nothing while a target is tracked (saves VLM calls during
             an approach that YOLO already serves).
         sighting_ttl_s: a sighting older than this is dropped.
+        rejected_radius_m: a sighting this close to a rejected point is not published.
 
     Returns:
         SUCCESS every tick (it never blocks the tree); rejections are counted by the client.
     """
 
     def __init__(self, robot: Robot, vlm: Vlm, description: str, rate_hz: float = 0.3,
-                 pause_while_tracking: bool = True, sighting_ttl_s: float = 30.0, name: str = "LocateWithVlm") -> None:
+                 pause_while_tracking: bool = True, sighting_ttl_s: float = 30.0, rejected_radius_m: float = 0.5,
+                 name: str = "LocateWithVlm") -> None:
         super().__init__(name=name)
         if not description.strip():
             raise ValueError("LocateWithVlm needs a non-empty description")
@@ -55,12 +60,14 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         self.period = 1.0 / rate_hz
         self.pause_while_tracking = pause_while_tracking
         self.sighting_ttl_s = sighting_ttl_s
+        self.rejected_radius_m = rejected_radius_m
         self._pending: Optional[PendingAnswer] = None
         self._frame: Optional[Observation] = None
         self._last_submit = -math.inf
         self.grounding_rejections = 0
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
+        keys.register(self.blackboard, keys.REJECTED_POINTS)
         keys.register(self.blackboard, keys.VLM_SIGHTING, write=True)
 
     def setup(self, **kwargs) -> None:
@@ -82,6 +89,9 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
             return
         point = box_to_world(answer.box, depth, frame.intrinsics, frame.camera_pose)
         world = None if point is None else (float(point[0]), float(point[1]), float(point[2]))
+        if near_any(world, keys.read(self.blackboard, keys.REJECTED_POINTS, ()), self.rejected_radius_m):
+            self.feedback_message = "VLM sees it at a place already rejected"
+            return
         self.blackboard.set(keys.VLM_SIGHTING.name, VlmSighting(self.description, answer.box, frame.stamp, world,
                                                                      frame.camera_pose),
                             overwrite=True)
@@ -90,7 +100,8 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
     def update(self) -> py_trees.common.Status:
         now = self.robot.now()
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
-        if sighting is not None and now - sighting.stamp > self.sighting_ttl_s:
+        if sighting is not None and (now - sighting.stamp > self.sighting_ttl_s or near_any(
+                sighting.world_point, keys.read(self.blackboard, keys.REJECTED_POINTS, ()), self.rejected_radius_m)):
             self.blackboard.set(keys.VLM_SIGHTING.name, None, overwrite=True)
         if self._pending is not None:
             answer = self._pending.poll()

@@ -14,7 +14,7 @@ logic is tuned against an oracle. Two profiles:
   - **Deterministic for what it sees.** The random draws behind an answer come from a hash
     of (the VLM's seed, the question, and what is seen: each visible object's identity and a
     coarse viewpoint bucket: distance bin of 25 %, azimuth of the camera around the object
-    in 30 degree bins, where in the image it is (sixths of the width), its visible pixel
+    in 20 degree bins, where in the image it is (sixths of the width), its visible pixel
     count in octaves, and for verify how the crop frames it). The same object seen from
     about the same place gets the same (possibly wrong) answer, every time; a different
     viewpoint (or a differently framed crop) is a fresh draw. Re-asking on the same frame
@@ -341,7 +341,7 @@ class SimulatedVlm:
             dx, dy = float(camera[0] - centre[0]), float(camera[1] - centre[1])
             distance = max(0.05, math.hypot(dx, dy))
             view = (int(math.floor(math.log(distance) / math.log(1.25))),
-                    int(math.floor(math.degrees(math.atan2(dy, dx)) / 30.0)),
+                    int(math.floor(math.degrees(math.atan2(dy, dx)) / 20.0)),
                     int(6.0 * 0.5 * (box.x1 + box.x2) / width),
                     int(math.floor(math.log2(pixels))))
             out.append(_Seen(name, self._class_of.get(name, ""), pixels, box, colour, view + (distance,)))

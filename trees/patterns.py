@@ -4,13 +4,20 @@ Why: the fast detector knows fixed classes, the slow VLM knows words. How to com
 the design choice of a mission, so each pattern is one factory here, sharing the Search,
 Approach and Verify subtrees:
 
-* ``sequential`` (default): YOLO finds ``base_class`` candidates, the VLM verifies each once
-  its box is large enough to judge, the approach servoes on the YOLO track, and a close-up
-  verification with two agreeing votes ends the mission.
+* ``sequential`` (default): YOLO finds ``base_class`` candidates, the VLM judges each once
+  its box is large enough, the approach servoes on the YOLO track, and a close-up opinion
+  that agrees with the mid-range one ends the mission (``trees.verify``: opinions count only
+  from distinct viewpoints, as a temperature-0 model says the same thing about the same view).
 * ``parallel``: YOLO at 10 Hz and VLM locate at ~0.3 Hz run side by side; a track may only
-  start on a YOLO candidate near the VLM's latest (grounded) sighting; close-up verify.
+  start on a YOLO candidate near the VLM's latest (grounded) sighting; the same candidate
+  check and close-up verification.
 * ``adaptive``: the strategy follows the mission phase, kept by a ``transitions`` state
   machine (``behaviours.phase``): VLM locate searches, YOLO approaches, VLM verifies.
+
+Where the VLM sights the object and the detector sees nothing there (far and small, or
+another class), ``parallel`` and ``adaptive`` drive towards the sighting until the detector
+can judge it (``ApproachSighting``), never waiting in place; a sighting that turns out empty
+on arrival goes on ``/rejected_points`` so the search does not return to it.
 * ``yolo_only`` (baseline): no semantics; it stops at the first ``base_class`` object.
 * ``vlm_only`` (baseline): stop-and-look VLM locate, drive to the sighting, VLM verify.
 
@@ -28,7 +35,7 @@ import py_trees
 from behaviours.conditions import HaveTarget
 from behaviours.decorators import SimTimeout
 from behaviours.detect import Detect
-from behaviours.face_point import FaceSighting, GoToSighting
+from behaviours.face_point import ApproachSighting, GoToSighting
 from behaviours.locate import HaveSighting, LocateWithVlm
 from behaviours.phase import InPhase, MissionPhases, PhaseTransition
 from behaviours.robot import Robot
@@ -36,7 +43,7 @@ from behaviours.scan import Scan
 from behaviours.select_target import SelectTarget
 from behaviours.stop import Stop
 from behaviours.vantage import MoveToVantage
-from behaviours.verify import VerifyTarget
+from behaviours.verify import OpinionLedger, VerifyTarget
 from behaviours.wait import SimWait
 from perception.control import ServoGains
 from perception.detector import Detector
@@ -44,7 +51,7 @@ from perception.vlm import Vlm
 from trees.approach import approach
 from trees.composition import beside_perception, continuous
 from trees.search import scan_and_move, search
-from trees.verify import check_candidate, verify
+from trees.verify import CONFIRM_VOTES, REJECT_VOTES, check_candidate, verify
 
 PATTERNS = ("sequential", "parallel", "adaptive", "yolo_only", "vlm_only")
 
@@ -66,11 +73,11 @@ def vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -> flo
 
 def _search_with_sightings(robot: Robot, vantage_points, scan_yaw_rate: float, name: str = "Search",
                            explore: Optional[py_trees.behaviour.Behaviour] = None):
-    """Search that turns back to a VLM sighting for the detector to confirm."""
+    """Search that drives towards a VLM sighting until the detector can judge it."""
     return py_trees.composites.Selector(name=name, memory=False, children=[
         HaveTarget(name="TargetSelected?"),
-        py_trees.composites.Sequence(name="BackToSighting", memory=False, children=[
-            HaveSighting(), FaceSighting(robot)]),
+        py_trees.composites.Sequence(name="TowardsSighting", memory=False, children=[
+            HaveSighting(), ApproachSighting(robot)]),
         _explore(robot, vantage_points, scan_yaw_rate, explore),
     ])
 
@@ -83,17 +90,17 @@ def sequential(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_clas
     """YOLO candidates, each verified by the VLM, approached on the YOLO track, verified close up.
 
     With ``goal_radius_m`` (a memory-first local search) only candidates near ``/goal_point``,
-    where the query was verified before, are taken up; that memory stands in for the candidate
-    check, so they are approached at once, and the close-up verification still decides.
+    where the query was verified before, are taken up.
     """
-    check = check_candidate(robot, vlm, query) if goal_radius_m is None else None
+    ledger = OpinionLedger()
+    check = check_candidate(robot, vlm, query, ledger, stop_distance_m=stop_distance_m)
     return beside_perception(
         continuous([Detect(robot, detector, rate_hz=detect_rate_hz),
                     SelectTarget(base_class, min_score=min_score, near_goal_m=goal_radius_m)]),
         py_trees.composites.Sequence(name="SearchApproachVerify", memory=False, children=[
             search(robot, vantage_points, scan_yaw_rate=scan_yaw_rate, explore=explore),
             approach(robot, stop_distance_m=stop_distance_m, gains=gains, check=check),
-            verify(robot, vlm, query),
+            verify(robot, vlm, query, ledger=ledger),
         ]), name="Sequential")
 
 
@@ -107,6 +114,7 @@ def parallel(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
     With ``goal_radius_m`` (memory-first local search) the remembered, verified place stands
     in for the VLM's sighting: a track may start near ``/goal_point`` without one.
     """
+    ledger = OpinionLedger()
     return beside_perception(
         continuous([Detect(robot, detector, rate_hz=detect_rate_hz),
                     LocateWithVlm(robot, vlm, query, rate_hz=vlm_rate_hz),
@@ -115,8 +123,9 @@ def parallel(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
         py_trees.composites.Sequence(name="SearchApproachVerify", memory=False, children=[
             _search_with_sightings(robot, vantage_points, vlm_scan_rate(robot, scan_yaw_rate, vlm_rate_hz),
                                    explore=explore),
-            approach(robot, stop_distance_m=stop_distance_m, gains=gains),
-            verify(robot, vlm, query),
+            approach(robot, stop_distance_m=stop_distance_m, gains=gains,
+                     check=check_candidate(robot, vlm, query, ledger, stop_distance_m=stop_distance_m)),
+            verify(robot, vlm, query, ledger=ledger),
         ]), name="Parallel")
 
 
@@ -128,6 +137,7 @@ def adaptive(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
              goal_radius_m: Optional[float] = None) -> py_trees.behaviour.Behaviour:
     """VLM search -> YOLO approach -> VLM verify, the phase kept by a state machine."""
     phases = phases or MissionPhases(robot.now)
+    ledger = OpinionLedger()
 
     def then(trigger: str) -> py_trees.behaviour.Behaviour:
         # A transition changes the phase; the branch reports RUNNING so the tree re-plans next tick.
@@ -141,8 +151,8 @@ def adaptive(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
         InPhase(phases, "search"),
         py_trees.composites.Selector(name="Search", memory=False, children=[
             py_trees.composites.Sequence(name="Found", memory=False, children=[HaveTarget(), then("found")]),
-            py_trees.composites.Sequence(name="BackToSighting", memory=False, children=[
-                HaveSighting(), FaceSighting(robot)]),
+            py_trees.composites.Sequence(name="TowardsSighting", memory=False, children=[
+                HaveSighting(), ApproachSighting(robot)]),
             _explore(robot, vantage_points, vlm_scan_rate(robot, scan_yaw_rate, vlm_rate_hz), explore),
         ]),
     ])
@@ -152,12 +162,15 @@ def adaptive(robot: Robot, detector: Detector, vlm: Vlm, query: str, base_class:
             py_trees.composites.Sequence(name="Lost", memory=False, children=[
                 py_trees.decorators.Inverter(name="NoTarget", child=HaveTarget()), then("lost")]),
             py_trees.composites.Sequence(name="Arrive", memory=False, children=[
-                approach(robot, stop_distance_m=stop_distance_m, gains=gains), then("arrived")]),
+                approach(robot, stop_distance_m=stop_distance_m, gains=gains,
+                         check=check_candidate(robot, vlm, query, ledger, stop_distance_m=stop_distance_m)),
+                then("arrived")]),
         ]),
     ])
     verify_steps = py_trees.composites.Sequence(name="Verify", memory=True, children=[
         Stop(robot),
-        VerifyTarget(robot, vlm, query, min_confidence=0.7, votes=2, name="FinalVerify"),
+        VerifyTarget(robot, vlm, query, min_confidence=0.7, votes=CONFIRM_VOTES, votes_to_reject=REJECT_VOTES,
+                     ledger=ledger, confirms=True, name="FinalVerify"),
     ])
     verify_phase = py_trees.composites.Sequence(name="VerifyPhase", memory=False, children=[
         InPhase(phases, "verify"),
@@ -193,7 +206,10 @@ def vlm_only(robot: Robot, vlm: Vlm, query: str, vantage_points: Sequence[tuple[
              stop_distance_m: float, max_speed: float = 0.4, vlm_rate_hz: float = 0.5,
              look_wait_s: float = 4.0, explore: Optional[py_trees.behaviour.Behaviour] = None
              ) -> py_trees.behaviour.Behaviour:
-    """The baseline without a detector: turn a field of view, stand and ask, go to the sighting."""
+    """The baseline without a detector: turn a field of view, stand and ask, go to the sighting.
+
+    Its close-up verification decides alone: the locate sighting that brought it there was
+    the VLM's opinion from another viewpoint."""
     look_step = py_trees.composites.Sequence(name="TurnAndLook", memory=True, children=[
         Scan(robot, yaw_rate=0.6, sweep_rad=math.radians(60.0)), SimWait(robot, look_wait_s, name="LookWait")])
     if explore is None:
@@ -207,7 +223,8 @@ def vlm_only(robot: Robot, vlm: Vlm, query: str, vantage_points: Sequence[tuple[
     return beside_perception(
         continuous([LocateWithVlm(robot, vlm, query, rate_hz=vlm_rate_hz, pause_while_tracking=False)]),
         py_trees.composites.Sequence(name="SearchApproachVerify", memory=False, children=[
-            search_tree, go, verify(robot, vlm, query, source="sighting")]), name="VlmOnly")
+            search_tree, go, verify(robot, vlm, query, source="sighting", votes=1, votes_to_reject=1)]),
+        name="VlmOnly")
 
 
 def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm: Optional[Vlm], query: str,

@@ -1,51 +1,84 @@
 """The Verify subtrees: the VLM's judgement on a candidate, and the final close-up check.
 
-Why: "never trusted blindly" applies both ways. A YOLO candidate is only approached once the
-VLM agrees it is the described object (asked when its box is large enough to judge), and a
-mission only succeeds after a close-up verification with agreeing votes.
+Why: "never trusted blindly" applies both ways, and a real VLM at temperature 0 gives the same
+answer to the same view, so reliability comes from opinions formed at *different viewpoints*,
+kept in one :class:`behaviours.verify.OpinionLedger` that a mission's verify leaves share:
+
+* on the way in (``check_candidate``, ticked before each servo step), the VLM is asked once
+  the candidate's box is large enough to judge, and again at each new viewpoint (the box
+  grew 30 %, or the robot moved) while the opinions do not lean "yes"; one "yes" lets the
+  approach go on; two "no"s from two viewpoints reject the candidate for the rest of the
+  mission (one wrong "no" is outvoted later, never final);
+* close up (``verify``), one more opinion: the mission succeeds on two "yes" from distinct
+  viewpoints (the mid-range one and the close-up one) with more "yes" than "no";
+* when the close-up opinion leaves it undecided (one "yes", one "no"), the robot backs off
+  for a third viewpoint (``check_candidate``'s step-back branch, which runs before the servo
+  so that the approach does not fight it), then drives in again.
 """
 
 from __future__ import annotations
 
+import math
+
 import py_trees
 
+from behaviours.conditions import TargetClose
+from behaviours.face_point import BackOff
 from behaviours.robot import Robot
 from behaviours.stop import Stop
-from behaviours.verify import TargetLargeEnough, TargetVerified, VerifyTarget
+from behaviours.verify import OpinionLedger, OpinionNeeded, TargetLargeEnough, VerifyTarget
 from perception.vlm import Vlm
 
+#: Agreeing opinions from distinct viewpoints that confirm / reject a target.
+CONFIRM_VOTES = 2
+REJECT_VOTES = 2
 
-def check_candidate(robot: Robot, vlm: Vlm, description: str, min_side_px: float = 20.0,
-                    min_confidence: float = 0.6, name: str = "CheckCandidate") -> py_trees.behaviour.Behaviour:
-    """Lets the approach go on while the candidate is verified or still too small to judge;
-    otherwise stops and asks the VLM (RUNNING meanwhile).
 
-    One "yes" lets the approach go on (the close-up verification checks again); two "no"s put
-    the candidate on ``/rejected_points`` for the rest of the mission: the next tick drops its
-    track and the mission searches again.
+def check_candidate(robot: Robot, vlm: Vlm, description: str, ledger: OpinionLedger, stop_distance_m: float = 0.65,
+                    min_side_px: float = 20.0, min_confidence: float = 0.6, final_min_confidence: float = 0.7,
+                    max_bearing_deg: float = 8.0, name: str = "CheckCandidate") -> py_trees.behaviour.Behaviour:
+    """Lets the approach go on while the candidate leans "yes", is too small to judge, or was
+    already asked about from here; otherwise stops and asks the VLM (RUNNING meanwhile).
+
+    When the final close-up check left the target undecided, this subtree (not the servo)
+    owns the robot: it backs off, stops and asks from there.
     """
+    step_back = py_trees.composites.Sequence(name="StepBackForAnotherView", memory=True, children=[
+        TargetClose(robot, stop_distance_m=stop_distance_m, max_bearing_rad=math.radians(max_bearing_deg),
+                    name="AtTheTarget?"),
+        OpinionNeeded(robot, ledger, votes=CONFIRM_VOTES, votes_to_reject=REJECT_VOTES, here=False),
+        BackOff(robot),
+        Stop(robot),
+        VerifyTarget(robot, vlm, description, min_confidence=final_min_confidence, votes=CONFIRM_VOTES,
+                     votes_to_reject=REJECT_VOTES, ledger=ledger, name="VerifyFromFarther"),
+    ])
     ask = py_trees.composites.Sequence(name="StopAndAsk", memory=True, children=[
         Stop(robot),
-        VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=1, votes_to_reject=2,
-                     name="VerifyCandidate"),
+        VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=1,
+                     votes_to_reject=REJECT_VOTES, ledger=ledger, name="VerifyCandidate"),
     ])
     return py_trees.composites.Selector(name=name, memory=False, children=[
-        TargetVerified(),
         py_trees.decorators.Inverter(name="TooSmallToJudge", child=TargetLargeEnough(min_side_px)),
+        py_trees.decorators.SuccessIsRunning(name="ThenReplan", child=step_back),
+        py_trees.decorators.Inverter(name="NothingToAskHere", child=OpinionNeeded(
+            robot, ledger, votes=1, votes_to_reject=REJECT_VOTES, here=True)),
         py_trees.decorators.FailureIsRunning(name="AskUntilAnswered", child=ask),
     ])
 
 
-def verify(robot: Robot, vlm: Vlm, description: str, votes: int = 2, min_confidence: float = 0.7,
-           source: str = "track", name: str = "Verify") -> py_trees.behaviour.Behaviour:
-    """Stop, then ask for ``votes`` agreeing close-up verifications.
+def verify(robot: Robot, vlm: Vlm, description: str, votes: int = CONFIRM_VOTES, min_confidence: float = 0.7,
+           source: str = "track", ledger: OpinionLedger | None = None, votes_to_reject: int = REJECT_VOTES,
+           name: str = "Verify") -> py_trees.behaviour.Behaviour:
+    """Stop, then one close-up opinion; SUCCESS once ``votes`` opinions from distinct
+    viewpoints agree (with ``ledger``, the candidate check's opinions count).
 
-    Returns RUNNING while asking, SUCCESS when confirmed. A "no" rejects the target and, like
-    an unusable VLM, returns RUNNING for this tick so the mission re-plans from the top.
+    Returns RUNNING while asking, SUCCESS when confirmed. A rejection, or an undecided
+    verdict that needs another viewpoint, returns RUNNING for this tick so the mission
+    re-plans from the top (the candidate check then steps back for that viewpoint).
     """
     steps = py_trees.composites.Sequence(name=name, memory=True, children=[
         Stop(robot),
         VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=votes, source=source,
-                     name="FinalVerify"),
+                     votes_to_reject=votes_to_reject, ledger=ledger, confirms=True, name="FinalVerify"),
     ])
     return py_trees.decorators.FailureIsRunning(name=f"{name}OrReplan", child=steps)
