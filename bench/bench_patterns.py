@@ -74,7 +74,7 @@ def main() -> None:
     parser.add_argument("--first-seed", type=int, default=7000, help="first world seed")
     parser.add_argument("--detector", default="yolo")
     parser.add_argument("--profile", default="realistic", choices=list(PROFILES) + ["both"])
-    parser.add_argument("--family", default="canonical", help="the realistic VLM's answer family")
+    parser.add_argument("--family", default="qwen2.5-vl", help="the realistic VLM's answer family")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--patterns", default=",".join(PATTERNS))
     ns = parser.parse_args()

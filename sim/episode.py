@@ -30,7 +30,7 @@ DETECTORS = ("yolo", "truth")
 VLMS = ("sim", "openai")
 #: The simulated VLM the CLI, the benchmarks and the scenario tests use unless told otherwise.
 DEFAULT_VLM_PROFILE = "realistic"
-DEFAULT_VLM_FAMILY = "canonical"
+DEFAULT_VLM_FAMILY = "qwen2.5-vl"  # pixel boxes in its own resize: the family easiest to get wrong
 #: The README's main job sees through the shipped YOLO model.
 DEFAULT_DETECTOR = "yolo"
 #: Robot seconds between the latest memory stamp and the start of a later episode.

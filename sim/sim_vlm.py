@@ -31,8 +31,8 @@ logic is tuned against an oracle. Two profiles:
     smart_resize'd image, Qwen2-VL ``bbox_2d`` on 0-1000 or ``<|box_start|>(x1,y1),(x2,y2)
     <|box_end|>`` tokens, Qwen3-VL ``bbox_2d`` on 0-1000 (sometimes after a ``<think>``
     block), Gemini ``box_2d`` ``[ymin, xmin, ymax, xmax]`` on 0-1000 (a list, or one object),
-    PaliGemma ``<locYYYY><locXXXX><locYYYY><locXXXX> label`` on a 1024 grid; every matching
-    object in one answer; prose or a code fence around the JSON now and then. Verify answers
+    PaliGemma ``<locYYYY><locXXXX><locYYYY><locXXXX> label`` on a 1024 grid (nothing at all
+    when nothing is found; a bare "yes"/"no" to verify); every matching object in one answer; prose or a code fence around the JSON now and then. Verify answers
     come in the shapes real models use, at the rates of :data:`VERIFY_SHAPES`.
 
 Rates (orders of magnitude, not targets; ``/work/shared/VLM_FIGURES.md``):
@@ -503,7 +503,7 @@ class SimulatedVlm:
             else:
                 confidence = 0.8 + 0.17 * u_conf
             words = f"It looks like a {colour} {cls}." if cls else "It is an object."
-        return self.native_verify(match, confidence, words, float(u_shape), float(u_fence))
+        return self.native_verify(match, confidence, words, float(u_shape), float(u_fence), self.family)
 
     def _realistic_malformed(self, kind: str, width: int, height: int, rng: np.random.Generator) -> str:
         pick = rng.random()
@@ -535,6 +535,8 @@ class SimulatedVlm:
         if family == "paligemma":
             return " ; ".join(paligemma_tokens(b, width, height) + f" {label}" for b in boxes)
         if family == "qwen2-vl" and style < 0.5:
+            if not boxes:
+                return f"There is no {label} in the image."
             return "".join(f"<|object_ref_start|>{label}<|object_ref_end|><|box_start|>"
                            f"({v[0]},{v[1]}),({v[2]},{v[3]})<|box_end|>"
                            for v in (grid_1000(b, width, height) for b in boxes))
@@ -555,9 +557,13 @@ class SimulatedVlm:
         return f"Here is what I found:\n{body}" if style > 0.9 else body
 
     @staticmethod
-    def native_verify(match: bool, confidence: float, reason: str, shape: float, fence: float = 0.0) -> str:
+    def native_verify(match: bool, confidence: float, reason: str, shape: float, fence: float = 0.0,
+                      family: str = "canonical") -> str:
         """A verify answer in one of the shapes real models give (:data:`VERIFY_SHAPES`);
-        ``shape`` in [0, 1) picks it by those rates."""
+        ``shape`` in [0, 1) picks it by those rates. PaliGemma, not a chat model, says "yes"
+        or "no"."""
+        if family == "paligemma":
+            return "yes" if match else "no"
         cumulative, chosen = 0.0, VERIFY_SHAPES[-1][0]
         for name, rate in VERIFY_SHAPES:
             cumulative += rate

@@ -295,3 +295,25 @@ def test_bad_profile_or_family_is_a_clear_error():
             SimulatedVlm(robot, profile="realistic", family="llava")
         with pytest.raises(ValueError, match="canonical"):
             SimulatedVlm(robot, profile="ideal", family="gemini")
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("style", [0.1, 0.6, 0.85, 0.95])
+def test_native_answers_are_parsed_back_to_the_right_box_by_the_real_parser(family, style):
+    from perception.vlm_parse import parse_locate, parse_verify
+
+    writer = _writer(family)
+    writer.box_format = SimulatedVlm.__init__.__globals__["NATIVE_BOX_FORMATS"].get(family, "xyxy_norm")
+    two = [BOX, Box(200.0, 100.0, 260.0, 160.0)]
+    answer = parse_locate(writer.native_locate(two, "red ball", 320, 240, style), writer.box_format, 320, 240,
+                          family=family, description="red ball")
+    assert answer.ok and answer.found, answer.rejected
+    assert any(max(abs(answer.box.x1 - b.x1), abs(answer.box.y1 - b.y1), abs(answer.box.x2 - b.x2),
+                   abs(answer.box.y2 - b.y2)) <= 1.5 for b in two), answer.box
+    nothing = parse_locate(writer.native_locate([], "red ball", 320, 240, style), writer.box_format, 320, 240,
+                           family=family, description="red ball")
+    assert not nothing.found
+    for shape in np.linspace(0.0, 0.999, 25):
+        for match in (True, False):
+            verdict = parse_verify(SimulatedVlm.native_verify(match, 0.9, "a red ball", shape, 0.9, family))
+            assert verdict.ok and verdict.match is match
