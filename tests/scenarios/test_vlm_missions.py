@@ -1,13 +1,24 @@
-"""Scenario tests of the hybrid YOLO + VLM missions with the simulated VLM: what the robot did."""
+"""Scenario tests of the hybrid YOLO + VLM missions with the simulated VLM: what the robot did.
+
+The simulated VLM is the realistic one (deterministic per view, errors correlated with
+distance and look-alikes, Qwen2.5-VL's native answers) unless a test says otherwise.
+"""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import py_trees
 import pytest
 
-from sim.episode import run_episode
+from behaviours.face_point import ApproachSighting
+from behaviours.verify import OpinionLedger, VerifyTarget, distinct_viewpoints
+from sim.episode import arena_vantage_points, make_vlm, run_episode
+from sim.robot import SimRobot
+from sim.runner import run_tree
+from sim.scenarios import get_scenario
+from trees.patterns import build_pattern
 
 PATTERNS = ["sequential", "parallel", "adaptive"]
 
@@ -107,3 +118,61 @@ def test_same_seed_same_trace_with_the_vlm():
     a = run("red_among_distractors", "sequential", seed=11)
     b = run("red_among_distractors", "sequential", seed=11)
     assert a.summary["trace_sha256"] == b.summary["trace_sha256"]
+    assert a.summary["vlm_profile"] == "realistic" and a.summary["vlm_family"] == "qwen2.5-vl"
+
+
+def _ledgers(root) -> set:
+    return {node.ledger for node in root.iterate() if isinstance(node, VerifyTarget)}
+
+
+@pytest.mark.parametrize("pattern", PATTERNS)
+def test_every_opinion_comes_from_its_own_viewpoint(pattern):
+    """A temperature-0 VLM says the same about the same view: no opinion is asked twice from one place."""
+    ep = run("red_among_distractors", pattern, seed=2)
+    assert ep.summary["outcome"] == "success", ep.summary
+    (ledger,) = _ledgers(ep.root)  # one ledger shared by the candidate check and the close-up check
+    assert isinstance(ledger, OpinionLedger)
+    red = ep.scenario.object("red")
+    on_red = ledger.opinions(None, (red.x, red.y, 0.1))
+    assert sum(o.match for o in on_red) >= 2  # confirmed by two viewpoints
+    assert sum(o.match for o in on_red) > sum(not o.match for o in on_red)
+    for a, b in itertools.combinations(on_red, 2):
+        assert distinct_viewpoints(a.viewpoint, b.viewpoint)
+
+
+def test_the_ideal_profile_still_runs_the_missions():
+    ep = run("red_among_distractors", "sequential", vlm_options={"profile": "ideal"})
+    assert ep.summary["outcome"] == "success" and ep.summary["vlm_profile"] == "ideal"
+
+
+class BlindDetector:
+    """A detector that never sees anything: the VLM sights the ball, the detector cannot judge it."""
+
+    def detect(self, image):
+        return []
+
+
+@pytest.mark.parametrize("pattern", ["parallel", "adaptive"])
+def test_a_sighting_the_detector_cannot_judge_is_approached_then_rejected(pattern):
+    scenario = get_scenario("red_among_distractors")
+    red = scenario.object("red")
+    closest = []
+    with SimRobot(scenario, seed=1) as robot:
+        vlm = make_vlm("sim", robot, seed=4)
+        root = build_pattern(pattern, robot, BlindDetector(), vlm, "red ball", "sports ball",
+                             arena_vantage_points(scenario), budget_s=100.0)
+        start = robot.pose().distance_to(red.x, red.y)
+
+        def on_tick(tick, tree):
+            closest.append(robot.pose().distance_to(red.x, red.y))
+
+        result = run_tree(root, robot, time_limit_s=110.0, on_tick=on_tick)
+        rejected = py_trees.blackboard.Blackboard.storage["/rejected_points"]
+        approachers = [n for n in root.iterate() if isinstance(n, ApproachSighting)]
+        assert result.status != py_trees.common.Status.SUCCESS
+        assert robot.last_command.is_zero()
+    # It drove towards the VLM's sighting (it did not wait, facing it, from afar) ...
+    assert min(closest) < 0.5 * start and min(closest) < 2.5
+    # ... and, with nothing the detector could judge there, rejected that place for the mission.
+    assert any(distance(p, red) < 0.8 for p in rejected), rejected
+    assert any(distance(p, red) < 0.8 for n in approachers for p in n.rejected_places)
