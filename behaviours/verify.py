@@ -125,7 +125,8 @@ class OpinionLedger:
 
     def is_new(self, opinions: list[Opinion], here: Viewpoint) -> bool:
         """Whether ``here`` is distinct from every viewpoint the opinions came from."""
-        return all(distinct_viewpoints(here, o.viewpoint, self.min_move_fraction, self.min_size_ratio) for o in opinions)
+        return all(distinct_viewpoints(here, o.viewpoint, self.min_move_fraction, self.min_size_ratio)
+                   for o in opinions)
 
     @staticmethod
     def tally(opinions: list[Opinion]) -> tuple[int, int]:
@@ -190,9 +191,10 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
 
     Returns:
         RUNNING while waiting; SUCCESS once the opinions decide for the target (yes
-        ``votes`` times from distinct viewpoints); FAILURE when they reject it (on ``/rejected_points``), when there is no
-        target, after ``max_attempts`` unusable answers, or when the opinions so far are
-        undecided and all come from here: another viewpoint is needed (nothing recorded).
+        ``votes`` times from distinct viewpoints); FAILURE when they reject it (on
+        ``/rejected_points``), when there is no target, after ``max_attempts`` unusable
+        answers, when a new opinion leaves them undecided, or when they are undecided and one
+        already came from here: another viewpoint is needed (nothing is recorded then).
     """
 
     def __init__(self, robot: Robot, vlm: Vlm, description: str, min_confidence: float = 0.6, votes: int = 1,

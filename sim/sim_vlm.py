@@ -77,7 +77,7 @@ import numpy as np
 
 from perception.types import Box
 from perception.vlm import BOX_FORMATS, pixels_to_box_values
-from perception.vlm_families import FAMILIES, check_family, smart_resize
+from perception.vlm_families import check_family, smart_resize
 from sim.robot import SimRobot
 from sim.truth_detector import object_geoms
 
@@ -221,10 +221,16 @@ class _SimRequest:
 
 
 class _Seen:
-    """One visible object in a frame (or crop), as the simulated VLM sees it."""
+    """One visible object in a frame (or crop), as the simulated VLM sees it.
 
-    def __init__(self, name: str, cls: str, pixels: int, box: Box, colour: str, view: tuple) -> None:
-        self.name, self.cls, self.pixels, self.box, self.colour, self.view = name, cls, pixels, box, colour, view
+    ``bucket`` is its coarse viewpoint (range bin, angle round it, place in the image, visible
+    size): what the answer's draws are hashed from; ``distance_m`` is the exact range.
+    """
+
+    def __init__(self, name: str, cls: str, pixels: int, box: Box, colour: str, bucket: tuple,
+                 distance_m: float) -> None:
+        self.name, self.cls, self.pixels, self.box, self.colour = name, cls, pixels, box, colour
+        self.bucket, self.distance_m = bucket, distance_m
 
     @property
     def side(self) -> float:
@@ -340,11 +346,11 @@ class SimulatedVlm:
             centre = self.robot.object_position(name)
             dx, dy = float(camera[0] - centre[0]), float(camera[1] - centre[1])
             distance = max(0.05, math.hypot(dx, dy))
-            view = (int(math.floor(math.log(distance) / math.log(1.25))),
+            bucket = (int(math.floor(math.log(distance) / math.log(1.25))),
                     int(math.floor(math.degrees(math.atan2(dy, dx)) / 20.0)),
                     int(6.0 * 0.5 * (box.x1 + box.x2) / width),
                     int(math.floor(math.log2(pixels))))
-            out.append(_Seen(name, self._class_of.get(name, ""), pixels, box, colour, view + (distance,)))
+            out.append(_Seen(name, self._class_of.get(name, ""), pixels, box, colour, bucket, distance))
         return out
 
     # ------------------------------------------------------------------ answers as text (ideal)
@@ -413,8 +419,8 @@ class SimulatedVlm:
     def _perceive(self, thing: _Seen, question: tuple) -> tuple[str, str, np.random.Generator]:
         """``(perceived colour, perceived class, the object's own generator)`` for one object
         seen from its viewpoint bucket: the same bucket and question give the same result."""
-        rng = np.random.default_rng(stable_seed(self.seed, question, thing.name, thing.view[:-1]))
-        hard = difficulty(thing.view[-1], thing.side)
+        rng = np.random.default_rng(stable_seed(self.seed, question, thing.name, thing.bucket))
+        hard = difficulty(thing.distance_m, thing.side)
         colour, cls = thing.colour, thing.cls
         u_colour, u_pick, u_class, u_class_pick = rng.random(4)
         neighbours = COLOUR_NEIGHBOURS.get(colour, ())
@@ -451,7 +457,7 @@ class SimulatedVlm:
         height, width = image.shape[:2]
         question = ("locate", description.lower())
         seen = self._seen(image, None)
-        frame = np.random.default_rng(stable_seed(self.seed, question, sorted((s.name, s.view[:-1]) for s in seen)))
+        frame = np.random.default_rng(stable_seed(self.seed, question, sorted((s.name, s.bucket) for s in seen)))
         u_malformed, u_halluc, u_style = frame.random(3)
         if u_malformed < self.malformed_rate:
             return self._realistic_malformed("locate", width, height, frame)
@@ -482,7 +488,7 @@ class SimulatedVlm:
             key = ("nothing", int(region.x1) // 20, int(region.y1) // 20)
         else:
             framing = (int(round(math.log(max(1.0, region.area) / max(1.0, main.box.area)) / math.log(1.4))),)
-            key = (main.name, main.view[:-1], framing)
+            key = (main.name, main.bucket, framing)
         rng = np.random.default_rng(stable_seed(self.seed, question, key))
         u_malformed, u_flip, u_conf, u_shape, u_fence = rng.random(5)
         if u_malformed < self.malformed_rate:
@@ -492,7 +498,7 @@ class SimulatedVlm:
         else:
             colour, cls, _ = self._perceive(main, ("verify", description.lower(), key[-1]))
             match = self._wants(description, colour, cls)
-            hard = difficulty(main.view[-1], main.side)
+            hard = difficulty(main.distance_m, main.side)
             want_colour, want_class, _ = describe_terms(description)
             lookalike = (cls == want_class and want_colour in COLOUR_NEIGHBOURS.get(colour, ())) or \
                 (colour == want_colour and want_class in CLASS_LOOKALIKES.get(cls, ()))

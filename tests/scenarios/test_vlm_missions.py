@@ -13,7 +13,7 @@ import py_trees
 import pytest
 
 from behaviours.face_point import ApproachSighting
-from behaviours.verify import OpinionLedger, VerifyTarget, distinct_viewpoints
+from behaviours.verify import Opinion, OpinionLedger, VerifyTarget, Viewpoint, decide, distinct_viewpoints
 from sim.episode import arena_vantage_points, make_vlm, run_episode
 from sim.robot import SimRobot
 from sim.runner import run_tree
@@ -176,3 +176,20 @@ def test_a_sighting_the_detector_cannot_judge_is_approached_then_rejected(patter
     # ... and, with nothing the detector could judge there, rejected that place for the mission.
     assert any(distance(p, red) < 0.8 for p in rejected), rejected
     assert any(distance(p, red) < 0.8 for n in approachers for p in n.rejected_places)
+
+
+
+def test_the_opinion_rules():
+    """Two agreeing viewpoints decide; one wrong "no" is outvoted; a step at range is no new view."""
+    assert decide(1, 0, votes=1, votes_to_reject=2) is True       # the candidate check lets it go on
+    assert decide(1, 0, votes=2, votes_to_reject=2) is None       # the mission needs a second view
+    assert decide(0, 1, votes=1, votes_to_reject=2) is None       # one "no" rejects nothing
+    assert decide(2, 1, votes=2, votes_to_reject=2) is True
+    assert decide(1, 2, votes=2, votes_to_reject=2) is False
+    far, step = Viewpoint(0.0, 0.0, 20.0, 4.0), Viewpoint(0.3, 0.0, 22.0, 3.7)
+    assert not distinct_viewpoints(far, step)                     # 30 cm at 4 m: the same view
+    assert distinct_viewpoints(far, Viewpoint(1.5, 0.0, 28.0, 2.5))  # box grew 40 %
+    ledger = OpinionLedger()
+    ledger.add(7, (1.0, 1.0, 0.1), Opinion(False, 0.9, "orange", far))
+    assert ledger.opinions(None, (1.2, 1.1, 0.1))[0].reason == "orange"  # found again by place
+    assert not ledger.is_new(ledger.opinions(7, None), step) and ledger.is_new([], step)
