@@ -30,6 +30,9 @@ from trees.search import vantage_ring
 
 DETECTORS = ("yolo", "yolo-int8", "truth")
 VLMS = ("sim", "openai")
+#: The simulated VLM the CLI, the benchmarks and the scenario tests use unless told otherwise.
+DEFAULT_VLM_PROFILE = "realistic"
+DEFAULT_VLM_FAMILY = "qwen2.5-vl"  # pixel boxes in its own resize: the family easiest to get wrong
 #: The README's main job sees through the shipped YOLO model.
 DEFAULT_DETECTOR = "yolo"
 #: Robot seconds between the latest memory stamp and the start of a later episode.
@@ -122,8 +125,10 @@ def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[st
         kind: ``"sim"`` or ``"openai"``.
         robot: the robot (its clock; the simulated VLM reads its frames).
         seed: seeds the simulated VLM.
-        options: keyword arguments for the backend (``SimulatedVlm`` rates and latency, or
-            ``OpenAIVlmSettings.from_env`` fields such as ``base_url`` and ``model``).
+        options: keyword arguments for the backend (``SimulatedVlm`` ``profile``, ``family``,
+            rates and latency, or ``OpenAIVlmSettings.from_env`` fields such as ``base_url``
+            and ``model``). The simulated VLM's profile defaults to :data:`DEFAULT_VLM_PROFILE`
+            and its family to :data:`DEFAULT_VLM_FAMILY`.
         timeout_s: robot seconds a request may take.
 
     Raises:
@@ -131,6 +136,9 @@ def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[st
     """
     options = dict(options or {})
     if kind == "sim":
+        options.setdefault("profile", DEFAULT_VLM_PROFILE)
+        if options["profile"] != "ideal":
+            options.setdefault("family", DEFAULT_VLM_FAMILY)
         backend = SimulatedVlm(robot, seed=seed, **options)
     elif kind == "openai":
         backend = OpenAIVlmBackend(OpenAIVlmSettings.from_env(**options))
@@ -214,6 +222,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections,
                         "vlm_control_questions": client.trust.controls, "vlm_control_yes": client.trust.control_yes,
                         "vlm_distrusted": client.trust.distrusted})
+        if vlm == "sim":
+            summary.update({"vlm_profile": client.backend.profile, "vlm_family": client.backend.family})
         if store is not None:
             summary.update(memory_summary(root))
             summary["memory_errors"] = store.write_errors[errors_before:]  # refused writes, never silent
