@@ -14,6 +14,7 @@ Commands:
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
+    treehound eval SUITE [--out DIR] [--workers N] [--ray [ADDRESS]] [--compare OTHER_DIR]  (sim/evaluation)
 """
 
 from __future__ import annotations
@@ -90,6 +91,9 @@ def _build_parser() -> argparse.ArgumentParser:
     train.add_argument("--scale", type=float, default=0.5, help="random zoom augmentation, +/- this fraction")
     train.add_argument("--init", default=None, help="continue from one of our own .pt checkpoints")
     train.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "perception" / "models"))
+    from sim.evaluation.command import add_parser as add_eval_parser
+
+    add_eval_parser(sub)
     return parser
 
 
@@ -240,6 +244,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _cmd_make_dataset(ns)
         if ns.command == "train-detector":
             return _cmd_train(ns)
+        if ns.command == "eval":
+            from sim.evaluation.command import run as run_eval
+
+            return run_eval(ns)
         parser.print_help()
         return 2
     except (UsageError, ScenarioError, TreeLoadError, MemoryFileError) as error:

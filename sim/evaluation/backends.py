@@ -1,0 +1,265 @@
+"""Where a suite's episodes run: a local process pool, or Ray (a local instance or a cluster).
+
+Why: a suite is embarrassingly parallel (one episode needs nothing from another), so the
+only questions are how many run at once and on which machines. Both backends run every
+episode through :mod:`sim.evaluation.jobs` (a spawned child with a wall and a memory
+limit), one task per episode, so a record never depends on the backend: the trace hashes
+of a suite are the same from the pool and from Ray. The driver writes each record to
+``episodes.jsonl`` the moment it arrives (one line, flushed), which is what makes a run
+resumable and Ctrl-C safe: a rerun reads the file and skips every key already in it.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing.connection
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterable, Optional, TextIO
+
+from sim.evaluation.jobs import Child, finish_child, run_isolated, start_child
+from sim.evaluation.suite import EpisodeSpec, Suite, canonical_json
+
+RESULTS_FILE = "episodes.jsonl"
+
+Progress = Callable[[dict[str, Any], int, int], None]
+
+
+def read_records(path: Path) -> list[dict[str, Any]]:
+    """The records of a results file; a torn last line (a killed run) is ignored."""
+    records = []
+    if not path.is_file():
+        return records
+    for line in path.read_text(encoding="utf-8").splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(record, dict) and "key" in record:
+            records.append(record)
+    return records
+
+
+def latest_records(records: Iterable[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """One record per key: the last one written (a retried error is superseded)."""
+    return {r["key"]: r for r in records}
+
+
+def pending_episodes(suite: Suite, done: dict[str, dict[str, Any]], retry_errors: bool = False) -> list[EpisodeSpec]:
+    """The suite's episodes whose key has no record yet (or only an error, with ``retry_errors``)."""
+    return [spec for spec in suite.episodes()
+            if spec.key not in done or (retry_errors and done[spec.key].get("outcome") == "error")]
+
+
+class ResultsWriter:
+    """Appends records to the results file, one flushed line each."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # A torn last line from a killed run must not glue onto the next record.
+        if path.is_file() and path.stat().st_size and not path.read_bytes().endswith(b"\n"):
+            with path.open("ab") as fh:
+                fh.write(b"\n")
+        self._fh: TextIO = path.open("a", encoding="utf-8")
+
+    def write(self, record: dict[str, Any]) -> None:
+        self._fh.write(canonical_json(record) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def run_pool(specs: list[EpisodeSpec], workers: int, wall_s: float, memory_mb: int,
+             on_record: Callable[[dict[str, Any]], None]) -> None:
+    """Runs ``specs`` in at most ``workers`` spawned children at once.
+
+    Args:
+        specs: the episodes, started in order.
+        workers: children at once (>= 1).
+        wall_s: wall seconds one episode may take before its child is killed.
+        memory_mb: address-space limit of a child (0: none).
+        on_record: called in the driver with each record, as it arrives.
+    """
+    queue = list(reversed(specs))
+    running: list[Child] = []
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                running.append(start_child(queue.pop(), wall_s, memory_mb))
+            now = time.monotonic()
+            timeout = max(0.0, min(c.deadline for c in running) - now)
+            handles = [c.conn for c in running] + [c.process.sentinel for c in running]
+            ready = set(multiprocessing.connection.wait(handles, timeout=timeout))
+            now = time.monotonic()
+            for child in list(running):
+                if child.conn in ready or child.process.sentinel in ready:
+                    running.remove(child)
+                    on_record(finish_child(child, backend="pool"))
+                elif now >= child.deadline:
+                    running.remove(child)
+                    on_record(finish_child(child, backend="pool", timed_out=True))
+    finally:
+        for child in running:  # Ctrl-C or a driver error: no orphans
+            child.kill()
+
+
+def _ray_env() -> dict[str, str]:
+    env = {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    for name in ("PYOPENGL_PLATFORM", "OMP_NUM_THREADS"):
+        if name in os.environ:
+            env[name] = os.environ[name]
+    return env
+
+
+def ray_init(address: Optional[str], workers: int) -> Any:
+    """Starts a local Ray instance (``address`` None or ``"local"``) or joins a cluster.
+
+    Raises:
+        RuntimeError: Ray is not installed (``pip install 'treehound[ray]'``).
+    """
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("--ray needs Ray: pip install 'treehound[ray]'") from None
+    runtime_env = {"env_vars": _ray_env()}
+    if ray.is_initialized():
+        return ray
+    if address in (None, "local"):
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env,
+                 configure_logging=False)
+    else:
+        # Cluster nodes run the same installed treehound; only the environment travels.
+        ray.init(address=address, log_to_driver=False, runtime_env=runtime_env, configure_logging=False)
+    return ray
+
+
+def _ray_episode(spec: EpisodeSpec, wall_s: float, memory_mb: int) -> dict[str, Any]:
+    return run_isolated(spec, wall_s, memory_mb, backend="ray")
+
+
+def run_ray(specs: list[EpisodeSpec], address: Optional[str], workers: int, wall_s: float, memory_mb: int,
+            on_record: Callable[[dict[str, Any]], None], shutdown: bool = True) -> None:
+    """Runs ``specs`` as Ray tasks, one per episode (each in its own child, as on the pool).
+
+    Args:
+        specs: the episodes.
+        address: ``None``/``"local"`` for a local instance of ``workers`` CPUs, else a cluster address.
+        workers: CPUs of a local instance (a cluster brings its own).
+        wall_s, memory_mb: the per-episode limits.
+        on_record: called in the driver with each record, as it arrives.
+        shutdown: shut Ray down at the end (tests keep one instance for a module).
+    """
+    from sim.evaluation.jobs import make_record
+
+    ray = ray_init(address, workers)
+    remote = ray.remote(num_cpus=1, max_retries=0)(_ray_episode)
+    tasks = {remote.remote(spec, wall_s, memory_mb): spec for spec in specs}
+    started = time.monotonic()
+    try:
+        while tasks:
+            done, _ = ray.wait(list(tasks), num_returns=1, timeout=5.0)
+            for ref in done:
+                spec = tasks.pop(ref)
+                try:
+                    on_record(ray.get(ref))
+                except ray.exceptions.RayError as error:  # the task's worker or node died
+                    reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+                    on_record(make_record(spec, time.monotonic() - started, error=f"ray: {reason}", backend="ray"))
+    finally:
+        for ref in tasks:
+            ray.cancel(ref, force=True)
+        if shutdown:
+            ray.shutdown()
+
+
+class ProgressBar:
+    """``[#####.....] 12/40  30 %  2 err  ETA 3m12s`` on stderr (one line per record when not a terminal)."""
+
+    def __init__(self, total: int, stream: TextIO = sys.stderr, enabled: bool = True) -> None:
+        self.total, self.done, self.errors = total, 0, 0
+        self.stream, self.enabled = stream, enabled
+        self.started = time.monotonic()
+        self.tty = hasattr(stream, "isatty") and stream.isatty()
+
+    @staticmethod
+    def eta(elapsed_s: float, done: int, total: int) -> str:
+        """Remaining time at the mean rate so far, as ``1h02m``, ``3m12s`` or ``45s`` (``?`` before any)."""
+        if done == 0:
+            return "?"
+        left = elapsed_s / done * (total - done)
+        hours, rest = divmod(int(round(left)), 3600)
+        minutes, seconds = divmod(rest, 60)
+        return f"{hours}h{minutes:02d}m" if hours else (f"{minutes}m{seconds:02d}s" if minutes else f"{seconds}s")
+
+    def update(self, record: dict[str, Any]) -> None:
+        self.done += 1
+        self.errors += record.get("outcome") == "error"
+        if not self.enabled:
+            return
+        width = 30
+        filled = int(width * self.done / max(self.total, 1))
+        line = (f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
+                f"{100 * self.done / max(self.total, 1):3.0f} %  {self.errors} err  "
+                f"ETA {self.eta(time.monotonic() - self.started, self.done, self.total)}")
+        if self.tty:
+            self.stream.write("\r" + line + ("\n" if self.done == self.total else ""))
+        else:
+            self.stream.write(f"{line}  {record.get('world')} {record.get('pattern')} -> {record.get('outcome')}\n")
+        self.stream.flush()
+
+
+def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] = None, use_ray: bool = False,
+              retry_errors: bool = False, progress: bool = True, wall_s: Optional[float] = None,
+              memory_mb: Optional[int] = None, ray_shutdown: bool = True,
+              extra: Optional[dict[str, Any]] = None) -> tuple[int, int]:
+    """Runs what is left of ``suite`` into ``out/episodes.jsonl``.
+
+    Args:
+        suite: the suite.
+        out: the run's folder (created).
+        workers: episodes at once (pool), CPUs of a local Ray instance.
+        ray_address: a Ray cluster address, or ``None``/``"local"`` for a local instance.
+        use_ray: run on Ray instead of the pool.
+        retry_errors: run again the episodes whose record is an error.
+        progress: show the progress bar on stderr.
+        wall_s, memory_mb: override the suite's per-episode limits.
+        ray_shutdown: shut Ray down at the end.
+        extra: fields added to every record (e.g. the driver's commit).
+
+    Returns:
+        ``(ran, skipped)``: episodes run now, and episodes skipped as already done.
+    """
+    path = out / RESULTS_FILE
+    done = latest_records(read_records(path))
+    specs = pending_episodes(suite, done, retry_errors)
+    skipped = len(suite.episodes()) - len(specs)
+    if not specs:
+        return 0, skipped
+    bar = ProgressBar(len(specs), enabled=progress)
+    writer = ResultsWriter(path)
+    wall = suite.wall_s if wall_s is None else wall_s
+    memory = suite.memory_mb if memory_mb is None else memory_mb
+
+    def on_record(record: dict[str, Any]) -> None:
+        if extra:
+            record.update(extra)
+        writer.write(record)
+        bar.update(record)
+
+    try:
+        if use_ray:
+            run_ray(specs, ray_address, workers, wall, memory, on_record, shutdown=ray_shutdown)
+        else:
+            run_pool(specs, workers, wall, memory, on_record)
+    finally:
+        writer.close()
+        if progress and bar.tty and bar.done < bar.total:
+            sys.stderr.write("\n")
+    return len(specs), skipped

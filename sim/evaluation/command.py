@@ -1,0 +1,123 @@
+"""The ``treehound eval`` subcommand: run a suite, write its report, compare two runs.
+
+Why: the command line is where a person asks "is this tree better than that one?"; the
+work lives in the package, and this module only turns options into calls and bad input
+into one line (``SuiteError`` and friends; the CLI maps them to exit status 2).
+
+    treehound eval SUITE [--out DIR] [--workers N] [--ray [ADDRESS]] [--vlm-profile NAME]
+                         [--detector NAME] [--retry-errors] [--wall-limit S] [--memory-mb MB]
+                         [--compare OTHER_DIR] [--no-plots] [--quiet]
+
+Exit status: 0 when every episode has a record and none is an error, 1 when some are
+errors, 2 on bad input, 130 when interrupted (what is done is kept; rerun to resume).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Adds ``eval`` to the CLI's subparsers."""
+    ev = sub.add_parser("eval", help="run a suite of episodes (pool or Ray) and report success rates")
+    ev.add_argument("suite", help="a shipped suite (smoke, generalise, hard) or a suite .yaml file")
+    ev.add_argument("--out", default=None, metavar="DIR",
+                    help="the run's folder: episodes.jsonl, report.md, PNGs (default: eval-<suite name>)")
+    ev.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="episodes at once (pool) or CPUs of a local Ray instance (default: the cores)")
+    ev.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                    help="run on Ray: alone, a local instance; with an address (ray://host:10001, auto), a cluster")
+    ev.add_argument("--vlm-profile", default=None, metavar="NAME",
+                    help="one simulated-VLM profile for every episode, instead of the suite's "
+                         "('default' passes none)")
+    ev.add_argument("--detector", default=None, help="one detector for every episode, instead of the suite's")
+    ev.add_argument("--retry-errors", action="store_true", help="run again the episodes whose record is an error")
+    ev.add_argument("--wall-limit", type=float, default=None, metavar="S",
+                    help="wall seconds per episode before its worker is killed (default: the suite's)")
+    ev.add_argument("--memory-mb", type=int, default=None, metavar="MB",
+                    help="address-space limit per episode worker, 0 for none (default: the suite's)")
+    ev.add_argument("--compare", default=None, metavar="OTHER_DIR",
+                    help="print the difference from another run's episodes.jsonl (Fisher's exact test)")
+    ev.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    return ev
+
+
+def _commit() -> str:
+    """The driver's git commit (``unknown`` outside a checkout)."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5)
+        return (out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")) if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def run(ns: argparse.Namespace) -> int:
+    """Runs the ``eval`` subcommand.
+
+    Raises:
+        SuiteError: bad suite, options or comparison folder (the CLI prints it, exit 2).
+    """
+    from sim.evaluation import backends, report
+    from sim.evaluation.suite import SuiteError, load_suite
+
+    workers = ns.workers if ns.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise SuiteError(f"--workers must be >= 1, got {workers}")
+    if ns.wall_limit is not None and not ns.wall_limit > 0:
+        raise SuiteError(f"--wall-limit must be > 0, got {ns.wall_limit}")
+    if ns.memory_mb is not None and ns.memory_mb < 0:
+        raise SuiteError(f"--memory-mb must be >= 0, got {ns.memory_mb}")
+    other = None
+    if ns.compare is not None:
+        other = backends.read_records(Path(ns.compare) / backends.RESULTS_FILE)
+        if not other:
+            raise SuiteError(f"--compare: no records in {Path(ns.compare) / backends.RESULTS_FILE}")
+    suite = load_suite(ns.suite).with_overrides(vlm_profile=ns.vlm_profile, detector=ns.detector)
+    out = Path(ns.out or f"eval-{suite.name}")
+    if ns.ray is not None:
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise SuiteError("--ray needs Ray: pip install 'treehound[ray]'") from None
+    total = len(suite.episodes())
+    print(f"suite {suite.name}: {len(suite.worlds)} worlds x {len(suite.seeds)} seeds x {len(suite.trees)} trees x "
+          f"{len(suite.patterns)} patterns x {len(suite.detectors)} detectors x {len(suite.vlm_profiles)} VLM profiles "
+          f"= {total} episodes -> {out}/{backends.RESULTS_FILE} "
+          f"({'Ray ' + ns.ray if ns.ray else f'pool of {workers}'})", flush=True)
+    interrupted = False
+    try:
+        ran, skipped = backends.run_suite(suite, out, workers, ray_address=ns.ray, use_ray=ns.ray is not None,
+                                          retry_errors=ns.retry_errors, progress=not ns.quiet,
+                                          wall_s=ns.wall_limit, memory_mb=ns.memory_mb,
+                                          extra={"driver_commit": _commit()})
+        print(f"ran {ran}, skipped {skipped} already in the file", flush=True)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("\ninterrupted: what is done is kept; run the same command again to resume", file=sys.stderr)
+    keys = {spec.key for spec in suite.episodes()}
+    records = [r for r in backends.latest_records(backends.read_records(out / backends.RESULTS_FILE)).values()
+               if r["key"] in keys]
+    command = "treehound eval " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["eval"] \
+        else None
+    text = report.markdown_report(records, f"Suite {suite.name}: {len(records)} of {total} episodes", command)
+    if other is not None:
+        text += "\n## Compared with " + ns.compare + "\n\n" + report.compare(records, other, str(out), ns.compare) + "\n"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.md").write_text(text, encoding="utf-8")
+    if not ns.no_plots and records:
+        report.plot(records, out, f"{suite.name} ({len(records)} episodes)")
+    print(text)
+    if interrupted:
+        return 130
+    return 1 if any(r.get("outcome") == "error" for r in records) else 0

@@ -1,0 +1,373 @@
+"""Suite files: which worlds, seeds, trees, patterns, detectors and VLM profiles to judge a mission on.
+
+Why: a success rate means something only when everyone can say what it was measured on.
+A suite file names it all in one place (YAML, validated against :data:`SUITE_SCHEMA` with
+``jsonschema``, so a mistake is one line naming the field), and :func:`expand` turns it
+into the cross product of episodes, each with stable coordinates and a key that a rerun
+uses to skip what is done.
+
+Schema (every field but ``name`` and ``worlds`` has a default)::
+
+    name: smoke                      # str, required: names the run
+    description: "..."
+    worlds:                          # required, non-empty; each item is ONE of:
+      - scenario: ball_in_view       #   a registered scenario
+      - file: my_world.yaml          #   a scenario file (relative to the suite file)
+      - generate:                    #   generated worlds (sim/evaluation/worlds.py)
+          seeds: {start: 0, stop: 20}  # or a list of ints; stop is exclusive
+          arena: [8, 10]             # metres, a number or [lo, hi]
+          distractors: [1, 4]        # count, inclusive
+          distractor_kinds: [ball, bottle, cup, suitcase]   # a kind listed twice is drawn twice as often
+          colours: [red, blue, green, yellow, purple, orange, white]
+          obstacles: [0, 1]          # crates, inclusive
+          goal_distance: [1.5, 6.0]  # metres from the start
+          goal: 1.0                  # probability of a goal (true = 1, false = 0)
+          goal_class: sports ball
+          goal_size: 1.0             # scale factor, a number or [lo, hi]
+          occluded: 0.0              # probability a crate hides the goal from the start
+          near_wall: 0.0             # probability the goal stands by a wall
+          success_radius_m: 1.0
+          time_limit_s: 180
+        family: colour               # any item: the report's world family
+                                     # (default: "scenario", "file", or "generated")
+    seeds: [0]                       # episode seeds (robot, detector, VLM noise): list or {start, stop}
+    trees: [trees.missions:find_object]
+    patterns: [sequential]           # null: pass no pattern (a tree without one)
+    detectors: [yolo]                # yolo, truth, or a model path
+    vlm_profiles: [default]          # "default" passes no profile to the simulated VLM
+    vlm_options: {}                  # further SimulatedVlm options, for every episode
+    args: {}                         # further tree arguments, for every episode
+    limits: {wall_s: 600, memory_mb: 6144}   # per episode: wall clock, address space (0: none)
+
+The shipped suites (``smoke``, ``generalise``, ``hard``) live beside this module and are
+named without a path: ``treehound eval smoke``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import jsonschema
+import yaml
+
+from sim.evaluation.worlds import WorldError, WorldKnobs, generate_world
+from sim.scenarios import Scenario, ScenarioError, get_scenario, load_scenario_file, scenario_from_dict
+
+SUITES_DIR = Path(__file__).resolve().parent / "suites"
+#: The profile name that means "pass no profile option to the simulated VLM".
+DEFAULT_PROFILE = "default"
+DEFAULT_TREE = "trees.missions:find_object"
+
+
+class SuiteError(ValueError):
+    """A suite file that cannot be read, fails its schema, or names worlds that cannot be built."""
+
+
+_range = {"oneOf": [{"type": "number", "minimum": 0},
+                    {"type": "array", "items": {"type": "number", "minimum": 0}, "minItems": 2, "maxItems": 2}]}
+_int_range = {"oneOf": [{"type": "integer", "minimum": 0},
+                        {"type": "array", "items": {"type": "integer", "minimum": 0}, "minItems": 2, "maxItems": 2}]}
+_probability = {"oneOf": [{"type": "boolean"}, {"type": "number", "minimum": 0, "maximum": 1}]}
+_seeds = {"oneOf": [
+    {"type": "array", "items": {"type": "integer", "minimum": 0}, "minItems": 1, "uniqueItems": True},
+    {"type": "object", "additionalProperties": False, "required": ["start", "stop"],
+     "properties": {"start": {"type": "integer", "minimum": 0}, "stop": {"type": "integer", "minimum": 1}}},
+]}
+_strings = {"type": "array", "items": {"type": "string", "minLength": 1}, "minItems": 1, "uniqueItems": True}
+#: Distractor kinds may repeat: a kind listed twice is drawn twice as often.
+_kinds = {"type": "array", "items": {"type": "string", "minLength": 1}, "minItems": 1}
+
+#: The suite file's JSON Schema (draft 2020-12).
+SUITE_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "type": "object",
+    "additionalProperties": False,
+    "required": ["name", "worlds"],
+    "properties": {
+        "name": {"type": "string", "pattern": "^[A-Za-z0-9_.-]+$"},
+        "description": {"type": "string"},
+        "worlds": {"type": "array", "minItems": 1, "items": {
+            "type": "object",
+            "additionalProperties": False,
+            "properties": {
+                "scenario": {"type": "string", "minLength": 1},
+                "file": {"type": "string", "minLength": 1},
+                "family": {"type": "string", "pattern": "^[A-Za-z0-9_.-]+$"},
+                "generate": {
+                    "type": "object", "additionalProperties": False, "required": ["seeds"],
+                    "properties": {
+                        "seeds": _seeds, "arena": _range, "distractors": _int_range,
+                        "distractor_kinds": _kinds, "colours": _strings, "obstacles": _int_range,
+                        "goal_distance": _range, "goal": _probability, "goal_class": {"type": "string"},
+                        "goal_size": _range, "occluded": _probability, "near_wall": _probability,
+                        "success_radius_m": {"type": "number", "exclusiveMinimum": 0},
+                        "time_limit_s": {"type": "number", "exclusiveMinimum": 0},
+                    },
+                },
+            },
+            "oneOf": [{"required": ["scenario"]}, {"required": ["file"]}, {"required": ["generate"]}],
+        }},
+        "seeds": _seeds,
+        "trees": _strings,
+        "patterns": {"type": "array", "minItems": 1, "uniqueItems": True,
+                     "items": {"oneOf": [{"type": "string", "minLength": 1}, {"type": "null"}]}},
+        "detectors": _strings,
+        "vlm_profiles": _strings,
+        "vlm_options": {"type": "object"},
+        "args": {"type": "object"},
+        "limits": {"type": "object", "additionalProperties": False, "properties": {
+            "wall_s": {"type": "number", "exclusiveMinimum": 0},
+            "memory_mb": {"type": "integer", "minimum": 0},
+        }},
+    },
+}
+
+
+@dataclass(frozen=True)
+class World:
+    """One world of a suite: its coordinates in the suite and the scenario it builds."""
+
+    id: str
+    family: str
+    scenario: Scenario
+    world_seed: Optional[int] = None
+
+    @property
+    def sha(self) -> str:
+        """A short hash of the world's content: a changed layout is a different episode."""
+        return hashlib.sha256(repr(self.scenario).encode()).hexdigest()[:12]
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One episode of a suite, everything a worker needs to run it."""
+
+    suite: str
+    world: World
+    seed: int
+    tree: str
+    pattern: Optional[str]
+    detector: str
+    vlm_profile: str
+    args: tuple[tuple[str, Any], ...] = ()
+    vlm_options: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def key(self) -> str:
+        """Stable identity of the episode within its suite (what resume compares)."""
+        return (f"{self.world.id}@{self.world.sha}|seed={self.seed}|tree={self.tree}|pattern={self.pattern}"
+                f"|detector={self.detector}|vlm={self.vlm_profile}")
+
+    def coordinates(self) -> dict[str, Any]:
+        """The suite coordinates written into the episode's result line."""
+        return {"suite": self.suite, "world": self.world.id, "world_sha": self.world.sha,
+                "family": self.world.family, "world_seed": self.world.world_seed,
+                "has_goal": self.world.scenario.goal is not None, "seed": self.seed, "tree": self.tree,
+                "pattern": self.pattern, "detector": self.detector, "vlm_profile": self.vlm_profile}
+
+    def run_vlm_options(self) -> dict[str, Any]:
+        """The ``vlm_options`` handed to :func:`sim.episode.run_episode`."""
+        options = dict(self.vlm_options)
+        if self.vlm_profile != DEFAULT_PROFILE:
+            options["profile"] = self.vlm_profile
+        return options
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A parsed suite file."""
+
+    name: str
+    description: str
+    worlds: tuple[World, ...]
+    seeds: tuple[int, ...]
+    trees: tuple[str, ...]
+    patterns: tuple[Optional[str], ...]
+    detectors: tuple[str, ...]
+    vlm_profiles: tuple[str, ...]
+    vlm_options: dict = field(default_factory=dict)
+    args: dict = field(default_factory=dict)
+    wall_s: float = 600.0
+    memory_mb: int = 6144
+    source: Optional[Path] = None
+
+    def episodes(self) -> list[EpisodeSpec]:
+        """Every episode: worlds x seeds x trees x patterns x detectors x VLM profiles, in that order."""
+        args = tuple(sorted(self.args.items()))
+        vlm_options = tuple(sorted(self.vlm_options.items()))
+        return [EpisodeSpec(self.name, world, seed, tree, pattern, detector, profile, args, vlm_options)
+                for world in self.worlds for seed in self.seeds for tree in self.trees
+                for pattern in self.patterns for detector in self.detectors for profile in self.vlm_profiles]
+
+    def with_overrides(self, vlm_profile: Optional[str] = None, detector: Optional[str] = None) -> "Suite":
+        """The same suite with one VLM profile and/or one detector for every episode."""
+        suite = self
+        if vlm_profile is not None:
+            suite = replace(suite, vlm_profiles=(vlm_profile,))
+        if detector is not None:
+            suite = replace(suite, detectors=(detector,))
+        return suite
+
+
+def _where(error: jsonschema.ValidationError) -> str:
+    path = ""
+    for part in error.absolute_path:
+        path += f"[{part}]" if isinstance(part, int) else (f".{part}" if path else str(part))
+    return path or "suite"
+
+
+def _schema_message(error: jsonschema.ValidationError) -> str:
+    """One readable line for the most relevant schema error."""
+    if error.validator == "oneOf" and error.schema is SUITE_SCHEMA["properties"]["worlds"]["items"]:
+        keys = sorted(k for k in ("scenario", "file", "generate") if isinstance(error.instance, dict) and k in error.instance)
+        return (f"{_where(error)}: a world is exactly one of 'scenario', 'file' or 'generate' "
+                f"(got {', '.join(keys) or 'none'})")
+    if error.validator == "additionalProperties":
+        allowed = sorted(error.schema.get("properties", {}))
+        extra = sorted(set(error.instance) - set(allowed))
+        return f"{_where(error)}: unknown field(s) {', '.join(extra)} (allowed: {', '.join(allowed)})"
+    if error.context:
+        deepest = max(error.context, key=lambda e: len(e.absolute_path))
+        if len(deepest.absolute_path) > len(error.absolute_path):
+            return _schema_message(deepest)
+    return f"{_where(error)}: {error.message}"
+
+
+def _seed_list(value: Any) -> tuple[int, ...]:
+    if isinstance(value, dict):
+        if value["stop"] <= value["start"]:
+            raise SuiteError(f"seeds: stop ({value['stop']}) must be > start ({value['start']})")
+        return tuple(range(value["start"], value["stop"]))
+    return tuple(value)
+
+
+def _pair(value: Any) -> tuple[float, float]:
+    return (value, value) if isinstance(value, (int, float)) else (value[0], value[1])
+
+
+def knobs_from_dict(data: dict) -> WorldKnobs:
+    """The generator knobs of a ``generate:`` block (seeds excluded)."""
+    kw: dict[str, Any] = {}
+    for name in ("arena", "goal_distance", "goal_size"):
+        if name in data:
+            kw[name] = tuple(float(v) for v in _pair(data[name]))
+    for name in ("distractors", "obstacles"):
+        if name in data:
+            kw[name] = tuple(int(v) for v in _pair(data[name]))
+    for name in ("distractor_kinds", "colours"):
+        if name in data:
+            kw[name] = tuple(data[name])
+    for name in ("goal", "occluded", "near_wall"):
+        if name in data:
+            kw[name] = float(data[name])
+    for name in ("goal_class", "success_radius_m", "time_limit_s"):
+        if name in data:
+            kw[name] = data[name]
+    return WorldKnobs(**kw)
+
+
+def _worlds(items: Sequence[dict], base: Path) -> list[World]:
+    worlds: list[World] = []
+    for i, item in enumerate(items):
+        where = f"worlds[{i}]"
+        try:
+            if "scenario" in item:
+                scenario = get_scenario(item["scenario"]) if Path(item["scenario"]).suffix == "" else None
+                if scenario is None:
+                    raise SuiteError(f"{where}.scenario: names a registered scenario; use 'file:' for a file")
+                worlds.append(World(f"scenario:{scenario.name}", item.get("family", "scenario"), scenario))
+            elif "file" in item:
+                path = Path(item["file"])
+                path = path if path.is_absolute() else base / path
+                scenario = load_scenario_file(path)
+                worlds.append(World(f"file:{item['file']}", item.get("family", "file"), scenario))
+            else:
+                gen = item["generate"]
+                knobs = knobs_from_dict(gen)
+                family = item.get("family", "generated")
+                for seed in _seed_list(gen["seeds"]):
+                    data = generate_world(seed, knobs, name=f"{family}_{seed}")
+                    worlds.append(World(f"gen:{family}:{seed}", family, scenario_from_dict(data), world_seed=seed))
+        except (ScenarioError, WorldError) as error:
+            raise SuiteError(f"{where}: {error}") from None
+    ids = [w.id for w in worlds]
+    duplicates = sorted({i for i in ids if ids.count(i) > 1})
+    if duplicates:
+        raise SuiteError(f"worlds: listed twice: {', '.join(duplicates)}")
+    return worlds
+
+
+def suite_from_dict(data: Any, base: Path = Path("."), source: Optional[Path] = None) -> Suite:
+    """Validates a parsed suite mapping and builds the :class:`Suite` (generating its worlds).
+
+    Args:
+        data: the parsed YAML.
+        base: the folder scenario files are relative to.
+        source: the file it came from (kept for the report).
+
+    Raises:
+        SuiteError: naming the first offending field.
+    """
+    validator = jsonschema.Draft202012Validator(SUITE_SCHEMA)
+    error = jsonschema.exceptions.best_match(validator.iter_errors(data))
+    if error is not None:
+        raise SuiteError(_schema_message(error))
+    limits = data.get("limits", {})
+    return Suite(
+        name=data["name"],
+        description=data.get("description", ""),
+        worlds=tuple(_worlds(data["worlds"], base)),
+        seeds=_seed_list(data.get("seeds", [0])),
+        trees=tuple(data.get("trees", [DEFAULT_TREE])),
+        patterns=tuple(data.get("patterns", ["sequential"])),
+        detectors=tuple(data.get("detectors", ["yolo"])),
+        vlm_profiles=tuple(data.get("vlm_profiles", [DEFAULT_PROFILE])),
+        vlm_options=dict(data.get("vlm_options", {})),
+        args=dict(data.get("args", {})),
+        wall_s=float(limits.get("wall_s", 600.0)),
+        memory_mb=int(limits.get("memory_mb", 6144)),
+        source=source,
+    )
+
+
+def shipped_suites() -> list[str]:
+    """Names of the suites that ship with treehound."""
+    return sorted(p.stem for p in SUITES_DIR.glob("*.yaml"))
+
+
+def suite_path(name_or_path: str) -> Path:
+    """The file of a shipped suite name, or the path as given."""
+    path = Path(name_or_path)
+    if path.suffix.lower() not in (".yaml", ".yml") and not path.exists() and (SUITES_DIR / f"{name_or_path}.yaml").is_file():
+        return SUITES_DIR / f"{name_or_path}.yaml"
+    return path
+
+
+def load_suite(name_or_path: str) -> Suite:
+    """Reads a suite: a shipped name (``smoke``) or a YAML file.
+
+    Raises:
+        SuiteError: missing or unreadable file, malformed YAML, or a schema or world error.
+    """
+    path = suite_path(name_or_path)
+    if not path.is_file():
+        raise SuiteError(f"suite not found: {name_or_path} (shipped: {', '.join(shipped_suites())}; or a .yaml file)")
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as error:
+        raise SuiteError(f"cannot read suite {path}: {error}") from None
+    except yaml.YAMLError as error:
+        raise SuiteError(f"malformed suite file {path}: {str(error).splitlines()[0]}") from None
+    try:
+        return suite_from_dict(data, base=path.parent, source=path)
+    except SuiteError as error:
+        raise SuiteError(f"{path.name}: {error}") from None
+
+
+def canonical_json(value: Any) -> str:
+    """JSON with sorted keys and no spaces: one line per record, the same on every machine."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)

@@ -1,0 +1,374 @@
+"""Generated worlds: "find the <colour> <thing>" layouts drawn from a seed and a few knobs (SIMULATION).
+
+Why: nine hand-placed scenarios cannot tell whether a goal radius, a stop distance or a
+vote count holds in general; they only tell that it holds there. A generator that draws
+hundreds of layouts, each reproducible from its seed, turns a constant into a success
+rate with an error bar. A generated world is only worth something if it is fair, so each is
+valid by construction: the goal stands in the open (never inside a crate, never touching
+a wall or another object), the robot starts clear, and a robot-sized disc can drive from
+the start to within the success radius of the goal on a 5 cm occupancy grid. A draw that
+fails any check is thrown away and the next draw of the same seeded stream is taken, so
+the world is still a function of its seed and knobs alone.
+
+The random stream is ``numpy.random.SeedSequence([GENERATOR_STREAM, seed])``: a stream of
+its own, unrelated to ``seeded_colour_scenario`` (``10_000 + seed``) and to the robot, detector
+and VLM seeds of an episode, so no generated world repeats a layout a constant was tuned on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from sim.scenarios import COLORS, OBJECT_CLASSES, ScenarioError
+
+#: Entropy word of the generator's seed stream (keeps it apart from every other seeded stream).
+GENERATOR_STREAM = 0x7EE_4D
+#: Distractor kinds the generator knows, mapped to the scene's object classes.
+KINDS: dict[str, str] = {"ball": "sports ball", "bottle": "bottle", "cup": "cup", "suitcase": "suitcase"}
+#: The word the query uses for each class ("find the red ball").
+NOUNS: dict[str, str] = {"sports ball": "ball", "bottle": "bottle", "cup": "cup", "suitcase": "suitcase"}
+#: Radius of the disc that must fit along the way to the goal: the 0.5 x 0.3 m base's
+#: half-diagonal (0.29 m) plus a small margin for the controller's wobble.
+ROBOT_CLEARANCE_M = 0.32
+#: Grid step of the reachability check.
+GRID_M = 0.05
+#: Closest the robot may start to a wall or crate.
+START_CLEARANCE_M = 0.6
+#: Distance from a wall to a goal placed "near a wall" (centre to wall).
+NEAR_WALL_M = (0.3, 0.5)
+#: Draws tried before the knobs are declared impossible.
+MAX_ATTEMPTS = 60
+
+Range = tuple[float, float]
+
+
+class WorldError(ScenarioError):
+    """Knobs no valid world can be drawn from (e.g. a goal 9 m away in a 5 m arena)."""
+
+
+@dataclass(frozen=True)
+class WorldKnobs:
+    """What a generated world may look like; a range ``(lo, hi)`` is drawn uniformly.
+
+    Args:
+        arena: side lengths of the arena in metres (width and depth drawn separately).
+        distractors: how many distractor objects (integers, inclusive).
+        distractor_kinds: kinds drawn for distractors (keys of :data:`KINDS`).
+        colours: colours the goal and the distractor balls take (names in ``sim.scenarios.COLORS``).
+        obstacles: how many crates (integers, inclusive), the occluding one included.
+        goal_distance: metres from the robot's start to the goal.
+        goal: probability that the world holds the goal (``1.0``: always; ``0.0``: never,
+            the query then names a colour no object of the goal's class has).
+        goal_class: the goal's object class.
+        goal_size: scale factor of the goal's default size (below 1: small, seen late).
+        occluded: probability that a crate stands between the start and the goal.
+        near_wall: probability that the goal stands by a wall (0.3-0.5 m from it).
+        success_radius_m: planar distance that counts as reached.
+        time_limit_s: robot seconds the runner allows.
+    """
+
+    arena: Range = (8.0, 10.0)
+    distractors: tuple[int, int] = (1, 4)
+    distractor_kinds: tuple[str, ...] = ("ball", "bottle", "cup", "suitcase")
+    colours: tuple[str, ...] = ("red", "blue", "green", "yellow", "purple", "orange", "white")
+    obstacles: tuple[int, int] = (0, 1)
+    goal_distance: Range = (1.5, 6.0)
+    goal: float = 1.0
+    goal_class: str = "sports ball"
+    goal_size: Range = (1.0, 1.0)
+    occluded: float = 0.0
+    near_wall: float = 0.0
+    success_radius_m: float = 1.0
+    time_limit_s: float = 180.0
+
+    def problems(self) -> list[str]:
+        """What is wrong with the knobs themselves (empty when they are usable)."""
+        out = []
+        for name in ("arena", "goal_distance", "goal_size", "distractors", "obstacles"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or lo < 0:
+                out.append(f"{name}: expected 0 <= lo <= hi, got [{lo}, {hi}]")
+        if self.arena[0] < 3.0:
+            out.append(f"arena: sides must be >= 3 m, got {self.arena[0]}")
+        if self.goal_size[0] <= 0:
+            out.append("goal_size: must be > 0")
+        for name in ("goal", "occluded", "near_wall"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                out.append(f"{name}: a probability in [0, 1], got {getattr(self, name)}")
+        unknown = [k for k in self.distractor_kinds if k not in KINDS]
+        if unknown:
+            out.append(f"distractor_kinds: unknown {', '.join(unknown)} (known: {', '.join(KINDS)})")
+        unknown = [c for c in self.colours if c not in COLORS]
+        if unknown:
+            out.append(f"colours: unknown {', '.join(unknown)} (known: {', '.join(sorted(COLORS))})")
+        if len(set(self.colours)) < 2:
+            out.append("colours: at least two (the goal's and one a distractor ball may take)")
+        if self.goal_class not in OBJECT_CLASSES:
+            out.append(f"goal_class: unknown {self.goal_class!r} (known: {', '.join(OBJECT_CLASSES)})")
+        if self.success_radius_m <= 0 or self.time_limit_s <= 0:
+            out.append("success_radius_m and time_limit_s must be > 0")
+        return out
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+# --------------------------------------------------------------------------- geometry (pure)
+
+def object_radius(cls: str, size: float = 1.0) -> float:
+    """Planar radius of an object of class ``cls`` at scale ``size`` (its footprint's circumcircle)."""
+    dims = OBJECT_CLASSES[cls]["size"]
+    if OBJECT_CLASSES[cls]["shape"] == "box":
+        return size * math.hypot(dims[0], dims[1])
+    return size * dims[0]
+
+
+def crate_distance(x: float, y: float, crate: dict) -> float:
+    """Planar distance from a point to a crate's footprint (0 inside it).
+
+    Args:
+        x, y: the point (world metres).
+        crate: a scenario obstacle mapping (``x``, ``y``, ``size`` full extents, ``yaw_deg``).
+    """
+    yaw = math.radians(crate.get("yaw_deg", 0.0))
+    dx, dy = x - crate["x"], y - crate["y"]
+    lx = math.cos(yaw) * dx + math.sin(yaw) * dy
+    ly = -math.sin(yaw) * dx + math.cos(yaw) * dy
+    ox = max(abs(lx) - 0.5 * crate["size"][0], 0.0)
+    oy = max(abs(ly) - 0.5 * crate["size"][1], 0.0)
+    return math.hypot(ox, oy)
+
+
+def _free_mask(world: dict, clearance: float, skip: Optional[str] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cells a disc of radius ``clearance`` may stand on: clear of walls, crates and objects."""
+    width, depth = world["arena"]["width"], world["arena"]["depth"]
+    xs = np.arange(-0.5 * width + GRID_M / 2, 0.5 * width, GRID_M)
+    ys = np.arange(-0.5 * depth + GRID_M / 2, 0.5 * depth, GRID_M)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    free = (np.abs(gx) <= 0.5 * width - clearance) & (np.abs(gy) <= 0.5 * depth - clearance)
+    for crate in world.get("obstacles", []):
+        yaw = math.radians(crate.get("yaw_deg", 0.0))
+        dx, dy = gx - crate["x"], gy - crate["y"]
+        lx = math.cos(yaw) * dx + math.sin(yaw) * dy
+        ly = -math.sin(yaw) * dx + math.cos(yaw) * dy
+        ox = np.maximum(np.abs(lx) - 0.5 * crate["size"][0], 0.0)
+        oy = np.maximum(np.abs(ly) - 0.5 * crate["size"][1], 0.0)
+        free &= np.hypot(ox, oy) > clearance
+    for obj in world.get("objects", []):
+        if obj["name"] == skip:
+            continue
+        radius = object_radius(obj["class"], obj.get("size", 1.0))
+        free &= np.hypot(gx - obj["x"], gy - obj["y"]) > clearance + radius
+    return free, gx, gy
+
+
+def reachable(world: dict, target: tuple[float, float], within_m: float,
+              clearance: float = ROBOT_CLEARANCE_M) -> bool:
+    """Whether a disc of radius ``clearance`` can drive from the robot's start to within
+    ``within_m`` of ``target`` without touching a wall, a crate or another object.
+
+    Args:
+        world: a scenario mapping (as :func:`sim.scenarios.scenario_from_dict` reads it).
+        target: the point to reach (the goal object is not an obstacle to itself).
+        within_m: how close counts.
+        clearance: the disc's radius.
+    """
+    goal_name = world.get("goal")
+    free, gx, gy = _free_mask(world, clearance, skip=goal_name)
+    robot = world["robot"]
+    start = (int(np.argmin(np.abs(gx[:, 0] - robot["x"]))), int(np.argmin(np.abs(gy[0, :] - robot["y"]))))
+    if not free[start]:
+        return False
+    goal_zone = free & (np.hypot(gx - target[0], gy - target[1]) <= within_m)
+    if not goal_zone.any():
+        return False
+    reach = np.zeros_like(free)
+    reach[start] = True
+    # A flood fill by repeated 4-neighbour dilation: a few hundred numpy steps at most.
+    while True:
+        grown = reach.copy()
+        grown[1:, :] |= reach[:-1, :]
+        grown[:-1, :] |= reach[1:, :]
+        grown[:, 1:] |= reach[:, :-1]
+        grown[:, :-1] |= reach[:, 1:]
+        grown &= free
+        if (grown & goal_zone).any():
+            return True
+        if np.array_equal(grown, reach):
+            return False
+        reach = grown
+
+
+def check_world(world: dict, knobs: Optional[WorldKnobs] = None) -> list[str]:
+    """Every reason a generated world would be unfair (empty when it is valid).
+
+    Checks: objects inside the arena and clear of walls, crates and each other; the robot's
+    start clear of walls, crates and objects; with a goal, the goal clear of every crate and
+    reachable to within its success radius (:func:`reachable`) and, when ``knobs`` are
+    given and the goal is not placed by a wall, at a start distance inside ``goal_distance``.
+    """
+    problems: list[str] = []
+    width, depth = world["arena"]["width"], world["arena"]["depth"]
+    robot = world["robot"]
+    if abs(robot["x"]) > 0.5 * width - START_CLEARANCE_M or abs(robot["y"]) > 0.5 * depth - START_CLEARANCE_M:
+        problems.append("robot starts too close to a wall")
+    crates = world.get("obstacles", [])
+    for crate in crates:
+        if crate_distance(robot["x"], robot["y"], crate) < START_CLEARANCE_M:
+            problems.append(f"robot starts too close to {crate['name']}")
+    objects = world.get("objects", [])
+    for i, obj in enumerate(objects):
+        radius = object_radius(obj["class"], obj.get("size", 1.0))
+        if abs(obj["x"]) > 0.5 * width - radius - 0.15 or abs(obj["y"]) > 0.5 * depth - radius - 0.15:
+            problems.append(f"{obj['name']} touches a wall")
+        for crate in crates:
+            if crate_distance(obj["x"], obj["y"], crate) < radius + 0.15:
+                problems.append(f"{obj['name']} is inside or touching {crate['name']}")
+        if math.hypot(obj["x"] - robot["x"], obj["y"] - robot["y"]) < ROBOT_CLEARANCE_M + radius + 0.2:
+            problems.append(f"{obj['name']} is under the robot's start")
+        for other in objects[i + 1:]:
+            gap = object_radius(other["class"], other.get("size", 1.0)) + radius + 0.25
+            if math.hypot(obj["x"] - other["x"], obj["y"] - other["y"]) < gap:
+                problems.append(f"{obj['name']} and {other['name']} overlap")
+    goal_name = world.get("goal")
+    if goal_name is not None:
+        goal = next(o for o in objects if o["name"] == goal_name)
+        if not reachable(world, (goal["x"], goal["y"]), world.get("success_radius_m", 1.0) - 0.15):
+            problems.append("the goal cannot be reached")
+        if knobs is not None and not world.get("_near_wall", False):
+            d = math.hypot(goal["x"] - robot["x"], goal["y"] - robot["y"])
+            lo, hi = knobs.goal_distance
+            if not lo - 1e-9 <= d <= hi + 1e-9:
+                problems.append(f"goal distance {d:.2f} m outside [{lo}, {hi}]")
+    return problems
+
+
+# --------------------------------------------------------------------------- drawing
+
+def _uniform(rng: np.random.Generator, bounds: Sequence[float]) -> float:
+    return float(rng.uniform(bounds[0], bounds[1])) if bounds[1] > bounds[0] else float(bounds[0])
+
+
+def _integer(rng: np.random.Generator, bounds: Sequence[int]) -> int:
+    return int(rng.integers(int(bounds[0]), int(bounds[1]) + 1))
+
+
+def _draw(rng: np.random.Generator, knobs: WorldKnobs, name: str) -> dict:
+    """One candidate world (may be invalid; :func:`generate_world` checks it)."""
+    width, depth = _uniform(rng, knobs.arena), _uniform(rng, knobs.arena)
+    hx, hy = 0.5 * width, 0.5 * depth
+    robot = {"x": float(rng.uniform(-hx + START_CLEARANCE_M, hx - START_CLEARANCE_M)),
+             "y": float(rng.uniform(-hy + START_CLEARANCE_M, hy - START_CLEARANCE_M)),
+             "yaw_deg": float(rng.uniform(-180.0, 180.0))}
+    has_goal = bool(rng.random() < knobs.goal)
+    near_wall = bool(rng.random() < knobs.near_wall)
+    occluded = bool(rng.random() < knobs.occluded)
+    colours = list(knobs.colours)
+    target = colours[int(rng.integers(len(colours)))]
+    goal_size = _uniform(rng, knobs.goal_size)
+    goal_radius = object_radius(knobs.goal_class, goal_size)
+    gx = gy = 0.0
+    if near_wall:
+        offset = _uniform(rng, NEAR_WALL_M) + goal_radius
+        wall = int(rng.integers(4))
+        along = float(rng.uniform(-0.8, 0.8))
+        gx, gy = [(hx - offset, along * hy), (-hx + offset, along * hy),
+                  (along * hx, hy - offset), (along * hx, -hy + offset)][wall]
+    else:
+        distance = _uniform(rng, knobs.goal_distance)
+        bearing = float(rng.uniform(-math.pi, math.pi))
+        gx, gy = robot["x"] + distance * math.cos(bearing), robot["y"] + distance * math.sin(bearing)
+    objects: list[dict] = []
+    obstacles: list[dict] = []
+    if has_goal:
+        objects.append({"name": "goal", "class": knobs.goal_class, "color": target, "x": gx, "y": gy,
+                        "size": goal_size})
+    crates = _integer(rng, knobs.obstacles)
+    if occluded and crates > 0:
+        # Across the line of sight, a little nearer the goal than the robot.
+        t = float(rng.uniform(0.45, 0.65))
+        cx, cy = robot["x"] + t * (gx - robot["x"]), robot["y"] + t * (gy - robot["y"])
+        yaw = math.degrees(math.atan2(gy - robot["y"], gx - robot["x"]))
+        obstacles.append({"name": "crate0", "x": cx, "y": cy, "yaw_deg": yaw,
+                          "size": [_uniform(rng, (0.5, 0.8)), _uniform(rng, (1.0, 1.6)), 0.9]})
+    while len(obstacles) < crates:
+        obstacles.append({"name": f"crate{len(obstacles)}",
+                          "x": float(rng.uniform(-hx + 1.0, hx - 1.0)), "y": float(rng.uniform(-hy + 1.0, hy - 1.0)),
+                          "yaw_deg": float(rng.uniform(0.0, 180.0)),
+                          "size": [_uniform(rng, (0.6, 1.2)), _uniform(rng, (0.6, 1.6)), 0.9]})
+    others = [c for c in colours if c != target]
+    kinds = list(knobs.distractor_kinds)
+    for i in range(_integer(rng, knobs.distractors)):
+        cls = KINDS[kinds[int(rng.integers(len(kinds)))]]
+        pool = others if cls == knobs.goal_class else sorted(COLORS)
+        colour = pool[int(rng.integers(len(pool)))]
+        radius = object_radius(cls)
+        x = float(rng.uniform(-hx + radius + 0.3, hx - radius - 0.3))
+        y = float(rng.uniform(-hy + radius + 0.3, hy - radius - 0.3))
+        objects.append({"name": f"d{i}_{colour}_{NOUNS[cls]}", "class": cls, "color": colour, "x": x, "y": y})
+    return {
+        "name": name,
+        "description": f"generated: find the {target} {NOUNS[knobs.goal_class]}"
+                       + ("" if has_goal else " (there is none)"),
+        "arena": {"width": width, "depth": depth},
+        "robot": robot,
+        "objects": objects,
+        "obstacles": obstacles,
+        "goal": "goal" if has_goal else None,
+        "query": f"{target} {NOUNS[knobs.goal_class]}",
+        "success_radius_m": knobs.success_radius_m,
+        "time_limit_s": knobs.time_limit_s,
+        "_near_wall": near_wall,
+    }
+
+
+def _rounded(world: dict) -> dict:
+    """Coordinates rounded to the millimetre: the world file reads the same on every machine."""
+    def walk(value: Any) -> Any:
+        if isinstance(value, float):
+            return round(value, 3)
+        if isinstance(value, dict):
+            return {k: walk(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [walk(v) for v in value]
+        return value
+    return walk(world)
+
+
+def generate_world(seed: int, knobs: WorldKnobs = WorldKnobs(), name: Optional[str] = None) -> dict:
+    """A valid world drawn from ``seed`` and ``knobs``, as a scenario mapping.
+
+    The mapping is what :func:`sim.scenarios.scenario_from_dict` reads (plus nothing else),
+    so it can be saved as a scenario file and run with ``treehound run --scenario``.
+
+    Args:
+        seed: the world's seed (any non-negative integer).
+        knobs: what the world may look like.
+        name: the scenario's name (default ``gen_<seed>``).
+
+    Returns:
+        The scenario mapping.
+
+    Raises:
+        WorldError: the knobs are invalid, or no valid world came out of
+            :data:`MAX_ATTEMPTS` draws (impossible knobs).
+    """
+    bad = knobs.problems()
+    if bad:
+        raise WorldError("; ".join(bad))
+    if seed < 0:
+        raise WorldError(f"world seeds are >= 0, got {seed}")
+    rng = np.random.default_rng(np.random.SeedSequence([GENERATOR_STREAM, int(seed)]))
+    last: list[str] = []
+    for _ in range(MAX_ATTEMPTS):
+        world = _rounded(_draw(rng, knobs, name or f"gen_{seed}"))
+        last = check_world(world, knobs)
+        if not last:
+            world.pop("_near_wall")
+            return world
+    raise WorldError(f"no valid world from seed {seed} in {MAX_ATTEMPTS} draws "
+                     f"(last draw: {last[0]}); the knobs may be impossible")
