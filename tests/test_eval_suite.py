@@ -123,3 +123,27 @@ def test_shipped_suites_parse_and_name_the_realistic_profile():
     assert {"far", "small", "occluded", "crowded", "near_wall"} <= {w.family for w in hard.worlds}
     for suite in (smoke, generalise, hard):
         assert suite.vlm_profiles == ("realistic",)
+
+
+def test_max_worlds_keeps_the_first_worlds_of_each_item_in_proportion():
+    generalise = load_suite("generalise")
+    few = generalise.with_overrides(max_worlds=6)
+    ids = [w.id for w in few.worlds]
+    assert ids == [f"gen:colour:{s}" for s in range(1000, 1005)] + ["gen:colour_nogoal:1100"]
+    whole = {e.key for e in generalise.episodes()}
+    assert {e.key for e in few.episodes()} <= whole  # a later full run resumes from these
+    with pytest.raises(SuiteError):
+        generalise.with_overrides(max_worlds=0)
+
+
+def test_the_readme_suite_example_parses(tmp_path):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    block = re.search(r"```yaml\n(name: mine\n.*?)```", text, re.S)
+    assert block, "README lost its suite example"
+    (tmp_path / "my_world.yaml").write_text(yaml.safe_dump({"name": "my_world", "objects": []}))
+    suite = suite_from_dict(yaml.safe_load(block.group(1)), base=tmp_path)
+    assert len(suite.worlds) == 52 and len(suite.episodes()) == 52 * 2 * 2
+    assert {w.family for w in suite.worlds} == {"scenario", "file", "cluttered"}

@@ -5,7 +5,7 @@ work lives in the package, and this module only turns options into calls and bad
 into one line (``SuiteError`` and friends; the CLI maps them to exit status 2).
 
     treehound eval SUITE [--out DIR] [--workers N] [--ray [ADDRESS]] [--vlm-profile NAME]
-                         [--detector NAME] [--retry-errors] [--wall-limit S] [--memory-mb MB]
+                         [--detector NAME] [--max-worlds N] [--retry-errors] [--wall-limit S] [--memory-mb MB]
                          [--compare OTHER_DIR] [--no-plots] [--quiet]
 
 Exit status: 0 when every episode has a record and none is an error, 1 when some are
@@ -37,6 +37,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                     help="one simulated-VLM profile for every episode, instead of the suite's "
                          "('default' passes none)")
     ev.add_argument("--detector", default=None, help="one detector for every episode, instead of the suite's")
+    ev.add_argument("--max-worlds", type=int, default=None, metavar="N",
+                    help="only the first N worlds, shared among the suite's world items in proportion "
+                         "(a quick look; a later full run resumes from it)")
     ev.add_argument("--retry-errors", action="store_true", help="run again the episodes whose record is an error")
     ev.add_argument("--wall-limit", type=float, default=None, metavar="S",
                     help="wall seconds per episode before its worker is killed (default: the suite's)")
@@ -83,7 +86,8 @@ def run(ns: argparse.Namespace) -> int:
         other = backends.read_records(Path(ns.compare) / backends.RESULTS_FILE)
         if not other:
             raise SuiteError(f"--compare: no records in {Path(ns.compare) / backends.RESULTS_FILE}")
-    suite = load_suite(ns.suite).with_overrides(vlm_profile=ns.vlm_profile, detector=ns.detector)
+    suite = load_suite(ns.suite).with_overrides(vlm_profile=ns.vlm_profile, detector=ns.detector,
+                                                max_worlds=ns.max_worlds)
     out = Path(ns.out or f"eval-{suite.name}")
     if ns.ray is not None:
         try:

@@ -135,6 +135,7 @@ class World:
     family: str
     scenario: Scenario
     world_seed: Optional[int] = None
+    entry: int = 0  # which item of the suite's ``worlds`` list made it
 
     @property
     def sha(self) -> str:
@@ -203,9 +204,23 @@ class Suite:
                 for world in self.worlds for seed in self.seeds for tree in self.trees
                 for pattern in self.patterns for detector in self.detectors for profile in self.vlm_profiles]
 
-    def with_overrides(self, vlm_profile: Optional[str] = None, detector: Optional[str] = None) -> "Suite":
-        """The same suite with one VLM profile and/or one detector for every episode."""
+    def with_overrides(self, vlm_profile: Optional[str] = None, detector: Optional[str] = None,
+                       max_worlds: Optional[int] = None) -> "Suite":
+        """The same suite with one VLM profile and/or one detector for every episode, and/or
+        only its first ``max_worlds`` worlds, shared among the ``worlds`` items in proportion
+        to their size (at least one each). The kept episodes have the same keys as in the
+        whole suite, so a later full run resumes from them."""
         suite = self
+        if max_worlds is not None:
+            if max_worlds < 1:
+                raise SuiteError(f"max_worlds must be >= 1, got {max_worlds}")
+            entries: dict[int, list[World]] = {}
+            for world in self.worlds:
+                entries.setdefault(world.entry, []).append(world)
+            total = len(self.worlds)
+            kept = [w for items in entries.values()
+                    for w in items[:max(1, round(max_worlds * len(items) / total))]]
+            suite = replace(suite, worlds=tuple(kept))
         if vlm_profile is not None:
             suite = replace(suite, vlm_profiles=(vlm_profile,))
         if detector is not None:
@@ -279,19 +294,20 @@ def _worlds(items: Sequence[dict], base: Path) -> list[World]:
                 scenario = get_scenario(item["scenario"]) if Path(item["scenario"]).suffix == "" else None
                 if scenario is None:
                     raise SuiteError(f"{where}.scenario: names a registered scenario; use 'file:' for a file")
-                worlds.append(World(f"scenario:{scenario.name}", item.get("family", "scenario"), scenario))
+                worlds.append(World(f"scenario:{scenario.name}", item.get("family", "scenario"), scenario, entry=i))
             elif "file" in item:
                 path = Path(item["file"])
                 path = path if path.is_absolute() else base / path
                 scenario = load_scenario_file(path)
-                worlds.append(World(f"file:{item['file']}", item.get("family", "file"), scenario))
+                worlds.append(World(f"file:{item['file']}", item.get("family", "file"), scenario, entry=i))
             else:
                 gen = item["generate"]
                 knobs = knobs_from_dict(gen)
                 family = item.get("family", "generated")
                 for seed in _seed_list(gen["seeds"]):
                     data = generate_world(seed, knobs, name=f"{family}_{seed}")
-                    worlds.append(World(f"gen:{family}:{seed}", family, scenario_from_dict(data), world_seed=seed))
+                    worlds.append(World(f"gen:{family}:{seed}", family, scenario_from_dict(data), world_seed=seed,
+                                        entry=i))
         except (ScenarioError, WorldError) as error:
             raise SuiteError(f"{where}: {error}") from None
     ids = [w.id for w in worlds]
