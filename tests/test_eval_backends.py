@@ -121,3 +121,28 @@ def test_a_ray_task_that_dies_is_an_error_line(tmp_path, local_ray):
     run_suite(suite, tmp_path, workers=2, use_ray=True, ray_shutdown=False, progress=False)
     (record,) = read_records(tmp_path / RESULTS_FILE)
     assert record["outcome"] == "error" and "SIGKILL" in record["error"] and record["backend"] == "ray"
+
+
+def test_ctrl_c_keeps_what_is_done_and_the_same_command_resumes(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    suite_file = tmp_path / "s.yaml"
+    suite_file.write_text(json.dumps(tiny(seeds=[0, 1, 2, 3])))
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "sim", "eval", str(suite_file), "--out", str(out), "--workers", "1", "--no-plots"]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 240
+    while not read_records(out / RESULTS_FILE) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "resume" in err
+    kept = read_records(out / RESULTS_FILE)
+    assert 1 <= len(kept) < 4 and all(r["outcome"] == "success" for r in kept)
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and f"skipped {len(kept)} already in the file" in done.stdout
+    assert sorted(r["seed"] for r in read_records(out / RESULTS_FILE)) == [0, 1, 2, 3]

@@ -94,6 +94,11 @@ def run(ns: argparse.Namespace) -> int:
             import ray  # noqa: F401
         except ImportError:
             raise SuiteError("--ray needs Ray: pip install 'treehound[ray]'") from None
+        try:  # started (or joined) here so that a wrong address is one line, not a traceback
+            backends.ray_init(ns.ray, workers)
+        except Exception as error:
+            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise SuiteError(f"--ray {ns.ray}: cannot start or join Ray: {first}") from None
     total = len(suite.episodes())
     print(f"suite {suite.name}: {len(suite.worlds)} worlds x {len(suite.seeds)} seeds x {len(suite.trees)} trees x "
           f"{len(suite.patterns)} patterns x {len(suite.detectors)} detectors x {len(suite.vlm_profiles)} VLM profiles "
@@ -109,9 +114,9 @@ def run(ns: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         interrupted = True
         print("\ninterrupted: what is done is kept; run the same command again to resume", file=sys.stderr)
-    keys = {spec.key for spec in suite.episodes()}
-    records = [r for r in backends.latest_records(backends.read_records(out / backends.RESULTS_FILE)).values()
-               if r["key"] in keys]
+    latest = backends.latest_records(backends.read_records(out / backends.RESULTS_FILE))
+    # In the suite's order (not the order episodes finished in): rows follow the suite's patterns.
+    records = [latest[spec.key] for spec in suite.episodes() if spec.key in latest]
     command = "treehound eval " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if sys.argv[1:2] == ["eval"] \
         else None
     text = report.markdown_report(records, f"Suite {suite.name}: {len(records)} of {total} episodes", command)

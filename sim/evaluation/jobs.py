@@ -61,6 +61,9 @@ def run_spec(spec: EpisodeSpec) -> dict[str, Any]:
 
 def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memory_mb: int) -> None:
     """Child process body: limit memory, run, send ``("ok", result)`` or ``("error", reason)``."""
+    # Ctrl-C reaches the whole process group; only the driver decides what it means (it kills
+    # the children and keeps what is done). A child that caught it would report an error line.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("MUJOCO_GL", "egl")
     if memory_mb > 0:
         import resource
