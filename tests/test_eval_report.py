@@ -25,6 +25,7 @@ def test_wilson_interval_matches_known_figures(k, n, low, high):
 
 def test_wilson_interval_edges():
     assert wilson_interval(0, 0) == (0.0, 1.0)
+    assert all(wilson_interval(0, n)[0] == 0.0 and wilson_interval(n, n)[1] == 1.0 for n in range(1, 200))
     with pytest.raises(ValueError):
         wilson_interval(3, 2)
 
@@ -95,6 +96,11 @@ def test_plots_are_png_files(tmp_path):
     assert [p.name for p in written] == ["success.png", "time_to_goal.png"]
     for path in written:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+
+
+def test_plots_take_rates_of_zero_and_one(tmp_path):
+    runs = [record("a", "success", t=float(t)) for t in range(7)] + [record("b", "failure") for _ in range(7)]
+    assert len(plot(runs, tmp_path, "edges")) == 2
 
 
 def test_eta_reads_the_mean_rate():

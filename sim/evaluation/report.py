@@ -40,7 +40,10 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # Exact ends at 0/n and n/n (the formula gives them only up to rounding).
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return low, high
 
 
 def fisher_exact(a: int, n_a: int, b: int, n_b: int) -> float:
@@ -216,8 +219,9 @@ def plot(records: Sequence[dict[str, Any]], out: Path, title: str) -> list[Path]
         return written
     names = [name for name, _ in groups]
     rates = np.array([100 * s["success_rate"] for _, s in groups])
-    low = rates - np.array([100 * s["wilson_low"] for _, s in groups])
-    high = np.array([100 * s["wilson_high"] for _, s in groups]) - rates
+    # Clipped: at 0/n or n/n the interval's end equals the rate up to rounding, and matplotlib refuses a -1e-15.
+    low = np.maximum(0.0, rates - np.array([100 * s["wilson_low"] for _, s in groups]))
+    high = np.maximum(0.0, np.array([100 * s["wilson_high"] for _, s in groups]) - rates)
     fig, ax = plt.subplots(figsize=(1.4 * len(names) + 2.5, 3.6), dpi=110)
     ax.bar(names, rates, color="#4C72B0", alpha=0.85)
     ax.errorbar(names, rates, yerr=[low, high], fmt="none", ecolor="black", capsize=5)
