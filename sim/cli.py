@@ -18,6 +18,7 @@ Commands:
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
     treehound quantize-detector [--model FP32_ONNX] [--out INT8_ONNX] [--calibration N] [--eval N]
+    treehound eval SUITE [--out DIR] [--workers N] [--ray [ADDRESS]] [--compare OTHER_DIR]  (sim/evaluation)
 
 A detector that raises on a frame is reported on stderr and counted in the summary
 (``detector_errors``, ``detector_error``); one that raises on 5 frames in a row ends the run
@@ -192,6 +193,9 @@ def _build_parser() -> argparse.ArgumentParser:
                        help="frames to calibrate on (rendered from training-range seeds)")
     quant.add_argument("--eval", type=int, default=1000, metavar="N",
                        help="held-out frames to compare fp32 and int8 on (0: skip)")
+    from sim.evaluation.command import add_parser as add_eval_parser
+
+    add_eval_parser(sub)
     return parser
 
 
@@ -413,6 +417,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _cmd_train(ns)
         if ns.command == "quantize-detector":
             return _cmd_quantize(ns)
+        if ns.command == "eval":
+            from sim.evaluation.command import run as run_eval
+
+            return run_eval(ns)
         parser.print_help()
         return 2
     except (UsageError, ScenarioError, TreeLoadError, MemoryFileError, MissionError) as error:
