@@ -206,7 +206,8 @@ def reachable(world: dict, target: tuple[float, float], within_m: float,
 def check_world(world: dict, knobs: Optional[WorldKnobs] = None) -> list[str]:
     """Every reason a generated world would be unfair (empty when it is valid).
 
-    Checks: objects inside the arena and clear of walls, crates and each other; the robot's
+    Checks: crates inside the walls (their turned footprint); objects inside the arena and
+    clear of walls, crates and each other; the robot's
     start clear of walls, crates and objects; with a goal, the goal clear of every crate and
     reachable to within its success radius (:func:`reachable`) and, when ``knobs`` are
     given and the goal is not placed by a wall, at a start distance inside ``goal_distance``.
@@ -220,6 +221,12 @@ def check_world(world: dict, knobs: Optional[WorldKnobs] = None) -> list[str]:
     for crate in crates:
         if crate_distance(robot["x"], robot["y"], crate) < START_CLEARANCE_M:
             problems.append(f"robot starts too close to {crate['name']}")
+        yaw = math.radians(crate.get("yaw_deg", 0.0))
+        sx, sy = crate["size"][0], crate["size"][1]
+        reach_x = 0.5 * (abs(sx * math.cos(yaw)) + abs(sy * math.sin(yaw)))
+        reach_y = 0.5 * (abs(sx * math.sin(yaw)) + abs(sy * math.cos(yaw)))
+        if abs(crate["x"]) + reach_x > 0.5 * width - 0.05 or abs(crate["y"]) + reach_y > 0.5 * depth - 0.05:
+            problems.append(f"{crate['name']} reaches into a wall")
     objects = world.get("objects", [])
     for i, obj in enumerate(objects):
         radius = object_radius(obj["class"], obj.get("size", 1.0))
