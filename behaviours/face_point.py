@@ -19,6 +19,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.avoidance import Detour
+from behaviours.mux import command_out
 from behaviours.robot import Robot
 from behaviours.select_target import near_any
 from perception.control import drive_to_point
@@ -47,6 +48,7 @@ class FaceSighting(py_trees.behaviour.Behaviour):
                  give_up_s: float = 6.0, name: str = "FaceSighting") -> None:
         super().__init__(name=name)
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.max_yaw_rate = max_yaw_rate
         self.tolerance_rad = tolerance_rad
         self.give_up_s = give_up_s
@@ -59,7 +61,7 @@ class FaceSighting(py_trees.behaviour.Behaviour):
     def update(self) -> py_trees.common.Status:
         sighting: Optional[VlmSighting] = keys.read(self.blackboard, keys.VLM_SIGHTING)
         if sighting is None or sighting.world_point is None or sighting.stamp in self._given_up:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             return py_trees.common.Status.FAILURE
         now = self.robot.now()
         if self._current != sighting.stamp:
@@ -67,21 +69,21 @@ class FaceSighting(py_trees.behaviour.Behaviour):
         elif now - self._since > self.give_up_s:
             self._given_up.add(sighting.stamp)
             self.feedback_message = "detector did not confirm the sighting; giving it up"
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             return py_trees.common.Status.FAILURE
         pose = self.robot.pose()
         bearing = pose.bearing_to(sighting.world_point[0], sighting.world_point[1])
         if abs(bearing) <= self.tolerance_rad:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = "facing the sighting"
             return py_trees.common.Status.RUNNING
         wz = max(-self.max_yaw_rate, min(self.max_yaw_rate, 1.5 * bearing))
-        self.robot.command(Twist(0.0, wz))
+        self._out.publish(Twist(0.0, wz))
         self.feedback_message = f"turning {math.degrees(bearing):+.0f} deg to the sighting"
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())
 
 
 class GoToSighting(py_trees.behaviour.Behaviour):
@@ -107,6 +109,7 @@ class GoToSighting(py_trees.behaviour.Behaviour):
                  name: str = "GoToSighting") -> None:
         super().__init__(name=name)
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.stop_distance_m = stop_distance_m
         self.max_speed = max_speed
         self.max_yaw_rate = max_yaw_rate
@@ -118,14 +121,14 @@ class GoToSighting(py_trees.behaviour.Behaviour):
     def update(self) -> py_trees.common.Status:
         sighting: Optional[VlmSighting] = keys.read(self.blackboard, keys.VLM_SIGHTING)
         if sighting is None or sighting.world_point is None:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             return py_trees.common.Status.FAILURE
         pose = self.robot.pose()
         gx, gy = sighting.world_point[0], sighting.world_point[1]
         distance = pose.distance_to(gx, gy)
         bearing = pose.bearing_to(gx, gy)
         if distance <= self.stop_distance_m + 0.08 and abs(bearing) <= self.facing_rad:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = "arrived at the sighting"
             return py_trees.common.Status.SUCCESS
         # The target itself is not an obstacle: its surroundings are ignored.
@@ -133,12 +136,12 @@ class GoToSighting(py_trees.behaviour.Behaviour):
         wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate,
                                 stop_short_m=self.stop_distance_m)
         command, note = self.detour.steer(self.robot.now(), clearance, side, wanted, (pose.x, pose.y))
-        self.robot.command(command)
+        self._out.publish(command)
         self.feedback_message = note or f"{distance:.2f} m to the sighting"
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())
 
 
 class ApproachSighting(py_trees.behaviour.Behaviour):
@@ -176,6 +179,7 @@ class ApproachSighting(py_trees.behaviour.Behaviour):
                  same_place_m: float = 0.8, clearance_m: float = 0.45, name: str = "ApproachSighting") -> None:
         super().__init__(name=name)
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.stop_distance_m = stop_distance_m
         self.max_speed = max_speed
         self.max_yaw_rate = max_yaw_rate
@@ -193,7 +197,7 @@ class ApproachSighting(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.REJECTED_POINTS, write=True)
 
     def _stop(self, status: py_trees.common.Status, note: str) -> py_trees.common.Status:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())
         self.feedback_message = note
         return status
 
@@ -228,19 +232,19 @@ class ApproachSighting(py_trees.behaviour.Behaviour):
                                   "nothing the detector can judge at the sighting: place rejected")
             bearing = pose.bearing_to(gx, gy)
             wz = max(-self.max_yaw_rate, min(self.max_yaw_rate, 1.5 * bearing))
-            self.robot.command(Twist(0.0, wz if abs(bearing) > math.radians(3) else 0.0))
+            self._out.publish(Twist(0.0, wz if abs(bearing) > math.radians(3) else 0.0))
             self.feedback_message = f"looking at the sighting ({looked:.1f} s)"
             return py_trees.common.Status.RUNNING
         clearance, side = self.detour.clearance(self.robot, ignore_near=(gx, gy), ignore_radius_m=0.5)
         wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate,
                                 stop_short_m=self.stop_distance_m)
         command, note = self.detour.steer(now, clearance, side, wanted, (pose.x, pose.y))
-        self.robot.command(command)
+        self._out.publish(command)
         self.feedback_message = note or f"{distance:.2f} m to the sighting; approaching until the detector can judge it"
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())
 
 
 class BackOff(py_trees.behaviour.Behaviour):
@@ -266,6 +270,7 @@ class BackOff(py_trees.behaviour.Behaviour):
         if not (distance_m > 0 and speed > 0):
             raise ValueError("BackOff needs distance_m > 0 and speed > 0")
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.distance_m, self.step_m, self.speed, self.timeout_s = distance_m, step_m, speed, timeout_s
         self.uses = 0
         self._start: Optional[tuple[float, float, float]] = None
@@ -282,12 +287,12 @@ class BackOff(py_trees.behaviour.Behaviour):
         pose = self.robot.pose()
         moved = math.hypot(pose.x - self._start[0], pose.y - self._start[1])
         if moved >= self._goal_m or self.robot.now() - self._start[2] >= self.timeout_s + self._goal_m / self.speed:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = f"backed off {moved:.2f} m"
             return py_trees.common.Status.SUCCESS
-        self.robot.command(Twist(-self.speed, 0.0))
+        self._out.publish(Twist(-self.speed, 0.0))
         self.feedback_message = f"backing off for another viewpoint ({moved:.2f} m)"
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())

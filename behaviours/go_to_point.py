@@ -20,6 +20,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.avoidance import Detour
+from behaviours.mux import command_out
 from behaviours.robot import Robot
 from perception.control import drive_to_point
 from perception.types import Twist
@@ -58,6 +59,7 @@ class GoToPoint(py_trees.behaviour.Behaviour):
         if not (math.isfinite(stop_short_m) and stop_short_m >= 0.0):
             raise ValueError(f"GoToPoint stop_short_m must be >= 0, got {stop_short_m!r}")
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.stop_short_m = stop_short_m
         self.timeout_s = timeout_s
         self.max_speed = max_speed
@@ -76,12 +78,12 @@ class GoToPoint(py_trees.behaviour.Behaviour):
     def update(self) -> py_trees.common.Status:
         goal: Optional[tuple[float, float]] = keys.read(self.blackboard, keys.GOAL_POINT)
         if goal is None:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = "no goal point"
             return py_trees.common.Status.FAILURE
         now = self.robot.now()
         if now - self._started > self.timeout_s:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = f"gave up after {self.timeout_s:.0f} s"
             return py_trees.common.Status.FAILURE
         pose = self.robot.pose()
@@ -89,7 +91,7 @@ class GoToPoint(py_trees.behaviour.Behaviour):
         distance = pose.distance_to(gx, gy)
         bearing = pose.bearing_to(gx, gy)
         if distance <= self.stop_short_m + 0.08 and abs(bearing) <= self.facing_rad:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = f"arrived {distance:.2f} m from the point"
             return py_trees.common.Status.SUCCESS
         wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate,
@@ -100,9 +102,9 @@ class GoToPoint(py_trees.behaviour.Behaviour):
             clearance, side = self.detour.clearance(self.robot, ignore_near=(gx, gy),
                                                     ignore_radius_m=self.goal_clear_radius_m)
             command, note = self.detour.steer(now, clearance, side, wanted, (pose.x, pose.y))
-        self.robot.command(command)
+        self._out.publish(command)
         self.feedback_message = note or f"{distance:.1f} m to the point"
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())

@@ -19,9 +19,15 @@ publishing, and locks (an e-stop) silence inputs. Differences from twist_mux, on
 
 The mux wraps any object satisfying :class:`behaviours.robot.Robot` and satisfies it too:
 ``now``, ``observe`` and ``pose`` pass through, and its own ``command(twist)`` publishes to
-the ``mission`` source, so leaves that still call ``robot.command()`` work through it
-unchanged. Other attributes of the wrapped robot (``step``, ``last_command``, ...) are
-reached through the mux as well.
+the ``mission`` source (so code written against a bare robot still goes through it). Other
+attributes of the wrapped robot (``step``, ``last_command``, ...) are reached through the
+mux as well.
+
+Leaves never call ``command()``: each takes a :class:`CommandSource` once, from
+:func:`command_out`, and publishes to it. Handed the episode's mux, that is the mux's
+``mission`` input; handed a bare robot (a unit test's double, a robot with no mux), it is a
+private mux of its own in front of that robot, so the leaf works the same. That this module
+is the only caller of ``.command(`` is checked by a test that reads every module's syntax tree.
 
 Forwarding happens when the winning source publishes, when a lock changes, and on every
 :meth:`VelocityMux.update` (the runner calls it once per tick so that a source falling
@@ -267,3 +273,37 @@ class VelocityMux:
         self._robot.command(twist)
         self.forwarded += 1
         return twist
+
+
+class CommandSource:
+    """One named input of a mux, as a driving leaf holds it: ``publish(twist)`` and nothing else.
+
+    Args:
+        mux: the mux.
+        name: the source to publish to.
+    """
+
+    def __init__(self, mux: VelocityMux, name: str = MISSION) -> None:
+        if name not in mux._sources:
+            raise KeyError(f"unknown mux source {name!r} (known: {', '.join(mux._sources)})")
+        self.mux = mux
+        self.name = name
+
+    def publish(self, twist: Twist) -> None:
+        """Publishes ``twist`` to this source; the mux decides whether it moves the robot."""
+        self.mux.publish(self.name, twist)
+
+
+def command_out(robot: Robot, source: str = MISSION) -> CommandSource:
+    """The source a leaf publishes its twists to.
+
+    Args:
+        robot: the robot the leaf was given: a :class:`VelocityMux` (the episode's) or a bare
+            robot, which gets a mux of its own (its only input is ``source``'s default one).
+        source: the mux input (``mission`` for tree leaves).
+
+    Returns:
+        A :class:`CommandSource`.
+    """
+    mux = robot if isinstance(robot, VelocityMux) else VelocityMux(robot)
+    return CommandSource(mux, source)

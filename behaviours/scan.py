@@ -11,6 +11,7 @@ import math
 
 import py_trees
 
+from behaviours.mux import command_out
 from behaviours.robot import Robot
 from perception.types import Twist, wrap_angle
 
@@ -37,6 +38,7 @@ class Scan(py_trees.behaviour.Behaviour):
         if not (math.isfinite(sweep_rad) and sweep_rad > 0.0):
             raise ValueError(f"Scan sweep_rad must be > 0, got {sweep_rad!r}")
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.yaw_rate = yaw_rate
         self.sweep_rad = sweep_rad
         self.timeout_s = timeout_s
@@ -54,16 +56,16 @@ class Scan(py_trees.behaviour.Behaviour):
         self._turned += abs(wrap_angle(yaw - self._last_yaw))
         self._last_yaw = yaw
         if self._turned >= self.sweep_rad:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = "sweep complete"
             return py_trees.common.Status.SUCCESS
         if self.robot.now() - self._start > self.timeout_s:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = "scan timed out"
             return py_trees.common.Status.FAILURE
-        self.robot.command(Twist(0.0, self.yaw_rate))
+        self._out.publish(Twist(0.0, self.yaw_rate))
         self.feedback_message = f"turned {math.degrees(self._turned):.0f} deg"
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())

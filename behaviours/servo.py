@@ -22,6 +22,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.avoidance import Detour
+from behaviours.mux import command_out
 from behaviours.robot import Robot
 from perception.control import ServoError, ServoGains, pd_law, servo_error
 from perception.types import Observation, TargetTrack, Twist
@@ -64,6 +65,7 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         if gains is not None and not isinstance(gains, ServoGains):
             raise TypeError(f"ServoToTarget gains must be ServoGains (validated limits), got {type(gains).__name__}")
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.gains = gains or ServoGains()
         self.stop_distance_m = stop_distance_m
         self.watchdog_s = watchdog_s
@@ -91,7 +93,7 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         self._previous = None
         self._command = Twist.zero()
         self.detour.reset()  # standing still is not being stuck
-        self.robot.command(self._command)
+        self._out.publish(self._command)
         self.feedback_message = reason
 
     def update(self) -> py_trees.common.Status:
@@ -131,9 +133,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
             if note:
                 self._previous = None  # the PD history is meaningless across a detour
                 self.feedback_message = note
-        self.robot.command(command)
+        self._out.publish(command)
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())
         self._previous = None

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import py_trees
 
+from behaviours.mux import command_out
 from behaviours.robot import Robot
 from perception.types import Twist
 
@@ -22,7 +23,8 @@ class Stop(py_trees.behaviour.Behaviour):
     def __init__(self, robot: Robot, name: str = "Stop") -> None:
         super().__init__(name=name)
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
 
     def update(self) -> py_trees.common.Status:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())
         return py_trees.common.Status.SUCCESS

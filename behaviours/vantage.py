@@ -22,6 +22,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.avoidance import Detour
+from behaviours.mux import command_out
 from behaviours.robot import Robot
 from perception.control import drive_to_point
 from perception.types import Twist
@@ -59,6 +60,7 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"MoveToVantage {label} must be a finite number > 0, got {value!r}")
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.points = [(float(x), float(y)) for x, y in vantage_points]
         self.arrive_radius_m = arrive_radius_m
         self.max_speed = max_speed
@@ -96,12 +98,12 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
     def _arrived(self, goal: int) -> py_trees.common.Status:
         self.visited.add(goal)
         self.blackboard.set(keys.VANTAGES_LEFT.name, len(self.points) - len(self.visited), overwrite=True)
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())
         return py_trees.common.Status.SUCCESS
 
     def update(self) -> py_trees.common.Status:
         if self._goal is None:
-            self.robot.command(Twist.zero())
+            self._out.publish(Twist.zero())
             self.feedback_message = "no vantage point left"
             return py_trees.common.Status.FAILURE
         now = self.robot.now()
@@ -120,8 +122,8 @@ class MoveToVantage(py_trees.behaviour.Behaviour):
         wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate)
         command, note = self.detour.steer(now, clearance, free_side, wanted, (pose.x, pose.y))
         self.feedback_message = note or f"vantage {self._goal}: {distance:.1f} m"
-        self.robot.command(command)
+        self._out.publish(command)
         return py_trees.common.Status.RUNNING
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())

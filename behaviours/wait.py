@@ -10,6 +10,7 @@ import math
 
 import py_trees
 
+from behaviours.mux import command_out
 from behaviours.robot import Robot
 from perception.types import Twist
 
@@ -27,6 +28,7 @@ class SimWait(py_trees.behaviour.Behaviour):
         if not (math.isfinite(duration_s) and duration_s >= 0):
             raise ValueError(f"SimWait duration_s must be >= 0, got {duration_s!r}")
         self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
         self.duration_s = duration_s
         self._until = 0.0
 
@@ -34,7 +36,7 @@ class SimWait(py_trees.behaviour.Behaviour):
         self._until = self.robot.now() + self.duration_s
 
     def update(self) -> py_trees.common.Status:
-        self.robot.command(Twist.zero())
+        self._out.publish(Twist.zero())
         if self.robot.now() >= self._until - 1e-9:
             return py_trees.common.Status.SUCCESS
         self.feedback_message = f"{self._until - self.robot.now():.1f}s left"

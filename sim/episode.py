@@ -15,13 +15,14 @@ from typing import Any, Callable, Mapping, Optional
 import numpy as np
 import py_trees
 
+from behaviours.mux import VelocityMux
 from perception.latency import LatencyMonitor
 from perception.memory import SpatialMemory
 from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, load_detector
 from perception.vlm import Vlm
 from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
 from sim.robot import SimRobot
-from sim.runner import RunResult, run_tree, summarise
+from sim.runner import RunResult, ScriptedInputs, run_tree, summarise
 from sim.sim_vlm import SimulatedVlm
 from sim.scenarios import Scenario, get_scenario
 from sim.truth_detector import GroundTruthDetector
@@ -45,6 +46,7 @@ class Episode:
 
     scenario: Scenario
     robot: SimRobot
+    mux: VelocityMux
     root: py_trees.behaviour.Behaviour
     result: RunResult
     summary: dict
@@ -203,8 +205,11 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
             check_detector_class(det, args.get("base_class") or (
                 None if "query" in args or scenario.query is not None else args.get("target_class", target_class)))
         client = make_vlm(vlm, robot, vlm_seed, vlm_options, vlm_timeout_s)
+        # The tree gets the mux, never the bare robot: its leaves publish to the mission source,
+        # the scripted joystick to teleop, and only the mux calls the robot's command().
+        mux = robot if isinstance(robot, VelocityMux) else VelocityMux(robot)
         context = {
-            "robot": robot,
+            "robot": mux,
             "detector": det,
             "target_class": target_class,
             "vantage_points": arena_vantage_points(scenario),
@@ -214,9 +219,10 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         if scenario.query is not None:
             context["query"] = scenario.query
         root = load_tree(tree, context=context, args=args)
-        result = run_tree(root, robot, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick,
-                          monitor=monitor)
-        summary = summarise(result, robot, scenario, monitor)
+        root.mux = mux  # type: ignore[attr-defined]  # the text view shows its active source
+        result = run_tree(root, mux, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick,
+                          monitor=monitor, inputs=ScriptedInputs(scenario.teleop, scenario.estop))
+        summary = summarise(result, mux, scenario, monitor)
         summary.update({"tree": tree, "seed": seed, "detector": detector,
                         "pattern": getattr(root, "pattern", "custom"),
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections,
@@ -227,7 +233,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         if store is not None:
             summary.update(memory_summary(root))
             summary["memory_errors"] = store.write_errors[errors_before:]  # refused writes, never silent
-        return Episode(scenario=scenario, robot=robot, root=root, result=result, summary=summary, vlm=client)
+        return Episode(scenario=scenario, robot=robot, mux=mux, root=root, result=result, summary=summary, vlm=client)
     finally:
         backend_close = getattr(getattr(locals().get("client"), "backend", None), "close", None)
         if backend_close is not None:

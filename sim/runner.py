@@ -10,6 +10,11 @@ The runner also watches for a detector that keeps raising (see ``behaviours.dete
 run ends as an *error* (``RunResult.error``), which the command line reports on stderr with
 exit status 2, instead of a mission outcome. With a ``LatencyMonitor`` it times each tick
 and hands the monitor to every leaf's ``setup(monitor=...)``; the figures never decide anything.
+
+Driven through a :class:`behaviours.mux.VelocityMux` (as every episode is), the runner also
+plays the scenario's scripted joystick bursts and e-stops into the mux on the robot clock,
+calls the mux's ``update()`` once per tick (so a source that fell silent hands over without
+anyone publishing), and writes the mux's active source into every trace line.
 """
 
 from __future__ import annotations
@@ -24,9 +29,14 @@ import py_trees
 
 from behaviours import keys
 from behaviours.detect import Detect
+from behaviours.mux import VelocityMux
 from perception.latency import LatencyMonitor, fps
+from perception.types import Twist
 from sim.robot import SimRobot
-from sim.scenarios import Scenario
+from sim.scenarios import EStopSpec, Scenario, TeleopSpec
+
+#: How often a scripted joystick publishes (Hz of robot time), like a teleop node's repeat rate.
+TELEOP_RATE_HZ = 10.0
 
 _STATUS_CHAR = {
     py_trees.common.Status.SUCCESS: "S",
@@ -71,22 +81,66 @@ class RunResult:
         return digest.hexdigest()
 
 
-def trace_line(tick: int, robot: SimRobot, root: py_trees.behaviour.Behaviour) -> str:
-    """One tick of the trace: tick, robot time, every node's status, the robot's pose."""
+class ScriptedInputs:
+    """A scenario's scripted joystick and e-stop, played into a mux on the robot clock.
+
+    Args:
+        teleop: joystick bursts: each publishes its twist on ``teleop`` at :data:`TELEOP_RATE_HZ`
+            while ``t <= elapsed < t + duration_s``.
+        estop: e-stop windows: the ``estop`` lock is engaged while any window covers ``elapsed``.
+
+    Times count from the episode's start (``elapsed``), so a clock that starts at 600 s plays the
+    same script.
+    """
+
+    def __init__(self, teleop: tuple[TeleopSpec, ...] = (), estop: tuple[EStopSpec, ...] = ()) -> None:
+        self.teleop = tuple(teleop)
+        self.estop = tuple(estop)
+        self._next_publish = [spec.t for spec in self.teleop]
+        self._engaged = False
+
+    def __bool__(self) -> bool:
+        return bool(self.teleop or self.estop)
+
+    def feed(self, mux: VelocityMux, elapsed: float) -> None:
+        """Publishes what the joystick says now and presses or releases the e-stop."""
+        pressed = any(spec.t <= elapsed + 1e-9 < spec.t + spec.duration_s for spec in self.estop)
+        if pressed != self._engaged:
+            (mux.engage if pressed else mux.release)("estop")
+            self._engaged = pressed
+        for i, spec in enumerate(self.teleop):
+            if spec.t <= elapsed + 1e-9 < spec.t + spec.duration_s and elapsed + 1e-9 >= self._next_publish[i]:
+                mux.publish("teleop", Twist(spec.vx, spec.wz))
+                # Whole periods from the burst's start: no drift, the same instants every run.
+                periods = math.floor((elapsed + 1e-9 - spec.t) * TELEOP_RATE_HZ) + 1
+                self._next_publish[i] = spec.t + periods / TELEOP_RATE_HZ
+
+
+def trace_line(tick: int, robot: SimRobot, root: py_trees.behaviour.Behaviour,
+               mux: Optional[VelocityMux] = None) -> str:
+    """One tick of the trace: tick, robot time, every node's status, the mux's active source
+    (``-``: none, the robot got zero; left out without a mux), the robot's pose."""
     statuses = "".join(_STATUS_CHAR[node.status] for node in root.iterate())
     pose = robot.pose()
-    return f"{tick} {robot.now():.3f} {statuses} {pose.x:+.4f} {pose.y:+.4f} {pose.yaw:+.4f}"
+    source = "" if mux is None else f" {mux.active or '-'}"
+    return f"{tick} {robot.now():.3f} {statuses}{source} {pose.x:+.4f} {pose.y:+.4f} {pose.yaw:+.4f}"
+
+
+def trace_sources(trace: list[str]) -> list[str]:
+    """The mux's active source on every tick of a trace written through a mux."""
+    return [line.split()[3] for line in trace if not line.startswith("#")]
 
 
 def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float = 10.0,
              time_limit_s: float = 180.0,
              on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
-             settle_s: float = 0.5, monitor: Optional[LatencyMonitor] = None) -> RunResult:
+             settle_s: float = 0.5, monitor: Optional[LatencyMonitor] = None,
+             inputs: Optional[ScriptedInputs] = None) -> RunResult:
     """Ticks ``root`` against ``robot`` until it succeeds, fails, or the time limit passes.
 
     Args:
         root: the tree (freshly built; it is set up here).
-        robot: the simulated robot.
+        robot: the simulated robot, or a :class:`behaviours.mux.VelocityMux` in front of it.
         tick_hz: ticks per simulated second.
         time_limit_s: simulated seconds before the runner stops the tree itself.
         on_tick: called after every tick with ``(tick, root)`` (e.g. to print the tree).
@@ -94,6 +148,7 @@ def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float
             robot's final state (stopped or not) is what the tree left it in.
         monitor: gets each tick's wall milliseconds (``tick``) and is handed to every
             leaf's ``setup(monitor=...)``; None: nothing is timed.
+        inputs: scripted joystick and e-stop (needs ``robot`` to be a mux).
 
     Returns:
         The :class:`RunResult`.
@@ -103,6 +158,10 @@ def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float
     if not (math.isfinite(time_limit_s) and time_limit_s > 0):
         raise ValueError(f"time_limit_s must be > 0, got {time_limit_s!r}")
     dt = 1.0 / tick_hz
+    mux = robot if isinstance(robot, VelocityMux) else None
+    if inputs and mux is None:
+        raise ValueError("scripted teleop/e-stop input needs the robot behind a VelocityMux")
+    start = robot.now()
     # Values from an earlier run in this process must not leak into this one.
     py_trees.blackboard.Blackboard.storage.clear()
     py_trees.trees.setup(root, monitor=monitor)
@@ -114,13 +173,17 @@ def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float
     error: Optional[str] = None
     max_ticks = int(math.ceil(time_limit_s * tick_hz - 1e-9))
     while True:
+        if mux is not None:
+            if inputs:
+                inputs.feed(mux, robot.now() - start)
+            mux.update()
         robot.step(dt)
         tick_start = time.perf_counter()
         root.tick_once()
         if monitor is not None:
             monitor.record("tick", (time.perf_counter() - tick_start) * 1e3)
         ticks += 1
-        trace.append(trace_line(ticks, robot, root))
+        trace.append(trace_line(ticks, robot, root, mux))
         if on_tick is not None:
             on_tick(ticks, root)
         failed = next((d for d in detects if d.failed), None)
@@ -195,6 +258,10 @@ def summarise(result: RunResult, robot: SimRobot, scenario: Scenario,
         "detector_errors": result.detector_errors,
         "detector_error": result.first_detector_error,
     }
+    if isinstance(robot, VelocityMux):
+        summary["mux_active_source"] = robot.active
+        # (robot time, source) each time the winner changed; None: nothing live, the robot got zero.
+        summary["mux_switches"] = [[round(t, 3), source] for t, source in robot.switches]
     if monitor is not None:
         latency = monitor.summary()
         summary["latency_ms"] = latency

@@ -24,13 +24,19 @@ File schema (YAML or JSON; every field but ``name`` and ``objects`` has a defaul
     query: red ball                  # optional: the user's words for the goal (VLM missions)
     success_radius_m: 1.0            # planar base-to-goal-centre distance that counts as reached
     time_limit_s: 180.0              # robot seconds the runner allows
+    teleop:                          # scripted joystick input, robot seconds from the start
+      - {t: 5.0, duration_s: 2.0, vx: 0.0, wz: 0.0}   # publishes at 10 Hz on the teleop source
+    estop:                           # scripted e-stop presses (the mux's estop lock)
+      - {t: 8.0, duration_s: 3.0}    # engaged for duration_s: every source silenced, robot still
 
 Ranges (checked before any world is built; see the README's "Limits and guarantees"):
 arena sides in [1, 200] m; the robot at least 0.4 m inside the walls; objects at least
 0.1 m inside; obstacles' footprints (turned by their yaw) inside the walls and at least
 0.3 m from the robot's start; yaw within +/-3600 degrees; object size factor in (0, 20];
 obstacle sides in (0, largest arena side], height in (0, 10] m; success radius in
-(0, 1000] m; time limit in (0, 86400] s; at most 200 objects and 200 obstacles; names of
+(0, 1000] m; time limit in (0, 86400] s; teleop and e-stop ``t`` in [0, time limit],
+``duration_s`` in (0, 86400], joystick ``vx`` in [-2, 2] m/s and ``wz`` in [-4, 4] rad/s (the
+base clamps further); at most 200 objects, 200 obstacles, 200 teleop and 200 e-stop windows; names of
 1-64 letters, digits, spaces, ``_``, ``.``, ``-``. Files are read within the limits of
 :mod:`sim.scenario_file` (size, YAML nodes, aliases, nesting).
 """
@@ -98,6 +104,25 @@ class ObstacleSpec:
 
 
 @dataclass(frozen=True)
+class TeleopSpec:
+    """A scripted joystick burst: publishes ``(vx, wz)`` at 10 Hz on the mux's teleop source
+    from ``t`` for ``duration_s`` robot seconds (``t`` counts from the episode's start)."""
+
+    t: float
+    duration_s: float
+    vx: float = 0.0
+    wz: float = 0.0
+
+
+@dataclass(frozen=True)
+class EStopSpec:
+    """A scripted e-stop: the mux's ``estop`` lock engaged from ``t`` for ``duration_s`` robot seconds."""
+
+    t: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole test world and what success means in it."""
 
@@ -111,6 +136,8 @@ class Scenario:
     query: Optional[str] = None
     success_radius_m: float = 1.0
     time_limit_s: float = 180.0
+    teleop: tuple[TeleopSpec, ...] = ()
+    estop: tuple[EStopSpec, ...] = ()
 
     def object(self, name: str) -> ObjectSpec:
         for spec in self.objects:
@@ -140,6 +167,9 @@ MAX_TEXT_CHARS = 1000
 NAME_PATTERN = re.compile(r"\w[\w .\-]{0,63}")
 #: Half the diagonal of the robot's footprint: an obstacle nearer the start than this covers it.
 ROBOT_RADIUS_M = 0.3
+#: Scripted joystick limits (m/s, rad/s): wide enough for any base, finite so nothing odd reaches one.
+TELEOP_MAX_VX = 2.0
+TELEOP_MAX_WZ = 4.0
 
 
 def _number(data: dict, key: str, where: str, default: Optional[float] = None, positive: bool = False,
@@ -261,7 +291,7 @@ def scenario_from_dict(data: Any) -> Scenario:
     """
     data = _mapping(data, "scenario")
     _check_keys(data, {"name", "description", "arena", "robot", "objects", "obstacles", "goal", "query",
-                       "success_radius_m", "time_limit_s"}, "scenario")
+                       "success_radius_m", "time_limit_s", "teleop", "estop"}, "scenario")
     name = _name(data.get("name"), "scenario.name")
     lo, hi = ARENA_RANGE_M
     arena_data = _mapping(data.get("arena", {}), "arena")
@@ -333,13 +363,39 @@ def scenario_from_dict(data: Any) -> Scenario:
     query = data.get("query")
     if query is not None and (not isinstance(query, str) or not query.strip() or len(query) > 200):
         raise ScenarioError("scenario.query: expected a non-empty string of at most 200 characters")
+    time_limit_s = _number(data, "time_limit_s", "scenario", 180.0, positive=True, high=TIME_LIMIT_MAX_S)
+    teleop, estop = _scripted_inputs(data, time_limit_s)
     return Scenario(name=name, description=_text(data.get("description", ""), "scenario.description"),
                     arena=arena, robot=robot, objects=tuple(objects), obstacles=tuple(obstacles), goal=goal,
                     query=query,
                     success_radius_m=_number(data, "success_radius_m", "scenario", 1.0, positive=True,
                                              high=SUCCESS_RADIUS_MAX_M),
-                    time_limit_s=_number(data, "time_limit_s", "scenario", 180.0, positive=True,
-                                         high=TIME_LIMIT_MAX_S))
+                    time_limit_s=time_limit_s, teleop=teleop, estop=estop)
+
+
+def _scripted_inputs(data: dict, time_limit_s: float) -> tuple[tuple[TeleopSpec, ...], tuple[EStopSpec, ...]]:
+    """The ``teleop`` and ``estop`` windows of a scenario mapping, validated.
+
+    Raises:
+        ScenarioError: naming the first offending field.
+    """
+    teleop = []
+    for i, item in enumerate(_list(data.get("teleop", []), "scenario.teleop")):
+        where = f"teleop[{i}]"
+        item = _mapping(item, where)
+        _check_keys(item, {"t", "duration_s", "vx", "wz"}, where)
+        teleop.append(TeleopSpec(t=_number(item, "t", where, low=0.0, high=time_limit_s),
+                                 duration_s=_number(item, "duration_s", where, positive=True, high=TIME_LIMIT_MAX_S),
+                                 vx=_number(item, "vx", where, 0.0, low=-TELEOP_MAX_VX, high=TELEOP_MAX_VX),
+                                 wz=_number(item, "wz", where, 0.0, low=-TELEOP_MAX_WZ, high=TELEOP_MAX_WZ)))
+    estop = []
+    for i, item in enumerate(_list(data.get("estop", []), "scenario.estop")):
+        where = f"estop[{i}]"
+        item = _mapping(item, where)
+        _check_keys(item, {"t", "duration_s"}, where)
+        estop.append(EStopSpec(t=_number(item, "t", where, low=0.0, high=time_limit_s),
+                               duration_s=_number(item, "duration_s", where, positive=True, high=TIME_LIMIT_MAX_S)))
+    return tuple(teleop), tuple(estop)
 
 
 def load_scenario_file(path: Union[str, Path]) -> Scenario:

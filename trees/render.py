@@ -2,8 +2,10 @@
 
 Why: a person watching a mission wants to see *what the robot is doing and why* at a glance.
 py_trees' unicode tree shows every node's status; on top of it this adds the mission phase
-(which of Search / Approach / Verify is active) and the few blackboard values that explain
-the robot's choices (what it detects, what it tracks, where it is heading).
+(which of Search / Approach / Verify is active), whose velocity reaches the motors (the
+velocity mux's active source: a joystick that took over, an e-stop holding the robot), and
+the few blackboard values that explain the robot's choices (what it detects, what it
+tracks, where it is heading).
 """
 
 from __future__ import annotations
@@ -72,6 +74,20 @@ def blackboard_values(declared: Iterable[keys.Key] = keys.ALL_KEYS) -> dict[str,
     return {key.name: _format(storage[key.name]) for key in declared if key.name in storage}
 
 
+def mux_line(mux: Any) -> str:
+    """The mux's state in one line: the active source, the live ones, the engaged locks.
+
+    Args:
+        mux: a :class:`behaviours.mux.VelocityMux` (anything with its ``status()``).
+    """
+    status = mux.status()
+    vx, wz = status["output"]
+    active = status["active"] or "none (zero)"
+    locks = ", ".join(status["locks"]) or "none"
+    live = ", ".join(status["live"]) or "none"
+    return f"mux: {active}  out=({vx:+.2f} m/s, {wz:+.2f} rad/s)  live: {live}  locks: {locks}"
+
+
 def render_status(root: py_trees.behaviour.Behaviour, header: str = "",
                   extra: Optional[Mapping[str, str]] = None, phase: Optional[str] = None) -> str:
     """The whole text view.
@@ -82,6 +98,9 @@ def render_status(root: py_trees.behaviour.Behaviour, header: str = "",
         extra: more ``name: value`` lines (e.g. the robot's pose and command).
         phase: the phase to show; default :func:`mission_phase`.
 
+    A tree run through a velocity mux (``root.mux``, set by the episode) gets the mux's line
+    under the phase.
+
     Returns:
         Multi-line text.
     """
@@ -90,6 +109,9 @@ def render_status(root: py_trees.behaviour.Behaviour, header: str = "",
     if phase is None and machine_phase is not None and root.status == py_trees.common.Status.RUNNING:
         phase = f"{machine_phase} (state machine)"
     lines.append(f"phase: {phase or mission_phase(root)}")
+    mux = getattr(root, "mux", None)
+    if mux is not None:
+        lines.append(mux_line(mux))
     lines.append(py_trees.display.unicode_tree(root, show_status=True).rstrip())
     values = blackboard_values()
     if extra:

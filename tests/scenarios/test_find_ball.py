@@ -56,7 +56,7 @@ def test_ball_behind_obstacle_is_hidden_from_every_start_heading():
 def test_ball_behind_obstacle_is_found_from_another_vantage_point():
     ep = episode("ball_behind_obstacle")
     assert ep.summary["outcome"] == "success"
-    path = [tuple(float(v) for v in line.split()[3:5]) for line in ep.result.trace[1:]]
+    path = [tuple(float(v) for v in line.split()[-3:-1]) for line in ep.result.trace[1:]]
     start = path[0]
     far_from_start = max(((x - start[0]) ** 2 + (y - start[1]) ** 2) ** 0.5 for x, y in path)
     assert far_from_start > 1.5, "the robot must have moved to another vantage point"
