@@ -135,8 +135,9 @@ def render_labelled(seed: int, width: int = 320, height: int = 240, min_pixels: 
         rgb = observation.rgb
         segmentation = robot.segmentation(observation)
         found = boxes_from_segmentation(segmentation, object_geoms(robot.geom_names), min_pixels, min_side_px)
-    class_of = {o.name: CLASS_NAMES.index(o.cls) for o in scenario.objects}
-    names = sorted(found)
+    # Kinds no detector knows are in the picture but get no label (they are background to YOLO).
+    class_of = {o.name: CLASS_NAMES.index(o.cls) for o in scenario.objects if o.cls in CLASS_NAMES}
+    names = sorted(n for n in found if n in class_of)
     return LabelledFrame(seed=seed, rgb=rgb, boxes=tuple((class_of[n], found[n][0]) for n in names),
                          object_ids=tuple(names))
 

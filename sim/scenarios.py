@@ -13,7 +13,8 @@ File schema (YAML or JSON; every field but ``name`` and ``objects`` has a defaul
     robot: {x: 0.0, y: 0.0, yaw_deg: 0.0}
     objects:                         # list, required (may be empty)
       - name: ball                   # unique str
-        class: sports ball           # one of OBJECT_CLASSES (COCO names)
+        class: sports ball           # one of OBJECT_CLASSES (COCO names), or a kind no
+                                     # detector knows (UNKNOWN_KINDS: fire extinguisher, traffic cone)
         color: red                   # a name in COLORS, or [r, g, b] in [0, 1]
         x: 2.0
         y: 0.5
@@ -64,6 +65,15 @@ OBJECT_CLASSES: dict[str, dict[str, Any]] = {
     "suitcase": {"shape": "box", "size": (0.17, 0.08, 0.24)},  # half-extents: upright
 }
 
+#: Object kinds the scene builder makes that carry *no* detector class (not COCO): the ground-truth
+#: detector and the dataset labeller never report them, so only a VLM can find them.
+UNKNOWN_KINDS: dict[str, dict[str, Any]] = {
+    "fire extinguisher": {"shape": "extinguisher", "size": (0.075, 0.24)},  # body radius, half-height
+    "traffic cone": {"shape": "cone", "size": (0.17, 0.5)},                  # base radius, height
+}
+#: Everything a scenario's object ``class`` may name.
+SCENE_KINDS: dict[str, dict[str, Any]] = {**OBJECT_CLASSES, **UNKNOWN_KINDS}
+
 COLORS: dict[str, tuple[float, float, float]] = {
     "red": (0.85, 0.1, 0.1),
     "green": (0.1, 0.7, 0.15),
@@ -80,7 +90,8 @@ COLORS: dict[str, tuple[float, float, float]] = {
 
 @dataclass(frozen=True)
 class ObjectSpec:
-    """One object the robot may detect (has a detector class)."""
+    """One object the robot may find: a detector class (``OBJECT_CLASSES``) or a kind only a VLM
+    knows (``UNKNOWN_KINDS``)."""
 
     name: str
     cls: str
@@ -320,8 +331,8 @@ def scenario_from_dict(data: Any) -> Scenario:
             raise ScenarioError(f"{where}.name: duplicate name {quote(obj_name)}")
         names.add(obj_name)
         cls = item.get("class")
-        if not isinstance(cls, str) or cls not in OBJECT_CLASSES:
-            raise ScenarioError(f"{where}.class: unknown class {quote(cls)} (known: {', '.join(OBJECT_CLASSES)})")
+        if not isinstance(cls, str) or cls not in SCENE_KINDS:
+            raise ScenarioError(f"{where}.class: unknown class {quote(cls)} (known: {', '.join(SCENE_KINDS)})")
         x = _number(item, "x", where, low=-hi, high=hi)
         y = _number(item, "y", where, low=-hi, high=hi)
         if abs(x) > half_w - 0.1 or abs(y) > half_d - 0.1:
@@ -467,6 +478,17 @@ _REGISTRY: dict[str, dict] = {
         "objects": _OTHER_BALLS + [_ball("red", 2.4, -2.2, "red")] + _DISTRACTORS,
         "goal": "red",
         "query": "red ball",
+    },
+    "extinguisher_in_room": {
+        "name": "extinguisher_in_room",
+        "description": "A red fire extinguisher (no detector class) by the far wall, an orange traffic cone "
+                       "and the usual distractors: only a VLM can find it.",
+        "robot": {"x": -2.5, "y": -0.5, "yaw_deg": 10.0},
+        "objects": [{"name": "extinguisher", "class": "fire extinguisher", "color": "red", "x": 2.2, "y": 0.9},
+                    {"name": "cone", "class": "traffic cone", "color": "orange", "x": 0.8, "y": -2.6}]
+                   + _DISTRACTORS,
+        "goal": "extinguisher",
+        "query": "red fire extinguisher",
     },
     "only_blue_ball": {
         "name": "only_blue_ball",

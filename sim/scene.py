@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import Iterable, Optional
 
-from sim.scenarios import OBJECT_CLASSES, ObjectSpec, ObstacleSpec, Scenario
+from sim.scenarios import SCENE_KINDS, ObjectSpec, ObstacleSpec, Scenario
 
 
 @dataclass(frozen=True)
@@ -57,11 +57,52 @@ def _f(values: Iterable[float]) -> str:
     return " ".join(f"{v:.6g}" for v in values)
 
 
+#: The dark parts of an extinguisher (valve, handle, hose) and the cone's reflective band.
+_DARK_RGBA = "0.06 0.06 0.07 1"
+_BAND_RGBA = "0.86 0.86 0.86 1"
+
+
+def _extinguisher_geoms(spec: ObjectSpec, r: float, hh: float) -> str:
+    """A fire extinguisher from primitives, in its body's frame (origin on the floor): a
+    cylinder body in the spec's colour with a rounded shoulder, a dark valve head and handle,
+    and a dark hose running from the valve down the side."""
+    n, rgba = spec.name, _f((*spec.color, 1.0))
+    return (f'<geom name="obj:{n}:0" type="cylinder" size="{r:.6g} {hh:.6g}" pos="0 0 {hh:.6g}" rgba="{rgba}"/>'
+            f'<geom name="obj:{n}:1" type="sphere" size="{0.98 * r:.6g}" pos="0 0 {2 * hh:.6g}" rgba="{rgba}"/>'
+            f'<geom name="obj:{n}:2" type="cylinder" size="{0.3 * r:.6g} {0.12 * hh:.6g}" '
+            f'pos="0 0 {2 * hh + 0.95 * r:.6g}" rgba="{_DARK_RGBA}"/>'
+            f'<geom name="obj:{n}:3" type="box" size="{0.9 * r:.6g} {0.12 * r:.6g} {0.05 * hh:.6g}" '
+            f'pos="{0.4 * r:.6g} 0 {2 * hh + 1.15 * r:.6g}" rgba="{_DARK_RGBA}"/>'
+            f'<geom name="obj:{n}:4" type="capsule" size="{0.12 * r:.6g}" '
+            f'fromto="{-0.3 * r:.6g} 0 {2 * hh + 0.9 * r:.6g} {-1.15 * r:.6g} 0 {0.9 * hh:.6g}" rgba="{_DARK_RGBA}"/>')
+
+
+def _cone_geoms(spec: ObjectSpec, base_r: float, height: float, tiers: int = 6) -> str:
+    """A traffic cone without a mesh: a flat square foot and a stack of cylinders narrowing
+    upwards in the spec's colour, one of them a white reflective band."""
+    n, rgba = spec.name, _f((*spec.color, 1.0))
+    foot = 0.03 * height
+    geoms = [f'<geom name="obj:{n}:0" type="box" size="{1.15 * base_r:.6g} {1.15 * base_r:.6g} {foot / 2:.6g}" '
+             f'pos="0 0 {foot / 2:.6g}" rgba="{rgba}"/>']
+    tier_h = (height - foot) / tiers
+    for i in range(tiers):
+        radius = base_r * (1.0 - 0.8 * (i + 0.5) / tiers)
+        colour = _BAND_RGBA if i == tiers // 2 else rgba
+        geoms.append(f'<geom name="obj:{n}:{i + 1}" type="cylinder" size="{radius:.6g} {tier_h / 2:.6g}" '
+                     f'pos="0 0 {foot + (i + 0.5) * tier_h:.6g}" rgba="{colour}"/>')
+    return "".join(geoms)
+
+
 def _object_geoms(spec: ObjectSpec) -> str:
-    cls = OBJECT_CLASSES[spec.cls]
+    cls = SCENE_KINDS[spec.cls]
     rgba = _f((*spec.color, 1.0))
     s = spec.size
     shape = cls["shape"]
+    if shape in ("extinguisher", "cone"):
+        a, b = cls["size"][0] * s, cls["size"][1] * s
+        geoms = _extinguisher_geoms(spec, a, b) if shape == "extinguisher" else _cone_geoms(spec, a, b)
+        return (f'<body name="obj:{spec.name}" pos="{_f((spec.x, spec.y, 0.0))}" '
+                f'euler="0 0 {math.radians(spec.yaw_deg):.6g}">{geoms}</body>')
     if shape == "sphere":
         r = cls["size"][0] * s
         return (f'<body name="obj:{spec.name}" pos="{_f((spec.x, spec.y, r))}">'

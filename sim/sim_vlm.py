@@ -100,6 +100,8 @@ NOUN_WORDS = {
     "bottle": "bottle", "flask": "bottle",
     "cup": "cup", "mug": "cup",
     "suitcase": "suitcase", "luggage": "suitcase", "case": "suitcase", "bag": "suitcase",
+    # Kinds no detector knows: only a VLM can name them.
+    "extinguisher": "fire extinguisher", "cone": "traffic cone", "pylon": "traffic cone",
 }
 
 
@@ -155,6 +157,7 @@ COLOUR_NEIGHBOURS = {
 #: Classes a model takes for each other when the object is far and small.
 CLASS_LOOKALIKES = {
     "sports ball": ("cup",), "cup": ("sports ball", "bottle"), "bottle": ("cup",), "suitcase": ("cup",),
+    "fire extinguisher": ("bottle",), "traffic cone": ("bottle",),
 }
 
 #: The box convention closest to each family's native answer (``box_format`` attribute; the

@@ -16,6 +16,7 @@ import numpy as np
 
 from perception.types import Box, Detection, Observation
 from sim.robot import SimRobot
+from sim.scenarios import OBJECT_CLASSES
 
 _OBJ_GEOM = re.compile(r"^obj:(?P<name>.+):\d+$")
 
@@ -96,7 +97,8 @@ class GroundTruthDetector:
         self.min_pixels = min_pixels
         self.min_side_px = min_side_px
         self._geom_to_object = object_geoms(robot.geom_names)
-        self._class_of = {o.name: o.cls for o in robot.scenario.objects}
+        # Kinds no detector knows (a fire extinguisher, a traffic cone) carry no class: never reported.
+        self._class_of = {o.name: o.cls for o in robot.scenario.objects if o.cls in OBJECT_CLASSES}
         self.class_names = sorted(set(self._class_of.values())) if classes is None else list(classes)
 
     def detect(self, image: np.ndarray) -> list[Detection]:
