@@ -108,3 +108,21 @@ def test_in_an_episode_every_command_reaches_the_robot_from_the_mux():
     assert [s for _, s in episode.summary["mux_switches"]][0] == "mission"
     sources = set(line.split()[3] for line in episode.result.trace[1:])
     assert "mission" in sources and sources <= {"mission", "-"}
+
+
+def test_the_text_view_shows_who_drives():
+    import py_trees
+
+    from trees.render import mux_line, render_status
+
+    robot = BareRobot()
+    mux = VelocityMux(robot)
+    mux.publish("teleop", Twist(0.2, -0.1))
+    mux.publish("mission", Twist(0.4, 0.0))
+    root = py_trees.behaviours.Running(name="Mission")
+    root.mux = mux
+    line = mux_line(mux)
+    assert line.startswith("mux: teleop") and "live: mission, teleop" in line and "locks: none" in line
+    mux.engage("estop")
+    shown = render_status(root).splitlines()
+    assert shown[1].startswith("mux: none (zero)") and shown[1].endswith("locks: estop")
