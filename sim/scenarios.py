@@ -69,7 +69,7 @@ OBJECT_CLASSES: dict[str, dict[str, Any]] = {
 #: detector and the dataset labeller never report them, so only a VLM can find them.
 UNKNOWN_KINDS: dict[str, dict[str, Any]] = {
     "fire extinguisher": {"shape": "extinguisher", "size": (0.075, 0.24)},  # body radius, half-height
-    "traffic cone": {"shape": "cone", "size": (0.17, 0.5)},                  # base radius, height
+    "traffic cone": {"shape": "cone", "size": (0.12, 0.42)},                 # base radius, height
 }
 #: Everything a scenario's object ``class`` may name.
 SCENE_KINDS: dict[str, dict[str, Any]] = {**OBJECT_CLASSES, **UNKNOWN_KINDS}

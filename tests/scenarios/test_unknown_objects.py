@@ -98,6 +98,13 @@ def test_a_sentence_to_a_fire_extinguisher_reaches_it_through_the_vlm_only_patte
     assert again.result.trace == first.result.trace  # deterministic per seed
 
 
+def test_a_sentence_to_the_traffic_cone_succeeds_too():
+    world = scenario_from_dict({**scenario_definition(SCENARIO), "name": "cone_goal", "goal": "cone",
+                                "query": "orange traffic cone"})
+    summary = ask_episode("find the orange traffic cone", world, seed=0, detector="truth").summary
+    assert summary["pattern"] == "vlm_only" and summary["outcome"] == "success"
+
+
 def test_following_a_fire_extinguisher_is_refused_and_nothing_moves():
     summary = ask_episode("follow the fire extinguisher", SCENARIO, seed=0).summary
     assert summary["command"] == "stop" and not summary["verdict"]["accepted"]
