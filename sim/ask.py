@@ -18,6 +18,7 @@ import sys
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 from perception.llm_tools import OpenAILlmSettings, OpenAIToolsBackend, ToolCallClient, ToolVerdict
+from sim.watch import tree_watcher
 
 #: The commands of ``treehound ask --table``; the last two must never move the robot.
 TABLE_COMMANDS = ("Follow the ball.", "Can you chase the dog?", "Follow my backpack.", "Stop right there.",
@@ -206,7 +207,6 @@ def cmd_ask(ns: argparse.Namespace) -> int:
     """Runs ``treehound ask``. Bad input raises ``sim.cli.UsageError`` (one line, exit 2)."""
     from sim.cli import UsageError
     from sim.scenarios import get_scenario
-    from trees.render import render_status
 
     # The verdict is printed on stdout; the refusal log would repeat it on stderr.
     logging.getLogger("perception.llm_tools").addHandler(logging.NullHandler())
@@ -251,40 +251,19 @@ def cmd_ask(ns: argparse.Namespace) -> int:
             if ns.json:
                 print(json.dumps(rows, sort_keys=True))
             return 0
-        return _ask_one(ns, scenario, options, render_status)
+        return _ask_one(ns, scenario, options)
     finally:
         if memory is not None:
             memory.close()
 
 
-def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict, render_status: Callable[..., str]) -> int:
-    state: dict[str, Any] = {"last": None}
-
+def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict) -> int:
     def on_verdict(verdict: ToolVerdict) -> None:
         if not (ns.json and ns.quiet):
             print(f">>> {ns.sentence!r}  (LLM: {ns.llm}{', SIMULATION' if ns.llm == 'sim' else ''})")
             print(describe_verdict(verdict), flush=True)
 
-    def on_tick(tick: int, root) -> None:
-        if ns.quiet:
-            return
-        signature = tuple(node.status for node in root.iterate())
-        due = (tick % ns.every == 0) if ns.every else signature != state["last"]
-        state["last"] = signature
-        if due:
-            robot = state["robot"]
-            pose, cmd = robot.pose(), robot.last_command
-            extra = {"robot": f"({pose.x:+.2f}, {pose.y:+.2f}) yaw {pose.yaw:+.2f} rad",
-                     "cmd_vel": f"vx {cmd.vx:+.2f} m/s, wz {cmd.wz:+.2f} rad/s"}
-            print(render_status(root, header=f"--- tick {tick}  t={robot.now():.1f}s  [{scenario.name}]",
-                                extra=extra), flush=True)
-
-    def robot_factory(sc, seed):
-        from sim.robot import SimRobot
-
-        robot = SimRobot(sc, seed=seed)
-        state["robot"] = robot
-        return robot
+    on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
 
     episode = ask_episode(ns.sentence, scenario, seed=ns.seed, on_verdict=on_verdict, on_tick=on_tick,
                           robot_factory=robot_factory, **options)

@@ -211,8 +211,8 @@ def _cmd_scenarios() -> int:
 def _cmd_run(ns: argparse.Namespace) -> int:
     from sim.episode import DEFAULT_DETECTOR, run_episode
     from sim.scenarios import get_scenario
+    from sim.watch import tree_watcher
     from trees.loader import DEFAULT_TREE, resolve
-    from trees.render import render_status
 
     tree = ns.tree or DEFAULT_TREE
     if ns.every < 0:
@@ -250,28 +250,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
             raise UsageError("the ideal simulated VLM answers in the canonical format only")
         vlm_options["family"] = ns.vlm_family
     detector = ns.detector or DEFAULT_DETECTOR
-    state: dict[str, Any] = {"last": None}
-
-    def on_tick(tick: int, root) -> None:
-        if ns.quiet:
-            return
-        signature = tuple(node.status for node in root.iterate())
-        due = (tick % ns.every == 0) if ns.every else signature != state["last"]
-        state["last"] = signature
-        if due:
-            robot = state["robot"]
-            pose, cmd = robot.pose(), robot.last_command
-            extra = {"robot": f"({pose.x:+.2f}, {pose.y:+.2f}) yaw {pose.yaw:+.2f} rad",
-                     "cmd_vel": f"vx {cmd.vx:+.2f} m/s, wz {cmd.wz:+.2f} rad/s"}
-            print(render_status(root, header=f"--- tick {tick}  t={robot.now():.1f}s  [{scenario.name}]",
-                                extra=extra), flush=True)
-
-    def robot_factory(sc, seed):
-        from sim.robot import SimRobot
-
-        robot = SimRobot(sc, seed=seed)
-        state["robot"] = robot
-        return robot
+    on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
 
     memory = None
     if ns.memory is not None:

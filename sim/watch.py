@@ -1,0 +1,51 @@
+"""Watching a mission: print the tree as it runs, the way ``treehound run`` and ``ask`` show it.
+
+Why: a person watching a mission wants the tree whenever its statuses change (or every N
+ticks), with the robot's pose and velocity command beside it. Both commands that run a
+mission print the same view, so it is made in one place.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import py_trees
+
+
+def tree_watcher(scenario_name: str, quiet: bool, every: int
+                 ) -> tuple[Callable[[int, py_trees.behaviour.Behaviour], None], Callable[[Any, int], Any]]:
+    """An ``on_tick`` callback that prints the tree, and the robot factory it reads the robot from.
+
+    Args:
+        scenario_name: shown in each header line.
+        quiet: print nothing.
+        every: print every N ticks; 0 prints whenever a status changes.
+
+    Returns:
+        ``(on_tick, robot_factory)`` for :func:`sim.episode.run_episode`.
+    """
+    from sim.robot import SimRobot
+    from trees.render import render_status
+
+    state: dict[str, Any] = {"last": None, "robot": None}
+
+    def on_tick(tick: int, root: py_trees.behaviour.Behaviour) -> None:
+        if quiet:
+            return
+        signature = tuple(node.status for node in root.iterate())
+        due = (tick % every == 0) if every else signature != state["last"]
+        state["last"] = signature
+        if due:
+            robot = state["robot"]
+            pose, cmd = robot.pose(), robot.last_command
+            extra = {"robot": f"({pose.x:+.2f}, {pose.y:+.2f}) yaw {pose.yaw:+.2f} rad",
+                     "cmd_vel": f"vx {cmd.vx:+.2f} m/s, wz {cmd.wz:+.2f} rad/s"}
+            print(render_status(root, header=f"--- tick {tick}  t={robot.now():.1f}s  [{scenario_name}]",
+                                extra=extra), flush=True)
+
+    def robot_factory(scenario: Any, seed: int) -> SimRobot:
+        robot = SimRobot(scenario, seed=seed)
+        state["robot"] = robot
+        return robot
+
+    return on_tick, robot_factory
