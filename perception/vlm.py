@@ -124,15 +124,20 @@ class PendingAnswer:
         stats: counters to update.
         deadline: robot-clock time after which the request counts as timed out.
         clock: the robot's clock.
+        monitor: optional latency recorder (``perception.latency.LatencyMonitor``): gets the
+            robot-clock milliseconds from submit to answer as ``vlm_time_to_answer``.
     """
 
-    def __init__(self, request: RawRequest, parse, fail, stats: VlmStats, deadline: float, clock) -> None:
+    def __init__(self, request: RawRequest, parse, fail, stats: VlmStats, deadline: float, clock,
+                 monitor=None) -> None:
         self._request = request
         self._parse = parse
         self._fail = fail
         self._stats = stats
         self.deadline = deadline
         self._clock = clock
+        self._monitor = monitor
+        self._submitted_at = clock()
         self._answer = None
         self.cancelled = False
 
@@ -148,6 +153,8 @@ class PendingAnswer:
                 answer = self._fail(f"VLM unavailable: {error}", "")
             if answer.rejected:
                 self._stats.reject(answer.rejected)
+            if self._monitor is not None:  # robot-clock time to answer, for monitoring only
+                self._monitor.record("vlm_time_to_answer", (self._clock() - self._submitted_at) * 1e3)
             self._answer = answer
             return answer
         if self._clock() >= self.deadline:
@@ -228,6 +235,8 @@ class Vlm:
         verify_padding: fraction of the box added on each side of a verify crop.
         trust: when verify questions carry a control question and when the VLM is
             distrusted (``perception.vlm_trust``); the record is :attr:`trust`.
+        monitor: optional latency recorder (``perception.latency``): time to answer (robot
+            clock) per question, and an HTTP backend's wall round trips.
 
     Raises:
         ValueError: a non-positive timeout, an unknown box format or family.
@@ -235,7 +244,7 @@ class Vlm:
 
     def __init__(self, backend: VlmBackend, clock, timeout_s: float = 20.0,
                  limits: ValidationLimits = ValidationLimits(), verify_padding: float = 0.15,
-                 trust: TrustPolicy = TrustPolicy()) -> None:
+                 trust: TrustPolicy = TrustPolicy(), monitor=None) -> None:
         if not (math.isfinite(timeout_s) and timeout_s > 0):
             raise ValueError(f"VLM timeout_s must be > 0, got {timeout_s!r}")
         if backend.box_format not in BOX_FORMATS:
@@ -248,6 +257,9 @@ class Vlm:
         self.verify_padding = verify_padding
         self.stats = VlmStats()
         self.trust = TrustRecord(policy=trust)
+        self.monitor = monitor
+        if monitor is not None and hasattr(backend, "monitor"):
+            backend.monitor = monitor  # an HTTP backend times its round trips
 
     def locate(self, image: np.ndarray, description: str) -> PendingAnswer:
         """Asks where ``description`` is in ``image``; the answer's box is in ``image``'s pixels."""
@@ -259,7 +271,8 @@ class Vlm:
         return PendingAnswer(request,
                              lambda text: parse_locate(text, box_format, w, h, limits, scale, family=family,
                                                        description=description),
-                             locate_rejection, self.stats, self.clock() + self.timeout_s, self.clock)
+                             locate_rejection, self.stats, self.clock() + self.timeout_s, self.clock,
+                             self.monitor)
 
     def verify(self, image: np.ndarray, box: Box, description: str) -> "PendingAnswer | ControlledAnswer":
         """Asks whether the (padded) crop of ``box`` in ``image`` is ``description``.
@@ -288,4 +301,5 @@ class Vlm:
                 return verify_rejection("untrusted: this VLM said yes to control questions", text)
             return answer
 
-        return PendingAnswer(request, parse, verify_rejection, self.stats, self.clock() + self.timeout_s, self.clock)
+        return PendingAnswer(request, parse, verify_rejection, self.stats, self.clock() + self.timeout_s, self.clock,
+                             self.monitor)

@@ -46,6 +46,7 @@ import os
 import queue
 import re
 import threading
+import time
 import urllib.error
 import urllib.request
 from concurrent.futures import Future
@@ -370,6 +371,8 @@ class OpenAIVlmBackend:
         self._format_rung = 0 if settings.json_mode else RESPONSE_FORMATS.index("none")
         self.http_calls = 0
         self.adaptations: list[str] = []
+        #: Optional per-stage latency recorder (``perception.latency``): gets ``vlm_round_trip`` wall ms.
+        self.monitor = None
 
     # ------------------------------------------------------------------ what is sent
 
@@ -451,6 +454,15 @@ class OpenAIVlmBackend:
                     return True
             return False
 
+    def _timed_complete(self, kind: str, prompt: str, data_url: str) -> str:
+        # Measured for monitoring only (perf_counter); nothing is decided on it.
+        start = time.perf_counter()
+        try:
+            return self._complete(kind, prompt, data_url)
+        finally:
+            if self.monitor is not None:
+                self.monitor.record("vlm_round_trip", (time.perf_counter() - start) * 1e3)
+
     def _complete(self, kind: str, prompt: str, data_url: str) -> str:
         transport_tries = 1 + self.settings.retries
         resends = len(TOKEN_PARAMS) + len(RESPONSE_FORMATS)  # each lesson is learnt once per backend
@@ -491,7 +503,7 @@ class OpenAIVlmBackend:
             x2, y2 = int(math.ceil(region.x2)), int(math.ceil(region.y2))
             image = image[y1:max(y2, y1 + 1), x1:max(x2, x1 + 1)]
         data_url, sent_size, scale = encode_image(image, self.settings.max_image_side, self.settings.jpeg_quality)
-        future = self._workers.submit(self._complete, kind, prompt, data_url)
+        future = self._workers.submit(self._timed_complete, kind, prompt, data_url)
         return _HttpRequest(future), sent_size, scale
 
     def close(self) -> None:

@@ -120,7 +120,7 @@ def check_detector_class(detector: Any, target_class: Optional[str]) -> None:
 
 
 def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[str, Any]] = None,
-             timeout_s: float = 20.0) -> Vlm:
+             timeout_s: float = 20.0, monitor: Optional[LatencyMonitor] = None) -> Vlm:
     """Builds the VLM client: ``"sim"`` (the simulated VLM) or ``"openai"`` (an HTTP server).
 
     Args:
@@ -132,6 +132,7 @@ def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[st
             and ``model``). The simulated VLM's profile defaults to :data:`DEFAULT_VLM_PROFILE`
             and its family to :data:`DEFAULT_VLM_FAMILY`.
         timeout_s: robot seconds a request may take.
+        monitor: per-stage latency: VLM time to answer (robot clock) and HTTP round trips.
 
     Raises:
         ValueError: unknown kind or bad options.
@@ -146,7 +147,7 @@ def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[st
         backend = OpenAIVlmBackend(OpenAIVlmSettings.from_env(**options))
     else:
         raise ValueError(f"unknown VLM {kind!r} (known: {', '.join(VLMS)})")
-    return Vlm(backend, robot.now, timeout_s=timeout_s)
+    return Vlm(backend, robot.now, timeout_s=timeout_s, monitor=monitor)
 
 
 def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int = 0, detector: str = DEFAULT_DETECTOR,
@@ -204,7 +205,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         if not isinstance(det, GroundTruthDetector):
             check_detector_class(det, args.get("base_class") or (
                 None if "query" in args or scenario.query is not None else args.get("target_class", target_class)))
-        client = make_vlm(vlm, robot, vlm_seed, vlm_options, vlm_timeout_s)
+        client = make_vlm(vlm, robot, vlm_seed, vlm_options, vlm_timeout_s, monitor)
         # The tree gets the mux, never the bare robot: its leaves publish to the mission source,
         # the scripted joystick to teleop, and only the mux calls the robot's command().
         mux = robot if isinstance(robot, VelocityMux) else VelocityMux(robot)

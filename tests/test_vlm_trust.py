@@ -167,3 +167,27 @@ def test_a_lying_server_never_makes_the_robot_stop_at_the_blue_ball(yes_server):
     assert summary["outcome"] != "false_success"
     assert summary["vlm_distrusted"] is True and summary["vlm_control_yes"] >= 2
     assert summary["stopped"]
+    # The VLM stages of the per-stage latency: wall round trips of the HTTP backend, robot-clock time to answer.
+    stages = summary["latency_ms"]
+    assert stages["vlm_round_trip"]["n"] >= 4 and stages["vlm_time_to_answer"]["n"] >= 4
+    for stage in ("vlm_round_trip", "vlm_time_to_answer"):
+        assert 0 <= stages[stage]["median"] <= stages[stage]["p95"]
+
+
+def test_time_to_answer_is_recorded_in_robot_time():
+    from perception.latency import LatencyMonitor
+
+    class Later(RuleBackend):
+        def submit(self, kind, prompt, image, region):
+            request, size, scale = super().submit(kind, prompt, image, region)
+            request.done = lambda: clock[0] >= 2.5
+            return request, size, scale
+
+    clock = [1.0]
+    monitor = LatencyMonitor()
+    vlm = Vlm(Later(lambda d: d == "red ball"), lambda: clock[0], monitor=monitor, trust=TrustPolicy(enabled=False))
+    pending = vlm.verify(FRAME, BOX, "red ball")
+    assert pending.poll() is None
+    clock[0] = 3.0
+    assert pending.poll().match
+    assert monitor.summary()["vlm_time_to_answer"]["median"] == pytest.approx(2000.0)
