@@ -41,6 +41,28 @@ MODEL_FAMILY_PRESETS: tuple[tuple[str, str], ...] = (
     ("qwen-vl", "qwen2-vl"),
 )
 
+#: Box conventions the ``canonical`` family can be asked for (``xyxy_pixels``: pixels of the image sent).
+BOX_FORMATS = {
+    "xyxy_norm": "x1, y1, x2, y2 as fractions of the image width and height, each between 0 and 1",
+    "xyxy_1000": "x1, y1, x2, y2 on a 0-1000 grid over the image width and height",
+    "yxyx_1000": "y_min, x_min, y_max, x_max on a 0-1000 grid over the image height and width",
+    "xyxy_pixels": "x1, y1, x2, y2 in pixels of the image",
+}
+
+#: Model-name fragments -> box convention; first match wins (see :func:`box_format_for_model`).
+MODEL_BOX_PRESETS: tuple[tuple[str, str], ...] = (
+    ("paligemma", "yxyx_1000"),
+    ("gemma", "yxyx_1000"),
+    ("qwen2.5-vl", "xyxy_pixels"),
+    ("qwen2_5_vl", "xyxy_pixels"),
+    ("qwen3-vl", "xyxy_1000"),
+    ("qwen-vl", "xyxy_1000"),
+    ("qwen2-vl", "xyxy_1000"),
+    ("gpt-4", "xyxy_norm"),
+    ("gpt-5", "xyxy_norm"),
+    ("llava", "xyxy_norm"),
+)
+
 #: Qwen2/2.5-VL: a side is a multiple of patch 14 x merge 2.
 QWEN_VL_FACTOR = 28
 #: qwen-vl-utils and the checkpoints' preprocessor_config.json (4 and 16384 visual tokens).
@@ -55,6 +77,15 @@ def family_for_model(model: str, default: str = "canonical") -> str:
     for fragment, family in MODEL_FAMILY_PRESETS:
         if fragment in name:
             return family
+    return default
+
+
+def box_format_for_model(model: str, default: str = "xyxy_norm") -> str:
+    """The box convention a model family answers in, from its name (a documented preset table)."""
+    name = model.lower()
+    for fragment, box_format in MODEL_BOX_PRESETS:
+        if fragment in name:
+            return box_format
     return default
 
 
@@ -112,12 +143,10 @@ def locate_prompt(description: str, family: str, box_format: str = "xyxy_norm") 
         description: what to find ("red ball").
         family: one of :data:`FAMILIES`.
         box_format: the box convention asked for by the ``canonical`` family
-            (``perception.vlm_parse.BOX_FORMATS``); native families answer in their own.
+            (:data:`BOX_FORMATS`); native families answer in their own.
     """
     check_family(family)
     if family == "canonical":
-        from perception.vlm_parse import BOX_FORMATS  # the canonical shape is the parser's own
-
         return (f"Find {description} in the image. Reply with one JSON object and nothing else: "
                 f'{{"found": true, "box": [a, b, c, d]}} where the box is {BOX_FORMATS[box_format]}, '
                 f'or {{"found": false, "box": null}} if it is not visible.')

@@ -55,28 +55,8 @@ from typing import Any, Iterable, Optional, Union
 
 from perception.types import Box
 from perception.vlm_extract import ExtractLimits, Extraction, extract, no_json_reason
-from perception.vlm_families import FAMILIES, smart_resize
-
-BOX_FORMATS = {
-    "xyxy_norm": "x1, y1, x2, y2 as fractions of the image width and height, each between 0 and 1",
-    "xyxy_1000": "x1, y1, x2, y2 on a 0-1000 grid over the image width and height",
-    "yxyx_1000": "y_min, x_min, y_max, x_max on a 0-1000 grid over the image height and width",
-    "xyxy_pixels": "x1, y1, x2, y2 in pixels of the image",
-}
-
-#: Model-name fragments -> box convention; first match wins (see :func:`box_format_for_model`).
-MODEL_BOX_PRESETS: tuple[tuple[str, str], ...] = (
-    ("paligemma", "yxyx_1000"),
-    ("gemma", "yxyx_1000"),
-    ("qwen2.5-vl", "xyxy_pixels"),
-    ("qwen2_5_vl", "xyxy_pixels"),
-    ("qwen3-vl", "xyxy_1000"),
-    ("qwen-vl", "xyxy_1000"),
-    ("qwen2-vl", "xyxy_1000"),
-    ("gpt-4", "xyxy_norm"),
-    ("gpt-5", "xyxy_norm"),
-    ("llava", "xyxy_norm"),
-)
+from perception.vlm_families import (BOX_FORMATS, FAMILIES, MODEL_BOX_PRESETS,  # noqa: F401  (re-exported)
+                                      box_format_for_model, smart_resize)
 
 #: Family -> how its JSON boxes are read (``canonical`` uses the configured box format).
 FAMILY_JSON_CONVENTION = {
@@ -91,15 +71,6 @@ FAMILY_JSON_CONVENTION = {
 BOX_KEYS = ("box", "bbox_2d", "box_2d", "bbox")
 #: Keys under which models name what a box holds.
 LABEL_KEYS = ("label", "name", "object", "description")
-
-
-def box_format_for_model(model: str, default: str = "xyxy_norm") -> str:
-    """The box convention a model family answers in, from its name (a documented preset table)."""
-    name = model.lower()
-    for fragment, box_format in MODEL_BOX_PRESETS:
-        if fragment in name:
-            return box_format
-    return default
 
 
 # --------------------------------------------------------------------------- answers

@@ -204,8 +204,8 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
 
 
 def cmd_ask(ns: argparse.Namespace) -> int:
-    """Runs ``treehound ask``. Bad input raises ``sim.cli.UsageError`` (one line, exit 2)."""
-    from sim.cli import UsageError
+    """Runs ``treehound ask``. Bad input raises ``sim.usage.UsageError`` (one line, exit 2)."""
+    from sim.usage import UsageError
     from sim.scenarios import get_scenario
 
     # The verdict is printed on stdout; the refusal log would repeat it on stderr.

@@ -35,11 +35,9 @@ import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
+from sim.usage import UsageError
+
 DEFAULT_SCENARIO = "ball_behind_robot"
-
-
-class UsageError(ValueError):
-    """Bad command-line input."""
 
 
 class MissionError(Exception):
