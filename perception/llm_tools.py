@@ -40,7 +40,6 @@ from __future__ import annotations
 import http.client
 import json
 import logging
-import math
 import os
 import urllib.error
 import urllib.request
@@ -49,6 +48,7 @@ from typing import Any, Mapping, Optional, Protocol, Sequence
 
 import jsonschema
 
+from perception.chat_server import check_chat_server
 from perception.vlm_extract import bracket_structure, extract, no_json_reason, value_depth
 from perception.vlm_openai import TOKEN_PARAMS, refuses_token_param
 
@@ -407,16 +407,7 @@ class OpenAILlmSettings:
     max_tokens: int = 256
 
     def __post_init__(self) -> None:
-        if not self.base_url.startswith(("http://", "https://")):
-            raise ValueError(f"LLM base URL must start with http:// or https://, got {self.base_url!r}")
-        if not self.model:
-            raise ValueError("LLM model name is empty (set TREEHOUND_LLM_MODEL or pass --llm-model)")
-        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
-            raise ValueError(f"timeout_s must be > 0, got {self.timeout_s!r}")
-        if self.retries < 0:
-            raise ValueError("retries must be >= 0")
-        if self.max_tokens < 1:
-            raise ValueError(f"max_tokens must be >= 1, got {self.max_tokens!r}")
+        check_chat_server("LLM", self.base_url, self.model, self.timeout_s, self.retries, self.max_tokens)
 
     @staticmethod
     def from_env(base_url: Optional[str] = None, model: Optional[str] = None, **overrides) -> "OpenAILlmSettings":

@@ -55,6 +55,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
+from perception.chat_server import check_chat_server
 from perception.types import Box
 from perception.vlm import VlmUnavailable
 from perception.vlm_families import check_family, family_for_model
@@ -127,20 +128,11 @@ class OpenAIVlmSettings:
     token_param: str = "max_tokens"
 
     def __post_init__(self) -> None:
-        if not self.base_url.startswith(("http://", "https://")):
-            raise ValueError(f"VLM base URL must start with http:// or https://, got {self.base_url!r}")
-        if not self.model:
-            raise ValueError("VLM model name is empty (set TREEHOUND_VLM_MODEL or pass --vlm-model)")
+        check_chat_server("VLM", self.base_url, self.model, self.timeout_s, self.retries, self.max_tokens)
         if self.box_format and self.box_format not in BOX_FORMATS:
             raise ValueError(f"unknown box format {self.box_format!r} (known: {', '.join(BOX_FORMATS)})")
         if self.family:
             check_family(self.family)
-        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
-            raise ValueError(f"timeout_s must be > 0, got {self.timeout_s!r}")
-        if self.retries < 0:
-            raise ValueError("retries must be >= 0")
-        if self.max_tokens < 1:
-            raise ValueError(f"max_tokens must be >= 1, got {self.max_tokens!r}")
         if self.token_param not in TOKEN_PARAMS:
             raise ValueError(f"token_param must be one of {', '.join(TOKEN_PARAMS)}, got {self.token_param!r}")
 
