@@ -13,7 +13,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.robot import Robot
-from perception.memory import MemoryWriteError, Observation, SpatialMemory
+from perception.memory import MemoryRecord, MemoryWriteError, SpatialMemory
 from perception.types import Verdict
 
 
@@ -44,7 +44,7 @@ class Remember(py_trees.behaviour.Behaviour):
         self.description = description
         self.label = label
         self.frame = frame
-        self.stored: list[Observation] = []
+        self.stored: list[MemoryRecord] = []
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.VERDICT)
         keys.register(self.blackboard, keys.VERIFIED_POINTS)

@@ -1,43 +1,8 @@
-"""Spatial memory: what was seen where, kept in one SQLite file across missions.
+"""The SQLite store of the spatial memory (:class:`SpatialMemory`); see :mod:`perception.memory`.
 
-Why: a robot that verified the red ball ten minutes ago should go back to where it was
-instead of searching blindly. The memory is an embedded SQLite database (one file, WAL
-mode, no server), so it survives the process and a crash: every observation whose write
-returned is in the file, and a reopened file passes ``PRAGMA integrity_check``.
-
-What is kept per observation: a label (the detector class), a description (the user's
-words, e.g. "red ball"), a world position and its frame, the robot-clock stamp, the source
-(``yolo`` sighting or ``vlm_verified``), a confidence, and a stale flag ("looked there, it
-was gone"). Descriptions are stored once each with their text embedding
-(``perception.text_similarity``), so a text query compares the query against the distinct
-descriptions, not against every observation.
-
-Queries:
-
-* :meth:`SpatialMemory.query_text` — best matches for words, recency-weighted:
-  ``score = similarity * 0.5 ** (age / half_life_s)``.
-* :meth:`SpatialMemory.query_near` — what is within ``r`` metres of a point (a grid index
-  of 1 m cells; no SQLite extension needed).
-* :meth:`SpatialMemory.latest_verified` — the latest VLM-verified, not-stale sighting of a
-  description: among the descriptions within ``margin`` of the best match.
-
-The file is checked before anything is written: a file that is not SQLite, a SQLite file
-of another application, or one written by a newer schema than this code knows raises
-:class:`MemoryFileError` and is left untouched. Older schemas are migrated in place, one
-step at a time (:data:`MIGRATIONS`).
-
-Several processes may share one file (two robots' processes, a mission beside a query
-tool). SQLite serialises their writes (``BEGIN IMMEDIATE``, with a busy timeout); a
-description another process inserted first is found, not inserted twice; and the cached
-descriptions and their embeddings are refreshed whenever ``PRAGMA data_version`` says
-another connection committed, so text recall and :meth:`SpatialMemory.latest_verified` see
-every write any process made before the query began.
-
-A write the database refuses raises :class:`MemoryWriteError` and is also recorded in
-:attr:`SpatialMemory.write_errors` (and logged as a warning), so a caller that carries on
-(a mission that found its object anyway) can still report what was lost.
-
-Times are the robot's clock (sim seconds in simulation); this module never reads a clock.
+Why: opening, caching descriptions and their embeddings, writing in transactions and
+answering queries is the part that talks to SQLite; the schema, the file checks, the
+records and the ranking it uses live in their own modules.
 """
 
 from __future__ import annotations
@@ -46,93 +11,22 @@ import functools
 import logging
 import math
 import sqlite3
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Optional, Sequence, Union
 
 import numpy as np
 
+from perception.memory.files import MemoryFileError, MemoryWriteError, check_memory_file
+from perception.memory.ranking import check_query, recency_weight
+from perception.memory.records import MemoryRecord, MemoryHit, validated
+from perception.memory.schema import APPLICATION_ID, SCHEMA_VERSION, migrate
 from perception.text_similarity import TextEmbedder, default_embedder
 
-#: ``PRAGMA application_id`` of a treehound memory file ("THMM").
-APPLICATION_ID = 0x54484D4D
-SCHEMA_VERSION = 2
-SOURCES = ("yolo", "vlm_verified")
 CELL_M = 1.0
-SQLITE_MAGIC = b"SQLite format 3\x00"
 #: Seconds a write waits for another process's write transaction before giving up.
 BUSY_TIMEOUT_S = 10.0
 
 _log = logging.getLogger(__name__)
-
-#: One list of statements per schema version; version ``i + 1`` is reached by ``MIGRATIONS[i]``.
-MIGRATIONS: tuple[tuple[str, ...], ...] = (
-    (  # 1: descriptions with their embeddings, observations on a 1 m grid
-        "CREATE TABLE descriptions (id INTEGER PRIMARY KEY, text TEXT NOT NULL UNIQUE)",
-        "CREATE TABLE embeddings (description_id INTEGER NOT NULL REFERENCES descriptions(id), "
-        "model TEXT NOT NULL, vector BLOB NOT NULL, PRIMARY KEY (description_id, model))",
-        "CREATE TABLE observations (id INTEGER PRIMARY KEY, description_id INTEGER NOT NULL "
-        "REFERENCES descriptions(id), label TEXT NOT NULL, x REAL NOT NULL, y REAL NOT NULL, z REAL NOT NULL, "
-        "cell_x INTEGER NOT NULL, cell_y INTEGER NOT NULL, stamp REAL NOT NULL, "
-        "source TEXT NOT NULL CHECK (source IN ('yolo', 'vlm_verified')), "
-        "confidence REAL NOT NULL CHECK (confidence >= 0 AND confidence <= 1), "
-        "stale INTEGER NOT NULL DEFAULT 0, stale_stamp REAL)",
-        "CREATE INDEX observations_by_description ON observations (description_id, stale, stamp)",
-        "CREATE INDEX observations_by_cell ON observations (cell_x, cell_y)",
-    ),
-    (  # 2: the frame a position is in ("world" in simulation, "map" on a robot with SLAM)
-        "ALTER TABLE observations ADD COLUMN frame TEXT NOT NULL DEFAULT 'world'",
-    ),
-)
-assert len(MIGRATIONS) == SCHEMA_VERSION
-
-
-class MemoryFileError(Exception):
-    """The file at the memory path cannot be used (corrupt, foreign or newer); it was not modified."""
-
-
-class MemoryWriteError(Exception):
-    """A write the database refused (disk full, file gone read-only, store closed); nothing of it was kept."""
-
-
-@dataclass(frozen=True)
-class Observation:
-    """One remembered sighting.
-
-    Attributes:
-        id: row id in the store.
-        label: detector class (``"sports ball"``).
-        description: the words it was found by (``"red ball"``).
-        position: ``(x, y, z)`` in ``frame``, metres.
-        stamp: robot-clock seconds when it was seen.
-        source: ``"yolo"`` or ``"vlm_verified"``.
-        confidence: in [0, 1].
-        stale: True once someone looked there and it was gone.
-        frame: the position's frame.
-    """
-
-    id: int
-    label: str
-    description: str
-    position: tuple[float, float, float]
-    stamp: float
-    source: str
-    confidence: float
-    stale: bool = False
-    frame: str = "world"
-
-    @property
-    def xy(self) -> tuple[float, float]:
-        return self.position[0], self.position[1]
-
-
-@dataclass(frozen=True)
-class MemoryHit:
-    """An observation found by a text query, with how well it matched."""
-
-    observation: Observation
-    similarity: float
-    score: float
 
 
 def _reads(method):
@@ -147,33 +41,15 @@ def _reads(method):
     return wrapper
 
 
-def recency_weight(age_s: float, half_life_s: float) -> float:
-    """``0.5 ** (age / half_life)``; an age below zero (a clock reset) counts as zero."""
-    return 0.5 ** (max(0.0, age_s) / half_life_s)
-
-
 def _cell(value: float) -> int:
     return int(math.floor(value / CELL_M))
-
-
-def check_memory_file(path: Path) -> None:
-    """Raises :class:`MemoryFileError` when ``path`` exists and is not a SQLite file (reads 16 bytes)."""
-    if path.is_dir():
-        raise MemoryFileError(f"memory path {path} is a directory")
-    if not path.exists() or path.stat().st_size == 0:
-        return
-    with open(path, "rb") as handle:
-        head = handle.read(len(SQLITE_MAGIC))
-    if head != SQLITE_MAGIC:
-        raise MemoryFileError(f"{path} is not a treehound memory file (not SQLite: corrupt or foreign); "
-                              "it was left untouched")
 
 
 _OBS_COLUMNS = ("o.id, o.label, d.text, o.x, o.y, o.z, o.stamp, o.source, o.confidence, o.stale, o.frame")
 
 
-def _row_to_observation(row: Sequence) -> Observation:
-    return Observation(id=int(row[0]), label=row[1], description=row[2], position=(row[3], row[4], row[5]),
+def _row_to_observation(row: Sequence) -> MemoryRecord:
+    return MemoryRecord(id=int(row[0]), label=row[1], description=row[2], position=(row[3], row[4], row[5]),
                        stamp=float(row[6]), source=row[7], confidence=float(row[8]), stale=bool(row[9]),
                        frame=row[10])
 
@@ -338,7 +214,7 @@ class SpatialMemory:
         return new_id
 
     def remember(self, label: str, description: str, position: Sequence[float], stamp: float, source: str,
-                 confidence: float, frame: str = "world") -> Observation:
+                 confidence: float, frame: str = "world") -> MemoryRecord:
         """Stores one observation; when this returns, it is in the file.
 
         Args:
@@ -351,7 +227,7 @@ class SpatialMemory:
             frame: the position's frame.
 
         Returns:
-            The stored :class:`Observation`.
+            The stored :class:`MemoryRecord`.
 
         Raises:
             ValueError: empty text, a non-finite position or stamp, an unknown source, or a
@@ -360,9 +236,9 @@ class SpatialMemory:
         """
         return self.remember_many([(label, description, position, stamp, source, confidence, frame)])[0]
 
-    def remember_many(self, rows: Iterable[tuple]) -> list[Observation]:
+    def remember_many(self, rows: Iterable[tuple]) -> list[MemoryRecord]:
         """Stores many observations in one transaction (rows as :meth:`remember`'s arguments)."""
-        checked = [_validated(*row) for row in rows]
+        checked = [validated(*row) for row in rows]
         try:
             self._refresh()
         except sqlite3.Error as error:
@@ -379,7 +255,7 @@ class SpatialMemory:
                         "INSERT INTO observations (description_id, label, x, y, z, cell_x, cell_y, stamp, source, "
                         "confidence, frame) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                         (description_id, label, x, y, z, _cell(x), _cell(y), stamp, source, confidence, frame))
-                    stored.append(Observation(id=int(cursor.lastrowid), label=label, description=text,
+                    stored.append(MemoryRecord(id=int(cursor.lastrowid), label=label, description=text,
                                               position=(x, y, z), stamp=stamp, source=source,
                                               confidence=confidence, frame=frame))
         except sqlite3.Error as error:  # rolled back: nothing of it was kept, the cache is unchanged
@@ -414,7 +290,7 @@ class SpatialMemory:
         return 0.0 if value is None else float(value)
 
     @_reads
-    def get(self, observation_id: int) -> Observation:
+    def get(self, observation_id: int) -> MemoryRecord:
         """The observation with this id (KeyError when there is none)."""
         row = self._db.execute(f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d "
                                "ON d.id = o.description_id WHERE o.id = ?", (int(observation_id),)).fetchone()
@@ -423,7 +299,7 @@ class SpatialMemory:
         return _row_to_observation(row)
 
     @_reads
-    def all(self) -> list[Observation]:
+    def all(self) -> list[MemoryRecord]:
         """Every observation, oldest first."""
         rows = self._db.execute(f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d "
                                 "ON d.id = o.description_id ORDER BY o.id").fetchall()
@@ -454,7 +330,7 @@ class SpatialMemory:
         return [(self._description_ids[i], float(sims[i])) for i in order if sims[i] >= threshold]
 
     def _latest_of(self, description_id: int, limit: int, source: Optional[str], label: Optional[str],
-                   include_stale: bool) -> list[Observation]:
+                   include_stale: bool) -> list[MemoryRecord]:
         sql = (f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d ON d.id = o.description_id "
                "WHERE o.description_id = ?")
         where, params = _filters(include_stale, source, label)
@@ -483,7 +359,7 @@ class SpatialMemory:
         Returns:
             Hits, best first (ties: newer first, then higher id).
         """
-        _check_query(text, k, half_life_s, source)
+        check_query(text, k, half_life_s, source)
         hits = []
         for description_id, similarity in self._candidates(text, min_similarity, None, max_descriptions):
             for observation in self._latest_of(description_id, k, source, label, include_stale):
@@ -506,7 +382,7 @@ class SpatialMemory:
             margin: how far below the best match a description may be.
             label: only this detector class.
         """
-        _check_query(description, 1, 1.0, None)
+        check_query(description, 1, 1.0, None)
         best: Optional[MemoryHit] = None
         for description_id, similarity in self._candidates(description, min_similarity, margin, 32):
             for observation in self._latest_of(description_id, 1, "vlm_verified", label, False):
@@ -516,7 +392,7 @@ class SpatialMemory:
 
     @_reads
     def query_near(self, x: float, y: float, radius_m: float, include_stale: bool = False,
-                   label: Optional[str] = None, source: Optional[str] = None) -> list[Observation]:
+                   label: Optional[str] = None, source: Optional[str] = None) -> list[MemoryRecord]:
         """Observations within ``radius_m`` (planar) of ``(x, y)``, nearest first.
 
         Raises:
@@ -566,58 +442,3 @@ class _Transaction:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         self.db.execute("COMMIT" if exc_type is None else "ROLLBACK")
-
-
-def migrate(db: sqlite3.Connection, from_version: int, to_version: int) -> None:
-    """Brings a database from one schema version to another, one step per transaction.
-
-    Args:
-        db: an autocommit connection.
-        from_version: its ``user_version`` now.
-        to_version: the version wanted (at most :data:`SCHEMA_VERSION`).
-    """
-    for version in range(from_version, to_version):
-        db.execute("BEGIN IMMEDIATE")
-        try:
-            for statement in MIGRATIONS[version]:
-                db.execute(statement)
-            db.execute(f"PRAGMA application_id={APPLICATION_ID}")
-            db.execute(f"PRAGMA user_version={version + 1}")
-            db.execute("COMMIT")
-        except BaseException:
-            db.execute("ROLLBACK")
-            raise
-
-
-def _check_query(text: str, k: int, half_life_s: float, source: Optional[str]) -> None:
-    if not isinstance(text, str) or not text.strip():
-        raise ValueError("a memory query needs non-empty text")
-    if k < 1:
-        raise ValueError(f"k must be >= 1, got {k!r}")
-    if not (math.isfinite(half_life_s) and half_life_s > 0):
-        raise ValueError(f"half_life_s must be > 0, got {half_life_s!r}")
-    if source is not None and source not in SOURCES:
-        raise ValueError(f"unknown source {source!r} (known: {', '.join(SOURCES)})")
-
-
-def _validated(label: str, description: str, position: Sequence[float], stamp: float, source: str,
-               confidence: float, frame: str = "world") -> tuple:
-    if not isinstance(label, str) or not label.strip():
-        raise ValueError("an observation needs a non-empty label")
-    if not isinstance(description, str) or not description.strip():
-        raise ValueError("an observation needs a non-empty description")
-    if source not in SOURCES:
-        raise ValueError(f"unknown source {source!r} (known: {', '.join(SOURCES)})")
-    try:
-        x, y, z = (float(v) for v in position)
-    except (TypeError, ValueError):
-        raise ValueError(f"position must be (x, y, z), got {position!r}") from None
-    if not all(math.isfinite(v) for v in (x, y, z)):
-        raise ValueError(f"position must be finite, got {position!r}")
-    if not math.isfinite(float(stamp)):
-        raise ValueError(f"stamp must be finite, got {stamp!r}")
-    if not (0.0 <= float(confidence) <= 1.0):
-        raise ValueError(f"confidence must be in [0, 1], got {confidence!r}")
-    if not isinstance(frame, str) or not frame.strip():
-        raise ValueError("frame must be a non-empty string")
-    return label.strip(), description.strip(), (x, y, z), float(stamp), source, float(confidence), frame.strip()
