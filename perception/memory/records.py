@@ -48,7 +48,7 @@ class MemoryRecord:
 class MemoryHit:
     """An observation found by a text query, with how well it matched."""
 
-    observation: Observation
+    observation: MemoryRecord
     similarity: float
     score: float
 
