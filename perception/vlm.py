@@ -16,25 +16,28 @@ Backends produce the model's raw text: the OpenAI-compatible HTTP client
 ``box_format`` (the convention the ``canonical`` family is asked for, :data:`BOX_FORMATS`)
 and may name a ``family`` (default ``canonical``), so the same parser runs in every test.
 
-The parsing names (``parse_locate``, ``parse_verify``, ``LocateAnswer``, ``BOX_FORMATS``, ...)
-live in ``perception.vlm_parse`` and are re-exported here.
+The client is :class:`Vlm`; the names around it live in their own modules and are
+re-exported here: prompts (``perception.vlm_prompts``), the backend protocols
+(``perception.vlm_backend``), pending answers (``perception.vlm_pending``) and the parsing
+names (``parse_locate``, ``parse_verify``, ``LocateAnswer``, ``BOX_FORMATS``, ...,
+``perception.vlm_parse``).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
-from typing import Optional, Protocol
-
 import numpy as np
 
 from perception import vlm_families
+from perception.params import require_positive_finite
 from perception.types import Box
-from perception.vlm_trust import TrustPolicy, TrustRecord, control_description
+from perception.vlm_backend import RawRequest, VlmBackend, VlmUnavailable
 from perception.vlm_parse import (BOX_FORMATS, MODEL_BOX_PRESETS, LocateAnswer, ValidationLimits, VerifyAnswer,
                                   box_format_for_model, box_to_pixels, extract_json_object, locate_rejection,
                                   parse_locate, parse_verify, pixels_to_box_values, validate_box,
                                   verify_rejection)
+from perception.vlm_pending import ControlledAnswer, PendingAnswer, VlmStats
+from perception.vlm_prompts import locate_prompt, verify_prompt
+from perception.vlm_trust import TrustPolicy, TrustRecord, control_description
 
 __all__ = [
     "BOX_FORMATS", "ControlledAnswer", "MODEL_BOX_PRESETS", "LocateAnswer", "PendingAnswer", "RawRequest", "ValidationLimits",
@@ -42,183 +45,6 @@ __all__ = [
     "extract_json_object", "locate_prompt", "locate_rejection", "parse_locate", "parse_verify",
     "pixels_to_box_values", "validate_box", "verify_prompt", "verify_rejection",
 ]
-
-
-# --------------------------------------------------------------------------- prompts
-
-def locate_prompt(description: str, box_format: str) -> str:
-    """The canonical locate question (JSON in ``box_format``); see ``vlm_families.locate_prompt`` per family."""
-    return vlm_families.locate_prompt(description, "canonical", box_format)
-
-
-def verify_prompt(description: str, family: str = "canonical") -> str:
-    """The verify question on a crop (``vlm_families.verify_prompt``)."""
-    return vlm_families.verify_prompt(description, family)
-
-
-# --------------------------------------------------------------------------- requests
-
-class RawRequest(Protocol):
-    """A backend's in-flight request for the model's raw text."""
-
-    def done(self) -> bool:
-        """Whether the answer (or an error) is available."""
-        ...
-
-    def text(self) -> str:
-        """The model's reply; raises :class:`VlmUnavailable` for a transport failure."""
-        ...
-
-    def cancel(self) -> None:
-        """Gives up on the request (its answer, if it comes, is dropped)."""
-        ...
-
-
-class VlmUnavailable(RuntimeError):
-    """The VLM could not answer: server down, HTTP error, network timeout."""
-
-
-class VlmBackend(Protocol):
-    """Where the raw text comes from (an HTTP server, the simulated VLM).
-
-    ``box_format`` is the convention the ``canonical`` family is asked for. A backend may
-    also have a ``family`` attribute (``perception.vlm_families.FAMILIES``); without one it
-    is ``canonical``, the JSON the client asks for.
-    """
-
-    box_format: str
-
-    def submit(self, kind: str, prompt: str, image: np.ndarray, region: Optional[Box]) -> tuple[RawRequest, tuple[int, int], float]:
-        """Sends a question about ``image`` (cropped to ``region`` when given).
-
-        Returns:
-            ``(request, (width, height) of the image as sent, scale from sent to original)``.
-        """
-        ...
-
-
-@dataclass
-class VlmStats:
-    """Counters a mission reports."""
-
-    calls: int = 0
-    rejections: int = 0
-    unavailable: int = 0
-    timeouts: int = 0
-    cancelled: int = 0
-    reasons: list[str] = field(default_factory=list)
-
-    def reject(self, reason: str) -> None:
-        self.rejections += 1
-        if len(self.reasons) < 50:
-            self.reasons.append(reason)
-
-
-class PendingAnswer:
-    """A request a leaf polls: ``poll()`` is ``None`` until an answer (or a rejection) is ready.
-
-    Args:
-        request: the backend's raw request.
-        parse: turns the raw text into an answer.
-        fail: makes a rejection answer from a reason.
-        stats: counters to update.
-        deadline: robot-clock time after which the request counts as timed out.
-        clock: the robot's clock.
-        monitor: optional latency recorder (``perception.latency.LatencyMonitor``): gets the
-            robot-clock milliseconds from submit to answer as ``vlm_time_to_answer``.
-    """
-
-    def __init__(self, request: RawRequest, parse, fail, stats: VlmStats, deadline: float, clock,
-                 monitor=None) -> None:
-        self._request = request
-        self._parse = parse
-        self._fail = fail
-        self._stats = stats
-        self.deadline = deadline
-        self._clock = clock
-        self._monitor = monitor
-        self._submitted_at = clock()
-        self._answer = None
-        self.cancelled = False
-
-    def poll(self):
-        """The answer once ready (accepted or rejected), ``None`` while waiting."""
-        if self._answer is not None or self.cancelled:
-            return self._answer
-        if self._request.done():
-            try:
-                answer = self._parse(self._request.text())
-            except VlmUnavailable as error:
-                self._stats.unavailable += 1
-                answer = self._fail(f"VLM unavailable: {error}", "")
-            if answer.rejected:
-                self._stats.reject(answer.rejected)
-            if self._monitor is not None:  # robot-clock time to answer, for monitoring only
-                self._monitor.record("vlm_time_to_answer", (self._clock() - self._submitted_at) * 1e3)
-            self._answer = answer
-            return answer
-        if self._clock() >= self.deadline:
-            self._request.cancel()
-            self._stats.timeouts += 1
-            self._answer = self._fail("timed out waiting for the VLM", "")
-            self._stats.reject(self._answer.rejected)
-            return self._answer
-        return None
-
-    def cancel(self) -> None:
-        """Drops the request (e.g. from a leaf's ``terminate()``)."""
-        if self._answer is None and not self.cancelled:
-            self._request.cancel()
-            self._stats.cancelled += 1
-        self.cancelled = True
-
-
-class ControlledAnswer:
-    """A verify answer paired with a control question about the same crop (``perception.vlm_trust``).
-
-    ``poll()`` is ``None`` until both answers are in (they run concurrently, so this costs no
-    extra latency). A "yes" to the control question turns a "yes" to the real question into a
-    rejection: a model that agrees to what the crop cannot be has not looked.
-
-    Args:
-        main: the real verify question.
-        control: the control question on the same crop.
-        control_text: the control description (for the record).
-        trust: the mission's trust record, updated when the control answer comes.
-        stats: counters to update.
-    """
-
-    def __init__(self, main: PendingAnswer, control: PendingAnswer, control_text: str, trust: TrustRecord,
-                 stats: VlmStats) -> None:
-        self._main = main
-        self._control = control
-        self._control_text = control_text
-        self._trust = trust
-        self._stats = stats
-        self.deadline = main.deadline
-        self._answer = None
-        self.cancelled = False
-
-    def poll(self):
-        """The real answer once both are ready (a rejection when the control caught the model)."""
-        if self._answer is not None or self.cancelled:
-            return self._answer
-        main, control = self._main.poll(), self._control.poll()
-        if main is None or control is None:
-            return None
-        caught = (not control.rejected) and self._trust.control_answered(control.match, self._control_text)
-        if caught and main.match and not main.rejected:
-            main = verify_rejection(f"untrusted: the VLM also said yes to the control question "
-                                    f"{self._control_text!r}", main.text)
-            self._stats.reject(main.rejected)
-        self._answer = main
-        return main
-
-    def cancel(self) -> None:
-        """Drops both requests."""
-        self._main.cancel()
-        self._control.cancel()
-        self.cancelled = True
 
 
 class Vlm:
@@ -245,8 +71,7 @@ class Vlm:
     def __init__(self, backend: VlmBackend, clock, timeout_s: float = 20.0,
                  limits: ValidationLimits = ValidationLimits(), verify_padding: float = 0.15,
                  trust: TrustPolicy = TrustPolicy(), monitor=None) -> None:
-        if not (math.isfinite(timeout_s) and timeout_s > 0):
-            raise ValueError(f"VLM timeout_s must be > 0, got {timeout_s!r}")
+        require_positive_finite("timeout_s", timeout_s, "VLM")
         if backend.box_format not in BOX_FORMATS:
             raise ValueError(f"unknown box format {backend.box_format!r} (known: {', '.join(BOX_FORMATS)})")
         self.family = vlm_families.check_family(getattr(backend, "family", "canonical") or "canonical")

@@ -57,7 +57,7 @@ import numpy as np
 
 from perception.chat_server import check_chat_server
 from perception.types import Box
-from perception.vlm import VlmUnavailable
+from perception.vlm_backend import VlmUnavailable
 from perception.vlm_families import check_family, family_for_model
 from perception.vlm_parse import BOX_FORMATS, box_format_for_model
 

@@ -6,10 +6,10 @@ is pure arithmetic, testable without a database or an embedding model.
 
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 from perception.memory.records import SOURCES
+from perception.params import require_positive_finite
 
 
 def recency_weight(age_s: float, half_life_s: float) -> float:
@@ -22,7 +22,6 @@ def check_query(text: str, k: int, half_life_s: float, source: Optional[str]) ->
         raise ValueError("a memory query needs non-empty text")
     if k < 1:
         raise ValueError(f"k must be >= 1, got {k!r}")
-    if not (math.isfinite(half_life_s) and half_life_s > 0):
-        raise ValueError(f"half_life_s must be > 0, got {half_life_s!r}")
+    require_positive_finite("half_life_s", half_life_s)
     if source is not None and source not in SOURCES:
         raise ValueError(f"unknown source {source!r} (known: {', '.join(SOURCES)})")

@@ -18,8 +18,9 @@ import numpy as np
 
 from perception.memory.files import MemoryFileError, MemoryWriteError, check_memory_file
 from perception.memory.ranking import check_query, recency_weight
-from perception.memory.records import MemoryRecord, MemoryHit, validated
+from perception.memory.records import MemoryHit, MemoryRecord, validated
 from perception.memory.schema import APPLICATION_ID, SCHEMA_VERSION, migrate
+from perception.params import require_positive_finite
 from perception.text_similarity import TextEmbedder, default_embedder
 
 CELL_M = 1.0
@@ -400,8 +401,7 @@ class SpatialMemory:
         """
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"point must be finite, got ({x!r}, {y!r})")
-        if not (math.isfinite(radius_m) and radius_m > 0):
-            raise ValueError(f"radius_m must be > 0, got {radius_m!r}")
+        require_positive_finite("radius_m", radius_m)
         sql = (f"SELECT {_OBS_COLUMNS} FROM observations o JOIN descriptions d ON d.id = o.description_id "
                "WHERE o.cell_x BETWEEN ? AND ? AND o.cell_y BETWEEN ? AND ? "
                "AND (o.x - ?) * (o.x - ?) + (o.y - ?) * (o.y - ?) <= ?")

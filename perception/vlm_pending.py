@@ -1,0 +1,138 @@
+"""Answers in flight: what a leaf polls each tick until the VLM's reply is parsed, or times out.
+
+Why: a VLM takes seconds and a tick must not wait. A pending answer is polled, cancelled
+from ``terminate()``, and times out on the robot's clock; a controlled answer pairs a
+verify question with a control question on the same crop (``perception.vlm_trust``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from perception.vlm_answers import verify_rejection
+from perception.vlm_backend import RawRequest, VlmUnavailable
+from perception.vlm_trust import TrustRecord
+
+
+@dataclass
+class VlmStats:
+    """Counters a mission reports."""
+
+    calls: int = 0
+    rejections: int = 0
+    unavailable: int = 0
+    timeouts: int = 0
+    cancelled: int = 0
+    reasons: list[str] = field(default_factory=list)
+
+    def reject(self, reason: str) -> None:
+        self.rejections += 1
+        if len(self.reasons) < 50:
+            self.reasons.append(reason)
+
+
+class PendingAnswer:
+    """A request a leaf polls: ``poll()`` is ``None`` until an answer (or a rejection) is ready.
+
+    Args:
+        request: the backend's raw request.
+        parse: turns the raw text into an answer.
+        fail: makes a rejection answer from a reason.
+        stats: counters to update.
+        deadline: robot-clock time after which the request counts as timed out.
+        clock: the robot's clock.
+        monitor: optional latency recorder (``perception.latency.LatencyMonitor``): gets the
+            robot-clock milliseconds from submit to answer as ``vlm_time_to_answer``.
+    """
+
+    def __init__(self, request: RawRequest, parse, fail, stats: VlmStats, deadline: float, clock,
+                 monitor=None) -> None:
+        self._request = request
+        self._parse = parse
+        self._fail = fail
+        self._stats = stats
+        self.deadline = deadline
+        self._clock = clock
+        self._monitor = monitor
+        self._submitted_at = clock()
+        self._answer = None
+        self.cancelled = False
+
+    def poll(self):
+        """The answer once ready (accepted or rejected), ``None`` while waiting."""
+        if self._answer is not None or self.cancelled:
+            return self._answer
+        if self._request.done():
+            try:
+                answer = self._parse(self._request.text())
+            except VlmUnavailable as error:
+                self._stats.unavailable += 1
+                answer = self._fail(f"VLM unavailable: {error}", "")
+            if answer.rejected:
+                self._stats.reject(answer.rejected)
+            if self._monitor is not None:  # robot-clock time to answer, for monitoring only
+                self._monitor.record("vlm_time_to_answer", (self._clock() - self._submitted_at) * 1e3)
+            self._answer = answer
+            return answer
+        if self._clock() >= self.deadline:
+            self._request.cancel()
+            self._stats.timeouts += 1
+            self._answer = self._fail("timed out waiting for the VLM", "")
+            self._stats.reject(self._answer.rejected)
+            return self._answer
+        return None
+
+    def cancel(self) -> None:
+        """Drops the request (e.g. from a leaf's ``terminate()``)."""
+        if self._answer is None and not self.cancelled:
+            self._request.cancel()
+            self._stats.cancelled += 1
+        self.cancelled = True
+
+
+class ControlledAnswer:
+    """A verify answer paired with a control question about the same crop (``perception.vlm_trust``).
+
+    ``poll()`` is ``None`` until both answers are in (they run concurrently, so this costs no
+    extra latency). A "yes" to the control question turns a "yes" to the real question into a
+    rejection: a model that agrees to what the crop cannot be has not looked.
+
+    Args:
+        main: the real verify question.
+        control: the control question on the same crop.
+        control_text: the control description (for the record).
+        trust: the mission's trust record, updated when the control answer comes.
+        stats: counters to update.
+    """
+
+    def __init__(self, main: PendingAnswer, control: PendingAnswer, control_text: str, trust: TrustRecord,
+                 stats: VlmStats) -> None:
+        self._main = main
+        self._control = control
+        self._control_text = control_text
+        self._trust = trust
+        self._stats = stats
+        self.deadline = main.deadline
+        self._answer = None
+        self.cancelled = False
+
+    def poll(self):
+        """The real answer once both are ready (a rejection when the control caught the model)."""
+        if self._answer is not None or self.cancelled:
+            return self._answer
+        main, control = self._main.poll(), self._control.poll()
+        if main is None or control is None:
+            return None
+        caught = (not control.rejected) and self._trust.control_answered(control.match, self._control_text)
+        if caught and main.match and not main.rejected:
+            main = verify_rejection(f"untrusted: the VLM also said yes to the control question "
+                                    f"{self._control_text!r}", main.text)
+            self._stats.reject(main.rejected)
+        self._answer = main
+        return main
+
+    def cancel(self) -> None:
+        """Drops both requests."""
+        self._main.cancel()
+        self._control.cancel()
+        self.cancelled = True
