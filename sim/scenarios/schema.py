@@ -1,0 +1,139 @@
+"""What a scenario is made of: its types, the object kinds and colours, and the documented ranges.
+
+Why: the scene builder, the runner, the sensors and the validator all read these; the file
+schema itself is described in :mod:`sim.scenarios` (SIMULATION configuration).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Any, Optional
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be built: unknown name, malformed file, bad field."""
+
+
+#: Object classes the scene builder can make, with their shape and default size (metres).
+OBJECT_CLASSES: dict[str, dict[str, Any]] = {
+    "sports ball": {"shape": "sphere", "size": (0.11,)},
+    "bottle": {"shape": "cylinder", "size": (0.04, 0.13)},   # radius, half-height
+    "cup": {"shape": "cylinder", "size": (0.055, 0.06)},
+    "suitcase": {"shape": "box", "size": (0.17, 0.08, 0.24)},  # half-extents: upright
+}
+
+#: Object kinds the scene builder makes that carry *no* detector class (not COCO): the ground-truth
+#: detector and the dataset labeller never report them, so only a VLM can find them.
+UNKNOWN_KINDS: dict[str, dict[str, Any]] = {
+    "fire extinguisher": {"shape": "extinguisher", "size": (0.075, 0.24)},  # body radius, half-height
+    "traffic cone": {"shape": "cone", "size": (0.12, 0.42)},                 # base radius, height
+}
+#: Everything a scenario's object ``class`` may name.
+SCENE_KINDS: dict[str, dict[str, Any]] = {**OBJECT_CLASSES, **UNKNOWN_KINDS}
+
+COLORS: dict[str, tuple[float, float, float]] = {
+    "red": (0.85, 0.1, 0.1),
+    "green": (0.1, 0.7, 0.15),
+    "blue": (0.1, 0.25, 0.85),
+    "yellow": (0.9, 0.85, 0.1),
+    "orange": (0.95, 0.5, 0.05),
+    "purple": (0.55, 0.15, 0.7),
+    "white": (0.92, 0.92, 0.92),
+    "black": (0.08, 0.08, 0.08),
+    "brown": (0.45, 0.3, 0.15),
+    "grey": (0.45, 0.45, 0.45),
+}
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One object the robot may find: a detector class (``OBJECT_CLASSES``) or a kind only a VLM
+    knows (``UNKNOWN_KINDS``)."""
+
+    name: str
+    cls: str
+    color: tuple[float, float, float]
+    x: float
+    y: float
+    size: float = 1.0
+    yaw_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A static box: blocks motion and sight, has no detector class."""
+
+    name: str
+    x: float
+    y: float
+    size: tuple[float, float, float]
+    yaw_deg: float = 0.0
+    color: tuple[float, float, float] = (0.55, 0.45, 0.35)
+
+
+@dataclass(frozen=True)
+class TeleopSpec:
+    """A scripted joystick burst: publishes ``(vx, wz)`` at 10 Hz on the mux's teleop source
+    from ``t`` for ``duration_s`` robot seconds (``t`` counts from the episode's start)."""
+
+    t: float
+    duration_s: float
+    vx: float = 0.0
+    wz: float = 0.0
+
+
+@dataclass(frozen=True)
+class EStopSpec:
+    """A scripted e-stop: the mux's ``estop`` lock engaged from ``t`` for ``duration_s`` robot seconds."""
+
+    t: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole test world and what success means in it."""
+
+    name: str
+    objects: tuple[ObjectSpec, ...]
+    description: str = ""
+    arena: tuple[float, float] = (10.0, 10.0)
+    robot: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, yaw_deg
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    goal: Optional[str] = None
+    query: Optional[str] = None
+    success_radius_m: float = 1.0
+    time_limit_s: float = 180.0
+    teleop: tuple[TeleopSpec, ...] = ()
+    estop: tuple[EStopSpec, ...] = ()
+
+    def object(self, name: str) -> ObjectSpec:
+        for spec in self.objects:
+            if spec.name == name:
+                return spec
+        raise KeyError(name)
+
+    @property
+    def goal_object(self) -> Optional[ObjectSpec]:
+        return None if self.goal is None else self.object(self.goal)
+
+
+#: Documented ranges of the schema (README "Limits and guarantees"). Everything is checked
+#: before a MuJoCo world is built: MuJoCo takes 1e308 without complaint and then warns of an
+#: unstable simulation mid-run.
+ARENA_RANGE_M = (1.0, 200.0)
+MAX_YAW_DEG = 3600.0
+OBJECT_SCALE_MAX = 20.0
+OBSTACLE_HEIGHT_MAX_M = 10.0
+SUCCESS_RADIUS_MAX_M = 1000.0
+TIME_LIMIT_MAX_S = 86400.0
+MAX_ITEMS = 200
+MAX_TEXT_CHARS = 1000
+#: Names become MJCF names (``obj:<name>:0``): word characters, spaces, dots and dashes.
+NAME_PATTERN = re.compile(r"\w[\w .\-]{0,63}")
+#: Half the diagonal of the robot's footprint: an obstacle nearer the start than this covers it.
+ROBOT_RADIUS_M = 0.3
+#: Scripted joystick limits (m/s, rad/s): wide enough for any base, finite so nothing odd reaches one.
+TELEOP_MAX_VX = 2.0
+TELEOP_MAX_WZ = 4.0
