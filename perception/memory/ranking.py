@@ -1,20 +1,45 @@
-"""How text recall ranks what it finds: recency weighting and the query checks.
+"""How text recall ranks what it finds: which descriptions count, recency weighting, hit order.
 
-Why: ``score = similarity * 0.5 ** (age / half_life_s)`` is the memory's one judgement; it
-is pure arithmetic, testable without a database or an embedding model.
+Why: ``score = similarity * 0.5 ** (age / half_life_s)`` over the descriptions that match
+well enough is the memory's one judgement; it is pure arithmetic, testable without a
+database or an embedding model.
 """
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Optional, Sequence
 
-from perception.memory.records import SOURCES
+import numpy as np
+
+from perception.memory.records import SOURCES, MemoryHit
 from perception.params import require_positive_finite
 
 
 def recency_weight(age_s: float, half_life_s: float) -> float:
     """``0.5 ** (age / half_life)``; an age below zero (a clock reset) counts as zero."""
     return 0.5 ** (max(0.0, age_s) / half_life_s)
+
+
+def best_descriptions(similarities: np.ndarray, min_similarity: float, margin: Optional[float],
+                      max_descriptions: int) -> list[int]:
+    """Indices of the descriptions a query looks at, most similar first (ties: the older first).
+
+    Args:
+        similarities: the query's similarity to each stored description (not empty).
+        min_similarity: descriptions less similar are ignored.
+        margin: when given, so are those more than this below the best match.
+        max_descriptions: how many at most.
+    """
+    threshold = min_similarity
+    if margin is not None:
+        threshold = max(threshold, float(similarities.max()) - margin)
+    order = np.argsort(-similarities, kind="stable")[:max_descriptions]
+    return [int(i) for i in order if similarities[i] >= threshold]
+
+
+def best_hits(hits: Sequence[MemoryHit], k: int) -> list[MemoryHit]:
+    """The ``k`` best hits, best score first (ties: newer first, then higher id)."""
+    return sorted(hits, key=lambda h: (-h.score, -h.observation.stamp, -h.observation.id))[:k]
 
 
 def check_query(text: str, k: int, half_life_s: float, source: Optional[str]) -> None:

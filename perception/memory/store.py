@@ -17,7 +17,7 @@ from typing import Iterable, Optional, Sequence, Union
 import numpy as np
 
 from perception.memory.files import MemoryFileError, MemoryWriteError, check_memory_file
-from perception.memory.ranking import check_query, recency_weight
+from perception.memory.ranking import best_descriptions, best_hits, check_query, recency_weight
 from perception.memory.records import MemoryHit, MemoryRecord, validated
 from perception.memory.schema import APPLICATION_ID, SCHEMA_VERSION, migrate
 from perception.params import require_positive_finite
@@ -325,10 +325,8 @@ class SpatialMemory:
         if sims.size == 0:
             return []
         threshold = self.embedder.default_min_similarity if min_similarity is None else min_similarity
-        if margin is not None:
-            threshold = max(threshold, float(sims.max()) - margin)
-        order = np.argsort(-sims, kind="stable")[:max_descriptions]
-        return [(self._description_ids[i], float(sims[i])) for i in order if sims[i] >= threshold]
+        return [(self._description_ids[i], float(sims[i]))
+                for i in best_descriptions(sims, threshold, margin, max_descriptions)]
 
     def _latest_of(self, description_id: int, limit: int, source: Optional[str], label: Optional[str],
                    include_stale: bool) -> list[MemoryRecord]:
@@ -366,8 +364,7 @@ class SpatialMemory:
             for observation in self._latest_of(description_id, k, source, label, include_stale):
                 score = similarity * recency_weight(now - observation.stamp, half_life_s)
                 hits.append(MemoryHit(observation, similarity, score))
-        hits.sort(key=lambda h: (-h.score, -h.observation.stamp, -h.observation.id))
-        return hits[:k]
+        return best_hits(hits, k)
 
     @_reads
     def latest_verified(self, description: str, min_similarity: Optional[float] = None, margin: float = 0.05,
