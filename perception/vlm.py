@@ -126,10 +126,12 @@ class PendingAnswer:
         clock: the robot's clock.
         monitor: optional latency recorder (``perception.latency.LatencyMonitor``): gets the
             robot-clock milliseconds from submit to answer as ``vlm_time_to_answer``.
+        on_answer: optional callback given the answer once it is set (accepted, rejected or
+            timed out), for recording; it decides nothing.
     """
 
     def __init__(self, request: RawRequest, parse, fail, stats: VlmStats, deadline: float, clock,
-                 monitor=None) -> None:
+                 monitor=None, on_answer=None) -> None:
         self._request = request
         self._parse = parse
         self._fail = fail
@@ -139,6 +141,7 @@ class PendingAnswer:
         self._monitor = monitor
         self._submitted_at = clock()
         self._answer = None
+        self._on_answer = on_answer
         self.cancelled = False
 
     def poll(self):
@@ -156,12 +159,16 @@ class PendingAnswer:
             if self._monitor is not None:  # robot-clock time to answer, for monitoring only
                 self._monitor.record("vlm_time_to_answer", (self._clock() - self._submitted_at) * 1e3)
             self._answer = answer
+            if self._on_answer is not None:
+                self._on_answer(answer)
             return answer
         if self._clock() >= self.deadline:
             self._request.cancel()
             self._stats.timeouts += 1
             self._answer = self._fail("timed out waiting for the VLM", "")
             self._stats.reject(self._answer.rejected)
+            if self._on_answer is not None:
+                self._on_answer(self._answer)
             return self._answer
         return None
 
@@ -238,6 +245,11 @@ class Vlm:
         monitor: optional latency recorder (``perception.latency``): time to answer (robot
             clock) per question, and an HTTP backend's wall round trips.
 
+    :attr:`observer` (None unless a recorder sets it) is called as ``observer(event, info)``
+    with ``event`` ``"request"`` or ``"answer"`` and a dict (``id``, ``kind``, ``description``,
+    ``stamp``; a request's ``prompt``, ``region`` and ``sent_size``; an answer's ``answer``
+    object). It watches and decides nothing.
+
     Raises:
         ValueError: a non-positive timeout, an unknown box format or family.
     """
@@ -258,6 +270,8 @@ class Vlm:
         self.stats = VlmStats()
         self.trust = TrustRecord(policy=trust)
         self.monitor = monitor
+        self.observer = None
+        self._requests = 0
         if monitor is not None and hasattr(backend, "monitor"):
             backend.monitor = monitor  # an HTTP backend times its round trips
 
@@ -272,7 +286,7 @@ class Vlm:
                              lambda text: parse_locate(text, box_format, w, h, limits, scale, family=family,
                                                        description=description),
                              locate_rejection, self.stats, self.clock() + self.timeout_s, self.clock,
-                             self.monitor)
+                             self.monitor, self._observe("locate", description, prompt, None, (w, h)))
 
     def verify(self, image: np.ndarray, box: Box, description: str) -> "PendingAnswer | ControlledAnswer":
         """Asks whether the (padded) crop of ``box`` in ``image`` is ``description``.
@@ -292,7 +306,8 @@ class Vlm:
 
     def _ask_verify(self, image: np.ndarray, region: Box, description: str, screen: bool) -> PendingAnswer:
         self.stats.calls += 1
-        request, _, _ = self.backend.submit("verify", verify_prompt(description, self.family), image, region)
+        prompt = verify_prompt(description, self.family)
+        request, sent_size, _ = self.backend.submit("verify", prompt, image, region)
         trust = self.trust
 
         def parse(text: str) -> VerifyAnswer:
@@ -302,4 +317,15 @@ class Vlm:
             return answer
 
         return PendingAnswer(request, parse, verify_rejection, self.stats, self.clock() + self.timeout_s, self.clock,
-                             self.monitor)
+                             self.monitor, self._observe("verify", description, prompt, region, sent_size))
+
+    def _observe(self, kind: str, description: str, prompt: str, region: Optional[Box], sent_size):
+        """Tells the observer (if any) of a request; returns the answer callback for it, or None."""
+        observer = self.observer
+        if observer is None:
+            return None
+        self._requests += 1
+        info = {"id": self._requests, "kind": kind, "description": description}
+        observer("request", {**info, "stamp": self.clock(), "prompt": prompt, "region": region,
+                             "sent_size": tuple(sent_size)})
+        return lambda answer: observer("answer", {**info, "stamp": self.clock(), "answer": answer})
