@@ -12,6 +12,17 @@ from typing import Any, Callable
 import py_trees
 
 
+def tick_header(tick: int, now: float, scenario_name: str) -> str:
+    """The header line over each printed tree (``treehound replay`` prints the same)."""
+    return f"--- tick {tick}  t={now:.1f}s  [{scenario_name}]"
+
+
+def robot_lines(pose: Any, cmd: Any) -> dict[str, str]:
+    """The robot's pose and velocity command as the view's two extra lines."""
+    return {"robot": f"({pose.x:+.2f}, {pose.y:+.2f}) yaw {pose.yaw:+.2f} rad",
+            "cmd_vel": f"vx {cmd.vx:+.2f} m/s, wz {cmd.wz:+.2f} rad/s"}
+
+
 def tree_watcher(scenario_name: str, quiet: bool, every: int
                  ) -> tuple[Callable[[int, py_trees.behaviour.Behaviour], None], Callable[[Any, int], Any]]:
     """An ``on_tick`` callback that prints the tree, and the robot factory it reads the robot from.
@@ -37,11 +48,8 @@ def tree_watcher(scenario_name: str, quiet: bool, every: int
         state["last"] = signature
         if due:
             robot = state["robot"]
-            pose, cmd = robot.pose(), robot.last_command
-            extra = {"robot": f"({pose.x:+.2f}, {pose.y:+.2f}) yaw {pose.yaw:+.2f} rad",
-                     "cmd_vel": f"vx {cmd.vx:+.2f} m/s, wz {cmd.wz:+.2f} rad/s"}
-            print(render_status(root, header=f"--- tick {tick}  t={robot.now():.1f}s  [{scenario_name}]",
-                                extra=extra), flush=True)
+            print(render_status(root, header=tick_header(tick, robot.now(), scenario_name),
+                                extra=robot_lines(robot.pose(), robot.last_command)), flush=True)
 
     def robot_factory(scenario: Any, seed: int) -> SimRobot:
         robot = SimRobot(scenario, seed=seed)
