@@ -108,6 +108,14 @@ def ask_episode(sentence: str, scenario: Any = DEFAULT_SCENARIO, seed: int = 0, 
     if isinstance(scenario, str):
         scenario = get_scenario(scenario)
     client = commander if commander is not None else make_commander(llm, seed, llm_options)
+    recorder = episode_options.get("recorder")
+    if recorder is not None:  # the LLM's request, raw answer and verdict go into the recording too
+        shown = on_verdict
+
+        def on_verdict(verdict: ToolVerdict) -> None:
+            recorder.llm(sentence, verdict)
+            if shown is not None:
+                shown(verdict)
     args = {"commander": client, "sentence": sentence, "on_verdict": on_verdict, "pattern": pattern,
             "mission_args": dict(mission_args or {})}
     episode = run_episode(scenario, tree=COMMAND_TREE, seed=seed, detector=detector or DEFAULT_DETECTOR,

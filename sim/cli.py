@@ -11,9 +11,11 @@ Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--vlm-profile realistic|ideal] [--vlm-family FAMILY]
-                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency]
+                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap]
     treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
                   [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
+    treehound replay RUN.mcap [--at SECONDS | --every N | --summary]   (sim/recording)
+    treehound movie RUN.mcap [-o RUN.mp4] [--speed 4] [--fps 10]
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
@@ -194,6 +196,11 @@ def _build_parser() -> argparse.ArgumentParser:
     from sim.evaluation.command import add_parser as add_eval_parser
 
     add_eval_parser(sub)
+    run.add_argument("--record", default=None, metavar="FILE.mcap",
+                     help="record the run as MCAP for Foxglove (camera, boxes, poses, tree, models, log)")
+    from sim.recording.command import add_parsers as add_recording_parsers
+
+    add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (sim/recording)
     return parser
 
 
@@ -249,6 +256,11 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         vlm_options["family"] = ns.vlm_family
     detector = ns.detector or DEFAULT_DETECTOR
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
+    recorder = None
+    if ns.record is not None:
+        from sim.recording.command import open_recorder
+
+        recorder = open_recorder(ns.record)  # checked before the world is built
 
     memory = None
     if ns.memory is not None:
@@ -265,7 +277,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     try:
         episode = run_episode(scenario, tree=tree, seed=ns.seed, detector=detector, args=args, on_tick=on_tick,
                               robot_factory=robot_factory, close=ns.save is None, vlm=ns.vlm,
-                              vlm_options=vlm_options, memory=memory)
+                              vlm_options=vlm_options, memory=memory, recorder=recorder)
     except (UsageError, ScenarioError, TreeLoadError, MemoryFileError, ModelError):
         raise
     except SystemExit as stop:
@@ -278,6 +290,8 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     finally:
         if memory is not None:
             memory.close()
+        if recorder is not None and "episode" not in locals():
+            recorder.close()
     summary = episode.summary
     if summary["outcome"] == "error":
         raise UsageError(summary["error"])
@@ -290,6 +304,10 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         saved = save_pictures(episode, Path(ns.save))
         episode.robot.close()
         summary["pictures"] = [str(p) for p in saved]
+    if recorder is not None:
+        from sim.recording.command import finish_recorder
+
+        finish_recorder(recorder, summary)
     if not ns.json or not ns.quiet:
         print(f"=== {summary['outcome'].upper()} in {summary['scenario']} after {summary['sim_time_s']:.1f}s sim "
               f"({summary['ticks']} ticks, {summary['real_time_factor']}x real time)")
@@ -394,6 +412,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _cmd_train(ns)
         if ns.command == "quantize-detector":
             return _cmd_quantize(ns)
+        if ns.command in ("replay", "movie"):
+            from sim.recording.command import cmd_movie, cmd_replay
+
+            return (cmd_replay if ns.command == "replay" else cmd_movie)(ns)
         if ns.command == "eval":
             from sim.evaluation.command import run as run_eval
 

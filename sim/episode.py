@@ -156,7 +156,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                 robot_factory: Optional[Callable[[Scenario, int], SimRobot]] = None,
                 close: bool = True, vlm: str = "sim", vlm_options: Optional[Mapping[str, Any]] = None,
                 vlm_timeout_s: float = 20.0, memory: "SpatialMemory | str | Path | None" = None,
-                clock_start_s: Optional[float] = None) -> Episode:
+                clock_start_s: Optional[float] = None, recorder: Any = None) -> Episode:
     """Runs one episode and summarises it.
 
     Args:
@@ -177,6 +177,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         clock_start_s: the robot clock at the start. Default 0, or with ``memory``
             :data:`MEMORY_GAP_S` after its latest stamp: the robot comes back later, so
             stamps keep increasing across episodes as they would on a real robot.
+        recorder: a :class:`sim.recording.recorder.Recorder`: started here, it records every
+            tick (it observes and changes nothing); the caller finishes it with the summary.
 
     Returns:
         The :class:`Episode`.
@@ -209,6 +211,10 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         # The tree gets the mux, never the bare robot: its leaves publish to the mission source,
         # the scripted joystick to teleop, and only the mux calls the robot's command().
         mux = robot if isinstance(robot, VelocityMux) else VelocityMux(robot)
+        if recorder is not None:
+            recorder.start(robot, mux, client, metadata={"scenario": scenario.name, "tree": tree, "seed": seed,
+                                                         "detector": detector, "vlm": vlm, "tick_hz": tick_hz})
+            on_tick = recorder.chain(on_tick)
         context = {
             "robot": mux,
             "detector": det,

@@ -1,0 +1,135 @@
+"""The CLI's side of recordings: ``--record`` checks, ``treehound replay`` and ``treehound movie``.
+
+Why: ``run``, ``ask`` and ``eval`` share one check of the ``--record`` path (before anything
+runs) and one way of finishing a recording; ``replay`` and ``movie`` read a file and print
+or write. Bad input (a missing file, a folder where a file should be, a bad speed) is a
+``UsageError``: one line on stderr, exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+from sim.usage import UsageError
+
+
+def check_record_path(path: "str | Path") -> Path:
+    """Checks, before the run, that a recording can be written at ``path``.
+
+    Raises:
+        UsageError: ``path`` is a directory, or its folder is missing or not writable.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"--record {path}: is a directory, expected a .mcap file")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise UsageError(f"--record {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"--record {path}: folder {folder} is not writable")
+    return path
+
+
+def open_recorder(path: "str | Path") -> Any:
+    """A :class:`sim.recording.recorder.Recorder` for ``path`` (checked first).
+
+    Raises:
+        UsageError: the path cannot take a recording.
+    """
+    from sim.recording.recorder import Recorder, RecordingError
+
+    try:
+        return Recorder(check_record_path(path))
+    except RecordingError as error:
+        raise UsageError(str(error)) from None
+
+
+def finish_recorder(recorder: Any, summary: Mapping[str, Any]) -> None:
+    """Finishes a recording with the run's summary; a failed recording is a warning, not a failed run."""
+    recorder.finish(summary)
+    if recorder.error:
+        print(f"treehound: warning: {recorder.path}: {recorder.error}", file=sys.stderr)
+
+
+def episode_filename(key: str) -> str:
+    """An episode key made safe as a file name (``suite/world#3`` -> ``suite_world_3``)."""
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "_", key).strip("._") or "episode"
+    return safe[:150] + ".mcap"
+
+
+def add_parsers(sub: "argparse._SubParsersAction") -> None:
+    """Adds ``treehound replay`` and ``treehound movie``."""
+    replay = sub.add_parser("replay", help="print the tree of a recorded run (.mcap) as run printed it")
+    replay.add_argument("recording", help="a .mcap file written by --record")
+    when = replay.add_mutually_exclusive_group()
+    when.add_argument("--at", type=float, default=None, metavar="SECONDS",
+                      help="print the tree at this robot time only")
+    when.add_argument("--every", type=int, default=0, metavar="N",
+                      help="print the tree every N ticks (default: whenever the statuses change)")
+    when.add_argument("--summary", action="store_true", help="print the run's JSON summary")
+    movie = sub.add_parser("movie", help="make a video of a recorded run: camera with boxes, top-down path, tree")
+    movie.add_argument("recording", help="a .mcap file written by --record")
+    movie.add_argument("-o", "--out", default=None, help="the video (.mp4; .gif also works); default beside the file")
+    movie.add_argument("--speed", type=float, default=None, help="robot seconds per video second (default 4)")
+    movie.add_argument("--fps", type=float, default=None, help="video frames per second (default 10)")
+
+
+def _open(path: str) -> Any:
+    from sim.recording.reader import Recording, RecordingFileError
+
+    try:
+        recording = Recording.open(path)
+    except RecordingFileError as error:
+        raise UsageError(str(error)) from None
+    if recording.truncated:
+        print(f"treehound: warning: {path} ends early ({recording.truncated}); read up to its last complete chunk",
+              file=sys.stderr)
+    return recording
+
+
+def cmd_replay(ns: argparse.Namespace) -> int:
+    """Runs ``treehound replay``."""
+    from sim.recording import topics
+    from sim.recording.reader import RecordingFileError
+    from sim.recording.replay import render_ticks
+
+    if ns.every < 0:
+        raise UsageError(f"--every must be >= 0, got {ns.every}")
+    recording = _open(ns.recording)
+    if ns.summary:
+        summary = recording.first(topics.SUMMARY)
+        if summary is None:
+            raise UsageError(f"{ns.recording} has no summary (the run did not finish)")
+        print(json.dumps(summary.data, sort_keys=True))
+        return 0
+    try:
+        for text in render_ticks(recording, every=ns.every, at=ns.at):
+            print(text, flush=True)
+    except RecordingFileError as error:
+        raise UsageError(str(error)) from None
+    return 0
+
+
+def cmd_movie(ns: argparse.Namespace) -> int:
+    """Runs ``treehound movie``."""
+    from sim.recording.movie import DEFAULT_FPS, DEFAULT_SPEED, write_movie
+    from sim.recording.reader import RecordingFileError
+
+    out = Path(ns.out) if ns.out else Path(ns.recording).with_suffix(".mp4")
+    if out.is_dir() or not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise UsageError(f"-o {out}: not a file in an existing folder")
+    recording = _open(ns.recording)
+    try:
+        report = write_movie(recording, out, speed=DEFAULT_SPEED if ns.speed is None else ns.speed,
+                             fps=DEFAULT_FPS if ns.fps is None else ns.fps)
+    except RecordingFileError as error:
+        raise UsageError(str(error)) from None
+    print(f"wrote {report['path']}: {report['frames']} frames, {report['width']}x{report['height']} "
+          f"at {report['fps']:g} fps ({report['speed']:g}x)")
+    return 0

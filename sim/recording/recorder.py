@@ -1,0 +1,478 @@
+"""The recorder: writes a run as MCAP with the Foxglove SDK while the runner ticks (SIMULATION).
+
+Why: an engineer looks at a failed mission in Foxglove, the field's viewer, which knows the
+well-known Foxglove schemas without a plugin. The recorder observes the tick (after the tree
+has ticked, through the runner's ``on_tick``), the VLM client (its ``observer``), the LLM's
+verdict and the log, and never changes the run: it reads state, renders nothing the run
+would see (a colour frame it needs is rendered beside the run's and its frame counter left
+as it was), consumes no random numbers, and every stamp is ROBOT time (the sim clock). The
+trace hash is the same with and without it.
+
+What survives a crash: the SDK's writer buffers messages in chunks and writes a chunk when
+it is full; the recorder also finishes a chunk every ``flush_every_s`` robot seconds. A run
+killed with SIGKILL leaves a file without its summary section, whose complete chunks a
+streaming reader (``mcap``'s ``StreamReader``) still reads; only the last seconds are lost.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Any, Callable, Mapping, Optional
+
+import cv2
+import foxglove
+import mujoco
+import numpy as np
+import py_trees
+from foxglove import channels as fxc
+from foxglove import messages as fxm
+
+from behaviours import keys
+from sim.recording import topics
+from sim.recording.tree_state import feedback, statuses, structure
+
+#: JPEG quality of the camera channel: boxes and colours stay readable at a few MB per minute.
+JPEG_QUALITY = 80
+#: Target uncompressed chunk size: small, so a killed run loses little.
+CHUNK_SIZE = 256 * 1024
+#: Robot seconds between forced chunk ends (what a SIGKILL can lose at most, roughly).
+FLUSH_EVERY_S = 2.0
+#: Robot seconds a VLM box stays drawn on the camera after its answer came.
+VLM_BOX_HOLD_S = 2.0
+
+_MUJOCO_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
+_WORLD_PREFIXES = ("wall:", "obstacle:", "obj:")
+
+_log = logging.getLogger(__name__)
+
+
+class RecordingError(RuntimeError):
+    """The recording could not be opened or written (the run itself is not affected)."""
+
+
+def json_schema_channel(topic: str, context: foxglove.Context, properties: Mapping[str, Any]) -> foxglove.Channel:
+    """A JSON channel whose schema is a JSON Schema named as in :data:`topics.SCHEMAS`."""
+    schema = {"type": "object", "properties": dict(properties)}
+    return foxglove.Channel(topic, schema=foxglove.Schema(name=topics.SCHEMAS[topic], encoding="jsonschema",
+                                                          data=json.dumps(schema).encode()),
+                            message_encoding="json", context=context)
+
+
+def stamp(seconds: float) -> fxm.Timestamp:
+    """A Foxglove timestamp of robot seconds."""
+    ns = topics.to_ns(seconds)
+    return fxm.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+
+def quaternion(matrix: np.ndarray) -> fxm.Quaternion:
+    """A rotation matrix as a Foxglove quaternion."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(matrix, dtype=np.float64).reshape(9))
+    return fxm.Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0]))
+
+
+def yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def box_points(x1: float, y1: float, x2: float, y2: float) -> list[fxm.Point2]:
+    """A box's corners, for a LINE_LOOP points annotation."""
+    return [fxm.Point2(x=x1, y=y1), fxm.Point2(x=x2, y=y1), fxm.Point2(x=x2, y=y2), fxm.Point2(x=x1, y=y2)]
+
+
+def answer_record(answer: Any) -> dict[str, Any]:
+    """A VLM answer (``LocateAnswer`` or ``VerifyAnswer``) as JSON: verdict, raw text, box."""
+    record: dict[str, Any] = {"accepted": not answer.rejected, "rejected": answer.rejected, "text": answer.text}
+    if hasattr(answer, "found"):
+        record.update(found=answer.found, label=answer.label,
+                      box=None if answer.box is None else [answer.box.x1, answer.box.y1, answer.box.x2, answer.box.y2])
+    else:
+        record.update(match=answer.match, confidence=answer.confidence, reason=answer.reason)
+    return record
+
+
+class _LogHandler(logging.Handler):
+    """Python log records onto the recording's Log channel, stamped with robot time."""
+
+    def __init__(self, recorder: "Recorder") -> None:
+        super().__init__(level=logging.INFO)
+        self.recorder = recorder
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self.recorder.log(record.getMessage(), level=record.levelno, name=record.name,
+                              file=record.pathname, line=record.lineno)
+        except Exception:  # a log line must never break the run
+            pass
+
+
+class Recorder:
+    """Writes one run to an MCAP file (see the module docstring for what and why).
+
+    Args:
+        path: the ``.mcap`` file (overwritten if it exists).
+        chunk_size: target uncompressed chunk size in bytes.
+        flush_every_s: robot seconds between forced chunk ends.
+        jpeg_quality: the camera channel's JPEG quality.
+
+    Raises:
+        RecordingError: the file cannot be created.
+
+    Use: ``start(...)`` once the robot, mux and VLM exist; ``on_tick`` after every tick
+    (:meth:`chain` wraps a caller's own ``on_tick``); ``llm(...)`` when a verdict comes;
+    ``finish(summary)`` at the end; ``close()`` always (also a context manager).
+    """
+
+    def __init__(self, path: "str | Path", chunk_size: int = CHUNK_SIZE, flush_every_s: float = FLUSH_EVERY_S,
+                 jpeg_quality: int = JPEG_QUALITY) -> None:
+        self.path = Path(path)
+        self.flush_every_s = flush_every_s
+        self.jpeg_quality = int(jpeg_quality)
+        self.context = foxglove.Context()
+        options = foxglove.mcap.MCAPWriteOptions(chunk_size=chunk_size, compression=foxglove.mcap.MCAPCompression.Zstd,
+                                                 profile="", compression_threads=0)
+        try:
+            self.writer = foxglove.open_mcap(str(self.path), allow_overwrite=True, context=self.context,
+                                             writer_options=options)
+        except Exception as error:
+            raise RecordingError(f"cannot write the recording {self.path}: {error}") from None
+        ctx = self.context
+        self.camera = fxc.CompressedImageChannel(topics.CAMERA, context=ctx)
+        self.camera_info = fxc.CameraCalibrationChannel(topics.CAMERA_INFO, context=ctx)
+        self.annotations = fxc.ImageAnnotationsChannel(topics.ANNOTATIONS, context=ctx)
+        self.tf = fxc.FrameTransformsChannel(topics.TF, context=ctx)
+        self.scene = fxc.SceneUpdateChannel(topics.SCENE, context=ctx)
+        self.log_channel = fxc.LogChannel(topics.LOG, context=ctx)
+        self.cmd_vel = json_schema_channel(topics.CMD_VEL, ctx, {"vx": {"type": "number"}, "wz": {"type": "number"},
+                                                                  "source": {"type": ["string", "null"]}})
+        self.mux_channel = json_schema_channel(topics.MUX, ctx, {"active": {"type": ["string", "null"]},
+                                                                  "live": {"type": "array"},
+                                                                  "locks": {"type": "array"},
+                                                                  "output": {"type": "array"}})
+        self.tree = json_schema_channel(topics.TREE, ctx, {"tick": {"type": "integer"}, "t": {"type": "number"},
+                                                            "statuses": {"type": "string"},
+                                                            "feedback": {"type": "array"},
+                                                            "line": {"type": "string"}, "phase": {"type": "string"},
+                                                            "blackboard": {"type": "object"},
+                                                            "extra": {"type": "object"}})
+        self.tree_structure = json_schema_channel(topics.TREE_STRUCTURE, ctx, {"names": {"type": "string"},
+                                                                                "root": {"type": "object"}})
+        self.vlm_channel = json_schema_channel(topics.VLM, ctx, {"event": {"type": "string"},
+                                                                  "id": {"type": "integer"},
+                                                                  "kind": {"type": "string"}})
+        self.llm_channel = json_schema_channel(topics.LLM, ctx, {"sentence": {"type": "string"},
+                                                                  "verdict": {"type": "object"}})
+        self.summary_channel = json_schema_channel(topics.SUMMARY, ctx, {"outcome": {"type": "string"}})
+        self.robot: Any = None
+        self.mux: Any = None
+        self.vlm: Any = None
+        self.frames = 0
+        self.ticks = 0
+        self.error: Optional[str] = None
+        self._pending: list[Callable[[], None]] = []
+        self._vlm_boxes: list[tuple[float, str, float, tuple[float, float, float, float]]] = []
+        self._last_flush = 0.0
+        self._last_phase: Optional[str] = None
+        self._last_source: Any = ()
+        self._handler: Optional[_LogHandler] = None
+        self._closed = False
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self, robot: Any, mux: Any, vlm: Any = None, metadata: Optional[Mapping[str, Any]] = None) -> None:
+        """Binds the run: the simulated robot (its clock, camera, world), the mux, the VLM client.
+
+        Args:
+            robot: the :class:`sim.robot.SimRobot`.
+            mux: the :class:`behaviours.mux.VelocityMux` in front of it.
+            vlm: the :class:`perception.vlm.Vlm` client (its ``observer`` is set here).
+            metadata: written as the file's ``treehound.run`` metadata record (values as text).
+        """
+        self.robot, self.mux, self.vlm = robot, mux, vlm
+        self._last_flush = robot.now()
+        if metadata:
+            self.writer.write_metadata(topics.METADATA_NAME, {str(k): str(v) for k, v in metadata.items()})
+        if vlm is not None:
+            vlm.observer = self._on_vlm
+        self._handler = _LogHandler(self)
+        logging.getLogger().addHandler(self._handler)
+        self._guard(self._write_scene)
+        self.log("recording started")
+        for write in self._pending:
+            self._guard(write)
+        self._pending.clear()
+
+    def chain(self, on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]]
+              ) -> Callable[[int, py_trees.behaviour.Behaviour], None]:
+        """An ``on_tick`` that records the tick, then calls the caller's ``on_tick`` (if any)."""
+        def both(tick: int, root: py_trees.behaviour.Behaviour) -> None:
+            self.on_tick(tick, root)
+            if on_tick is not None:
+                on_tick(tick, root)
+        return both
+
+    def finish(self, summary: Mapping[str, Any]) -> None:
+        """Writes the world as it ended and the run's summary, then closes the file."""
+        if self.robot is not None and not self._closed:
+            self.log(f"run ended: {summary.get('outcome')}")
+            self._guard(self._write_scene)
+            now = self.robot.now()
+            self._guard(lambda: self.summary_channel.log(json.dumps(dict(summary), sort_keys=True, default=str),
+                                                         log_time=topics.to_ns(now)))
+        self.close()
+
+    def close(self) -> None:
+        """Closes the file (idempotent); the VLM observer and log handler are removed."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._handler is not None:
+            logging.getLogger().removeHandler(self._handler)
+        if self.vlm is not None and getattr(self.vlm, "observer", None) == self._on_vlm:
+            self.vlm.observer = None
+        try:
+            self.writer.close()
+        except Exception as error:
+            self.error = self.error or f"closing the recording failed: {error}"
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def _guard(self, write: Callable[[], None]) -> None:
+        """Runs one write; the first failure stops the recording (never the run) and is kept in ``error``."""
+        if self.error is not None or self._closed:
+            return
+        try:
+            write()
+        except Exception as error:
+            self.error = f"recording stopped: {type(error).__name__}: {error}"
+
+    # ------------------------------------------------------------------ the tick
+
+    def on_tick(self, tick: int, root: py_trees.behaviour.Behaviour) -> None:
+        """Records one tick: the tree, the command, the mux, the transforms, a rendered frame."""
+        if self.robot is None:
+            raise RecordingError("Recorder.start() was not called before the first tick")
+        self._guard(lambda: self._record_tick(tick, root))
+
+    def _record_tick(self, tick: int, root: py_trees.behaviour.Behaviour) -> None:
+        from sim.runner import trace_line
+        from sim.watch import robot_lines
+        from trees.render import blackboard_values, mission_phase
+
+        robot, mux = self.robot, self.mux
+        now = robot.now()
+        ns = topics.to_ns(now)
+        if tick == 1 or self.ticks == 0:
+            self.tree_structure.log(json.dumps({"names": " ".join(n.name for n in root.iterate()),
+                                                "root": structure(root)}), log_time=ns)
+        self.ticks += 1
+        storage = py_trees.blackboard.Blackboard.storage
+        machine_phase = storage.get(keys.MISSION_PHASE.name)
+        if machine_phase is not None and root.status == py_trees.common.Status.RUNNING:
+            phase = f"{machine_phase} (state machine)"
+        else:
+            phase = mission_phase(root)
+        pose, cmd = robot.pose(), robot.last_command
+        mux_status = mux.status() if mux is not None else None
+        self.tree.log(json.dumps({
+            "tick": tick, "t": now, "statuses": statuses(root), "feedback": feedback(root),
+            "line": trace_line(tick, robot, root, mux), "phase": phase, "mux": mux_status,
+            "blackboard": blackboard_values(), "extra": robot_lines(pose, cmd),
+        }), log_time=ns)
+        source = None if mux is None else mux.active
+        self.cmd_vel.log(json.dumps({"vx": cmd.vx, "wz": cmd.wz, "source": source}), log_time=ns)
+        if mux_status is not None:
+            self.mux_channel.log(json.dumps(mux_status, default=list), log_time=ns)
+        if phase != self._last_phase:
+            self.log(f"phase: {phase}")
+            self._last_phase = phase
+        if source != self._last_source and mux is not None:
+            self.log(f"mux: {source or 'none (zero)'} drives the robot")
+            self._last_source = source
+        self._write_tf(now, pose)
+        rgb = self._rendered_rgb()
+        if rgb is not None:
+            self._write_frame(now, rgb)
+        if now - self._last_flush >= self.flush_every_s - 1e-9:
+            self.writer.flush()
+            self._last_flush = now
+
+    def _rendered_rgb(self) -> Optional[np.ndarray]:
+        """The colour frame of this step if the run rendered one (colour or segmentation), else None.
+
+        A run that rendered only segmentation (the ground-truth detector) gets a colour pass here,
+        beside the run's: it consumes no random numbers and the camera's frame count is restored,
+        so the run's summary and trace do not change.
+        """
+        robot = self.robot
+        frame = getattr(robot, "_frame", None)
+        if not frame or getattr(robot, "_observation_step", -1) != robot.steps:
+            return None
+        if "rgb" in frame:
+            return frame["rgb"]
+        camera = robot.camera
+        counted = camera.frames
+        rgb, _ = camera.render_rgbd(robot.data)
+        camera.frames = counted
+        return rgb
+
+    def _write_tf(self, now: float, pose: Any) -> None:
+        robot = self.robot
+        base_rot = yaw_matrix(pose.yaw)
+        base_pos = np.array([pose.x, pose.y, 0.0])
+        cam_id = robot.camera.camera_id
+        cam_pos = np.asarray(robot.data.cam_xpos[cam_id], dtype=np.float64)
+        cam_rot = np.asarray(robot.data.cam_xmat[cam_id], dtype=np.float64).reshape(3, 3) @ _MUJOCO_TO_OPTICAL
+        rel_pos = base_rot.T @ (cam_pos - base_pos)
+        rel_rot = base_rot.T @ cam_rot
+        ts = stamp(now)
+        self.tf.log(fxm.FrameTransforms(transforms=[
+            fxm.FrameTransform(timestamp=ts, parent_frame_id=topics.WORLD_FRAME, child_frame_id=topics.BASE_FRAME,
+                               translation=fxm.Vector3(x=pose.x, y=pose.y, z=0.0), rotation=quaternion(base_rot)),
+            fxm.FrameTransform(timestamp=ts, parent_frame_id=topics.BASE_FRAME, child_frame_id=topics.CAMERA_FRAME,
+                               translation=fxm.Vector3(x=float(rel_pos[0]), y=float(rel_pos[1]), z=float(rel_pos[2])),
+                               rotation=quaternion(rel_rot)),
+        ]), log_time=topics.to_ns(now))
+
+    def _write_frame(self, now: float, rgb: np.ndarray) -> None:
+        ns, ts = topics.to_ns(now), stamp(now)
+        ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
+                                [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+        if not ok:
+            raise RecordingError("JPEG encoding of a camera frame failed")
+        self.camera.log(fxm.CompressedImage(timestamp=ts, frame_id=topics.CAMERA_FRAME, data=jpeg.tobytes(),
+                                            format="jpeg"), log_time=ns)
+        self.frames += 1
+        k = self.robot.intrinsics
+        self.camera_info.log(fxm.CameraCalibration(
+            timestamp=ts, frame_id=topics.CAMERA_FRAME, width=k.width, height=k.height, distortion_model="plumb_bob",
+            D=[0.0] * 5, K=[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0], R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
+            P=[k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), log_time=ns)
+        self.annotations.log(self._annotations(now), log_time=ns)
+
+    def _annotations(self, now: float) -> fxm.ImageAnnotations:
+        """The detector's boxes of this frame (when it ran on it) and the VLM's recent boxes."""
+        storage = py_trees.blackboard.Blackboard.storage
+        observation = storage.get(keys.OBSERVATION.name)
+        boxes: list[tuple[str, float, str, tuple[float, float, float, float]]] = []
+        if observation is not None and abs(observation.stamp - now) < 1e-9:
+            for det in storage.get(keys.DETECTIONS.name) or ():
+                boxes.append((det.label, float(det.score), det.source or "detector",
+                              (det.box.x1, det.box.y1, det.box.x2, det.box.y2)))
+        self._vlm_boxes = [b for b in self._vlm_boxes if now - b[0] <= VLM_BOX_HOLD_S]
+        boxes.extend((label, score, "vlm", box) for _, label, score, box in self._vlm_boxes)
+        ts = stamp(now)
+        points, texts = [], []
+        for label, score, source, (x1, y1, x2, y2) in boxes:
+            color = fxm.Color(r=1.0, g=0.3, b=0.9, a=1.0) if source == "vlm" else fxm.Color(r=0.1, g=1.0, b=0.2, a=1.0)
+            meta = [fxm.KeyValuePair(key="label", value=label), fxm.KeyValuePair(key="score", value=f"{score:.3f}"),
+                    fxm.KeyValuePair(key="source", value=source)]
+            points.append(fxm.PointsAnnotation(timestamp=ts, type=fxm.PointsAnnotationType.LineLoop,
+                                               points=box_points(x1, y1, x2, y2), outline_color=color,
+                                               thickness=2.0, metadata=meta))
+            texts.append(fxm.TextAnnotation(timestamp=ts, position=fxm.Point2(x=x1, y=max(y1 - 2.0, 10.0)),
+                                            text=f"{source}: {label} {score:.2f}", font_size=10.0, text_color=color,
+                                            background_color=fxm.Color(r=0.0, g=0.0, b=0.0, a=0.6), metadata=meta))
+        return fxm.ImageAnnotations(timestamp=ts, points=points, texts=texts)
+
+    def _write_scene(self) -> None:
+        """The world's walls, crates and objects as a scene (geometry read from the MuJoCo model)."""
+        robot = self.robot
+        model, data = robot.model, robot.data
+        now = robot.now()
+        ts = stamp(now)
+        entities = []
+        for geom, name in enumerate(robot.geom_names):
+            if not name.startswith(_WORLD_PREFIXES):
+                continue
+            gtype, size = int(model.geom_type[geom]), np.asarray(model.geom_size[geom], dtype=float)
+            rgba = model.geom_rgba[geom]
+            pose = fxm.Pose(position=fxm.Vector3(x=float(data.geom_xpos[geom][0]), y=float(data.geom_xpos[geom][1]),
+                                                 z=float(data.geom_xpos[geom][2])),
+                            orientation=quaternion(np.asarray(data.geom_xmat[geom]).reshape(3, 3)))
+            color = fxm.Color(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
+            shapes: dict[str, list] = {}
+            if gtype == mujoco.mjtGeom.mjGEOM_BOX:
+                shapes["cubes"] = [fxm.CubePrimitive(pose=pose, size=fxm.Vector3(x=2 * size[0], y=2 * size[1],
+                                                                                  z=2 * size[2]), color=color)]
+            elif gtype in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_ELLIPSOID):
+                d = 2 * float(size[0])
+                shapes["spheres"] = [fxm.SpherePrimitive(pose=pose, size=fxm.Vector3(x=d, y=d, z=d), color=color)]
+            elif gtype in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
+                d, h = 2 * float(size[0]), 2 * float(size[1])
+                shapes["cylinders"] = [fxm.CylinderPrimitive(pose=pose, size=fxm.Vector3(x=d, y=d, z=h),
+                                                             bottom_scale=1.0, top_scale=1.0, color=color)]
+            else:
+                continue
+            entities.append(fxm.SceneEntity(timestamp=ts, frame_id=topics.WORLD_FRAME, id=name,
+                                            frame_locked=False, **shapes))
+        body = robot.body
+        entities.append(fxm.SceneEntity(timestamp=ts, frame_id=topics.BASE_FRAME, id="robot", frame_locked=True,
+                                        cubes=[fxm.CubePrimitive(
+                                            pose=fxm.Pose(position=fxm.Vector3(x=0.0, y=0.0, z=body.body_z),
+                                                          orientation=fxm.Quaternion(w=1.0)),
+                                            size=fxm.Vector3(x=2 * body.half_length, y=2 * body.half_width, z=0.16),
+                                            color=fxm.Color(r=0.2, g=0.4, b=0.9, a=1.0))]))
+        self.scene.log(fxm.SceneUpdate(entities=entities), log_time=topics.to_ns(now))
+
+    # ------------------------------------------------------------------ models and log
+
+    def _on_vlm(self, event: str, info: Mapping[str, Any]) -> None:
+        """The VLM client's observer: a request or an answer onto the VLM channel."""
+        def write() -> None:
+            record = {k: v for k, v in info.items() if k not in ("answer", "region")}
+            record["event"] = event
+            region = info.get("region")
+            if region is not None:
+                record["region"] = [region.x1, region.y1, region.x2, region.y2]
+            answer = info.get("answer")
+            if answer is not None:
+                record["verdict"] = answer_record(answer)
+                self._remember_vlm_box(info, answer, region)
+            self.vlm_channel.log(json.dumps(record, default=str), log_time=topics.to_ns(info["stamp"]))
+        self._guard(write)
+
+    def _remember_vlm_box(self, info: Mapping[str, Any], answer: Any, region: Any) -> None:
+        t = float(info["stamp"])
+        if hasattr(answer, "found"):
+            if answer.found and answer.box is not None:
+                b = answer.box
+                self._vlm_boxes.append((t, answer.label or info["description"], 1.0, (b.x1, b.y1, b.x2, b.y2)))
+            self.log(f"VLM locate {info['description']!r}: "
+                     + ("rejected: " + answer.rejected if answer.rejected else ("found" if answer.found else "not found")))
+        else:
+            self.log(f"VLM verify {info['description']!r}: "
+                     + ("rejected: " + answer.rejected if answer.rejected
+                        else f"{'yes' if answer.match else 'no'} ({answer.confidence:.2f})"))
+
+    def llm(self, sentence: str, verdict: Any) -> None:
+        """The LLM's request (the sentence), its raw answer and the validation verdict."""
+        def write() -> None:
+            record = {"sentence": sentence, "verdict": verdict.to_dict(), "text": getattr(verdict, "text", "")}
+            self.llm_channel.log(json.dumps(record, default=str), log_time=topics.to_ns(self.robot.now()))
+            self.log(f"LLM verdict on {sentence!r}: {'accepted' if verdict.accepted else 'refused'} - "
+                     f"{verdict.reason}")
+        if self.robot is None:
+            self._pending.append(write)
+        else:
+            self._guard(write)
+
+    def log(self, message: str, level: int = logging.INFO, name: str = "treehound", file: str = "",
+            line: int = 0) -> None:
+        """One line on the Log channel at the current robot time."""
+        if self.robot is None or self._closed or self.error is not None:
+            return
+        now = self.robot.now()
+        fx_level = (fxm.LogLevel.Error if level >= logging.ERROR else fxm.LogLevel.Warning if level >= logging.WARNING
+                    else fxm.LogLevel.Info if level >= logging.INFO else fxm.LogLevel.Debug)
+        self._guard(lambda: self.log_channel.log(fxm.Log(timestamp=stamp(now), level=fx_level, message=message,
+                                                         name=name, file=file, line=line),
+                                                 log_time=topics.to_ns(now)))
