@@ -110,6 +110,9 @@ def ask_episode(sentence: str, scenario: Any = DEFAULT_SCENARIO, seed: int = 0, 
     client = commander if commander is not None else make_commander(llm, seed, llm_options)
     recorder = episode_options.get("recorder")
     if recorder is not None:  # the LLM's request, raw answer and verdict go into the recording too
+        from sim.recording.recorder import ObservedToolsBackend
+
+        client.backend = ObservedToolsBackend(client.backend, recorder)
         shown = on_verdict
 
         def on_verdict(verdict: ToolVerdict) -> None:
@@ -209,6 +212,8 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
     ask.add_argument("--every", type=int, default=0, metavar="N", help="print the tree every N ticks")
     ask.add_argument("--quiet", action="store_true", help="print only the call, the verdict and the summary")
     ask.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
+    ask.add_argument("--record", default=None, metavar="FILE.mcap",
+                     help="record the run as MCAP for Foxglove (the LLM's answer and verdict included)")
 
 
 def cmd_ask(ns: argparse.Namespace) -> int:
@@ -223,6 +228,8 @@ def cmd_ask(ns: argparse.Namespace) -> int:
         raise UsageError("ask needs a sentence, or --table (not both)")
     if ns.every < 0:
         raise UsageError(f"--every must be >= 0, got {ns.every}")
+    if ns.record is not None and ns.table:
+        raise UsageError("--record records one run: give a sentence, not --table")
     if ns.llm == "openai":
         llm_options: dict[str, Any] = {"base_url": ns.llm_url, "model": ns.llm_model}
         if ns.llm_quirks:
@@ -272,10 +279,22 @@ def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict) -> int:
             print(describe_verdict(verdict), flush=True)
 
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
+    if ns.record is not None:
+        from sim.recording.command import open_recorder
 
-    episode = ask_episode(ns.sentence, scenario, seed=ns.seed, on_verdict=on_verdict, on_tick=on_tick,
-                          robot_factory=robot_factory, **options)
+        options = {**options, "recorder": open_recorder(ns.record)}
+    try:
+        episode = ask_episode(ns.sentence, scenario, seed=ns.seed, on_verdict=on_verdict, on_tick=on_tick,
+                              robot_factory=robot_factory, **options)
+    except BaseException:
+        if "recorder" in options:
+            options["recorder"].close()
+        raise
     summary = episode.summary
+    if "recorder" in options:
+        from sim.recording.command import finish_recorder
+
+        finish_recorder(options["recorder"], summary)
     verdict = summary["verdict"]
     if not ns.json or not ns.quiet:
         print(f"=== {summary['outcome'].upper()} in {summary['scenario']} after {summary['sim_time_s']:.1f}s sim "

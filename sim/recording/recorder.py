@@ -95,6 +95,27 @@ def answer_record(answer: Any) -> dict[str, Any]:
     return record
 
 
+class ObservedToolsBackend:
+    """An LLM tools backend that hands each request and raw reply to a recorder, unchanged.
+
+    Args:
+        backend: the real backend (``complete(payload) -> body``).
+        recorder: gets ``(payload, body)`` of each exchange.
+    """
+
+    def __init__(self, backend: Any, recorder: "Recorder") -> None:
+        self._backend = backend
+        self._recorder = recorder
+
+    def complete(self, payload: Any) -> Any:
+        body = self._backend.complete(payload)
+        self._recorder.llm_exchange(payload, body)
+        return body
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._backend, name)
+
+
 class _LogHandler(logging.Handler):
     """Python log records onto the recording's Log channel, stamped with robot time."""
 
@@ -174,6 +195,8 @@ class Recorder:
         self.ticks = 0
         self.error: Optional[str] = None
         self._pending: list[Callable[[], None]] = []
+        self._llm_exchanges: list[dict[str, Any]] = []
+        self._vlm_regions: dict[int, Any] = {}
         self._vlm_boxes: list[tuple[float, str, float, tuple[float, float, float, float]]] = []
         self._last_flush = 0.0
         self._last_phase: Optional[str] = None
@@ -433,10 +456,12 @@ class Recorder:
             region = info.get("region")
             if region is not None:
                 record["region"] = [region.x1, region.y1, region.x2, region.y2]
+            if event == "request":
+                self._vlm_regions[info["id"]] = region
             answer = info.get("answer")
             if answer is not None:
                 record["verdict"] = answer_record(answer)
-                self._remember_vlm_box(info, answer, region)
+                self._remember_vlm_box(info, answer, self._vlm_regions.pop(info["id"], None))
             self.vlm_channel.log(json.dumps(record, default=str), log_time=topics.to_ns(info["stamp"]))
         self._guard(write)
 
@@ -449,14 +474,25 @@ class Recorder:
             self.log(f"VLM locate {info['description']!r}: "
                      + ("rejected: " + answer.rejected if answer.rejected else ("found" if answer.found else "not found")))
         else:
+            if region is not None and not answer.rejected:
+                self._vlm_boxes.append((t, f"{info['description']}? {'yes' if answer.match else 'no'}",
+                                        float(answer.confidence), (region.x1, region.y1, region.x2, region.y2)))
             self.log(f"VLM verify {info['description']!r}: "
                      + ("rejected: " + answer.rejected if answer.rejected
                         else f"{'yes' if answer.match else 'no'} ({answer.confidence:.2f})"))
 
+    def llm_exchange(self, payload: Any, body: Any) -> None:
+        """One request to the LLM and its raw reply (see :class:`ObservedToolsBackend`)."""
+        self._llm_exchanges.append({"request": payload, "raw_answer": body})
+
     def llm(self, sentence: str, verdict: Any) -> None:
-        """The LLM's request (the sentence), its raw answer and the validation verdict."""
+        """The LLM's request (the sentence and what was sent), its raw answer and the validation verdict."""
+        exchanges, self._llm_exchanges = self._llm_exchanges, []
+
         def write() -> None:
-            record = {"sentence": sentence, "verdict": verdict.to_dict(), "text": getattr(verdict, "text", "")}
+            call = getattr(verdict, "call", None)
+            record = {"sentence": sentence, "verdict": verdict.to_dict(),
+                      "tool_call": call.to_dict() if call is not None else None, "exchanges": exchanges}
             self.llm_channel.log(json.dumps(record, default=str), log_time=topics.to_ns(self.robot.now()))
             self.log(f"LLM verdict on {sentence!r}: {'accepted' if verdict.accepted else 'refused'} - "
                      f"{verdict.reason}")
