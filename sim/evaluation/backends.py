@@ -77,7 +77,7 @@ class ResultsWriter:
 
 
 def run_pool(specs: list[EpisodeSpec], workers: int, wall_s: float, memory_mb: int,
-             on_record: Callable[[dict[str, Any]], None]) -> None:
+             on_record: Callable[[dict[str, Any]], None], record_dir: Optional[str] = None) -> None:
     """Runs ``specs`` in at most ``workers`` spawned children at once.
 
     Args:
@@ -86,13 +86,14 @@ def run_pool(specs: list[EpisodeSpec], workers: int, wall_s: float, memory_mb: i
         wall_s: wall seconds one episode may take before its child is killed.
         memory_mb: address-space limit of a child (0: none).
         on_record: called in the driver with each record, as it arrives.
+        record_dir: record each episode as an MCAP file in this folder (None: no recording).
     """
     queue = list(reversed(specs))
     running: list[Child] = []
     try:
         while queue or running:
             while queue and len(running) < workers:
-                running.append(start_child(queue.pop(), wall_s, memory_mb))
+                running.append(start_child(queue.pop(), wall_s, memory_mb, record_dir))
             now = time.monotonic()
             timeout = max(0.0, min(c.deadline for c in running) - now)
             handles = [c.conn for c in running] + [c.process.sentinel for c in running]
@@ -140,12 +141,13 @@ def ray_init(address: Optional[str], workers: int) -> Any:
     return ray
 
 
-def _ray_episode(spec: EpisodeSpec, wall_s: float, memory_mb: int) -> dict[str, Any]:
-    return run_isolated(spec, wall_s, memory_mb, backend="ray")
+def _ray_episode(spec: EpisodeSpec, wall_s: float, memory_mb: int, record_dir: Optional[str] = None) -> dict[str, Any]:
+    return run_isolated(spec, wall_s, memory_mb, backend="ray", record_dir=record_dir)
 
 
 def run_ray(specs: list[EpisodeSpec], address: Optional[str], workers: int, wall_s: float, memory_mb: int,
-            on_record: Callable[[dict[str, Any]], None], shutdown: bool = True) -> None:
+            on_record: Callable[[dict[str, Any]], None], shutdown: bool = True,
+            record_dir: Optional[str] = None) -> None:
     """Runs ``specs`` as Ray tasks, one per episode (each in its own child, as on the pool).
 
     Args:
@@ -155,12 +157,13 @@ def run_ray(specs: list[EpisodeSpec], address: Optional[str], workers: int, wall
         wall_s, memory_mb: the per-episode limits.
         on_record: called in the driver with each record, as it arrives.
         shutdown: shut Ray down at the end (tests keep one instance for a module).
+        record_dir: record each episode as an MCAP file in this folder, on the machine that runs it.
     """
     from sim.evaluation.jobs import make_record
 
     ray = ray_init(address, workers)
     remote = ray.remote(num_cpus=1, max_retries=0)(_ray_episode)
-    tasks = {remote.remote(spec, wall_s, memory_mb): spec for spec in specs}
+    tasks = {remote.remote(spec, wall_s, memory_mb, record_dir): spec for spec in specs}
     started = time.monotonic()
     try:
         while tasks:
@@ -218,7 +221,7 @@ class ProgressBar:
 def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] = None, use_ray: bool = False,
               retry_errors: bool = False, progress: bool = True, wall_s: Optional[float] = None,
               memory_mb: Optional[int] = None, ray_shutdown: bool = True,
-              extra: Optional[dict[str, Any]] = None) -> tuple[int, int]:
+              extra: Optional[dict[str, Any]] = None, record_dir: Optional[str] = None) -> tuple[int, int]:
     """Runs what is left of ``suite`` into ``out/episodes.jsonl``.
 
     Args:
@@ -232,6 +235,7 @@ def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] 
         wall_s, memory_mb: override the suite's per-episode limits.
         ray_shutdown: shut Ray down at the end.
         extra: fields added to every record (e.g. the driver's commit).
+        record_dir: record each episode as ``<record_dir>/<episode key>.mcap`` (None: no recording).
 
     Returns:
         ``(ran, skipped)``: episodes run now, and episodes skipped as already done.
@@ -255,9 +259,9 @@ def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] 
 
     try:
         if use_ray:
-            run_ray(specs, ray_address, workers, wall, memory, on_record, shutdown=ray_shutdown)
+            run_ray(specs, ray_address, workers, wall, memory, on_record, shutdown=ray_shutdown, record_dir=record_dir)
         else:
-            run_pool(specs, workers, wall, memory, on_record)
+            run_pool(specs, workers, wall, memory, on_record, record_dir=record_dir)
     finally:
         writer.close()
         if progress and bar.tty and bar.done < bar.total:

@@ -6,7 +6,7 @@ into one line (``SuiteError`` and friends; the CLI maps them to exit status 2).
 
     treehound eval SUITE [--out DIR] [--workers N] [--ray [ADDRESS]] [--vlm-profile NAME]
                          [--detector NAME] [--max-worlds N] [--retry-errors] [--wall-limit S] [--memory-mb MB]
-                         [--compare OTHER_DIR] [--no-plots] [--quiet]
+                         [--compare OTHER_DIR] [--no-plots] [--quiet] [--record DIR]
 
 Exit status: 0 when every episode has a record and none is an error, 1 when some are
 errors, 2 on bad input, 130 when interrupted (what is done is kept; rerun to resume).
@@ -49,6 +49,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                     help="print the difference from another run's episodes.jsonl (Fisher's exact test)")
     ev.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.add_argument("--record", default=None, metavar="DIR",
+                    help="record every episode as DIR/<episode key>.mcap (for Foxglove, replay and movie)")
     return ev
 
 
@@ -89,6 +91,16 @@ def run(ns: argparse.Namespace) -> int:
     suite = load_suite(ns.suite).with_overrides(vlm_profile=ns.vlm_profile, detector=ns.detector,
                                                 max_worlds=ns.max_worlds)
     out = Path(ns.out or f"eval-{suite.name}")
+    record_dir = None
+    if ns.record is not None:
+        record_dir = Path(ns.record)
+        if record_dir.exists() and not record_dir.is_dir():
+            raise SuiteError(f"--record {record_dir}: exists and is not a directory")
+        try:
+            record_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise SuiteError(f"--record {record_dir}: cannot create it ({error.strerror})") from None
+        record_dir = str(record_dir.resolve())
     if ns.ray is not None:
         try:
             import ray  # noqa: F401
@@ -109,7 +121,7 @@ def run(ns: argparse.Namespace) -> int:
         ran, skipped = backends.run_suite(suite, out, workers, ray_address=ns.ray, use_ray=ns.ray is not None,
                                           retry_errors=ns.retry_errors, progress=not ns.quiet,
                                           wall_s=ns.wall_limit, memory_mb=ns.memory_mb,
-                                          extra={"driver_commit": _commit()})
+                                          extra={"driver_commit": _commit()}, record_dir=record_dir)
         print(f"ran {ran}, skipped {skipped} already in the file", flush=True)
     except KeyboardInterrupt:
         interrupted = True

@@ -45,21 +45,38 @@ def versions() -> dict[str, str]:
     return out
 
 
-def run_spec(spec: EpisodeSpec) -> dict[str, Any]:
-    """Runs one episode in this process and returns its record (no isolation; see :func:`run_isolated`)."""
+def run_spec(spec: EpisodeSpec, record_dir: Optional[str] = None) -> dict[str, Any]:
+    """Runs one episode in this process and returns its record (no isolation; see :func:`run_isolated`).
+
+    With ``record_dir``, the episode is also recorded as ``<record_dir>/<key made filename-safe>.mcap``.
+    """
     import sim  # noqa: F401  (headless GL before MuJoCo loads)
     from sim.episode import run_episode
+
+    recorder = None
+    if record_dir is not None:
+        from sim.recording.command import episode_filename
+        from sim.recording.recorder import Recorder
+
+        recorder = Recorder(os.path.join(record_dir, episode_filename(spec.key)))
 
     args = dict(spec.args)
     if spec.pattern is not None:
         args["pattern"] = spec.pattern
     start = time.perf_counter()
-    episode = run_episode(spec.world.scenario, tree=spec.tree, seed=spec.seed, detector=spec.detector, args=args,
-                          vlm="sim", vlm_options=spec.run_vlm_options())
+    try:
+        episode = run_episode(spec.world.scenario, tree=spec.tree, seed=spec.seed, detector=spec.detector, args=args,
+                              vlm="sim", vlm_options=spec.run_vlm_options(), recorder=recorder)
+    finally:
+        if recorder is not None and "episode" not in locals():
+            recorder.close()
+    if recorder is not None:
+        recorder.finish(episode.summary)
     return {"summary": episode.summary, "wall_s": round(time.perf_counter() - start, 3)}
 
 
-def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memory_mb: int) -> None:
+def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memory_mb: int,
+           record_dir: Optional[str] = None) -> None:
     """Child process body: limit memory, run, send ``("ok", result)`` or ``("error", reason)``."""
     # Ctrl-C reaches the whole process group; only the driver decides what it means (it kills
     # the children and keeps what is done). A child that caught it would report an error line.
@@ -71,7 +88,7 @@ def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memor
         limit = memory_mb * 1024 * 1024
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     try:
-        result = run_spec(spec)
+        result = run_spec(spec, record_dir)
         result["versions"] = versions()
         conn.send(("ok", result))
     except MemoryError:
@@ -112,11 +129,11 @@ class Child:
         self.conn.close()
 
 
-def start_child(spec: EpisodeSpec, wall_s: float, memory_mb: int) -> Child:
+def start_child(spec: EpisodeSpec, wall_s: float, memory_mb: int, record_dir: Optional[str] = None) -> Child:
     """Starts one episode in a spawned child process."""
     ctx = multiprocessing.get_context("spawn")
     recv, send = ctx.Pipe(duplex=False)
-    process = ctx.Process(target=_child, args=(spec, send, memory_mb), daemon=True,
+    process = ctx.Process(target=_child, args=(spec, send, memory_mb, record_dir), daemon=True,
                           name=f"treehound-eval-{spec.seed}")
     process.start()
     send.close()  # the child holds the only write end: its death closes the pipe
@@ -163,9 +180,10 @@ def finish_child(child: Child, backend: str = "pool", timed_out: bool = False) -
     return make_record(child.spec, wall, error=payload, backend=backend)
 
 
-def run_isolated(spec: EpisodeSpec, wall_s: float, memory_mb: int, backend: str = "pool") -> dict[str, Any]:
+def run_isolated(spec: EpisodeSpec, wall_s: float, memory_mb: int, backend: str = "pool",
+                 record_dir: Optional[str] = None) -> dict[str, Any]:
     """Runs one episode in a child process and waits for its record (crash, hang and OOM included)."""
-    child = start_child(spec, wall_s, memory_mb)
+    child = start_child(spec, wall_s, memory_mb, record_dir)
     try:
         ready = multiprocessing.connection.wait([child.conn, child.process.sentinel], timeout=wall_s)
         return finish_child(child, backend=backend, timed_out=not ready)
