@@ -121,10 +121,10 @@ def cmd_movie(ns: argparse.Namespace) -> int:
     from sim.recording.movie import DEFAULT_FPS, DEFAULT_SPEED, write_movie
     from sim.recording.reader import RecordingFileError
 
+    recording = _open(ns.recording)
     out = Path(ns.out) if ns.out else Path(ns.recording).with_suffix(".mp4")
     if out.is_dir() or not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise UsageError(f"-o {out}: not a file in an existing folder")
-    recording = _open(ns.recording)
     try:
         report = write_movie(recording, out, speed=DEFAULT_SPEED if ns.speed is None else ns.speed,
                              fps=DEFAULT_FPS if ns.fps is None else ns.fps)
