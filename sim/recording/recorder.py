@@ -196,7 +196,7 @@ class Recorder:
         self.error: Optional[str] = None
         self._pending: list[Callable[[], None]] = []
         self._llm_exchanges: list[dict[str, Any]] = []
-        self._vlm_regions: dict[int, Any] = {}
+        self._vlm_regions: dict[int, tuple[Any, float]] = {}
         self._vlm_boxes: list[tuple[float, str, float, tuple[float, float, float, float]]] = []
         self._last_flush = 0.0
         self._last_phase: Optional[str] = None
@@ -457,25 +457,29 @@ class Recorder:
             if region is not None:
                 record["region"] = [region.x1, region.y1, region.x2, region.y2]
             if event == "request":
-                self._vlm_regions[info["id"]] = region
+                self._vlm_regions[info["id"]] = (region, float(info["stamp"]))
             answer = info.get("answer")
             if answer is not None:
                 record["verdict"] = answer_record(answer)
-                self._remember_vlm_box(info, answer, self._vlm_regions.pop(info["id"], None))
+                region, asked = self._vlm_regions.pop(info["id"], (None, float(info["stamp"])))
+                self._remember_vlm_box(info, answer, region, asked)
             self.vlm_channel.log(json.dumps(record, default=str), log_time=topics.to_ns(info["stamp"]))
         self._guard(write)
 
-    def _remember_vlm_box(self, info: Mapping[str, Any], answer: Any, region: Any) -> None:
+    def _remember_vlm_box(self, info: Mapping[str, Any], answer: Any, region: Any, asked: float) -> None:
+        """Keeps an answered box to draw for a while; its label names the frame it was asked about,
+        since the answer comes seconds later and the robot may have moved since."""
         t = float(info["stamp"])
         if hasattr(answer, "found"):
             if answer.found and answer.box is not None:
                 b = answer.box
-                self._vlm_boxes.append((t, answer.label or info["description"], 1.0, (b.x1, b.y1, b.x2, b.y2)))
+                self._vlm_boxes.append((t, f"{answer.label or info['description']} @{asked:.1f}s", 1.0,
+                                        (b.x1, b.y1, b.x2, b.y2)))
             self.log(f"VLM locate {info['description']!r}: "
                      + ("rejected: " + answer.rejected if answer.rejected else ("found" if answer.found else "not found")))
         else:
             if region is not None and not answer.rejected:
-                self._vlm_boxes.append((t, f"{info['description']}? {'yes' if answer.match else 'no'}",
+                self._vlm_boxes.append((t, f"{info['description']}? {'yes' if answer.match else 'no'} @{asked:.1f}s",
                                         float(answer.confidence), (region.x1, region.y1, region.x2, region.y2)))
             self.log(f"VLM verify {info['description']!r}: "
                      + ("rejected: " + answer.rejected if answer.rejected
