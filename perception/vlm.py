@@ -64,6 +64,11 @@ class Vlm:
         monitor: optional latency recorder (``perception.latency``): time to answer (robot
             clock) per question, and an HTTP backend's wall round trips.
 
+    :attr:`observer` (None unless a recorder sets it) is called as ``observer(event, info)``
+    with ``event`` ``"request"`` or ``"answer"`` and a dict (``id``, ``kind``, ``description``,
+    ``stamp``; a request's ``prompt``, ``region`` and ``sent_size``; an answer's ``answer``
+    object). It watches and decides nothing.
+
     Raises:
         ValueError: a non-positive timeout, an unknown box format or family.
     """
@@ -83,6 +88,8 @@ class Vlm:
         self.stats = VlmStats()
         self.trust = TrustRecord(policy=trust)
         self.monitor = monitor
+        self.observer = None
+        self._requests = 0
         if monitor is not None and hasattr(backend, "monitor"):
             backend.monitor = monitor  # an HTTP backend times its round trips
 
@@ -97,7 +104,7 @@ class Vlm:
                              lambda text: parse_locate(text, box_format, w, h, limits, scale, family=family,
                                                        description=description),
                              locate_rejection, self.stats, self.clock() + self.timeout_s, self.clock,
-                             self.monitor)
+                             self.monitor, self._observe("locate", description, prompt, None, (w, h)))
 
     def verify(self, image: np.ndarray, box: Box, description: str) -> "PendingAnswer | ControlledAnswer":
         """Asks whether the (padded) crop of ``box`` in ``image`` is ``description``.
@@ -117,7 +124,8 @@ class Vlm:
 
     def _ask_verify(self, image: np.ndarray, region: Box, description: str, screen: bool) -> PendingAnswer:
         self.stats.calls += 1
-        request, _, _ = self.backend.submit("verify", verify_prompt(description, self.family), image, region)
+        prompt = verify_prompt(description, self.family)
+        request, sent_size, _ = self.backend.submit("verify", prompt, image, region)
         trust = self.trust
 
         def parse(text: str) -> VerifyAnswer:
@@ -127,4 +135,15 @@ class Vlm:
             return answer
 
         return PendingAnswer(request, parse, verify_rejection, self.stats, self.clock() + self.timeout_s, self.clock,
-                             self.monitor)
+                             self.monitor, self._observe("verify", description, prompt, region, sent_size))
+
+    def _observe(self, kind: str, description: str, prompt: str, region: Optional[Box], sent_size):
+        """Tells the observer (if any) of a request; returns the answer callback for it, or None."""
+        observer = self.observer
+        if observer is None:
+            return None
+        self._requests += 1
+        info = {"id": self._requests, "kind": kind, "description": description}
+        observer("request", {**info, "stamp": self.clock(), "prompt": prompt, "region": region,
+                             "sent_size": tuple(sent_size)})
+        return lambda answer: observer("answer", {**info, "stamp": self.clock(), "answer": answer})

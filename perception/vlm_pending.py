@@ -43,10 +43,12 @@ class PendingAnswer:
         clock: the robot's clock.
         monitor: optional latency recorder (``perception.latency.LatencyMonitor``): gets the
             robot-clock milliseconds from submit to answer as ``vlm_time_to_answer``.
+        on_answer: optional callback given the answer once it is set (accepted, rejected or
+            timed out), for recording; it decides nothing.
     """
 
     def __init__(self, request: RawRequest, parse, fail, stats: VlmStats, deadline: float, clock,
-                 monitor=None) -> None:
+                 monitor=None, on_answer=None) -> None:
         self._request = request
         self._parse = parse
         self._fail = fail
@@ -56,6 +58,7 @@ class PendingAnswer:
         self._monitor = monitor
         self._submitted_at = clock()
         self._answer = None
+        self._on_answer = on_answer
         self.cancelled = False
 
     def poll(self):
@@ -73,12 +76,16 @@ class PendingAnswer:
             if self._monitor is not None:  # robot-clock time to answer, for monitoring only
                 self._monitor.record("vlm_time_to_answer", (self._clock() - self._submitted_at) * 1e3)
             self._answer = answer
+            if self._on_answer is not None:
+                self._on_answer(answer)
             return answer
         if self._clock() >= self.deadline:
             self._request.cancel()
             self._stats.timeouts += 1
             self._answer = self._fail("timed out waiting for the VLM", "")
             self._stats.reject(self._answer.rejected)
+            if self._on_answer is not None:
+                self._on_answer(self._answer)
             return self._answer
         return None
 
