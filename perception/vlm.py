@@ -25,6 +25,8 @@ names (``parse_locate``, ``parse_verify``, ``LocateAnswer``, ``BOX_FORMATS``, ..
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 from perception import vlm_families
