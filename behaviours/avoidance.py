@@ -28,6 +28,7 @@ from typing import Optional
 import numpy as np
 
 from behaviours.robot import Robot
+from perception.control import DetourRule, DetourState, detour_step
 from perception.types import CameraIntrinsics, Observation, Twist
 
 #: Pixel stride of the obstacle points, the range beyond which depth is not trusted, and the
@@ -102,7 +103,10 @@ def planar_clearance(obstacles: np.ndarray, x: float, y: float, yaw: float, half
 
 
 class Detour:
-    """The turn-away-then-detour rule, with its small state.
+    """The obstacle rule of :func:`perception.control.detour_step`, with its small state, for one leaf.
+
+    The rule itself is pure (``perception.control``); this holder keeps its state between a
+    leaf's ticks and reads the clearance from the robot's depth image.
 
     Args:
         clearance_m: an obstacle nearer than this ahead blocks the way.
@@ -110,44 +114,45 @@ class Detour:
         detour_speed: forward speed of the detour, m/s.
         detour_s: how long the detour drives, robot seconds.
         half_width_m: half the robot's swept corridor.
+        stuck_s: robot seconds of forward command without progress that count as stuck.
+        backup_s: how long a stuck robot backs up, then turns.
     """
 
     def __init__(self, clearance_m: float = 0.55, turn_rate: float = 0.6, detour_speed: float = 0.25,
                  detour_s: float = 1.5, half_width_m: float = 0.3, stuck_s: float = 2.0,
                  backup_s: float = 1.0) -> None:
-        if not (math.isfinite(clearance_m) and clearance_m > 0):
-            raise ValueError(f"clearance_m must be > 0, got {clearance_m!r}")
-        self.clearance_m = clearance_m
-        self.turn_rate = turn_rate
-        self.detour_speed = detour_speed
-        self.detour_s = detour_s
-        self.half_width_m = half_width_m
-        self.stuck_s = stuck_s
-        self.backup_s = backup_s
-        self.reset()
+        self.rule = DetourRule(clearance_m=clearance_m, turn_rate=turn_rate, detour_speed=detour_speed,
+                               detour_s=detour_s, half_width_m=half_width_m, stuck_s=stuck_s, backup_s=backup_s)
+        self.state = DetourState()
+
+    @classmethod
+    def for_limits(cls, max_speed: float, max_yaw_rate: float, clearance_m: float,
+                   half_width_m: float = 0.3) -> "Detour":
+        """The detour of a driving leaf with these limits (see :meth:`DetourRule.for_limits`)."""
+        rule = DetourRule.for_limits(max_speed, max_yaw_rate, clearance_m, half_width_m)
+        return cls(clearance_m=rule.clearance_m, turn_rate=rule.turn_rate, detour_speed=rule.detour_speed,
+                   half_width_m=rule.half_width_m)
+
+    @property
+    def clearance_m(self) -> float:
+        return self.rule.clearance_m
+
+    @property
+    def half_width_m(self) -> float:
+        return self.rule.half_width_m
+
+    @property
+    def recoveries(self) -> int:
+        """How many times the robot was found stuck since the last :meth:`reset`."""
+        return self.state.recoveries
 
     def reset(self) -> None:
-        self._blocked = False
-        self._until = -math.inf
-        self._backup_until = -math.inf
-        self._turn_until = -math.inf
-        self._turn_side = 1.0
-        self._progress: Optional[tuple[float, float, float]] = None  # (time, x, y) of the last progress
-        self.recoveries = 0
-
-    def _stuck(self, now: float, position: Optional[tuple[float, float]], driving: bool) -> bool:
-        if position is None or not driving:
-            self._progress = None
-            return False
-        if self._progress is None or math.hypot(position[0] - self._progress[1],
-                                                position[1] - self._progress[2]) > 0.03:
-            self._progress = (now, position[0], position[1])
-            return False
-        return now - self._progress[0] > self.stuck_s
+        """Forgets everything: a new run starts unblocked, with no detour and no stuck clock."""
+        self.state = DetourState()
 
     def engaged(self, now: float) -> bool:
         """Whether the rule is steering now (backing up, turning away, or on its detour)."""
-        return self._blocked or now < self._until or now < self._backup_until or now < self._turn_until
+        return self.state.engaged(now)
 
     def clearance(self, robot: Robot, ignore_near: Optional[tuple[float, float]] = None,
                   ignore_radius_m: float = 0.35) -> tuple[float, float]:
@@ -179,36 +184,5 @@ class Detour:
         Returns:
             ``(command, note)``; ``note`` is empty when ``wanted`` went through.
         """
-        if now < self._backup_until:
-            self._turn_side = free_side  # what backing up revealed decides the turn
-            return Twist(-0.5 * self.detour_speed, 0.0), "stuck: backing up"
-        if self._backup_until > -math.inf:
-            self._backup_until = -math.inf
-            self._turn_until = now + self.backup_s
-        if now < self._turn_until:
-            return Twist(0.0, self._turn_side * self.turn_rate), "stuck: turning away"
-        if self._turn_until > -math.inf:
-            self._turn_until = -math.inf
-            self._until = now + self.detour_s
-        driving = wanted.vx > 0.05 or (now < self._until and not self._blocked)
-        if self._stuck(now, position, driving):
-            self.recoveries += 1
-            self._progress = None
-            self._until = -math.inf
-            self._backup_until = now + self.backup_s
-            return Twist(-0.5 * self.detour_speed, 0.0), "stuck: backing up"
-        if now < self._until:
-            if clearance < self.clearance_m:
-                self._until = -math.inf  # blocked again mid-detour: turn again
-            else:
-                return Twist(self.detour_speed, 0.0), "detour around an obstacle"
-        if (wanted.vx > 0.0 and clearance < self.clearance_m) or (self._blocked and clearance < self.clearance_m):
-            self._blocked = True
-            return Twist(0.0, free_side * self.turn_rate), f"obstacle {clearance:.2f} m ahead, turning away"
-        if self._blocked:
-            self._blocked = False
-            self._until = now + self.detour_s
-            return Twist(self.detour_speed, 0.0), "detour around an obstacle"
-        if math.isfinite(clearance) and wanted.vx > 0.0:
-            wanted = Twist(min(wanted.vx, max(0.0, clearance - self.clearance_m)), wanted.wz)
-        return wanted, ""
+        self.state, command, note = detour_step(self.state, self.rule, now, clearance, free_side, wanted, position)
+        return command, note

@@ -12,6 +12,7 @@ import math
 import py_trees
 
 from behaviours.robot import Robot
+from perception.params import require_positive_finite
 
 
 class SimTimeout(py_trees.decorators.Decorator):
@@ -30,8 +31,7 @@ class SimTimeout(py_trees.decorators.Decorator):
     def __init__(self, child: py_trees.behaviour.Behaviour, robot: Robot, duration_s: float,
                  name: str = "SimTimeout") -> None:
         super().__init__(name=name, child=child)
-        if not (math.isfinite(duration_s) and duration_s > 0.0):
-            raise ValueError(f"SimTimeout duration_s must be a finite number > 0, got {duration_s!r}")
+        require_positive_finite("duration_s", duration_s, "SimTimeout")
         self.robot = robot
         self.duration_s = duration_s
         self.deadline = math.inf

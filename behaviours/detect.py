@@ -20,6 +20,7 @@ import py_trees
 from behaviours import keys
 from behaviours.robot import Robot
 from perception.detector import Detector
+from perception.params import require_positive
 
 
 class Detect(py_trees.behaviour.Behaviour):
@@ -49,8 +50,7 @@ class Detect(py_trees.behaviour.Behaviour):
     def __init__(self, robot: Robot, detector: Detector, rate_hz: float = 10.0, name: str = "Detect",
                  max_consecutive_errors: int = 5) -> None:
         super().__init__(name=name)
-        if not rate_hz > 0.0:
-            raise ValueError(f"Detect rate_hz must be > 0, got {rate_hz!r}")
+        require_positive("rate_hz", rate_hz, "Detect")
         if max_consecutive_errors < 1:
             raise ValueError(f"Detect max_consecutive_errors must be >= 1, got {max_consecutive_errors!r}")
         self.robot = robot

@@ -21,6 +21,7 @@ from behaviours import keys
 from behaviours.robot import Robot
 from behaviours.select_target import near_any
 from perception.geometry import box_grounding, box_to_world
+from perception.params import require_positive_finite
 from perception.types import Observation, VlmSighting
 from perception.vlm import PendingAnswer, Vlm
 
@@ -52,8 +53,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         if not description.strip():
             raise ValueError("LocateWithVlm needs a non-empty description")
-        if not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"LocateWithVlm rate_hz must be > 0, got {rate_hz!r}")
+        require_positive_finite("rate_hz", rate_hz, "LocateWithVlm")
         self.robot = robot
         self.vlm = vlm
         self.description = description
@@ -125,21 +125,3 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         if new_status == py_trees.common.Status.INVALID and self._pending is not None:
             self._pending.cancel()
             self._pending, self._frame = None, None
-
-
-class HaveSighting(py_trees.behaviour.Behaviour):
-    """SUCCESS while a grounded VLM sighting with a world point exists.
-
-    Blackboard:
-        reads ``/vlm_sighting``.
-    """
-
-    def __init__(self, name: str = "HaveSighting?") -> None:
-        super().__init__(name=name)
-        self.blackboard = self.attach_blackboard_client(name=name)
-        keys.register(self.blackboard, keys.VLM_SIGHTING)
-
-    def update(self) -> py_trees.common.Status:
-        sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
-        ok = sighting is not None and sighting.world_point is not None
-        return py_trees.common.Status.SUCCESS if ok else py_trees.common.Status.FAILURE

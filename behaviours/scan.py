@@ -13,6 +13,7 @@ import py_trees
 
 from behaviours.mux import command_out
 from behaviours.robot import Robot
+from perception.params import require_positive_finite
 from perception.types import Twist, wrap_angle
 
 
@@ -35,8 +36,7 @@ class Scan(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         if not (math.isfinite(yaw_rate) and yaw_rate != 0.0):
             raise ValueError(f"Scan yaw_rate must be a non-zero number, got {yaw_rate!r}")
-        if not (math.isfinite(sweep_rad) and sweep_rad > 0.0):
-            raise ValueError(f"Scan sweep_rad must be > 0, got {sweep_rad!r}")
+        require_positive_finite("sweep_rad", sweep_rad, "Scan")
         self.robot = robot
         self._out = command_out(robot)  # the mux's mission input
         self.yaw_rate = yaw_rate

@@ -25,6 +25,7 @@ from behaviours.avoidance import Detour
 from behaviours.mux import command_out
 from behaviours.robot import Robot
 from perception.control import ServoError, ServoGains, pd_law, servo_error
+from perception.params import require_positive_finite
 from perception.types import Observation, TargetTrack, Twist
 
 
@@ -56,12 +57,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
                  watchdog_s: float = 1.0, clearance_m: float = 0.5, robot_half_width_m: float = 0.3,
                  name: str = "ServoToTarget") -> None:
         super().__init__(name=name)
-        if not (math.isfinite(stop_distance_m) and stop_distance_m > 0.0):
-            raise ValueError(f"ServoToTarget stop_distance_m must be > 0, got {stop_distance_m!r}")
-        if not (math.isfinite(watchdog_s) and watchdog_s > 0.0):
-            raise ValueError(f"ServoToTarget watchdog_s must be > 0, got {watchdog_s!r}")
-        if not (math.isfinite(robot_half_width_m) and robot_half_width_m > 0.0):
-            raise ValueError(f"ServoToTarget robot_half_width_m must be > 0, got {robot_half_width_m!r}")
+        for label, value in (("stop_distance_m", stop_distance_m), ("watchdog_s", watchdog_s),
+                             ("robot_half_width_m", robot_half_width_m)):
+            require_positive_finite(label, value, "ServoToTarget")
         if gains is not None and not isinstance(gains, ServoGains):
             raise TypeError(f"ServoToTarget gains must be ServoGains (validated limits), got {type(gains).__name__}")
         self.robot = robot
@@ -73,8 +71,7 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         self._previous_stamp = 0.0
         self._command = Twist.zero()
         self.watchdog_trips = 0
-        self.detour = Detour(clearance_m=clearance_m, turn_rate=0.6 * self.gains.max_wz,
-                             detour_speed=0.6 * self.gains.max_vx, half_width_m=robot_half_width_m)
+        self.detour = Detour.for_limits(self.gains.max_vx, self.gains.max_wz, clearance_m, robot_half_width_m)
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
         keys.register(self.blackboard, keys.OBSERVATION)

@@ -1,129 +1,127 @@
-"""MoveToVantage: when a scan found nothing, drive to the next place to look from.
+"""Vantage points: which place to look from next, when a scan found nothing.
 
 Why: an object hidden behind an obstacle, or too far to detect, is found by looking from
 elsewhere. The exploration rule is deliberately simple and documented:
 
     *Go to the nearest vantage point not yet visited.* Vantage points are given by the
     mission (``trees.missions.vantage_ring`` makes a ring of them inside the arena). A point
-    counts as visited once the robot has been within ``arrive_radius_m`` of it, or has tried
-    for ``leg_timeout_s`` robot seconds. When none is left the search has failed.
+    counts as visited once the robot has arrived near it, or has tried for the leg's time
+    limit. When none is left the search has failed.
 
-On the way the leaf avoids obstacles with the depth image (``behaviours.avoidance``): if
-one is nearer than ``clearance_m`` ahead the robot turns towards the freer side and then
-drives on a short detour.
+This module keeps only the bookkeeping: :class:`NextVantage` puts the nearest unvisited point
+on ``/vantage`` and :class:`VantageVisited` ticks it off. The driving in between is
+``behaviours.drive_to.DriveTo`` reading ``/vantage``, like every other leg
+(``trees.search.move_to_vantage`` composes the three).
 """
 
 from __future__ import annotations
 
-import math
+from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import py_trees
 
 from behaviours import keys
-from behaviours.avoidance import Detour
-from behaviours.mux import command_out
 from behaviours.robot import Robot
-from perception.control import drive_to_point
-from perception.types import Twist
+from perception.types import Pose2D
 
 
-class MoveToVantage(py_trees.behaviour.Behaviour):
-    """Drives to the nearest unvisited vantage point.
+@dataclass(frozen=True)
+class VantageGoal:
+    """The vantage point being visited: its index in the mission's list and its world point."""
 
-    Blackboard:
-        writes ``/vantage`` and ``/vantages_left``.
+    index: int
+    world_point: tuple[float, float]
 
-    Parameters:
-        robot: the robot to drive (its depth camera is read for obstacle avoidance).
-        vantage_points: ``(x, y)`` world points to look from.
-        arrive_radius_m: how close counts as arrived.
-        max_speed: forward speed, m/s.
-        max_yaw_rate: rad/s.
-        clearance_m: obstacles nearer than this ahead trigger a detour.
-        robot_half_width_m: half the swept corridor.
-        leg_timeout_s: robot seconds allowed per vantage point.
 
-    Returns:
-        RUNNING while driving; SUCCESS on arrival (or when the leg timed out: look from here);
-        FAILURE when every vantage point has been visited.
+class VantageBook:
+    """The mission's vantage points and which of them have been visited (shared by the two leaves).
+
+    Args:
+        points: ``(x, y)`` world points to look from.
     """
 
-    def __init__(self, robot: Robot, vantage_points: Sequence[tuple[float, float]],
-                 arrive_radius_m: float = 0.35, max_speed: float = 0.5, max_yaw_rate: float = 1.0,
-                 clearance_m: float = 0.55, robot_half_width_m: float = 0.3, leg_timeout_s: float = 25.0,
-                 name: str = "MoveToVantage") -> None:
-        super().__init__(name=name)
-        for label, value in (("arrive_radius_m", arrive_radius_m), ("max_speed", max_speed),
-                             ("max_yaw_rate", max_yaw_rate), ("clearance_m", clearance_m),
-                             ("robot_half_width_m", robot_half_width_m), ("leg_timeout_s", leg_timeout_s)):
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"MoveToVantage {label} must be a finite number > 0, got {value!r}")
-        self.robot = robot
-        self._out = command_out(robot)  # the mux's mission input
-        self.points = [(float(x), float(y)) for x, y in vantage_points]
-        self.arrive_radius_m = arrive_radius_m
-        self.max_speed = max_speed
-        self.max_yaw_rate = max_yaw_rate
-        self.clearance_m = clearance_m
-        self.robot_half_width_m = robot_half_width_m
-        self.leg_timeout_s = leg_timeout_s
+    def __init__(self, points: Sequence[tuple[float, float]]) -> None:
+        self.points = [(float(x), float(y)) for x, y in points]
         self.visited: set[int] = set()
-        self._goal: Optional[int] = None
-        self._leg_start = 0.0
-        self.detour = Detour(clearance_m=clearance_m, turn_rate=0.6 * max_yaw_rate, detour_speed=0.6 * max_speed,
-                             half_width_m=robot_half_width_m)
-        self.blackboard = self.attach_blackboard_client(name=name)
-        keys.register(self.blackboard, keys.VANTAGE, write=True)
-        keys.register(self.blackboard, keys.VANTAGES_LEFT, write=True)
 
-    def setup(self, **kwargs) -> None:
-        self.blackboard.set(keys.VANTAGE.name, None, overwrite=True)
-        self.blackboard.set(keys.VANTAGES_LEFT.name, len(self.points), overwrite=True)
+    @property
+    def left(self) -> int:
+        """How many points are not yet visited."""
+        return len(self.points) - len(self.visited)
 
-    def _next_goal(self) -> Optional[int]:
-        pose = self.robot.pose()
+    def nearest_unvisited(self, pose: Pose2D) -> Optional[VantageGoal]:
+        """The unvisited point nearest to ``pose`` (ties: the lower index), or None."""
         left = [i for i in range(len(self.points)) if i not in self.visited]
         if not left:
             return None
-        return min(left, key=lambda i: (pose.distance_to(*self.points[i]), i))
+        index = min(left, key=lambda i: (pose.distance_to(*self.points[i]), i))
+        return VantageGoal(index, self.points[index])
 
-    def initialise(self) -> None:
-        self._goal = self._next_goal()
-        self._leg_start = self.robot.now()
-        self.detour.reset()
-        self.blackboard.set(keys.VANTAGE.name,
-                            None if self._goal is None else (self._goal, self.points[self._goal]), overwrite=True)
 
-    def _arrived(self, goal: int) -> py_trees.common.Status:
-        self.visited.add(goal)
-        self.blackboard.set(keys.VANTAGES_LEFT.name, len(self.points) - len(self.visited), overwrite=True)
-        self._out.publish(Twist.zero())
-        return py_trees.common.Status.SUCCESS
+class NextVantage(py_trees.behaviour.Behaviour):
+    """Puts the nearest unvisited vantage point on ``/vantage`` (None when none is left).
+
+    A goal setter, like py_trees' ``SetBlackboardVariable``: the leg that follows
+    (``DriveTo`` on ``/vantage``) fails without a goal, which ends the exploration.
+
+    Blackboard:
+        writes ``/vantage``.
+
+    Parameters:
+        robot: the robot (its pose picks the nearest point).
+        book: the mission's vantage points, shared with :class:`VantageVisited`.
+
+    Returns:
+        SUCCESS, always.
+    """
+
+    def __init__(self, robot: Robot, book: VantageBook, name: str = "NextVantage") -> None:
+        super().__init__(name=name)
+        self.robot = robot
+        self.book = book
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.VANTAGE, write=True)
+
+    def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.VANTAGE.name, None, overwrite=True)
 
     def update(self) -> py_trees.common.Status:
-        if self._goal is None:
-            self._out.publish(Twist.zero())
-            self.feedback_message = "no vantage point left"
+        goal = self.book.nearest_unvisited(self.robot.pose())
+        self.blackboard.set(keys.VANTAGE.name, goal, overwrite=True)
+        self.feedback_message = "no vantage point left" if goal is None else f"vantage {goal.index}"
+        return py_trees.common.Status.SUCCESS
+
+
+class VantageVisited(py_trees.behaviour.Behaviour):
+    """Ticks ``/vantage`` off as visited and updates ``/vantages_left``.
+
+    Blackboard:
+        reads ``/vantage``; writes ``/vantages_left``.
+
+    Parameters:
+        book: the mission's vantage points, shared with :class:`NextVantage`.
+
+    Returns:
+        SUCCESS once recorded; FAILURE without a goal on ``/vantage``.
+    """
+
+    def __init__(self, book: VantageBook, name: str = "VantageVisited") -> None:
+        super().__init__(name=name)
+        self.book = book
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.VANTAGE)
+        keys.register(self.blackboard, keys.VANTAGES_LEFT, write=True)
+
+    def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.VANTAGES_LEFT.name, self.book.left, overwrite=True)
+
+    def update(self) -> py_trees.common.Status:
+        goal: Optional[VantageGoal] = keys.read(self.blackboard, keys.VANTAGE)
+        if goal is None:
+            self.feedback_message = "no vantage point to tick off"
             return py_trees.common.Status.FAILURE
-        now = self.robot.now()
-        pose = self.robot.pose()
-        gx, gy = self.points[self._goal]
-        distance = pose.distance_to(gx, gy)
-        if distance <= self.arrive_radius_m:
-            self.feedback_message = f"arrived at vantage {self._goal}"
-            return self._arrived(self._goal)
-        if now - self._leg_start > self.leg_timeout_s:
-            self.feedback_message = f"gave up on vantage {self._goal}, looking from here"
-            return self._arrived(self._goal)
-
-        # The robot caches one observation per state, so this shares the detector's frame.
-        clearance, free_side = self.detour.clearance(self.robot)
-        wanted = drive_to_point(pose.x, pose.y, pose.yaw, gx, gy, self.max_speed, self.max_yaw_rate)
-        command, note = self.detour.steer(now, clearance, free_side, wanted, (pose.x, pose.y))
-        self.feedback_message = note or f"vantage {self._goal}: {distance:.1f} m"
-        self._out.publish(command)
-        return py_trees.common.Status.RUNNING
-
-    def terminate(self, new_status: py_trees.common.Status) -> None:
-        self._out.publish(Twist.zero())
+        self.book.visited.add(goal.index)
+        self.blackboard.set(keys.VANTAGES_LEFT.name, self.book.left, overwrite=True)
+        self.feedback_message = f"visited vantage {goal.index}"
+        return py_trees.common.Status.SUCCESS

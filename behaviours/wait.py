@@ -6,12 +6,11 @@ must stand still long enough for an answer about the view it stopped at.
 
 from __future__ import annotations
 
-import math
-
 import py_trees
 
 from behaviours.mux import command_out
 from behaviours.robot import Robot
+from perception.params import require_finite, require_non_negative
 from perception.types import Twist
 
 
@@ -25,8 +24,8 @@ class SimWait(py_trees.behaviour.Behaviour):
 
     def __init__(self, robot: Robot, duration_s: float, name: str = "Wait") -> None:
         super().__init__(name=name)
-        if not (math.isfinite(duration_s) and duration_s >= 0):
-            raise ValueError(f"SimWait duration_s must be >= 0, got {duration_s!r}")
+        require_finite("duration_s", duration_s, "SimWait")
+        require_non_negative("duration_s", duration_s, "SimWait")
         self.robot = robot
         self._out = command_out(robot)  # the mux's mission input
         self.duration_s = duration_s

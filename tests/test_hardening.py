@@ -236,9 +236,9 @@ def test_drive_to_point_with_unknown_clearance_does_not_drive():
 
 @pytest.mark.parametrize("limits", [(math.nan, 1.0), (0.4, math.nan), (-0.5, 1.0), (0.4, -1.0), (math.inf, 1.0)])
 def test_bad_limits_are_refused(limits):
-    with pytest.raises(ValueError, match="must be a finite number >= 0"):
+    with pytest.raises(ValueError, match=r"max_(vx|wz) must be (finite|>= 0)"):
         clamp_twist(Twist(50.0, 50.0), *limits)
-    with pytest.raises(ValueError, match="must be a finite number >= 0"):
+    with pytest.raises(ValueError, match=r"max_(vx|wz) must be (finite|>= 0)"):
         drive_to_point(0.0, 0.0, 0.0, 3.0, 0.0, *limits)
     with pytest.raises(ValueError):
         check_limits(*limits)

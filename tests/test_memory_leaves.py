@@ -1,23 +1,17 @@
-"""The memory leaves: Recall, MarkStale, Remember (blackboard in, memory out) and GoToPoint
-(driving the simulated robot to a world point, around a crate)."""
+"""The memory leaves: Recall, MarkStale, Remember (blackboard in, memory out). Driving to the
+recalled point is ``DriveTo``'s (tests/test_drive_to.py)."""
 
 from __future__ import annotations
-
-import math
 
 import py_trees
 import pytest
 
 from behaviours import keys
-from behaviours.go_to_point import GoToPoint
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
 from perception.memory import SpatialMemory
 from perception.text_similarity import LexicalEmbedder
 from perception.types import Verdict
-from sim.robot import SimRobot
-from sim.runner import run_tree
-from sim.scenarios import get_scenario
 
 S = py_trees.common.Status
 
@@ -90,49 +84,6 @@ def test_remember_stores_only_what_was_verified(store):
     (observation,) = store.all()
     assert observation.position == (2.0, 1.0, 0.15) and observation.stamp == 42.0
     assert observation.source == "vlm_verified" and observation.confidence == pytest.approx(0.85)
-
-
-def _drive(scenario_name: str, goal, **params):
-    scenario = get_scenario(scenario_name)
-    with SimRobot(scenario, seed=0) as robot:
-        leaf = GoToPoint(robot, **params)
-        board = py_trees.blackboard.Client(name="goal")
-        board.register_key(key=keys.GOAL_POINT.name, access=py_trees.common.Access.WRITE)
-
-        class WithGoal(py_trees.behaviour.Behaviour):
-            def update(self):
-                board.set(keys.GOAL_POINT.name, goal, overwrite=True)
-                return S.SUCCESS
-
-        root = py_trees.composites.Sequence(name="root", memory=True, children=[WithGoal(name="SetGoal"), leaf])
-        result = run_tree(root, robot, time_limit_s=60.0)
-        return result, robot.pose(), robot.velocity(), robot
-
-
-def test_go_to_point_stops_short_facing_the_point_around_a_crate():
-    # ball_behind_obstacle: a 1 m x 2 m crate at the origin between the start (-3, 0) and the goal.
-    result, pose, velocity, _ = _drive("ball_behind_obstacle", (2.6, 0.3), stop_short_m=1.0, timeout_s=50.0)
-    assert result.status == S.SUCCESS, result.trace[-1]
-    assert abs(pose.distance_to(2.6, 0.3) - 1.0) < 0.15
-    assert abs(math.degrees(pose.bearing_to(2.6, 0.3))) <= 6.5
-    assert abs(velocity.vx) < 0.05 and abs(velocity.wz) < 0.1
-    assert pose.x > 0.5  # it went round the crate, not through it
-
-
-def test_go_to_point_gives_up_on_its_timeout_and_stops():
-    result, pose, velocity, robot = _drive("ball_far", (3.5, 3.5), timeout_s=2.0)
-    assert result.status == S.FAILURE
-    assert robot.last_command.vx == 0.0 and robot.last_command.wz == 0.0
-
-
-def test_go_to_point_without_a_goal_fails_and_bad_parameters_are_refused():
-    scenario = get_scenario("ball_far")
-    with SimRobot(scenario, seed=0) as robot:
-        assert _tick(GoToPoint(robot)) == S.FAILURE
-        with pytest.raises(ValueError, match="timeout_s"):
-            GoToPoint(robot, timeout_s=0.0)
-        with pytest.raises(ValueError, match="stop_short_m"):
-            GoToPoint(robot, stop_short_m=-1.0)
 
 
 def test_a_store_that_refuses_writes_never_crashes_the_tick(tmp_path):

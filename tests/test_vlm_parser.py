@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from perception.types import Box
@@ -100,14 +100,18 @@ def test_any_text_never_crashes(text):
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=4, max_size=4))
+@example([math.nan, 0.1, 0.5, 0.5])
+@example([0.1, 0.1, math.inf, 0.5])
+@example([0.1, 0.2, 0.5, -math.inf])
 def test_any_numbers_give_a_valid_box_or_a_rejection(values):
     import json
 
-    text = json.dumps({"found": True, "box": values}).replace("NaN", "NaN")
+    # json.dumps writes NaN and Infinity bare (not JSON): a model can send them, the parser must cope.
+    text = json.dumps({"found": True, "box": values})
     answer = parse_locate(text, "xyxy_norm", W, H)
     if answer.found:
         assert all(math.isfinite(v) for v in (answer.box.x1, answer.box.y1, answer.box.x2, answer.box.y2))
-        assert 0 <= answer.box.x1 < answer.box.x2 <= W
+        assert 0 <= answer.box.x1 < answer.box.x2 <= W and 0 <= answer.box.y1 < answer.box.y2 <= H
 
 
 def test_extract_json_object_reasons():

@@ -11,7 +11,8 @@ from typing import Optional
 
 import py_trees
 
-from behaviours.conditions import HaveTarget, TargetClose
+from behaviours.have_target import HaveTarget
+from behaviours.target_close import TargetClose
 from behaviours.robot import Robot
 from behaviours.servo import ServoToTarget
 from behaviours.stop import Stop

@@ -26,9 +26,12 @@ out, or a local budget that ran out, says nothing about whether the object is st
 
 from __future__ import annotations
 
+import math
+
 import py_trees
 
-from behaviours.go_to_point import GoToPoint
+from behaviours import keys
+from behaviours.drive_to import DriveTo
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
 from behaviours.robot import Robot
@@ -60,8 +63,9 @@ def go_there(robot: Robot, memory: SpatialMemory, stop_short_m: float = 1.5, go_
         above pre-empts it because a target was selected.
     """
     return py_trees.composites.Sequence(name="GoThere", memory=True, children=[
-        GoToPoint(robot, stop_short_m=stop_short_m, timeout_s=go_timeout_s, max_speed=max_speed,
-                  max_yaw_rate=max_yaw_rate),
+        DriveTo(robot, keys.GOAL_POINT, stop_distance_m=stop_short_m, facing_rad=math.radians(6),
+                max_speed=max_speed, max_yaw_rate=max_yaw_rate, goal_clear_radius_m=0.6, timeout_s=go_timeout_s,
+                name="GoToPoint"),
         SimWait(robot, look_s, name="LookThere"),
         MarkStale(memory, robot),
         py_trees.behaviours.Failure(name="NotHere"),

@@ -32,25 +32,28 @@ from typing import Optional, Sequence
 
 import py_trees
 
-from behaviours.conditions import HaveTarget
+from behaviours import keys
+from behaviours.approach_sighting import ApproachSighting
 from behaviours.decorators import SimTimeout
 from behaviours.detect import Detect
-from behaviours.face_point import ApproachSighting, GoToSighting
-from behaviours.locate import HaveSighting, LocateWithVlm
+from behaviours.drive_to import DriveTo
+from behaviours.have_sighting import HaveSighting
+from behaviours.have_target import HaveTarget
+from behaviours.locate import LocateWithVlm
+from behaviours.opinions import OpinionLedger
 from behaviours.phase import InPhase, MissionPhases, PhaseTransition
 from behaviours.robot import Robot
 from behaviours.scan import Scan
 from behaviours.select_target import SelectTarget
 from behaviours.stop import Stop
-from behaviours.vantage import MoveToVantage
-from behaviours.verify import OpinionLedger, VerifyTarget
+from behaviours.verify import VerifyTarget
 from behaviours.wait import SimWait
 from perception.control import ServoGains
 from perception.detector import Detector
 from perception.vlm import Vlm
 from trees.approach import approach
 from trees.composition import beside_perception, continuous
-from trees.search import scan_and_move, search
+from trees.search import move_to_vantage, scan_and_move, search
 from trees.verify import CONFIRM_VOTES, REJECT_VOTES, check_candidate, verify
 
 PATTERNS = ("sequential", "parallel", "adaptive", "yolo_only", "vlm_only")
@@ -216,10 +219,14 @@ def vlm_only(robot: Robot, vlm: Vlm, query: str, vantage_points: Sequence[tuple[
         explore = py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
             name="LookAroundThenMove", memory=True, children=[
                 py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
-                MoveToVantage(robot, vantage_points)]))
+                move_to_vantage(robot, vantage_points)]))
     search_tree = py_trees.composites.Selector(name="Search", memory=False, children=[HaveSighting(), explore])
     go = py_trees.composites.Sequence(name="Approach", memory=False, children=[
-        HaveSighting(), GoToSighting(robot, stop_distance_m=stop_distance_m, max_speed=max_speed), Stop(robot)])
+        HaveSighting(),
+        DriveTo(robot, keys.VLM_SIGHTING, stop_distance_m=stop_distance_m, facing_rad=math.radians(8),
+                max_speed=max_speed, clearance_m=0.45, goal_clear_radius_m=0.5, turn_in_place_when_close=False,
+                name="GoToSighting"),
+        Stop(robot)])
     return beside_perception(
         continuous([LocateWithVlm(robot, vlm, query, rate_hz=vlm_rate_hz, pause_while_tracking=False)]),
         py_trees.composites.Sequence(name="SearchApproachVerify", memory=False, children=[

@@ -12,10 +12,12 @@ from typing import Optional, Sequence
 
 import py_trees
 
-from behaviours.conditions import HaveTarget
+from behaviours.have_target import HaveTarget
 from behaviours.robot import Robot
 from behaviours.scan import Scan
-from behaviours.vantage import MoveToVantage
+from behaviours import keys
+from behaviours.drive_to import DriveTo
+from behaviours.vantage import NextVantage, VantageBook, VantageVisited
 
 
 def vantage_ring(center: tuple[float, float], radius: float, count: int = 6,
@@ -37,13 +39,32 @@ def vantage_ring(center: tuple[float, float], radius: float, count: int = 6,
              center[1] + radius * math.sin(phase_rad + 2.0 * math.pi * i / count)) for i in range(count)]
 
 
+def move_to_vantage(robot: Robot, vantage_points: Sequence[tuple[float, float]], arrive_radius_m: float = 0.35,
+                    max_speed: float = 0.5, max_yaw_rate: float = 1.0, clearance_m: float = 0.55,
+                    robot_half_width_m: float = 0.3, leg_timeout_s: float = 25.0,
+                    name: str = "MoveToVantage") -> py_trees.behaviour.Behaviour:
+    """Drive to the nearest unvisited vantage point: pick it, drive there, tick it off.
+
+    A leg that runs out of time counts as arrived (look from here). FAILURE once every
+    vantage point has been visited.
+    """
+    book = VantageBook(vantage_points)
+    return py_trees.composites.Sequence(name=name, memory=True, children=[
+        NextVantage(robot, book),
+        DriveTo(robot, keys.VANTAGE, stop_distance_m=0.0, arrive_tolerance_m=arrive_radius_m, max_speed=max_speed,
+                max_yaw_rate=max_yaw_rate, clearance_m=clearance_m, half_width_m=robot_half_width_m,
+                timeout_s=leg_timeout_s, on_timeout=py_trees.common.Status.SUCCESS, name="DriveToVantage"),
+        VantageVisited(book),
+    ])
+
+
 def scan_and_move(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float = 0.6
                   ) -> py_trees.behaviour.Behaviour:
     """The default explore step: scan a full turn, then go to the nearest unvisited vantage
     point, and again; FAILURE once every vantage point has been scanned from."""
     return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
         name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
-                                                    MoveToVantage(robot, vantage_points)]))
+                                                    move_to_vantage(robot, vantage_points)]))
 
 
 def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float = 0.6,

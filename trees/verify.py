@@ -22,11 +22,14 @@ import math
 
 import py_trees
 
-from behaviours.conditions import TargetClose
-from behaviours.face_point import BackOff
+from behaviours.back_off import BackOff
+from behaviours.opinion_needed import OpinionNeeded
+from behaviours.opinions import OpinionLedger
 from behaviours.robot import Robot
 from behaviours.stop import Stop
-from behaviours.verify import OpinionLedger, OpinionNeeded, TargetLargeEnough, VerifyTarget
+from behaviours.target_close import TargetClose
+from behaviours.target_large_enough import TargetLargeEnough
+from behaviours.verify import VerifyTarget
 from perception.vlm import Vlm
 
 #: Agreeing opinions from distinct viewpoints that confirm / reject a target.

@@ -60,7 +60,11 @@ def test_ball_behind_obstacle_is_found_from_another_vantage_point():
     start = path[0]
     far_from_start = max(((x - start[0]) ** 2 + (y - start[1]) ** 2) ** 0.5 for x, y in path)
     assert far_from_start > 1.5, "the robot must have moved to another vantage point"
-    assert "MoveToVantage" in ep.result.trace[0]
+    # It got there by the vantage leg: that leaf was RUNNING on some tick, and it arrived.
+    leg = [node.name for node in ep.root.iterate()].index("DriveToVantage")
+    statuses = [line.split(" ")[2] for line in ep.result.trace[1:]]
+    assert any(s[leg] == "R" for s in statuses), "the vantage leg never ran"
+    assert any(s[leg] == "S" for s in statuses), "the vantage leg never ended"
 
 
 @pytest.mark.parametrize("detector", ["truth", "yolo"])

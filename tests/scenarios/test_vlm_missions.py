@@ -12,8 +12,9 @@ import math
 import py_trees
 import pytest
 
-from behaviours.face_point import ApproachSighting
-from behaviours.verify import Opinion, OpinionLedger, VerifyTarget, Viewpoint, decide, distinct_viewpoints
+from behaviours.approach_sighting import ApproachSighting
+from behaviours.opinions import Opinion, OpinionLedger, Viewpoint, decide, distinct_viewpoints
+from behaviours.verify import VerifyTarget
 from sim.episode import arena_vantage_points, make_vlm, run_episode
 from sim.robot import SimRobot
 from sim.runner import run_tree
@@ -96,8 +97,13 @@ def test_vlm_that_never_answers_ends_by_the_mission_timeout_stopped(pattern):
     s = ep.summary
     assert s["outcome"] in ("failure", "timeout"), s
     assert s["stopped"] and ep.robot.last_command.is_zero()
-    assert s["sim_time_s"] >= 60.0 - 0.11 or ep.root.status == py_trees.common.Status.FAILURE
-    assert ep.vlm.stats.timeouts >= 1 or pattern != "sequential"
+    # Silence is neither an answer nor a reason to give up early: the mission kept looking
+    # until its budget ran out, every question it asked timed out, and nothing was decided.
+    assert s["sim_time_s"] >= 60.0 - 0.11, s
+    assert ep.vlm.stats.calls >= 1 and ep.vlm.stats.timeouts >= 1, ep.vlm.stats
+    storage = py_trees.blackboard.Blackboard.storage
+    assert storage.get("/verdict") is None and storage.get("/vlm_sighting") is None
+    assert not storage.get("/verified_points")
 
 
 def test_adaptive_phase_history():

@@ -1,8 +1,7 @@
-"""Condition leaves: questions about the target that answer SUCCESS or FAILURE in one tick.
+"""TargetClose: is the tracked target within the stop distance and in front?
 
-Why separate leaves: conditions are what make a tree reactive. Placed first in a sequence
-(or as a selector's higher-priority child) they are re-asked every tick, so a lost target
-pre-empts the approach and a reached target ends it.
+Why a condition: re-asked every tick ahead of the servo, it ends the approach the tick the
+target is reached.
 """
 
 from __future__ import annotations
@@ -14,34 +13,8 @@ import py_trees
 
 from behaviours import keys
 from behaviours.robot import Robot
+from perception.params import require_positive_finite
 from perception.types import TargetTrack
-
-
-class HaveTarget(py_trees.behaviour.Behaviour):
-    """SUCCESS while a confirmed target is tracked.
-
-    Blackboard:
-        reads ``/target_track``.
-
-    Parameters:
-        min_hits: detections a track needs before it counts (filters one-frame false positives).
-    """
-
-    def __init__(self, min_hits: int = 2, name: str = "HaveTarget?") -> None:
-        super().__init__(name=name)
-        if min_hits < 1:
-            raise ValueError(f"HaveTarget min_hits must be >= 1, got {min_hits!r}")
-        self.min_hits = min_hits
-        self.blackboard = self.attach_blackboard_client(name=name)
-        keys.register(self.blackboard, keys.TARGET_TRACK)
-
-    def update(self) -> py_trees.common.Status:
-        track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)
-        if track is not None and track.hits >= self.min_hits:
-            self.feedback_message = f"{track.label} ({track.hits} hits)"
-            return py_trees.common.Status.SUCCESS
-        self.feedback_message = "no confirmed target"
-        return py_trees.common.Status.FAILURE
 
 
 class TargetClose(py_trees.behaviour.Behaviour):
@@ -64,8 +37,7 @@ class TargetClose(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         for label, value in (("stop_distance_m", stop_distance_m), ("tolerance_m", tolerance_m),
                              ("max_bearing_rad", max_bearing_rad), ("max_age_s", max_age_s)):
-            if not math.isfinite(value) or value <= 0.0:
-                raise ValueError(f"TargetClose {label} must be a finite number > 0, got {value!r}")
+            require_positive_finite(label, value, "TargetClose")
         self.robot = robot
         self.stop_distance_m = stop_distance_m
         self.tolerance_m = tolerance_m

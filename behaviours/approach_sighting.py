@@ -1,0 +1,126 @@
+"""ApproachSighting: drive towards a VLM sighting the detector has not confirmed, judge the place.
+
+Why: when the VLM sights the object and the detector sees nothing there (a far, small object
+is the usual case), turning to face it and waiting changes nothing. Driving towards it,
+stopping short, lets the detector judge it; a place that turns out empty is recorded as
+rejected so the mission never goes back. The driving itself is the one shared way to a point
+(``behaviours.drive_to.PointDrive``); what this leaf adds is the judgement of the place.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import py_trees
+
+from behaviours import keys
+from behaviours.drive_to import PointDrive
+from behaviours.mux import command_out
+from behaviours.robot import Robot
+from behaviours.select_target import near_any
+from perception.types import Twist, VlmSighting
+
+
+class ApproachSighting(py_trees.behaviour.Behaviour):
+    """Drives towards ``/vlm_sighting`` until the detector can judge it; rejects an empty place.
+
+    Used where the detector has not confirmed a VLM sighting (something above pre-empts this
+    leaf as soon as a target is selected). It drives to ``stop_distance_m`` short of the
+    sighting (avoiding obstacles, following newer sightings of the same place), then looks
+    for ``look_s``: if neither the detector (a target would have pre-empted it) nor the VLM
+    (a sighting of the place from a frame taken after arrival) sees anything there, the place
+    is empty and goes on ``/rejected_points``; if only the VLM still sees it, it looks twice
+    as long before rejecting it (the detector, close up, is the judge of what can be
+    approached).
+
+    Blackboard:
+        reads ``/vlm_sighting``, ``/rejected_points``; writes ``/rejected_points``.
+
+    Parameters:
+        robot: the robot (pose, depth for obstacles).
+        stop_distance_m: planar distance from the base to the sighting to stop at.
+        max_speed: m/s (reduced: the sighting's world point is only as good as its box).
+        max_yaw_rate: rad/s.
+        look_s: robot seconds to look from the stop before judging the place empty.
+        give_up_s: robot seconds spent on one place before giving it up unjudged (blocked).
+        same_place_m: a newer sighting within this of the current one is the same place.
+        clearance_m: stop this far before an obstacle ahead.
+
+    Returns:
+        RUNNING while driving or looking; FAILURE without a sighting, for a sighting at a
+        rejected place, once the place is rejected, or given up.
+    """
+
+    def __init__(self, robot: Robot, stop_distance_m: float = 1.5, max_speed: float = 0.3,
+                 max_yaw_rate: float = 1.0, look_s: float = 7.0, give_up_s: float = 45.0,
+                 same_place_m: float = 0.8, clearance_m: float = 0.45, name: str = "ApproachSighting") -> None:
+        super().__init__(name=name)
+        self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
+        self.stop_distance_m = stop_distance_m
+        self.max_yaw_rate = max_yaw_rate
+        self.look_s = look_s
+        self.give_up_s = give_up_s
+        self.same_place_m = same_place_m
+        self.drive = PointDrive(robot, stop_distance_m, max_speed, max_yaw_rate, clearance_m, goal_clear_radius_m=0.5)
+        self._place: Optional[tuple[float, float, float]] = None
+        self._since = 0.0
+        self._arrived_at: Optional[float] = None
+        self._given_up: list[tuple[float, float, float]] = []
+        self.rejected_places: list[tuple[float, float, float]] = []
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.VLM_SIGHTING)
+        keys.register(self.blackboard, keys.REJECTED_POINTS, write=True)
+
+    def initialise(self) -> None:
+        # The places judged and the time spent on the current one are the mission's memory of
+        # sightings and outlive a run; how the last run was steering round obstacles does not.
+        self.drive.reset()
+
+    def _stop(self, status: py_trees.common.Status, note: str) -> py_trees.common.Status:
+        self._out.publish(Twist.zero())
+        self.feedback_message = note
+        return status
+
+    def update(self) -> py_trees.common.Status:
+        sighting: Optional[VlmSighting] = keys.read(self.blackboard, keys.VLM_SIGHTING)
+        rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
+        if sighting is None or sighting.world_point is None:
+            return self._stop(py_trees.common.Status.FAILURE, "no sighting")
+        point = sighting.world_point
+        if near_any(point, rejected, 0.5) or near_any(point, self._given_up, self.same_place_m):
+            return self._stop(py_trees.common.Status.FAILURE, "sighting at a place already judged")
+        now = self.robot.now()
+        if self._place is None or not near_any(point, [self._place], self.same_place_m):
+            self._since, self._arrived_at = now, None
+        self._place = point
+        if now - self._since > self.give_up_s:
+            self._given_up.append(point)
+            return self._stop(py_trees.common.Status.FAILURE, "could not reach the sighting; giving it up")
+        pose = self.robot.pose()
+        gx, gy = point[0], point[1]
+        distance = pose.distance_to(gx, gy)
+        if self._arrived_at is None and distance <= self.stop_distance_m + 0.1 and \
+                abs(pose.bearing_to(gx, gy)) <= math.radians(10):
+            self._arrived_at = now
+        if self._arrived_at is not None:
+            seen_since = sighting.stamp >= self._arrived_at
+            looked = now - self._arrived_at
+            if looked >= (2.0 if seen_since else 1.0) * self.look_s:
+                self.blackboard.set(keys.REJECTED_POINTS.name, tuple(rejected) + (point,), overwrite=True)
+                self.rejected_places.append(point)
+                return self._stop(py_trees.common.Status.FAILURE,
+                                  "nothing the detector can judge at the sighting: place rejected")
+            bearing = pose.bearing_to(gx, gy)
+            wz = max(-self.max_yaw_rate, min(self.max_yaw_rate, 1.5 * bearing))
+            self._out.publish(Twist(0.0, wz if abs(bearing) > math.radians(3) else 0.0))
+            self.feedback_message = f"looking at the sighting ({looked:.1f} s)"
+            return py_trees.common.Status.RUNNING
+        command, note = self.drive.command(now, pose, (gx, gy))
+        self._out.publish(command)
+        self.feedback_message = note or f"{distance:.2f} m to the sighting; approaching until the detector can judge it"
+        return py_trees.common.Status.RUNNING
+
+    def terminate(self, new_status: py_trees.common.Status) -> None:
+        self._out.publish(Twist.zero())

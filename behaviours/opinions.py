@@ -1,0 +1,121 @@
+"""The VLM's opinions on the candidates of one mission, one per viewpoint.
+
+Why: a real VLM at temperature 0 is *consistently* wrong about a given view: the same crop
+asked twice gets the same answer, so votes on one crop buy nothing. What does buy
+reliability is a second opinion from somewhere else. So opinions are kept per candidate in an
+:class:`OpinionLedger` (a plain object the mission's verify leaves share, like the phase
+machine the adaptive pattern's leaves share), each with the viewpoint it was formed from,
+and a new question is only asked from a viewpoint no earlier opinion came from (the robot
+moved or the box grew or shrank enough). A confirmation and a rejection both need agreeing
+opinions from distinct viewpoints; a single wrong "no" never rejects the true target.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+from behaviours.select_target import near_any
+
+
+@dataclass(frozen=True)
+class Viewpoint:
+    """Where an opinion was formed: the camera's planar position, the box's shorter side and
+    the range to the candidate (``inf`` when its world point is unknown)."""
+
+    x: float
+    y: float
+    side_px: float
+    range_m: float = math.inf
+
+
+@dataclass(frozen=True)
+class Opinion:
+    """One usable VLM verdict on a candidate, and the viewpoint it came from."""
+
+    match: bool
+    confidence: float
+    reason: str
+    viewpoint: Viewpoint
+
+
+def distinct_viewpoints(a: Viewpoint, b: Viewpoint, min_move_fraction: float = 0.35,
+                        min_size_ratio: float = 1.3) -> bool:
+    """Whether two viewpoints show a candidate differently enough for independent opinions:
+    the box's side changed by ``min_size_ratio`` (the range changed by about as much), or the
+    camera moved ``min_move_fraction`` of the range (about 20 degrees around the candidate).
+    A step of a few centimetres at several metres is the same view to a model."""
+    ratio = max(a.side_px, b.side_px) / max(1e-6, min(a.side_px, b.side_px))
+    moved = math.hypot(a.x - b.x, a.y - b.y)
+    return ratio >= min_size_ratio or moved >= min_move_fraction * min(a.range_m, b.range_m)
+
+
+def decide(yes: int, no: int, votes: int, votes_to_reject: int) -> Optional[bool]:
+    """The verdict of the opinions so far: True with ``votes`` yes and more yes than no,
+    False with ``votes_to_reject`` no and more no than yes, None while undecided."""
+    if yes >= votes and yes > no:
+        return True
+    if no >= votes_to_reject and no > yes:
+        return False
+    return None
+
+
+@dataclass
+class _Candidate:
+    track_ids: set
+    world_point: Optional[tuple[float, float, float]]
+    opinions: list = field(default_factory=list)
+
+
+class OpinionLedger:
+    """The VLM's opinions on each candidate of one mission, by track id and by place.
+
+    Args:
+        radius_m: a candidate within this of an earlier one (planar) is the same one.
+        min_move_fraction: see :func:`distinct_viewpoints`.
+        min_size_ratio: see :func:`distinct_viewpoints`.
+    """
+
+    def __init__(self, radius_m: float = 0.5, min_move_fraction: float = 0.35, min_size_ratio: float = 1.3) -> None:
+        self.radius_m = radius_m
+        self.min_move_fraction = min_move_fraction
+        self.min_size_ratio = min_size_ratio
+        self._candidates: list[_Candidate] = []
+
+    def _find(self, track_id: Optional[int], world_point) -> Optional[_Candidate]:
+        for candidate in self._candidates:
+            if track_id is not None and track_id in candidate.track_ids:
+                return candidate
+        for candidate in self._candidates:
+            if candidate.world_point is not None and near_any(world_point, [candidate.world_point], self.radius_m):
+                if track_id is not None:
+                    candidate.track_ids.add(track_id)
+                return candidate
+        return None
+
+    def opinions(self, track_id: Optional[int], world_point) -> list[Opinion]:
+        """The opinions on the candidate with this track id or near this world point."""
+        candidate = self._find(track_id, world_point)
+        return list(candidate.opinions) if candidate is not None else []
+
+    def add(self, track_id: Optional[int], world_point, opinion: Opinion) -> None:
+        """Records an opinion on the candidate (created on first sight)."""
+        candidate = self._find(track_id, world_point)
+        if candidate is None:
+            candidate = _Candidate(set() if track_id is None else {track_id}, world_point)
+            self._candidates.append(candidate)
+        if candidate.world_point is None:
+            candidate.world_point = world_point
+        candidate.opinions.append(opinion)
+
+    def is_new(self, opinions: list[Opinion], here: Viewpoint) -> bool:
+        """Whether ``here`` is distinct from every viewpoint the opinions came from."""
+        return all(distinct_viewpoints(here, o.viewpoint, self.min_move_fraction, self.min_size_ratio)
+                   for o in opinions)
+
+    @staticmethod
+    def tally(opinions: list[Opinion]) -> tuple[int, int]:
+        """``(yes, no)`` counts."""
+        yes = sum(o.match for o in opinions)
+        return yes, len(opinions) - yes
