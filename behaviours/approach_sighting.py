@@ -117,7 +117,7 @@ class ApproachSighting(py_trees.behaviour.Behaviour):
             self._out.publish(Twist(0.0, wz if abs(bearing) > math.radians(3) else 0.0))
             self.feedback_message = f"looking at the sighting ({looked:.1f} s)"
             return py_trees.common.Status.RUNNING
-        command, note = self.drive.command(now, pose, (gx, gy))
+        command, note = self.drive.towards(now, pose, (gx, gy))
         self._out.publish(command)
         self.feedback_message = note or f"{distance:.2f} m to the sighting; approaching until the detector can judge it"
         return py_trees.common.Status.RUNNING

@@ -82,7 +82,7 @@ class PointDrive:
         return drive_to_point(pose.x, pose.y, pose.yaw, goal[0], goal[1], self.max_speed, self.max_yaw_rate,
                               stop_short_m=self.stop_distance_m)
 
-    def command(self, now: float, pose: Pose2D, goal: tuple[float, float]) -> tuple[Twist, str]:
+    def towards(self, now: float, pose: Pose2D, goal: tuple[float, float]) -> tuple[Twist, str]:
         """``(command, note)``: the pose law's command through the obstacle rule."""
         if self.goal_clear_radius_m is None:
             clearance, side = self.detour.clearance(self.robot)
@@ -184,7 +184,7 @@ class DriveTo(py_trees.behaviour.Behaviour):
         if close and self.turn_in_place_when_close:
             command, note = Twist(0.0, self.drive.wanted(pose, goal).wz), ""
         else:
-            command, note = self.drive.command(now, pose, goal)
+            command, note = self.drive.towards(now, pose, goal)
         self._out.publish(command)
         self.feedback_message = note or f"{distance:.2f} m to the goal"
         return py_trees.common.Status.RUNNING

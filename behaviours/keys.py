@@ -34,9 +34,9 @@ DETECTIONS = Key("/detections", "tuple[perception.types.Detection, ...]", "Detec
 DETECTOR_CALLS = Key("/detector_calls", "int", "Detect", "how many frames were run through the detector")
 TARGET_TRACK = Key("/target_track", "perception.types.TargetTrack | None", "SelectTarget",
                    "the Kalman-smoothed target, None when no target is tracked")
-VANTAGE = Key("/vantage", "tuple[int, tuple[float, float]] | None", "MoveToVantage",
-              "index and point of the vantage point being visited (None before the first)")
-VANTAGES_LEFT = Key("/vantages_left", "int", "MoveToVantage", "vantage points not yet visited")
+VANTAGE = Key("/vantage", "behaviours.vantage.VantageGoal | None", "NextVantage",
+              "index and point of the vantage point being visited (None before the first and when none is left)")
+VANTAGES_LEFT = Key("/vantages_left", "int", "VantageVisited", "vantage points not yet visited")
 
 VLM_SIGHTING = Key("/vlm_sighting", "perception.types.VlmSighting | None", "LocateWithVlm",
                    "the latest grounded VLM locate answer (None until one)")
@@ -52,7 +52,7 @@ MISSION_PHASE = Key("/mission_phase", "str", "PhaseTransition",
 MEMORY_HIT = Key("/memory_hit", "perception.memory.MemoryHit | None", "Recall",
                  "the remembered sighting the mission went back to (None: memory had nothing)")
 GOAL_POINT = Key("/goal_point", "tuple[float, float] | None", "Recall",
-                 "world point GoToPoint drives to: where the recalled object was")
+                 "world point the memory mission drives to (DriveTo): where the recalled object was")
 
 ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, TARGET_TRACK, VANTAGE, VANTAGES_LEFT,
                              VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, MISSION_PHASE,
