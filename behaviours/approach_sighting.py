@@ -19,6 +19,7 @@ from behaviours.drive_to import PointDrive
 from behaviours.mux import command_out
 from behaviours.robot import Robot
 from behaviours.select_target import near_any
+from perception.params import require_non_negative, require_positive_finite
 from perception.types import Twist, VlmSighting
 
 
@@ -56,6 +57,10 @@ class ApproachSighting(py_trees.behaviour.Behaviour):
                  max_yaw_rate: float = 1.0, look_s: float = 7.0, give_up_s: float = 45.0,
                  same_place_m: float = 0.8, clearance_m: float = 0.45, name: str = "ApproachSighting") -> None:
         super().__init__(name=name)
+        require_non_negative("stop_distance_m", stop_distance_m, name)
+        for label, value in (("max_speed", max_speed), ("max_yaw_rate", max_yaw_rate), ("look_s", look_s),
+                             ("give_up_s", give_up_s), ("same_place_m", same_place_m), ("clearance_m", clearance_m)):
+            require_positive_finite(label, value, name)
         self.robot = robot
         self._out = command_out(robot)  # the mux's mission input
         self.stop_distance_m = stop_distance_m

@@ -23,6 +23,9 @@ class BackOff(py_trees.behaviour.Behaviour):
     Each use backs off a little farther than the last (the same spot twice would give the
     same view again).
 
+    Blackboard:
+        none.
+
     Parameters:
         robot: the robot.
         distance_m: how far to back off the first time.

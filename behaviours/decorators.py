@@ -18,6 +18,9 @@ from perception.params import require_positive_finite
 class SimTimeout(py_trees.decorators.Decorator):
     """Fails its child after ``duration_s`` seconds of robot-clock time.
 
+    Blackboard:
+        none.
+
     Parameters:
         child: the subtree to bound.
         robot: anything with ``now()`` (the robot's clock).

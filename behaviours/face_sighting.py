@@ -15,6 +15,7 @@ import py_trees
 from behaviours import keys
 from behaviours.mux import command_out
 from behaviours.robot import Robot
+from perception.params import require_positive_finite
 from perception.types import Twist, VlmSighting
 
 
@@ -39,6 +40,9 @@ class FaceSighting(py_trees.behaviour.Behaviour):
     def __init__(self, robot: Robot, max_yaw_rate: float = 0.8, tolerance_rad: float = math.radians(5),
                  give_up_s: float = 6.0, name: str = "FaceSighting") -> None:
         super().__init__(name=name)
+        for label, value in (("max_yaw_rate", max_yaw_rate), ("tolerance_rad", tolerance_rad),
+                             ("give_up_s", give_up_s)):
+            require_positive_finite(label, value, name)
         self.robot = robot
         self._out = command_out(robot)  # the mux's mission input
         self.max_yaw_rate = max_yaw_rate

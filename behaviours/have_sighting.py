@@ -16,6 +16,12 @@ class HaveSighting(py_trees.behaviour.Behaviour):
 
     Blackboard:
         reads ``/vlm_sighting``.
+
+    Parameters:
+        none.
+
+    Returns:
+        SUCCESS while ``/vlm_sighting`` holds a sighting with a world point, else FAILURE.
     """
 
     def __init__(self, name: str = "HaveSighting?") -> None:

@@ -23,6 +23,9 @@ class HaveTarget(py_trees.behaviour.Behaviour):
 
     Parameters:
         min_hits: detections a track needs before it counts (filters one-frame false positives).
+
+    Returns:
+        SUCCESS while ``/target_track`` holds a track with at least ``min_hits`` hits, else FAILURE.
     """
 
     def __init__(self, min_hits: int = 2, name: str = "HaveTarget?") -> None:

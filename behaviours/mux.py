@@ -36,11 +36,11 @@ silent hands over, or the output drops to zero, without anyone publishing).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
 from behaviours.robot import Robot
+from perception.params import require_finite, require_non_negative
 from perception.types import Observation, Pose2D, Twist
 
 #: Robot seconds of silence after which a source is no longer active.
@@ -64,10 +64,9 @@ class MuxSource:
     def __post_init__(self) -> None:
         if not self.name:
             raise ValueError("a mux source needs a name")
-        if self.priority < 0:
-            raise ValueError(f"priority must be >= 0, got {self.priority!r}")
-        if not (math.isfinite(self.timeout_s) and self.timeout_s >= 0):
-            raise ValueError(f"timeout_s must be >= 0, got {self.timeout_s!r}")
+        require_non_negative("priority", self.priority, "MuxSource")
+        require_finite("timeout_s", self.timeout_s, "MuxSource")
+        require_non_negative("timeout_s", self.timeout_s, "MuxSource")
 
 
 @dataclass(frozen=True)
@@ -89,10 +88,9 @@ class MuxLock:
     def __post_init__(self) -> None:
         if not self.name:
             raise ValueError("a mux lock needs a name")
-        if self.priority < 0:
-            raise ValueError(f"priority must be >= 0, got {self.priority!r}")
-        if not (math.isfinite(self.timeout_s) and self.timeout_s >= 0):
-            raise ValueError(f"timeout_s must be >= 0, got {self.timeout_s!r}")
+        require_non_negative("priority", self.priority, "MuxLock")
+        require_finite("timeout_s", self.timeout_s, "MuxLock")
+        require_non_negative("timeout_s", self.timeout_s, "MuxLock")
 
 
 #: The house's sources: the joystick always wins, then the commander, then the mission tree.

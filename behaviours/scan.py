@@ -20,6 +20,9 @@ from perception.types import Twist, wrap_angle
 class Scan(py_trees.behaviour.Behaviour):
     """Turns in place until the odometry has turned through ``sweep_rad``.
 
+    Blackboard:
+        none.
+
     Parameters:
         robot: the robot to turn (odometry yaw measures progress).
         yaw_rate: rad/s, sign sets the direction (positive: counter-clockwise).

@@ -16,8 +16,14 @@ from perception.types import Twist
 class Stop(py_trees.behaviour.Behaviour):
     """Sends a zero twist and succeeds at once.
 
+    Blackboard:
+        none.
+
     Parameters:
         robot: the robot to stop.
+
+    Returns:
+        SUCCESS, always (the zero twist is published first).
     """
 
     def __init__(self, robot: Robot, name: str = "Stop") -> None:

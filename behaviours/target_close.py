@@ -29,6 +29,10 @@ class TargetClose(py_trees.behaviour.Behaviour):
         tolerance_m: how far beyond the stop distance still counts as close.
         max_bearing_rad: how far off the heading the target may be.
         max_age_s: the target must have been seen within this many robot seconds.
+
+    Returns:
+        SUCCESS within ``stop_distance_m + tolerance_m`` and ``max_bearing_rad`` of a target
+        seen within ``max_age_s``; FAILURE otherwise (no track, no world point, not seen lately).
     """
 
     def __init__(self, robot: Robot, stop_distance_m: float = 0.65, tolerance_m: float = 0.08,

@@ -26,6 +26,10 @@ class TargetLargeEnough(py_trees.behaviour.Behaviour):
 
     Parameters:
         min_side_px: the box's shorter side must be at least this.
+
+    Returns:
+        SUCCESS for a track whose box's shorter side is (or once was) at least ``min_side_px``;
+        FAILURE otherwise or without a track.
     """
 
     def __init__(self, min_side_px: float = 20.0, name: str = "TargetLargeEnough?") -> None:

@@ -23,6 +23,10 @@ class TargetVerified(py_trees.behaviour.Behaviour):
 
     Parameters:
         radius_m: a track within this of a verified point counts as verified.
+
+    Returns:
+        SUCCESS when ``/verdict`` confirmed this track or the track is near a verified point;
+        FAILURE otherwise or without a track.
     """
 
     def __init__(self, radius_m: float = 0.5, name: str = "TargetVerified?") -> None:

@@ -17,9 +17,15 @@ from perception.types import Twist
 class SimWait(py_trees.behaviour.Behaviour):
     """Commands zero and returns RUNNING for ``duration_s`` robot seconds, then SUCCESS.
 
+    Blackboard:
+        none.
+
     Parameters:
         robot: the robot.
         duration_s: how long, robot seconds.
+
+    Returns:
+        RUNNING (robot held still) until ``duration_s`` has passed since ``initialise()``, then SUCCESS.
     """
 
     def __init__(self, robot: Robot, duration_s: float, name: str = "Wait") -> None:

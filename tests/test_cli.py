@@ -61,7 +61,12 @@ def test_vlm_mission_summary_has_vlm_fields():
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
     assert summary["pattern"] == "sequential" and summary["outcome"] == "success"
-    assert summary["vlm_calls"] >= 2 and summary["vlm_rejections"] >= 0
+    # The counts are the client's own, not a constant: the same episode run in-process agrees.
+    from sim.episode import run_episode
+
+    stats = run_episode("red_among_distractors", detector="truth").vlm.stats
+    assert summary["vlm_calls"] == stats.calls >= 2
+    assert summary["vlm_rejections"] == stats.rejections and isinstance(summary["vlm_rejections"], int)
 
 
 def test_vlm_server_down_stops_safely():
