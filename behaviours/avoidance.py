@@ -1,22 +1,15 @@
-"""Obstacle avoidance shared by every leaf that drives: turn away while blocked, then detour.
+"""Obstacle avoidance shared by every leaf that drives: what is in the way, and the rule's state.
 
 Why one place: driving to a vantage point, servoing on a target and going to a VLM sighting
-all meet the same crates and suitcases. The rule is deliberately simple and documented:
-
-    If the depth image shows an obstacle (points 5-60 cm above the floor in the robot's
-    corridor) nearer than ``clearance_m``, turn in place towards the side with fewer nearby
-    obstacle points until the corridor is clear, then drive straight for ``detour_s`` before
-    handing control back. Otherwise the leaf's own command goes through, its forward speed
-    capped so the robot stops ``clearance_m`` short of what is ahead.
-
-    The camera cannot see beside the robot's shoulders, so a corner can still pin it. If the
-    robot has been told to drive forward for ``stuck_s`` and odometry shows it moved less
-    than 3 cm, it backs up for ``backup_s`` (like Nav2's back-up recovery), turns towards the
-    freer side for as long, and drives its detour.
+all meet the same crates and suitcases. The rule itself (turn away while blocked, then
+detour; back up when stuck) is a pure function beside the PD law,
+:func:`perception.control.detour_step`, so it can be tested without a robot. This module
+feeds it: the depth image becomes obstacle points (5-60 cm above the floor) and a corridor
+clearance, and :class:`Detour` keeps the rule's state between one leaf's ticks.
 
 Cost: the depth image of a frame is read and turned into obstacle points once, whichever
-leaves ask (servo, vantage, go-to-point: see :func:`frame_obstacles`), through pixel rays
-computed once per camera; a tick that brings no new frame costs no depth work at all.
+leaves ask (servo, DriveTo: see :func:`frame_obstacles`), through pixel rays computed once
+per camera; a tick that brings no new frame costs no depth work at all.
 """
 
 from __future__ import annotations

@@ -55,3 +55,24 @@ def test_moving_robot_is_not_stuck():
     for i in range(40):
         command, note = rule.steer(0.1 * i, 3.0, 1.0, Twist(0.3, 0.0), position=(0.03 * i, 0.0))
         assert note == "" and command == Twist(0.3, 0.0)
+
+
+def test_the_rule_is_a_pure_function_of_its_state():
+    from perception.control import DetourRule, DetourState, detour_step
+
+    rule = DetourRule(clearance_m=0.5, turn_rate=0.6, detour_speed=0.25, detour_s=1.5)
+    start = DetourState()
+    blocked, command, note = detour_step(start, rule, 0.0, 0.4, -1.0, Twist(0.4, 0.0))
+    assert start == DetourState() and blocked.blocked  # the old state is untouched
+    assert command == Twist(0.0, -0.6) and "turning" in note
+    assert detour_step(start, rule, 0.0, 0.4, -1.0, Twist(0.4, 0.0)) == (blocked, command, note)
+    clear, command, note = detour_step(blocked, rule, 0.1, 2.0, -1.0, Twist(0.4, 0.0))
+    assert command == Twist(0.25, 0.0) and clear.until == 0.1 + 1.5 and not clear.blocked
+
+
+def test_a_driving_leaf_detours_at_a_share_of_its_own_limits():
+    from perception.control import DetourRule
+
+    rule = DetourRule.for_limits(max_speed=0.5, max_yaw_rate=1.0, clearance_m=0.55, half_width_m=0.3)
+    assert (rule.detour_speed, rule.turn_rate) == (0.6 * 0.5, 0.6 * 1.0)
+    assert Detour.for_limits(0.5, 1.0, 0.55).rule == rule
