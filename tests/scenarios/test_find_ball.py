@@ -10,6 +10,20 @@ SUCCESS_SCENARIOS = ["ball_in_view", "ball_behind_robot", "ball_far", "ball_behi
 
 _cache: dict[tuple, object] = {}
 
+#: Where the approach stops, base to ball centre: 0.65 m to the ball's surface (the servo's
+#: stop distance) plus its 0.11 m radius, and up to TargetClose's 0.08 m tolerance beyond.
+#: The servo stops within that band and within a degree of facing the ball on every named
+#: scenario (0.82 m, under 0.8 deg); the bounds leave 2 cm and 2 deg of margin, far inside
+#: the scenario's 1 m success radius.
+STOP_M = (0.65 + 0.11 - 0.02, 0.65 + 0.11 + 0.08 + 0.02)
+MAX_BEARING_DEG = 3.0
+
+
+def assert_stopped_where_the_servo_stops(summary: dict) -> None:
+    low, high = STOP_M
+    assert low <= summary["final_distance_m"] <= high, summary
+    assert abs(summary["final_bearing_deg"]) <= MAX_BEARING_DEG, summary
+
 
 def episode(name: str, seed: int = 0, detector: str = "truth"):
     key = (name, seed, detector)
@@ -24,8 +38,7 @@ def test_reaches_and_faces_the_ball(name, detector):
     ep = episode(name, detector=detector)
     s = ep.summary
     assert s["outcome"] == "success", s
-    assert s["final_distance_m"] <= ep.scenario.success_radius_m
-    assert abs(s["final_bearing_deg"]) < 15.0
+    assert_stopped_where_the_servo_stops(s)
     assert s["stopped"], "the robot must stand still at the end"
 
 

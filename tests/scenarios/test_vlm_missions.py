@@ -19,6 +19,7 @@ from sim.episode import arena_vantage_points, make_vlm, run_episode
 from sim.robot import SimRobot
 from sim.runner import run_tree
 from sim.scenarios import get_scenario
+from tests.scenarios.test_find_ball import assert_stopped_where_the_servo_stops
 from trees.patterns import build_pattern
 
 PATTERNS = ["sequential", "parallel", "adaptive"]
@@ -39,7 +40,7 @@ def test_red_among_distractors_reaches_the_red_ball(pattern, detector):
     ep = run("red_among_distractors", pattern, detector)
     s = ep.summary
     assert s["outcome"] == "success", s
-    assert s["final_distance_m"] <= ep.scenario.success_radius_m and abs(s["final_bearing_deg"]) < 15
+    assert_stopped_where_the_servo_stops(s)
     assert s["stopped"] and s["pattern"] == pattern and s["vlm_calls"] >= 2
     verdict = py_trees.blackboard.Blackboard.storage["/verdict"]
     assert verdict.match and distance(verdict.world_point, ep.scenario.object("red")) < 0.5
