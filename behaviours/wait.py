@@ -6,27 +6,32 @@ must stand still long enough for an answer about the view it stopped at.
 
 from __future__ import annotations
 
-import math
-
 import py_trees
 
 from behaviours.mux import command_out
 from behaviours.robot import Robot
+from perception.params import require_finite, require_non_negative
 from perception.types import Twist
 
 
 class SimWait(py_trees.behaviour.Behaviour):
     """Commands zero and returns RUNNING for ``duration_s`` robot seconds, then SUCCESS.
 
+    Blackboard:
+        none.
+
     Parameters:
         robot: the robot.
         duration_s: how long, robot seconds.
+
+    Returns:
+        RUNNING (robot held still) until ``duration_s`` has passed since ``initialise()``, then SUCCESS.
     """
 
     def __init__(self, robot: Robot, duration_s: float, name: str = "Wait") -> None:
         super().__init__(name=name)
-        if not (math.isfinite(duration_s) and duration_s >= 0):
-            raise ValueError(f"SimWait duration_s must be >= 0, got {duration_s!r}")
+        require_finite("duration_s", duration_s, "SimWait")
+        require_non_negative("duration_s", duration_s, "SimWait")
         self.robot = robot
         self._out = command_out(robot)  # the mux's mission input
         self.duration_s = duration_s

@@ -12,12 +12,14 @@ import math
 import py_trees
 import pytest
 
-from behaviours.face_point import ApproachSighting
-from behaviours.verify import Opinion, OpinionLedger, VerifyTarget, Viewpoint, decide, distinct_viewpoints
+from behaviours.approach_sighting import ApproachSighting
+from behaviours.opinions import Opinion, OpinionLedger, Viewpoint, decide, distinct_viewpoints
+from behaviours.verify import VerifyTarget
 from sim.episode import arena_vantage_points, make_vlm, run_episode
 from sim.robot import SimRobot
 from sim.runner import run_tree
 from sim.scenarios import get_scenario
+from tests.scenarios.test_find_ball import assert_stopped_where_the_servo_stops
 from trees.patterns import build_pattern
 
 PATTERNS = ["sequential", "parallel", "adaptive"]
@@ -38,7 +40,7 @@ def test_red_among_distractors_reaches_the_red_ball(pattern, detector):
     ep = run("red_among_distractors", pattern, detector)
     s = ep.summary
     assert s["outcome"] == "success", s
-    assert s["final_distance_m"] <= ep.scenario.success_radius_m and abs(s["final_bearing_deg"]) < 15
+    assert_stopped_where_the_servo_stops(s)
     assert s["stopped"] and s["pattern"] == pattern and s["vlm_calls"] >= 2
     verdict = py_trees.blackboard.Blackboard.storage["/verdict"]
     assert verdict.match and distance(verdict.world_point, ep.scenario.object("red")) < 0.5
@@ -96,8 +98,13 @@ def test_vlm_that_never_answers_ends_by_the_mission_timeout_stopped(pattern):
     s = ep.summary
     assert s["outcome"] in ("failure", "timeout"), s
     assert s["stopped"] and ep.robot.last_command.is_zero()
-    assert s["sim_time_s"] >= 60.0 - 0.11 or ep.root.status == py_trees.common.Status.FAILURE
-    assert ep.vlm.stats.timeouts >= 1 or pattern != "sequential"
+    # Silence is neither an answer nor a reason to give up early: the mission kept looking
+    # until its budget ran out, every question it asked timed out, and nothing was decided.
+    assert s["sim_time_s"] >= 60.0 - 0.11, s
+    assert ep.vlm.stats.calls >= 1 and ep.vlm.stats.timeouts >= 1, ep.vlm.stats
+    storage = py_trees.blackboard.Blackboard.storage
+    assert storage.get("/verdict") is None and storage.get("/vlm_sighting") is None
+    assert not storage.get("/verified_points")
 
 
 def test_adaptive_phase_history():
