@@ -18,13 +18,48 @@ States and triggers::
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import Enum
+from typing import Union
 
 import py_trees
 from transitions import Machine, MachineError
 
 from behaviours import keys
 
-PHASES = ("search", "approach", "verify", "done")
+
+
+class Phase(str, Enum):
+    """A mission phase. A ``str`` enum: it compares equal to its name, so the state machine,
+    the blackboard and a log read the same word, while code decides on the member."""
+
+    SEARCH = "search"
+    APPROACH = "approach"
+    VERIFY = "verify"
+    DONE = "done"
+
+    def __str__(self) -> str:
+        return self.value
+
+    @property
+    def title(self) -> str:
+        """How a person reads it (``"Search"``)."""
+        return self.value.capitalize()
+
+
+class Trigger(str, Enum):
+    """An event that may change the phase (see the table above)."""
+
+    FOUND = "found"
+    LOST = "lost"
+    ARRIVED = "arrived"
+    VERIFIED = "verified"
+    REJECTED = "rejected"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+PHASES = tuple(p.value for p in Phase)
 TRIGGERS = (
     {"trigger": "found", "source": "search", "dest": "approach"},
     {"trigger": "lost", "source": "approach", "dest": "search"},
@@ -39,9 +74,9 @@ class PhaseChange:
     """One entry of the phase history."""
 
     stamp: float
-    trigger: str
-    source: str
-    dest: str
+    trigger: Trigger
+    source: Phase
+    dest: Phase
 
 
 class MissionPhases:
@@ -59,16 +94,17 @@ class MissionPhases:
                                initial="search", auto_transitions=False, ignore_invalid_triggers=False)
 
     @property
-    def phase(self) -> str:
-        return self.state  # type: ignore[attr-defined]
+    def phase(self) -> Phase:
+        return Phase(self.state)  # type: ignore[attr-defined]
 
-    def fire(self, trigger: str) -> bool:
+    def fire(self, trigger: Union[Trigger, str]) -> bool:
         """Applies ``trigger``; returns False (and records the refusal) when it is illegal now."""
         source = self.phase
         try:
-            if not self.trigger(trigger):  # type: ignore[attr-defined]
+            trigger = Trigger(trigger)
+            if not self.trigger(trigger.value):  # type: ignore[attr-defined]
                 raise MachineError(f"{trigger} not applied")
-        except (MachineError, AttributeError):
+        except (MachineError, AttributeError, ValueError):
             self.refused.append((self.clock(), trigger, source))
             return False
         self.history.append(PhaseChange(self.clock(), trigger, source, self.phase))
@@ -80,13 +116,14 @@ class InPhase(py_trees.behaviour.Behaviour):
 
     Parameters:
         phases: the mission's :class:`MissionPhases`.
-        phase: one of ``PHASES``.
+        phase: a :class:`Phase` (or its name).
     """
 
-    def __init__(self, phases: MissionPhases, phase: str, name: str = "") -> None:
+    def __init__(self, phases: MissionPhases, phase: Union[Phase, str], name: str = "") -> None:
         if phase not in PHASES:
             raise ValueError(f"unknown phase {phase!r} (known: {', '.join(PHASES)})")
-        super().__init__(name=name or f"In{phase.capitalize()}?")
+        phase = Phase(phase)
+        super().__init__(name=name or f"In{phase.title}?")
         self.phases = phases
         self.phase = phase
 
@@ -103,15 +140,16 @@ class PhaseTransition(py_trees.behaviour.Behaviour):
 
     Parameters:
         phases: the mission's :class:`MissionPhases`.
-        trigger: one of the triggers above.
+        trigger: a :class:`Trigger` (or its name).
 
     Returns:
         SUCCESS when applied, FAILURE when the machine refused it (an illegal transition).
     """
 
-    def __init__(self, phases: MissionPhases, trigger: str, name: str = "") -> None:
-        if trigger not in {t["trigger"] for t in TRIGGERS}:
+    def __init__(self, phases: MissionPhases, trigger: Union[Trigger, str], name: str = "") -> None:
+        if trigger not in {t.value for t in Trigger}:
             raise ValueError(f"unknown trigger {trigger!r}")
+        trigger = Trigger(trigger)
         super().__init__(name=name or f"Phase:{trigger}")
         self.phases = phases
         self.trigger = trigger
