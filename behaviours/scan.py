@@ -8,6 +8,7 @@ point when the turn found nothing.
 from __future__ import annotations
 
 import math
+from typing import Callable, Union
 
 import py_trees
 
@@ -21,7 +22,9 @@ class Scan(py_trees.behaviour.Behaviour):
 
     Parameters:
         robot: the robot to turn (odometry yaw measures progress).
-        yaw_rate: rad/s, sign sets the direction (positive: counter-clockwise).
+        yaw_rate: rad/s, sign sets the direction (positive: counter-clockwise); or a
+            function of no arguments returning it, asked once in ``setup()`` (a rate that
+            depends on the camera, which a tree must not read while it is being built).
         sweep_rad: how far to turn (default a full turn).
         timeout_s: robot seconds after which the scan gives up (a blocked turn).
 
@@ -30,23 +33,33 @@ class Scan(py_trees.behaviour.Behaviour):
         FAILURE after ``timeout_s``. ``terminate()`` stops the turn.
     """
 
-    def __init__(self, robot: Robot, yaw_rate: float = 0.6, sweep_rad: float = 2.0 * math.pi,
-                 timeout_s: float = 30.0, name: str = "Scan") -> None:
+    def __init__(self, robot: Robot, yaw_rate: Union[float, Callable[[], float]] = 0.6,
+                 sweep_rad: float = 2.0 * math.pi, timeout_s: float = 30.0, name: str = "Scan") -> None:
         super().__init__(name=name)
-        if not (math.isfinite(yaw_rate) and yaw_rate != 0.0):
-            raise ValueError(f"Scan yaw_rate must be a non-zero number, got {yaw_rate!r}")
+        self._rate_source = yaw_rate if callable(yaw_rate) else None
+        if self._rate_source is None:
+            _check_yaw_rate(yaw_rate)
         if not (math.isfinite(sweep_rad) and sweep_rad > 0.0):
             raise ValueError(f"Scan sweep_rad must be > 0, got {sweep_rad!r}")
         self.robot = robot
         self._out = command_out(robot)  # the mux's mission input
-        self.yaw_rate = yaw_rate
+        self.yaw_rate: float = math.nan if self._rate_source is not None else yaw_rate
         self.sweep_rad = sweep_rad
         self.timeout_s = timeout_s
         self._turned = 0.0
         self._last_yaw = 0.0
         self._start = 0.0
 
+    def setup(self, **kwargs) -> None:
+        self._resolve_rate()
+
+    def _resolve_rate(self) -> None:
+        if self._rate_source is not None:
+            self.yaw_rate = _check_yaw_rate(self._rate_source())
+            self._rate_source = None
+
     def initialise(self) -> None:
+        self._resolve_rate()  # ticked without setup(): ask now, once
         self._turned = 0.0
         self._last_yaw = self.robot.pose().yaw
         self._start = self.robot.now()
@@ -69,3 +82,9 @@ class Scan(py_trees.behaviour.Behaviour):
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
         self._out.publish(Twist.zero())
+
+
+def _check_yaw_rate(yaw_rate: float) -> float:
+    if not (math.isfinite(yaw_rate) and yaw_rate != 0.0):
+        raise ValueError(f"Scan yaw_rate must be a non-zero number, got {yaw_rate!r}")
+    return yaw_rate

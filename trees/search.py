@@ -8,7 +8,7 @@ leaves that run before the subtree.
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence, Union
 
 import py_trees
 
@@ -37,10 +37,12 @@ def vantage_ring(center: tuple[float, float], radius: float, count: int = 6,
              center[1] + radius * math.sin(phase_rad + 2.0 * math.pi * i / count)) for i in range(count)]
 
 
-def scan_and_move(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float = 0.6
-                  ) -> py_trees.behaviour.Behaviour:
+def scan_and_move(robot: Robot, vantage_points: Sequence[tuple[float, float]],
+                  scan_yaw_rate: Union[float, Callable[[], float]] = 0.6) -> py_trees.behaviour.Behaviour:
     """The default explore step: scan a full turn, then go to the nearest unvisited vantage
-    point, and again; FAILURE once every vantage point has been scanned from."""
+    point, and again; FAILURE once every vantage point has been scanned from.
+
+    ``scan_yaw_rate`` may be a function the scan asks at setup (see ``behaviours.scan``)."""
     return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
         name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
                                                     MoveToVantage(robot, vantage_points)]))
