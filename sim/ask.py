@@ -112,8 +112,8 @@ def ask_episode(sentence: str, scenario: Any = DEFAULT_SCENARIO, seed: int = 0, 
             "mission_args": dict(mission_args or {})}
     episode = run_episode(scenario, tree=COMMAND_TREE, seed=seed, detector=detector or DEFAULT_DETECTOR,
                           args=args, **episode_options)
-    verdict: ToolVerdict = episode.root.command_verdict  # type: ignore[attr-defined]
-    command = getattr(episode.root, "command", "stop")
+    verdict: ToolVerdict = episode.mission.command_verdict
+    command = episode.mission.command or "stop"
     x, y, yaw_deg = scenario.robot
     summary = episode.summary
     summary.update({"sentence": sentence, "llm": getattr(client.backend, "name", llm),

@@ -26,7 +26,8 @@ from sim.runner import RunResult, ScriptedInputs, run_tree, summarise
 from sim.sim_vlm import SimulatedVlm
 from sim.scenarios import Scenario, get_scenario
 from sim.truth_detector import GroundTruthDetector
-from trees.loader import DEFAULT_TREE, load_tree
+from trees.loader import DEFAULT_TREE, load_mission
+from trees.mission import Mission
 from trees.search import vantage_ring
 
 DETECTORS = ("yolo", "yolo-int8", "truth")
@@ -51,6 +52,7 @@ class Episode:
     result: RunResult
     summary: dict
     vlm: Optional[Vlm] = None
+    mission: Optional[Mission] = None  # the tree factory's mission (pattern, phases, command), around root
 
 
 def memory_summary(root: py_trees.behaviour.Behaviour) -> dict:
@@ -219,13 +221,14 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         }
         if scenario.query is not None:
             context["query"] = scenario.query
-        root = load_tree(tree, context=context, args=args)
+        mission = load_mission(tree, context=context, args=args)
+        root = mission.root
         root.mux = mux  # type: ignore[attr-defined]  # the text view shows its active source
         result = run_tree(root, mux, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick,
                           monitor=monitor, inputs=ScriptedInputs(scenario.teleop, scenario.estop))
         summary = summarise(result, mux, scenario, monitor)
         summary.update({"tree": tree, "seed": seed, "detector": detector,
-                        "pattern": getattr(root, "pattern", "custom"),
+                        "pattern": mission.pattern,
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections,
                         "vlm_control_questions": client.trust.controls, "vlm_control_yes": client.trust.control_yes,
                         "vlm_distrusted": client.trust.distrusted})
@@ -234,7 +237,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         if store is not None:
             summary.update(memory_summary(root))
             summary["memory_errors"] = store.write_errors[errors_before:]  # refused writes, never silent
-        return Episode(scenario=scenario, robot=robot, mux=mux, root=root, result=result, summary=summary, vlm=client)
+        return Episode(scenario=scenario, robot=robot, mux=mux, root=root, result=result, summary=summary, vlm=client,
+                       mission=mission)
     finally:
         backend_close = getattr(getattr(locals().get("client"), "backend", None), "close", None)
         if backend_close is not None:

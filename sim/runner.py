@@ -34,6 +34,7 @@ from perception.latency import LatencyMonitor, fps
 from perception.types import Twist
 from sim.robot import SimRobot
 from sim.scenarios import EStopSpec, Scenario, TeleopSpec
+from trees.mission import Mission, root_of
 
 #: How often a scripted joystick publishes (Hz of robot time), like a teleop node's repeat rate.
 TELEOP_RATE_HZ = 10.0
@@ -131,7 +132,7 @@ def trace_sources(trace: list[str]) -> list[str]:
     return [line.split()[3] for line in trace if not line.startswith("#")]
 
 
-def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float = 10.0,
+def run_tree(root: "Mission | py_trees.behaviour.Behaviour", robot: SimRobot, tick_hz: float = 10.0,
              time_limit_s: float = 180.0,
              on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
              settle_s: float = 0.5, monitor: Optional[LatencyMonitor] = None,
@@ -139,7 +140,8 @@ def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float
     """Ticks ``root`` against ``robot`` until it succeeds, fails, or the time limit passes.
 
     Args:
-        root: the tree (freshly built; it is set up here).
+        root: the tree (freshly built; it is set up here), or the :class:`trees.mission.Mission`
+            carrying it; ``on_tick`` gets the root either way.
         robot: the simulated robot, or a :class:`behaviours.mux.VelocityMux` in front of it.
         tick_hz: ticks per simulated second.
         time_limit_s: simulated seconds before the runner stops the tree itself.
@@ -157,6 +159,7 @@ def run_tree(root: py_trees.behaviour.Behaviour, robot: SimRobot, tick_hz: float
         raise ValueError(f"tick_hz must be > 0, got {tick_hz!r}")
     if not (math.isfinite(time_limit_s) and time_limit_s > 0):
         raise ValueError(f"time_limit_s must be > 0, got {time_limit_s!r}")
+    root = root_of(root)
     dt = 1.0 / tick_hz
     mux = robot if isinstance(robot, VelocityMux) else None
     if inputs and mux is None:

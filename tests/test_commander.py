@@ -151,7 +151,7 @@ def test_refusals_build_the_stop_tree():
     for verdict_call in (ToolCall("follow_object", {"object_class": "ghost"}), None):
         root = build(verdict_call, accepted=False)
         assert root.command == "stop"
-        assert sorted(n.name for n in root.iterate()) == ["Hold", "HoldStopped", "Stop"]
+        assert sorted(n.name for n in root.root.iterate()) == ["Hold", "HoldStopped", "Stop"]
     no_memory = build(ToolCall("go_back_to", {"description": "red ball"}), memory=None)
     assert no_memory.command == "stop"
 

@@ -38,6 +38,7 @@ from perception.detector import Detector
 from perception.llm_tools import ToolCallClient, ToolSpec, ToolVerdict, ToolWhitelist
 from perception.memory import SpatialMemory
 from perception.vlm import Vlm
+from trees.mission import Mission
 from trees.missions import find_object
 
 #: Longest description a model may pass (a sentence, not a paragraph).
@@ -86,16 +87,18 @@ def hold_stopped(robot: Robot, hold_s: float = HOLD_S, name: str = "HoldStopped"
     ``Stop`` is re-ticked every tick (the sequence has no memory) while ``SimWait`` counts
     ``hold_s`` robot seconds, so the trace shows the robot standing still, not one tick.
     """
-    root = py_trees.composites.Sequence(name=name, memory=False,
+    return py_trees.composites.Sequence(name=name, memory=False,
                                         children=[Stop(robot), SimWait(robot, hold_s, name="Hold")])
-    root.pattern = "stop"  # type: ignore[attr-defined]
-    return root
+
+
+def _stop_mission(robot: Robot) -> Mission:
+    return Mission(root=hold_stopped(robot), pattern="stop", command="stop")
 
 
 def dispatch(verdict: ToolVerdict, robot: Robot, detector: Optional[Detector], vlm: Optional[Vlm] = None,
              vantage_points: Optional[Sequence[tuple[float, float]]] = None, budget_s: float = 150.0,
-             memory: "SpatialMemory | str | Path | None" = None, **mission_args: Any) -> py_trees.behaviour.Behaviour:
-    """The tree a verdict builds. Only an accepted verdict builds anything that moves.
+             memory: "SpatialMemory | str | Path | None" = None, **mission_args: Any) -> Mission:
+    """The mission a verdict builds. Only an accepted verdict builds anything that moves.
 
     Args:
         verdict: the validator's verdict.
@@ -104,37 +107,34 @@ def dispatch(verdict: ToolVerdict, robot: Robot, detector: Optional[Detector], v
         **mission_args: further ``find_object`` parameters (``pattern``, ``max_speed``, ...).
 
     Returns:
-        The root; its ``command`` attribute names what was built (``"stop"`` for the hold tree).
+        The :class:`~trees.mission.Mission`; its ``command`` names what was built (``"stop"``
+        for the hold tree, whose pattern is ``"stop"`` too).
     """
     call = verdict.call
     common = dict(robot=robot, detector=detector, vlm=vlm, vantage_points=vantage_points, budget_s=budget_s,
                   **mission_args)
     if not verdict.accepted or call is None or call.name == "stop":
-        root = hold_stopped(robot)
-        root.command = "stop"  # type: ignore[attr-defined]
-        return root
+        return _stop_mission(robot)
     args = call.arguments
     if call.name == "find_object":
-        root = find_object(query=args["description"], **common)
+        mission = find_object(query=args["description"], **common)
     elif call.name == "follow_object":
-        root = find_object(query=args["object_class"], base_class=args["object_class"], **common)
+        mission = find_object(query=args["object_class"], base_class=args["object_class"], **common)
     elif call.name == "go_back_to":
         if memory is None:  # the whitelist refuses it first; this keeps the dispatcher safe on its own
-            root = hold_stopped(robot)
-            root.command = "stop"  # type: ignore[attr-defined]
-            return root
-        root = find_object(query=args["description"], memory=memory, **common)
+            return _stop_mission(robot)
+        mission = find_object(query=args["description"], memory=memory, **common)
     else:
         raise ValueError(f"no tree for the whitelisted tool {call.name!r}")  # a programming error: see the test
-    root.command = call.name  # type: ignore[attr-defined]
-    return root
+    mission.command = call.name
+    return mission
 
 
 def command_mission(robot: Robot, detector: Optional[Detector], commander: ToolCallClient, sentence: str,
                     vlm: Optional[Vlm] = None, vantage_points: Optional[Sequence[tuple[float, float]]] = None,
                     budget_s: float = 150.0, memory: "SpatialMemory | str | Path | None" = None,
                     pattern: str = "sequential", on_verdict: Optional[Callable[[ToolVerdict], None]] = None,
-                    mission_args: Optional[Mapping[str, Any]] = None) -> py_trees.behaviour.Behaviour:
+                    mission_args: Optional[Mapping[str, Any]] = None) -> Mission:
     """A mission from a sentence: ask the model, validate its call, build the tree.
 
     Loadable like any mission (``trees.commander:command_mission``), so the normal runner
@@ -149,14 +149,14 @@ def command_mission(robot: Robot, detector: Optional[Detector], commander: ToolC
         mission_args: further ``find_object`` parameters (``max_speed``, ...).
 
     Returns:
-        The root, with ``command_verdict`` (the verdict) and ``command`` attributes.
+        The :class:`~trees.mission.Mission`, with its ``command_verdict`` (the verdict) and ``command``.
     """
     classes = list(getattr(detector, "class_names", []) or [])
     whitelist = ToolWhitelist(commander_tools(classes, memory is not None))
     verdict = commander.ask(sentence, whitelist)
     if on_verdict is not None:
         on_verdict(verdict)
-    root = dispatch(verdict, robot, detector, vlm=vlm, vantage_points=vantage_points, budget_s=budget_s,
-                    memory=memory, pattern=pattern, **dict(mission_args or {}))
-    root.command_verdict = verdict  # type: ignore[attr-defined]
-    return root
+    mission = dispatch(verdict, robot, detector, vlm=vlm, vantage_points=vantage_points, budget_s=budget_s,
+                       memory=memory, pattern=pattern, **dict(mission_args or {}))
+    mission.command_verdict = verdict
+    return mission

@@ -3,7 +3,8 @@
 Why: users write missions as plain Python functions returning a py_trees root and run them by
 name, without registering anything. The loader resolves the function, hands it the context it
 asks for (robot, detector, scenario-derived defaults) and the user's keyword arguments, and
-turns every way this can go wrong into one clear :class:`TreeLoadError`.
+turns every way this can go wrong into one clear :class:`TreeLoadError`. A factory may
+return a bare root or a :class:`trees.mission.Mission` (the root and what it is).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
 
 import py_trees
+
+from trees.mission import Mission, as_mission
 
 DEFAULT_TREE = "trees.missions:find_object"
 
@@ -75,9 +78,9 @@ def resolve(spec: str) -> Callable[..., Any]:
     return func
 
 
-def load_tree(spec: str, context: Optional[Mapping[str, Any]] = None,
-              args: Optional[Mapping[str, Any]] = None) -> py_trees.behaviour.Behaviour:
-    """Builds a tree by calling the factory named by ``spec``.
+def load_mission(spec: str, context: Optional[Mapping[str, Any]] = None,
+                 args: Optional[Mapping[str, Any]] = None) -> Mission:
+    """Builds a mission by calling the factory named by ``spec``.
 
     Args:
         spec: see :func:`resolve`.
@@ -86,11 +89,13 @@ def load_tree(spec: str, context: Optional[Mapping[str, Any]] = None,
         args: the user's keyword arguments; each must be a parameter of the factory.
 
     Returns:
-        The tree's root.
+        The :class:`~trees.mission.Mission`: the factory's own, or a custom one around the
+        root it returned.
 
     Raises:
         TreeLoadError: unresolvable spec, an unknown or missing argument, an argument the
-            factory rejects (its ``ValueError``/``TypeError``), or a non-behaviour result.
+            factory rejects (its ``ValueError``/``TypeError``), or a result that is neither a
+            Mission nor a behaviour.
     """
     func = resolve(spec)
     context, args = dict(context or {}), dict(args or {})
@@ -116,6 +121,12 @@ def load_tree(spec: str, context: Optional[Mapping[str, Any]] = None,
         root = func(**kwargs)
     except (ValueError, TypeError) as error:
         raise TreeLoadError(f"{spec} rejected its arguments: {error}") from None
-    if not isinstance(root, py_trees.behaviour.Behaviour):
-        raise TreeLoadError(f"{spec} returned {type(root).__name__}, not a py_trees behaviour")
-    return root
+    if not isinstance(root, (Mission, py_trees.behaviour.Behaviour)):
+        raise TreeLoadError(f"{spec} returned {type(root).__name__}, not a py_trees behaviour or a Mission")
+    return as_mission(root)
+
+
+def load_tree(spec: str, context: Optional[Mapping[str, Any]] = None,
+              args: Optional[Mapping[str, Any]] = None) -> py_trees.behaviour.Behaviour:
+    """The root of :func:`load_mission`'s mission (for callers that only tick it)."""
+    return load_mission(spec, context, args).root

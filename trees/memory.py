@@ -26,6 +26,9 @@ out, or a local budget that ran out, says nothing about whether the object is st
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Optional, Union
+
 import py_trees
 
 from behaviours.go_to_point import GoToPoint
@@ -33,10 +36,80 @@ from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
 from behaviours.robot import Robot
 from behaviours.wait import SimWait
-from perception.memory import SpatialMemory
+
+if TYPE_CHECKING:  # a type only: importing the store loads the text embedder's dependencies
+    from perception.memory import SpatialMemory
 
 
-def go_there(robot: Robot, memory: SpatialMemory, stop_short_m: float = 1.5, go_timeout_s: float = 40.0,
+class DeferredMemory:
+    """A spatial memory file that is opened when the mission is set up, not when it is built.
+
+    Why: opening the store creates or migrates the file and loads the text embedder (torch);
+    building a tree must do neither (a tree is built to be printed, checked or refused, and a
+    bad argument must not leave a new database behind). The leaves that use the memory
+    (Recall, MarkStale, Remember) call it only when ticked, after :class:`MemoryFirst`'s
+    ``setup()`` has opened it; any attribute read opens it too, so it is a drop-in store.
+
+    Args:
+        path: the memory file.
+    """
+
+    def __init__(self, path: Union[str, Path]) -> None:
+        self.path = Path(path)
+        self._store: Optional["SpatialMemory"] = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._store is not None
+
+    def open(self) -> "SpatialMemory":
+        """The store, opened on the first call (``perception.memory.MemoryFileError`` for a bad file)."""
+        if self._store is None:
+            from perception.memory import SpatialMemory
+
+            self._store = SpatialMemory(self.path)
+        return self._store
+
+    def close(self) -> None:
+        """Closes the store if it was opened."""
+        if self._store is not None:
+            self._store.close()
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name in ("path", "_store"):
+            raise AttributeError(name)
+        return getattr(self.open(), name)
+
+    def __len__(self) -> int:
+        return len(self.open())
+
+
+def open_later(memory: "SpatialMemory | DeferredMemory | str | Path") -> "SpatialMemory | DeferredMemory":
+    """``memory`` itself when it is a store already, else a :class:`DeferredMemory` for the path."""
+    if isinstance(memory, (str, Path)):
+        return DeferredMemory(memory)
+    return memory
+
+
+class MemoryFirst(py_trees.composites.Sequence):
+    """The memory-first plan's root: a sequence with memory that opens the store in ``setup()``.
+
+    Args:
+        store: the spatial memory (a :class:`DeferredMemory` is opened here).
+        children: Find, then Remember.
+        name: the node's name.
+    """
+
+    def __init__(self, store: Any, children: list, name: str = "MemoryFirst") -> None:
+        super().__init__(name=name, memory=True, children=children)
+        self.store = store
+
+    def setup(self, **kwargs: Any) -> None:
+        if isinstance(self.store, DeferredMemory):
+            self.store.open()
+
+
+def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float = 1.5, go_timeout_s: float = 40.0,
              max_speed: float = 0.5, max_yaw_rate: float = 1.0, look_s: float = 2.0
              ) -> py_trees.behaviour.Behaviour:
     """The local explore step: drive to the recalled place, look at it, mark it stale, give up.
@@ -68,14 +141,15 @@ def go_there(robot: Robot, memory: SpatialMemory, stop_short_m: float = 1.5, go_
     ])
 
 
-def memory_first(robot: Robot, memory: SpatialMemory, query: str, label: str,
+def memory_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", query: str, label: str,
                  local_search: py_trees.behaviour.Behaviour,
                  full_search: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
     """Builds the memory-first plan around two instances of one pattern.
 
     Args:
         robot: the robot.
-        memory: the spatial memory (read by Recall, written by Remember).
+        memory: the spatial memory (read by Recall, written by Remember); a
+            :class:`DeferredMemory` is opened when the plan is set up.
         query: the user's words.
         label: the detector class of the object (recall and remember use it).
         local_search: the pattern built with :func:`go_there` as its explore step and
@@ -88,5 +162,4 @@ def memory_first(robot: Robot, memory: SpatialMemory, query: str, label: str,
     from_memory = py_trees.composites.Sequence(name="FromMemory", memory=True, children=[
         Recall(memory, query, label=label), local_search])
     find = py_trees.composites.Selector(name="Find", memory=True, children=[from_memory, full_search])
-    return py_trees.composites.Sequence(name="MemoryFirst", memory=True, children=[
-        find, Remember(memory, robot, query, label)])
+    return MemoryFirst(memory, [find, Remember(memory, robot, query, label)])

@@ -2,7 +2,8 @@
 
 Why: a person watching a mission wants to see *what the robot is doing and why* at a glance.
 py_trees' unicode tree shows every node's status; on top of it this adds the mission phase
-(which of Search / Approach / Verify is active), whose velocity reaches the motors (the
+(which of Search / Approach / Verify is active, as the mission object says; never guessed
+from node names), whose velocity reaches the motors (the
 velocity mux's active source: a joystick that took over, an e-stop holding the robot), and
 the few blackboard values that explain the robot's choices (what it detects, what it
 tracks, where it is heading).
@@ -10,31 +11,38 @@ tracks, where it is heading).
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping, Optional
+from typing import Any, Iterable, Mapping, Optional, Union
 
 import py_trees
 
 from behaviours import keys
+from trees.mission import Mission, as_mission
 
-PHASES = ("Search", "Approach", "Verify")
 
+def mission_phase(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> str:
+    """The active phase: the last of the mission's stage subtrees that is RUNNING, else the outcome.
 
-def mission_phase(root: py_trees.behaviour.Behaviour) -> str:
-    """The active phase: the deepest RUNNING node named like a phase, else the outcome.
+    The mission says which subtrees carry out each phase (:attr:`Mission.stages`); a search
+    that has its target is SUCCESS while the approach runs, and the approach comes after the
+    search in the tree, so the later RUNNING stage wins.
+
+    Args:
+        tree: the mission (or a root built into one; a bare root has no stages).
 
     Returns:
         ``"Search"``, ``"Approach"``, ``"Verify"``, ``"succeeded"``, ``"failed"`` or ``"idle"``.
     """
+    mission = as_mission(tree)
+    root = mission.root
     if root.status == py_trees.common.Status.SUCCESS:
         return "succeeded"
     if root.status == py_trees.common.Status.FAILURE:
         return "failed"
+    stage_of = {id(node): phase for phase, nodes in mission.stages.items() for node in nodes}
     phase = "idle"
     for node in root.iterate():
-        if node.name in PHASES and node.status == py_trees.common.Status.RUNNING:
-            phase = node.name
-    # A search that has its target is SUCCESS while the approach runs; iterate() visits the
-    # approach after the search, so the later RUNNING phase wins.
+        if id(node) in stage_of and node.status == py_trees.common.Status.RUNNING:
+            phase = stage_of[id(node)].title
     return phase
 
 
@@ -88,15 +96,16 @@ def mux_line(mux: Any) -> str:
     return f"mux: {active}  out=({vx:+.2f} m/s, {wz:+.2f} rad/s)  live: {live}  locks: {locks}"
 
 
-def render_status(root: py_trees.behaviour.Behaviour, header: str = "",
+def render_status(tree: Union[Mission, py_trees.behaviour.Behaviour], header: str = "",
                   extra: Optional[Mapping[str, str]] = None, phase: Optional[str] = None) -> str:
     """The whole text view.
 
     Args:
-        root: the tree.
+        tree: the mission, or its root (the mission it was built into is found from it).
         header: a first line (e.g. tick count and robot time).
         extra: more ``name: value`` lines (e.g. the robot's pose and command).
-        phase: the phase to show; default :func:`mission_phase`.
+        phase: the phase to show; default the mission's phase machine while it runs, else
+            :func:`mission_phase`.
 
     A tree run through a velocity mux (``root.mux``, set by the episode) gets the mux's line
     under the phase.
@@ -104,11 +113,12 @@ def render_status(root: py_trees.behaviour.Behaviour, header: str = "",
     Returns:
         Multi-line text.
     """
+    mission = as_mission(tree)
+    root = mission.root
     lines = [header] if header else []
-    machine_phase = py_trees.blackboard.Blackboard.storage.get(keys.MISSION_PHASE.name)
-    if phase is None and machine_phase is not None and root.status == py_trees.common.Status.RUNNING:
-        phase = f"{machine_phase} (state machine)"
-    lines.append(f"phase: {phase or mission_phase(root)}")
+    if phase is None and mission.phases is not None and root.status == py_trees.common.Status.RUNNING:
+        phase = f"{mission.phases.phase} (state machine)"
+    lines.append(f"phase: {phase or mission_phase(mission)}")
     mux = getattr(root, "mux", None)
     if mux is not None:
         lines.append(mux_line(mux))

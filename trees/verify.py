@@ -66,6 +66,19 @@ def check_candidate(robot: Robot, vlm: Vlm, description: str, ledger: OpinionLed
     ])
 
 
+def verify_steps(robot: Robot, vlm: Vlm, description: str, votes: int = CONFIRM_VOTES, min_confidence: float = 0.7,
+                 source: str = "track", ledger: OpinionLedger | None = None, votes_to_reject: int = REJECT_VOTES,
+                 name: str = "Verify") -> py_trees.behaviour.Behaviour:
+    """Stop, then one close-up opinion: SUCCESS once ``votes`` opinions from distinct
+    viewpoints agree, FAILURE on a rejection or an undecided verdict (the caller decides
+    what a failure means: :func:`verify` re-plans, the adaptive pattern changes phase)."""
+    return py_trees.composites.Sequence(name=name, memory=True, children=[
+        Stop(robot),
+        VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=votes, source=source,
+                     votes_to_reject=votes_to_reject, ledger=ledger, confirms=True, name="FinalVerify"),
+    ])
+
+
 def verify(robot: Robot, vlm: Vlm, description: str, votes: int = CONFIRM_VOTES, min_confidence: float = 0.7,
            source: str = "track", ledger: OpinionLedger | None = None, votes_to_reject: int = REJECT_VOTES,
            name: str = "Verify") -> py_trees.behaviour.Behaviour:
@@ -75,10 +88,8 @@ def verify(robot: Robot, vlm: Vlm, description: str, votes: int = CONFIRM_VOTES,
     Returns RUNNING while asking, SUCCESS when confirmed. A rejection, or an undecided
     verdict that needs another viewpoint, returns RUNNING for this tick so the mission
     re-plans from the top (the candidate check then steps back for that viewpoint).
+    The steps (:func:`verify_steps`) are the decorator's ``decorated`` child.
     """
-    steps = py_trees.composites.Sequence(name=name, memory=True, children=[
-        Stop(robot),
-        VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=votes, source=source,
-                     votes_to_reject=votes_to_reject, ledger=ledger, confirms=True, name="FinalVerify"),
-    ])
+    steps = verify_steps(robot, vlm, description, votes=votes, min_confidence=min_confidence, source=source,
+                         ledger=ledger, votes_to_reject=votes_to_reject, name=name)
     return py_trees.decorators.FailureIsRunning(name=f"{name}OrReplan", child=steps)

@@ -102,7 +102,7 @@ def test_vlm_that_never_answers_ends_by_the_mission_timeout_stopped(pattern):
 
 def test_adaptive_phase_history():
     ep = run("red_among_distractors", "adaptive")
-    phases = ep.root.decorated.phases if hasattr(ep.root, "decorated") else ep.root.phases
+    phases = ep.mission.phases
     steps = [(c.source, c.dest) for c in phases.history]
     assert steps[0] == ("search", "approach") and steps[-1] == ("verify", "done")
     assert all(a[1] == b[0] for a, b in zip(steps, steps[1:]))
@@ -160,7 +160,7 @@ def test_a_sighting_the_detector_cannot_judge_is_approached_then_rejected(patter
     with SimRobot(scenario, seed=1) as robot:
         vlm = make_vlm("sim", robot, seed=4)
         root = build_pattern(pattern, robot, BlindDetector(), vlm, "red ball", "sports ball",
-                             arena_vantage_points(scenario), budget_s=100.0)
+                             arena_vantage_points(scenario), budget_s=100.0).root
         start = robot.pose().distance_to(red.x, red.y)
 
         def on_tick(tick, tree):

@@ -1,0 +1,82 @@
+"""The mission object: a tree's root together with what a person or a report asks about it.
+
+Why: the runner ticks a root, but the summary wants the pattern's name, the renderer wants
+to know which subtree is the search, the approach or the verification, and a memory-first
+mission owns a spatial memory. Patching those onto a py_trees node (``root.pattern = ...``)
+hides them from type checkers and from readers, and silently loses them when a decorator is
+added on top. A :class:`Mission` carries them beside the root instead; factories return one,
+and the runner, the episode and the renderer accept a Mission or a bare root (a user's
+mission function may return either).
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Optional, Sequence, Union
+
+import py_trees
+
+from behaviours.phase import MissionPhases, Phase
+
+#: The pattern name of a tree that did not say what it is (a user's function returning a root).
+CUSTOM = "custom"
+
+# Which Mission a root belongs to, so that code handed only the root (a per-tick callback)
+# can still find it. Weak: a mission dropped by its caller is not kept alive here.
+_BY_ROOT: "weakref.WeakKeyDictionary[py_trees.behaviour.Behaviour, Mission]" = weakref.WeakKeyDictionary()
+
+
+@dataclass(eq=False)
+class Mission:
+    """A mission tree and what it is.
+
+    Attributes:
+        root: the root behaviour the runner ticks.
+        pattern: the pattern's name (``"sequential"``, ``"vlm_only+memory"``, ``"stop"``,
+            ``"detector_only"``, or :data:`CUSTOM`).
+        phases: the phase state machine, for patterns that keep one (``adaptive``).
+        stages: the subtrees that carry out each phase (search, approach, verify), in tree
+            order; the renderer reports the last one RUNNING as the active phase.
+        memory: the spatial memory a memory-first mission reads and writes (opened at setup).
+        command: the commander's tool that built this mission (``"find_object"``, ``"stop"``).
+        command_verdict: the commander's validated verdict, when a sentence built it.
+    """
+
+    root: py_trees.behaviour.Behaviour
+    pattern: str = CUSTOM
+    phases: Optional[MissionPhases] = None
+    stages: Mapping[Phase, Sequence[py_trees.behaviour.Behaviour]] = field(default_factory=dict)
+    memory: Any = None
+    command: Optional[str] = None
+    command_verdict: Any = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.root, py_trees.behaviour.Behaviour):
+            raise TypeError(f"a Mission's root must be a py_trees behaviour, got {type(self.root).__name__}")
+        _BY_ROOT[self.root] = self
+
+    def with_root(self, root: py_trees.behaviour.Behaviour, pattern: Optional[str] = None) -> "Mission":
+        """The same mission under a new root (e.g. wrapped in a budget), optionally renamed."""
+        return Mission(root=root, pattern=self.pattern if pattern is None else pattern, phases=self.phases,
+                       stages=self.stages, memory=self.memory, command=self.command,
+                       command_verdict=self.command_verdict)
+
+
+def as_mission(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> Mission:
+    """``tree`` as a Mission: itself, the Mission its root was built into, or a custom one.
+
+    Raises:
+        TypeError: neither a Mission nor a py_trees behaviour.
+    """
+    if isinstance(tree, Mission):
+        return tree
+    if isinstance(tree, py_trees.behaviour.Behaviour):
+        known = _BY_ROOT.get(tree)
+        return known if known is not None else Mission(root=tree)
+    raise TypeError(f"expected a Mission or a py_trees behaviour, got {type(tree).__name__}")
+
+
+def root_of(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> py_trees.behaviour.Behaviour:
+    """The behaviour to tick: a Mission's root, or ``tree`` itself."""
+    return tree.root if isinstance(tree, Mission) else tree

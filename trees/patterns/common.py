@@ -1,0 +1,53 @@
+"""Pieces more than one pattern shares: the explore step, the VLM's scan rate, sighting search.
+
+Why: the patterns differ in who searches (the detector, the VLM, or both by phase), not in
+how a robot looks around or drives towards a VLM sighting; those steps are written once here.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable, Optional, Sequence, Union
+
+import py_trees
+
+from behaviours.conditions import HaveTarget
+from behaviours.face_point import ApproachSighting
+from behaviours.locate import HaveSighting
+from behaviours.robot import Robot
+from trees.search import scan_and_move
+
+
+def explore_step(robot: Robot, vantage_points: Sequence[tuple[float, float]],
+                 scan_yaw_rate: Union[float, Callable[[], float]],
+                 explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
+    """``explore`` when given, else scan a full turn and move to the nearest unvisited vantage point."""
+    return explore if explore is not None else scan_and_move(robot, vantage_points, scan_yaw_rate)
+
+
+def vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -> float:
+    """The scan rate when the VLM searches: at most 0.8 of a field of view per VLM period.
+
+    Why: the VLM sees one frame per request; turning faster than a field of view per request
+    leaves gaps the VLM never looks at. It reads the camera's intrinsics, so a tree asks for
+    it when it is set up (:func:`lazy_vlm_scan_rate`), never while it is being built.
+    """
+    hfov = robot.observe().intrinsics.horizontal_fov  # lazy: reads intrinsics, renders nothing
+    return min(scan_yaw_rate, 0.8 * hfov * vlm_rate_hz)
+
+
+def lazy_vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -> Callable[[], float]:
+    """:func:`vlm_scan_rate` as a function the scan leaf calls in its ``setup()``."""
+    return functools.partial(vlm_scan_rate, robot, scan_yaw_rate, vlm_rate_hz)
+
+
+def search_with_sightings(robot: Robot, vantage_points: Sequence[tuple[float, float]],
+                          scan_yaw_rate: Union[float, Callable[[], float]], name: str = "Search",
+                          explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
+    """Search that drives towards a VLM sighting until the detector can judge it."""
+    return py_trees.composites.Selector(name=name, memory=False, children=[
+        HaveTarget(name="TargetSelected?"),
+        py_trees.composites.Sequence(name="TowardsSighting", memory=False, children=[
+            HaveSighting(), ApproachSighting(robot)]),
+        explore_step(robot, vantage_points, scan_yaw_rate, explore),
+    ])

@@ -1,0 +1,55 @@
+"""The ``vlm_only`` pattern (a baseline): no detector; turn, stand and ask, go to the sighting.
+
+Why: the VLM alone can find what no detector class names, so this is also where every VLM
+pattern goes when the query names none of the detector's classes. It turns a field of view,
+stands still while the VLM looks, drives to a sighting, and verifies close up. Its close-up
+verification decides alone: the locate sighting that brought it there was the VLM's opinion
+from another viewpoint.
+"""
+
+from __future__ import annotations
+
+import math
+
+import py_trees
+
+from behaviours.face_point import GoToSighting
+from behaviours.locate import HaveSighting, LocateWithVlm
+from behaviours.phase import Phase
+from behaviours.scan import Scan
+from behaviours.stop import Stop
+from behaviours.vantage import MoveToVantage
+from behaviours.wait import SimWait
+from trees.patterns.registry import PatternContext, PatternSpec, PatternTree, register
+from trees.verify import verify
+
+#: Its own VLM rate: it stands still while asking, so it can ask more often than a moving search.
+VLM_RATE_HZ = 0.5
+#: Robot seconds it stands still at each sixth of a turn.
+LOOK_WAIT_S = 4.0
+
+
+def build(ctx: PatternContext) -> PatternTree:
+    """See the module docstring."""
+    s = ctx.settings
+    explore = ctx.explore
+    look_step = py_trees.composites.Sequence(name="TurnAndLook", memory=True, children=[
+        Scan(ctx.robot, yaw_rate=0.6, sweep_rad=math.radians(60.0)), SimWait(ctx.robot, LOOK_WAIT_S, name="LookWait")])
+    if explore is None:
+        explore = py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
+            name="LookAroundThenMove", memory=True, children=[
+                py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
+                MoveToVantage(ctx.robot, ctx.vantage_points)]))
+    searching = py_trees.composites.Selector(name="Search", memory=False, children=[HaveSighting(), explore])
+    going = py_trees.composites.Sequence(name="Approach", memory=False, children=[
+        HaveSighting(), GoToSighting(ctx.robot, stop_distance_m=s.stop_distance_m, max_speed=s.max_speed),
+        Stop(ctx.robot)])
+    verifying = verify(ctx.robot, ctx.vlm, ctx.query, source="sighting", votes=1, votes_to_reject=1)
+    perception = [LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=VLM_RATE_HZ, pause_while_tracking=False)]
+    body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,
+                                        children=[searching, going, verifying])
+    return PatternTree("VlmOnly", perception, body, stages={
+        Phase.SEARCH: [searching], Phase.APPROACH: [going], Phase.VERIFY: [verifying.decorated]})
+
+
+SPEC = register(PatternSpec("vlm_only", build, needs_class=False))
