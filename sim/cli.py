@@ -230,6 +230,12 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         args["query"] = ns.query
     if ns.pattern is not None:
         args["pattern"] = ns.pattern
+    from trees.missions import find_object
+
+    if factory is find_object:
+        from trees.patterns import PatternSettings
+
+        PatternSettings.from_mapping(args)  # a bad pattern or value is bad input, before the world is built
     vlm_options: dict[str, Any] = {}
     if ns.vlm == "openai":
         vlm_options = {"base_url": ns.vlm_url, "model": ns.vlm_model}

@@ -317,6 +317,20 @@ def _worlds(items: Sequence[dict], base: Path) -> list[World]:
     return worlds
 
 
+def _check_settings(data: dict) -> None:
+    """Refuses patterns and ``args`` the default mission would refuse, before any episode runs
+    (the same :class:`trees.patterns.PatternSettings` check as ``treehound run`` and Python callers)."""
+    if DEFAULT_TREE not in data.get("trees", [DEFAULT_TREE]):
+        return
+    from trees.patterns import PatternSettings
+
+    for pattern in data.get("patterns", ["sequential"]):
+        try:
+            PatternSettings.from_mapping({**data.get("args", {}), **({} if pattern is None else {"pattern": pattern})})
+        except ValueError as error:
+            raise SuiteError(f"patterns/args: {error}") from None
+
+
 def suite_from_dict(data: Any, base: Path = Path("."), source: Optional[Path] = None) -> Suite:
     """Validates a parsed suite mapping and builds the :class:`Suite` (generating its worlds).
 
@@ -333,6 +347,7 @@ def suite_from_dict(data: Any, base: Path = Path("."), source: Optional[Path] = 
     if error is not None:
         raise SuiteError(_schema_message(error))
     limits = data.get("limits", {})
+    _check_settings(data)
     return Suite(
         name=data["name"],
         description=data.get("description", ""),
