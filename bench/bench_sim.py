@@ -82,7 +82,7 @@ def tick_overheads(scenario_name: str, seed: int = 0) -> list[float]:
     overheads: list[float] = []
     with SimRobot(scenario, seed=seed) as robot:
         detector = TimedDetector(GroundTruthDetector(robot, seed=seed))
-        root = find_object(robot, detector, vantage_points=arena_vantage_points(scenario))
+        root = find_object(robot, detector, vantage_points=arena_vantage_points(scenario)).root
         original = root.tick_once
 
         def timed_tick() -> None:
@@ -125,7 +125,7 @@ def bare_tick_times(scenario_name: str, ticks: int = 2000) -> tuple[int, list[fl
     scenario = get_scenario(scenario_name)
     with SimRobot(scenario) as robot:
         mission = find_object(robot, GroundTruthDetector(robot), vantage_points=arena_vantage_points(scenario))
-        root = bare_copy(mission)
+        root = bare_copy(mission.root)
     nodes = sum(1 for _ in root.iterate())
     root.setup_with_descendants()
     times = []

@@ -95,13 +95,15 @@ class MemoryFirst(py_trees.composites.Sequence):
     """The memory-first plan's root: a sequence with memory that opens the store in ``setup()``.
 
     Args:
-        store: the spatial memory (a :class:`DeferredMemory` is opened here).
-        children: Find, then Remember.
         name: the node's name.
+        memory: the sequence's memory (py_trees' meaning: resume at the running child).
+        children: Find, then Remember.
+        store: the spatial memory (a :class:`DeferredMemory` is opened here).
     """
 
-    def __init__(self, store: Any, children: list, name: str = "MemoryFirst") -> None:
-        super().__init__(name=name, memory=True, children=children)
+    def __init__(self, name: str = "MemoryFirst", memory: bool = True, children: Optional[list] = None,
+                 store: Any = None) -> None:
+        super().__init__(name=name, memory=memory, children=children)
         self.store = store
 
     def setup(self, **kwargs: Any) -> None:
@@ -162,4 +164,4 @@ def memory_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", query: 
     from_memory = py_trees.composites.Sequence(name="FromMemory", memory=True, children=[
         Recall(memory, query, label=label), local_search])
     find = py_trees.composites.Selector(name="Find", memory=True, children=[from_memory, full_search])
-    return MemoryFirst(memory, [find, Remember(memory, robot, query, label)])
+    return MemoryFirst(children=[find, Remember(memory, robot, query, label)], store=memory)
