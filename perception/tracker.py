@@ -5,6 +5,19 @@ occlusion, a detector's miss). The servo wants a smooth box and its rate; the mi
 to know when the target is really lost rather than merely missed once. A constant-velocity
 filter over the box centre and size gives both: it predicts through misses and declares the
 track lost only after ``max_coast_s`` of robot-clock time without a measurement.
+
+Why the step is written out here rather than calling ``KalmanFilter.predict``/``update``: the
+tracker runs on every camera frame inside the tick, and filterpy's methods allocate a dozen
+small arrays per call (a fresh ``F`` and ``Q`` built by this module each frame, the products,
+the prior and posterior copies ``x_prior``/``P_prior``/``x_post``/``P_post`` and a deep copy
+of ``z``), which together cost more than the maths. The tracker reads none of those copies.
+So a filterpy ``KalmanFilter`` still holds the filter (``x``, ``P``, ``F``, ``Q``, ``H``,
+``R``, set up the filterpy way), ``F`` and ``Q`` are rebuilt in place only when the frame
+interval changes, and the step performs filterpy's own equations, in filterpy's order and
+with the same numpy products (``dot`` into preallocated buffers, the Joseph-form covariance
+update, ``numpy.linalg.inv`` of the innovation covariance), so the result is the same floating
+point result bit for bit; ``tests/test_tracker.py`` checks this against the filterpy calls
+on recorded missions.
 """
 
 from __future__ import annotations
@@ -15,6 +28,7 @@ from typing import Optional
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
+from perception.params import require_positive_finite
 from perception.types import Box, iou
 
 
@@ -35,60 +49,116 @@ class BoxTracker:
         for name, value in (("measurement_noise_px", measurement_noise_px),
                             ("acceleration_noise_px", acceleration_noise_px),
                             ("max_coast_s", max_coast_s), ("gate_px", gate_px)):
-            if not math.isfinite(value) or value <= 0.0:
-                raise ValueError(f"BoxTracker {name} must be a finite number > 0, got {value!r}")
+            require_positive_finite(name, value, "BoxTracker")
         self.measurement_noise_px = measurement_noise_px
         self.acceleration_noise_px = acceleration_noise_px
         self.max_coast_s = max_coast_s
         self.gate_px = gate_px
-        self._kf: Optional[KalmanFilter] = None
+        self._kf = self._make_filter()
+        self._active = False
+        self._dt = math.nan  # the interval F and Q currently hold
         self._stamp = 0.0
         self.last_update = 0.0
         self.hits = 0
+        # Work buffers of the step: one per intermediate product of filterpy's equations.
+        self._z = np.zeros((4, 1))
+        self._x8 = np.zeros((8, 1))
+        self._hx = np.zeros((4, 1))
+        self._y = np.zeros((4, 1))
+        self._pht = np.zeros((8, 4))
+        self._s = np.zeros((4, 4))
+        self._k = np.zeros((8, 4))
+        self._kr = np.zeros((8, 4))
+        self._a88 = np.zeros((8, 8))
+        self._b88 = np.zeros((8, 8))
+        self._i_kh = np.zeros((8, 8))
 
     @property
     def active(self) -> bool:
         """Whether a track exists (initialised and not lost)."""
-        return self._kf is not None
+        return self._active
 
     def reset(self) -> None:
         """Drops the track."""
-        self._kf = None
+        self._active = False
         self.hits = 0
 
-    def _make_filter(self, box: Box) -> KalmanFilter:
+    def _make_filter(self) -> KalmanFilter:
         kf = KalmanFilter(dim_x=8, dim_z=4)
         kf.H = np.hstack([np.eye(4), np.zeros((4, 4))])
         kf.R = np.eye(4) * self.measurement_noise_px ** 2
+        kf.F = np.eye(8)
+        kf.Q = np.zeros((8, 8))
+        return kf
+
+    def _start(self, box: Box) -> None:
+        kf = self._kf
         cx, cy = box.center
         kf.x = np.array([cx, cy, box.width, box.height, 0.0, 0.0, 0.0, 0.0], dtype=float).reshape(8, 1)
         kf.P = np.diag([self.measurement_noise_px ** 2] * 4 + [200.0 ** 2] * 4)
-        return kf
+        self._active = True
 
-    def _predict_to(self, stamp: float) -> None:
-        assert self._kf is not None
-        dt = stamp - self._stamp
-        if dt <= 0.0:
+    def _set_interval(self, dt: float) -> None:
+        """Writes ``F`` and ``Q`` for a frame interval of ``dt`` seconds into the filter's arrays."""
+        if dt == self._dt:
             return
         kf = self._kf
-        kf.F = np.eye(8)
-        kf.F[:4, 4:] = np.eye(4) * dt
+        for i in range(4):
+            kf.F[i, i + 4] = dt
         # Piecewise white-acceleration noise, one block per coordinate.
         q = self.acceleration_noise_px ** 2
         block = np.array([[dt ** 4 / 4.0, dt ** 3 / 2.0], [dt ** 3 / 2.0, dt ** 2]]) * q
-        kf.Q = np.zeros((8, 8))
         for i in range(4):
             kf.Q[i, i], kf.Q[i, i + 4] = block[0, 0], block[0, 1]
             kf.Q[i + 4, i], kf.Q[i + 4, i + 4] = block[1, 0], block[1, 1]
-        kf.predict()
+        self._dt = dt
+
+    def _predict_to(self, stamp: float) -> None:
+        dt = stamp - self._stamp
+        if dt <= 0.0:
+            return
+        self._set_interval(dt)
+        kf = self._kf
+        x, P, F = kf.x, kf.P, kf.F
+        # filterpy's predict: x = F x; P = alpha^2 (F P) F^T + Q (alpha = 1).
+        np.dot(F, x, out=self._x8)
+        x[...] = self._x8
+        np.dot(F, P, out=self._a88)
+        np.dot(self._a88, F.T, out=P)
+        P *= kf._alpha_sq
+        P += kf.Q
         # Sizes cannot go negative whatever the rates say.
-        kf.x[2, 0] = max(kf.x[2, 0], 1.0)
-        kf.x[3, 0] = max(kf.x[3, 0], 1.0)
+        x[2, 0] = max(x[2, 0], 1.0)
+        x[3, 0] = max(x[3, 0], 1.0)
         self._stamp = stamp
+
+    def _update(self, box: Box) -> None:
+        kf = self._kf
+        x, P, H, R = kf.x, kf.P, kf.H, kf.R
+        z = self._z
+        cx, cy = box.center
+        z[0, 0], z[1, 0], z[2, 0], z[3, 0] = cx, cy, box.width, box.height
+        # filterpy's update: y = z - H x; S = H P H^T + R; K = P H^T S^-1; x += K y;
+        # P = (I - K H) P (I - K H)^T + K R K^T (Joseph form).
+        np.dot(H, x, out=self._hx)
+        np.subtract(z, self._hx, out=self._y)
+        np.dot(P, H.T, out=self._pht)
+        np.dot(H, self._pht, out=self._s)
+        self._s += R
+        np.dot(self._pht, kf.inv(self._s), out=self._k)
+        np.dot(self._k, self._y, out=self._x8)
+        x += self._x8
+        np.dot(self._k, H, out=self._a88)
+        np.subtract(kf._I, self._a88, out=self._i_kh)
+        np.dot(self._i_kh, P, out=self._a88)
+        np.dot(self._a88, self._i_kh.T, out=self._b88)
+        np.dot(self._k, R, out=self._kr)
+        np.dot(self._kr, self._k.T, out=self._a88)
+        np.add(self._b88, self._a88, out=P)
 
     def predicted_box(self, stamp: float) -> Optional[Box]:
         """The box predicted at ``stamp`` without changing the filter, or ``None`` when inactive."""
-        if self._kf is None:
+        if not self._active:
             return None
         dt = max(0.0, stamp - self._stamp)
         x = self._kf.x[:, 0]
@@ -117,18 +187,17 @@ class BoxTracker:
             The filtered box, or ``None`` when there is no track (never started, or lost after
             coasting for longer than ``max_coast_s``).
         """
-        if self._kf is None:
+        if not self._active:
             if measurement is None:
                 return None
-            self._kf = self._make_filter(measurement)
+            self._start(measurement)
             self._stamp = stamp
             self.last_update = stamp
             self.hits = 1
             return measurement
         self._predict_to(stamp)
         if measurement is not None:
-            cx, cy = measurement.center
-            self._kf.update(np.array([cx, cy, measurement.width, measurement.height], dtype=float))
+            self._update(measurement)
             self.last_update = stamp
             self.hits += 1
         elif stamp - self.last_update > self.max_coast_s:
