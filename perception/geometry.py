@@ -23,6 +23,13 @@ def box_depth(depth: np.ndarray, box: Box, inner_fraction: float = 0.5,
     Why the inner region: box corners hold background (a sphere does not fill its box), so
     the centre part holds the object's own pixels.
 
+    This runs on every tracked frame, so it avoids ``numpy.median``'s copies and checks: the
+    patch is compared in its own float type (exact when the range limits are representable
+    in it, as 0 and 20 m are in float32; otherwise in float64 as before), and the middle
+    order statistics come from one ``partition`` of the valid pixels. The result is
+    ``numpy.median``'s to the bit: the same element for an odd count, and for an even count
+    the same float64 mean of the two middle elements.
+
     Args:
         depth: ``(H, W)`` z-depth image in metres.
         box: the box in pixels.
@@ -42,11 +49,20 @@ def box_depth(depth: np.ndarray, box: Box, inner_fraction: float = 0.5,
     u2, v2 = min(u2, width), min(v2, height)
     if u2 <= u1 or v2 <= v1:
         return None
-    patch = depth[v1:v2, u1:u2].astype(np.float64).ravel()
-    patch = patch[np.isfinite(patch) & (patch > 0.0) & (patch < max_range_m)]
-    if patch.size == 0:
+    patch = depth[v1:v2, u1:u2]
+    if patch.dtype.kind != "f" or float(patch.dtype.type(max_range_m)) != max_range_m:
+        patch = patch.astype(np.float64)
+    # NaN and -inf fail "> 0", +inf fails "< max_range_m": the two tests are the validity check.
+    valid = patch[(patch > 0.0) & (patch < max_range_m)]
+    count = valid.size
+    if count == 0:
         return None
-    return float(np.median(patch))
+    middle = count // 2
+    if count % 2:
+        valid.partition(middle)
+        return float(valid[middle])
+    valid.partition((middle - 1, middle))
+    return (float(valid[middle - 1]) + float(valid[middle])) / 2.0
 
 
 def pixel_to_camera(u: float, v: float, z: float, intrinsics: CameraIntrinsics) -> np.ndarray:
