@@ -203,8 +203,12 @@ def session_options(threads: int = 2):
     """onnxruntime CPU session options, as measured fastest here (see ``bench/bench_yolo.py``).
 
     Sequential execution (the graph is one chain; parallel mode only adds scheduling), all
-    graph optimisations (they fuse the int8 model's QDQ pairs into integer kernels), and
-    ``threads`` intra-op threads with one inter-op thread.
+    graph optimisations (they fuse the int8 model's QDQ pairs into integer kernels),
+    ``threads`` intra-op threads with one inter-op thread, and intra-op threads that sleep
+    rather than spin while they wait for work. Spinning buys a little latency on an idle
+    machine, but a robot's cores also run the renderer or camera driver, the tree and the
+    servo: a spinning worker takes their time slices, and on this shared machine it made
+    every forward pass about twice as slow (the bench's ``--options`` row "spinning").
     """
     import onnxruntime as ort
 
@@ -213,6 +217,7 @@ def session_options(threads: int = 2):
     options.inter_op_num_threads = 1
     options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     options.log_severity_level = 3
     return options
 
