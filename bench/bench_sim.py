@@ -6,11 +6,14 @@ Figures (medians over repeats, measured side by side in one run):
     * the mission tree's tick overhead, microseconds: a tick's wall time minus the time spent
       inside the detector (which includes the lazy render), i.e. the cost of the tree itself,
       obstacle clearance included, in a scenario that drives (servo) and in one that detours;
+    * the same overhead on the ticks that servo (the servo leaf ran: tracker, PD law,
+      obstacle clearance), and where those ticks go: each leaf's own wall time, median over
+      the ticks it ran in (the detector's leaf includes the detector and the lazy render);
     * beside it, a bare py_trees tree of the same shape (same composites, decorators and
       parallel policies; every leaf a trivial behaviour): what py_trees itself costs;
     * the real-time factor of whole missions (simulated seconds per wall second).
 
-Run: ``.venv/bin/python bench/bench_sim.py [--scenario NAME] [--repeats N]``
+Run: ``nice -n 10 .venv/bin/python bench/bench_sim.py [--scenario NAME] [--repeats N]``
 """
 
 from __future__ import annotations
@@ -73,27 +76,59 @@ def render_rates(scenario, frames: int = 300) -> tuple[float, float]:
         return rgbd, seg
 
 
-def tick_overheads(scenario_name: str, seed: int = 0) -> list[float]:
+class TickTimes:
+    """Per-tick figures of one mission run: overheads, servo ticks, each leaf's wall time."""
+
+    def __init__(self) -> None:
+        self.overheads: list[float] = []
+        self.servo_overheads: list[float] = []
+        self.leaves: dict[str, list[float]] = {}
+
+
+def tick_overheads(scenario_name: str, seed: int = 0, times: TickTimes | None = None) -> list[float]:
+    """The mission tree's per-tick overhead (us) in ``scenario_name``; with ``times``, also
+    the servo ticks' overheads and each leaf's own wall time, gathered into it."""
     from sim.episode import arena_vantage_points
     from sim.runner import run_tree
     from trees.missions import find_object
 
     scenario = get_scenario(scenario_name)
-    overheads: list[float] = []
+    times = times if times is not None else TickTimes()
+    start_count = len(times.overheads)
+    this_tick: dict[str, float] = {}
     with SimRobot(scenario, seed=seed) as robot:
         detector = TimedDetector(GroundTruthDetector(robot, seed=seed))
         root = find_object(robot, detector, vantage_points=arena_vantage_points(scenario))
+        for node in root.iterate():
+            if node.children:
+                continue
+            update, label = node.update, type(node).__name__
+
+            def timed_update(update=update, label=label):
+                begin = time.perf_counter()
+                try:
+                    return update()
+                finally:
+                    this_tick[label] = this_tick.get(label, 0.0) + (time.perf_counter() - begin) * 1e6
+
+            node.update = timed_update  # type: ignore[method-assign]
         original = root.tick_once
 
         def timed_tick() -> None:
+            this_tick.clear()
             before = detector.spent
             start = time.perf_counter()
             original()
-            overheads.append((time.perf_counter() - start - (detector.spent - before)) * 1e6)
+            overhead = (time.perf_counter() - start - (detector.spent - before)) * 1e6
+            times.overheads.append(overhead)
+            if "ServoToTarget" in this_tick:
+                times.servo_overheads.append(overhead)
+            for label, spent in this_tick.items():
+                times.leaves.setdefault(label, []).append(spent)
 
         root.tick_once = timed_tick  # type: ignore[method-assign]
         run_tree(root, robot, time_limit_s=scenario.time_limit_s)
-    return overheads
+    return times.overheads[start_count:]
 
 
 def bare_copy(node: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
@@ -152,8 +187,9 @@ def main() -> None:
     steps = [physics_rate(scenario) for _ in range(ns.repeats)]
     renders = [render_rates(scenario) for _ in range(ns.repeats)]
     overheads, detours, bare = [], [], []
+    servo = TickTimes()
     for _ in range(ns.repeats):
-        overheads.extend(tick_overheads(ns.scenario))
+        overheads.extend(tick_overheads(ns.scenario, times=servo))
         detours.extend(tick_overheads("ball_behind_obstacle"))
         nodes, times = bare_tick_times(ns.scenario)
         bare.extend(times)
@@ -172,9 +208,14 @@ def main() -> None:
     print(f"frames/s 320x240 colour+depth       median {statistics.median(r[0] for r in renders):10.1f}")
     print(f"frames/s 320x240 segmentation+depth median {statistics.median(r[1] for r in renders):10.1f}")
     print(f"tree tick overhead (us), {ns.scenario:18s} {describe_us(overheads)}")
+    print(f"  servo ticks only (us), {ns.scenario:18s} {describe_us(servo.servo_overheads)}")
     print(f"tree tick overhead (us), ball_behind_obstacle {describe_us(detours)}")
     print(f"bare py_trees tree, same {nodes} nodes (us)  {describe_us(bare)}")
     print(f"mission tick / bare tick (medians)   {statistics.median(overheads) / statistics.median(bare):10.1f}x")
+    print(f"where a tick goes, {ns.scenario} (each leaf's own wall us, median over the ticks it ran):")
+    for label, spent in sorted(servo.leaves.items(), key=lambda item: -statistics.median(item[1])):
+        note = "  (detector and lazy render included)" if label == "Detect" else ""
+        print(f"  {label:24s} {describe_us(spent)}{note}")
     print(f"mission real-time factor (truth)    median {statistics.median(rtfs):10.1f}x  "
           f"(wall {statistics.median(walls):.2f} s per mission)")
     for name, sim_s, rtf in extra_rtf:
