@@ -6,17 +6,21 @@ slows every backend alike and the ratios stay meaningful):
       and a whole ``detect``: letterbox, forward pass, decode), median and p95, ms;
     * OpenCV DNN on the same fp32 ``.onnx``;
     * with ``--options``, the onnxruntime CPU settings that were tried (graph optimisation
-      level, one thread, parallel execution mode);
+      level, one thread, parallel execution mode, spinning intra-op threads, denormals as zero);
+    * with ``--alt PATH``, another quantisation of the model (e.g. the other graph format), timed
+      and scored beside the shipped one;
 then mAP50 and ball recall of both precisions on the same held-out frames (the test
 protocol: seeds 900000.., each frame rendered once and seen by both models), and the
 real-time factor of whole missions with each detector at 10 Hz.
 
-Run: ``.venv/bin/python bench/bench_yolo.py [--frames N] [--rounds N] [--eval N] [--options] [--pt best.pt]``
+Run: ``nice -n 10 .venv/bin/python bench/bench_yolo.py [--frames N] [--rounds N] [--eval N] [--options]
+[--alt other.int8.onnx] [--pt best.pt]``
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -46,12 +50,16 @@ def describe(name: str, values: list[float], reference: float | None = None) -> 
             f"   n={len(values)}{ratio}")
 
 
-def session(path, level: str = "all", threads: int = 2, parallel: bool = False):
+def session(path, level: str = "all", threads: int = 2, parallel: bool = False, **config: str):
+    """An onnxruntime session with the detector's options but for the ones given (``config``:
+    session config entries, e.g. ``{"session.intra_op.allow_spinning": "1"}``)."""
     import onnxruntime as ort
 
     from perception.yolo import session_options
 
     options = session_options(threads)
+    for key, value in config.items():
+        options.add_session_config_entry(key, value)
     options.graph_optimization_level = {"basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
                                         "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
                                         "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL}[level]
@@ -60,11 +68,13 @@ def session(path, level: str = "all", threads: int = 2, parallel: bool = False):
     return ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
 
 
-def accuracy(count: int) -> dict:
+def accuracy(count: int, alt=None) -> dict:
     from perception.metrics import evaluate, mean_ap
 
     models = {"fp32": YoloOnnxDetector(DEFAULT_MODEL, conf_threshold=0.001, agnostic_nms=False),
               "int8": YoloOnnxDetector(INT8_MODEL, conf_threshold=0.001, agnostic_nms=False)}
+    if alt:
+        models["alt int8"] = YoloOnnxDetector(alt, conf_threshold=0.001, agnostic_nms=False)
     detections: dict = {k: [] for k in models}
     truths = []
     for seed in list(HELD_OUT_SEEDS)[:count]:
@@ -86,6 +96,7 @@ def main() -> None:
     parser.add_argument("--eval", type=int, default=1000, help="held-out frames for mAP50 / ball recall (0: skip)")
     parser.add_argument("--options", action="store_true", help="also time the onnxruntime settings tried")
     parser.add_argument("--pt", default=None, help="an Ultralytics .pt checkpoint to time as well")
+    parser.add_argument("--alt", default=None, help="another int8 .onnx to time and score beside the shipped one")
     parser.add_argument("--missions", default="ball_in_view,ball_behind_robot,ball_far")
     parser.add_argument("--dump", default=None, help="also write the frames to this .npz (for bench_yolo_pt.py)")
     ns = parser.parse_args()
@@ -122,6 +133,11 @@ def main() -> None:
             forwards[f"  {tag} ORT_ENABLE_BASIC"] = forward(session(path, "basic"))
             forwards[f"  {tag} ENABLE_ALL, 1 thread"] = forward(session(path, threads=1))
             forwards[f"  {tag} ENABLE_ALL, ORT_PARALLEL"] = forward(session(path, parallel=True))
+            forwards[f"  {tag} spinning intra-op threads"] = forward(
+                session(path, **{"session.intra_op.allow_spinning": "1"}))
+            forwards[f"  {tag} denormals as zero"] = forward(session(path, **{"session.set_denormal_as_zero": "1"}))
+    if ns.alt:
+        forwards["onnxruntime alt int8 forward"] = forward(session(ns.alt))
     detects = {"onnxruntime fp32 detect (pre+fwd+post)": fp32.detect,
                "onnxruntime int8 detect (pre+fwd+post)": int8.detect,
                "opencv dnn fp32 detect (pre+fwd+post)": opencv_detect}
@@ -137,7 +153,7 @@ def main() -> None:
     ref_det = statistics.median(results["opencv dnn fp32 detect (pre+fwd+post)"])
     h, w = fp32.input_shape
     print(f"frames: {len(frames)} rendered 320x240 frames (seeds 950000..) x {ns.rounds} interleaved rounds; "
-          f"model input {w}x{h}; threads: 2")
+          f"model input {w}x{h}; threads: 2; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for name in forwards:
         print(describe(name, results[name], ref_fwd))
     for name in detects:
@@ -157,7 +173,7 @@ def main() -> None:
     if ns.eval:
         print()
         print(f"accuracy on {ns.eval} held-out frames (seeds {HELD_OUT_SEEDS[0]}..), both models on the same frames:")
-        for name, (map50, recall, balls) in accuracy(ns.eval).items():
+        for name, (map50, recall, balls) in accuracy(ns.eval, ns.alt).items():
             print(f"  {name}: mAP50 {map50:.4f}   ball recall {recall:.4f} ({balls} balls, score >= 0.25)")
     missions = [m for m in ns.missions.split(",") if m]
     if missions:

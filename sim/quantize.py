@@ -91,8 +91,13 @@ def held_out_metrics(detector: YoloOnnxDetector, frames: Sequence, ball_threshol
             "balls": ball.ground_truth}
 
 
+#: Quantised graph formats: QDQ pairs that onnxruntime fuses into integer kernels when it loads
+#: the model, or the integer operators (``QLinearConv`` ...) written into the file.
+QUANT_FORMATS = ("qdq", "qoperator")
+
+
 def quantize_detector(model: Path, out: Path, calibration_frames: int = 200, eval_frames: int = 1000,
-                      progress: Callable[[str], None] = lambda text: None) -> dict:
+                      progress: Callable[[str], None] = lambda text: None, quant_format: str = "qdq") -> dict:
     """Writes the int8 model and its report (``out`` with ``.report.json``) and returns the report.
 
     Args:
@@ -101,7 +106,10 @@ def quantize_detector(model: Path, out: Path, calibration_frames: int = 200, eva
         calibration_frames: rendered frames (training-range seeds) to calibrate on.
         eval_frames: held-out frames on which fp32 and int8 are compared (0: no comparison).
         progress: called with a line of text as the steps go.
+        quant_format: one of :data:`QUANT_FORMATS`.
     """
+    if quant_format not in QUANT_FORMATS:
+        raise ValueError(f"quant_format must be one of {', '.join(QUANT_FORMATS)}, got {quant_format!r}")
     import onnx
     from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -121,9 +129,10 @@ def quantize_detector(model: Path, out: Path, calibration_frames: int = 200, eva
             graph = version_converter.convert_version(graph, 13)
             onnx.save(graph, str(pre))
         excluded = head_decode_nodes(graph)
-        progress(f"quantising (QDQ, per-channel int8 weights, uint8 activations; {len(excluded)} head "
+        fmt = {"qdq": QuantFormat.QDQ, "qoperator": QuantFormat.QOperator}[quant_format]
+        progress(f"quantising ({fmt.name}, per-channel int8 weights, uint8 activations; {len(excluded)} head "
                  "decode nodes stay float)")
-        quantize_static(str(pre), str(out), FrameReader(fp32, frames), quant_format=QuantFormat.QDQ,
+        quantize_static(str(pre), str(out), FrameReader(fp32, frames), quant_format=fmt,
                         per_channel=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                         calibrate_method=CalibrationMethod.MinMax, nodes_to_exclude=excluded)
     # The class names (and the rest of the export's metadata) travel with the model.
@@ -137,7 +146,7 @@ def quantize_detector(model: Path, out: Path, calibration_frames: int = 200, eva
     report = {
         "model": out.name,
         "source": model.name,
-        "method": "onnxruntime quantize_static: QDQ, per-channel int8 weights, uint8 activations, MinMax "
+        "method": f"onnxruntime quantize_static: {fmt.name}, per-channel int8 weights, uint8 activations, MinMax "
                   "calibration; the head's decode nodes (final concatenations, DFL, box arithmetic) stay float",
         "calibration": {"frames": calibration_frames,
                         "seeds": [CALIBRATION_FIRST_SEED, CALIBRATION_FIRST_SEED + calibration_frames - 1],
