@@ -112,6 +112,7 @@ def main() -> None:
         print(f"\n{len(rows)} episodes, {total_sim / 60.0:.1f} simulated minutes ({ns.detector} detector"
               f"{', memory-first' if ns.memory else ''})")
         print(rss_report([r[0] for r in rows]))
+        after = rows[5:]  # the first episodes load models and caches: steady state is after them
         print(f"threads: {min(r[1] for r in after)}..{max(r[1] for r in after)}; "
               f"descriptors: {min(r[2] for r in after)}..{max(r[2] for r in after)} (after the first five)")
 
