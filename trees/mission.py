@@ -23,8 +23,11 @@ from behaviours.phase import MissionPhases, Phase
 CUSTOM = "custom"
 
 # Which Mission a root belongs to, so that code handed only the root (a per-tick callback)
-# can still find it. Weak: a mission dropped by its caller is not kept alive here.
-_BY_ROOT: "weakref.WeakKeyDictionary[py_trees.behaviour.Behaviour, Mission]" = weakref.WeakKeyDictionary()
+# can still find it. Weak both ways: a Mission holds its root, so a Mission stored here as a
+# value would keep its own key alive and no mission (world, GL context, detector threads)
+# would ever be freed; a mission dropped by its caller is not kept alive here.
+_BY_ROOT: "weakref.WeakKeyDictionary[py_trees.behaviour.Behaviour, weakref.ref[Mission]]" = \
+    weakref.WeakKeyDictionary()
 
 
 @dataclass(eq=False)
@@ -54,7 +57,7 @@ class Mission:
     def __post_init__(self) -> None:
         if not isinstance(self.root, py_trees.behaviour.Behaviour):
             raise TypeError(f"a Mission's root must be a py_trees behaviour, got {type(self.root).__name__}")
-        _BY_ROOT[self.root] = self
+        _BY_ROOT[self.root] = weakref.ref(self)
 
     def with_root(self, root: py_trees.behaviour.Behaviour, pattern: Optional[str] = None) -> "Mission":
         """The same mission under a new root (e.g. wrapped in a budget), optionally renamed."""
@@ -72,7 +75,8 @@ def as_mission(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> Mission:
     if isinstance(tree, Mission):
         return tree
     if isinstance(tree, py_trees.behaviour.Behaviour):
-        known = _BY_ROOT.get(tree)
+        ref = _BY_ROOT.get(tree)
+        known = ref() if ref is not None else None
         return known if known is not None else Mission(root=tree)
     raise TypeError(f"expected a Mission or a py_trees behaviour, got {type(tree).__name__}")
 
