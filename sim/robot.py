@@ -256,6 +256,14 @@ class SimRobot:
                 self.monitor.record("render", (time.perf_counter() - start) * 1e3)
         return self._frame[name]
 
+    def rendered_channels(self) -> dict[str, np.ndarray]:
+        """The channels (``rgb``, ``depth``, ``segmentation``) already rendered for the current
+        step, without rendering anything: for observers such as a recorder, which must not add
+        renders (or random draws) to the run they watch. Empty when nothing was rendered."""
+        if self._observation_step != self.steps:
+            return {}
+        return dict(self._frame)
+
     def segmentation(self, observation: Observation) -> np.ndarray:
         """Ground-truth segmentation (geom id per pixel, -1 background) of ``observation``'s frame.
 

@@ -336,8 +336,8 @@ class Recorder:
         so the run's summary and trace do not change.
         """
         robot = self.robot
-        frame = getattr(robot, "_frame", None)
-        if not frame or getattr(robot, "_observation_step", -1) != robot.steps:
+        frame = robot.rendered_channels()
+        if not frame:
             return None
         if "rgb" in frame:
             return frame["rgb"]
