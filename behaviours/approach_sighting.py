@@ -15,15 +15,14 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from behaviours.drive_to import PointDrive
-from behaviours.mux import command_out
+from behaviours.drive_to import PointDrive, PointDriving
 from behaviours.robot import Robot
 from behaviours.select_target import near_any
 from perception.params import require_non_negative, require_positive_finite
 from perception.types import Twist, VlmSighting
 
 
-class ApproachSighting(py_trees.behaviour.Behaviour):
+class ApproachSighting(PointDriving):
     """Drives towards ``/vlm_sighting`` until the detector can judge it; rejects an empty place.
 
     Used where the detector has not confirmed a VLM sighting (something above pre-empts this
@@ -56,19 +55,17 @@ class ApproachSighting(py_trees.behaviour.Behaviour):
     def __init__(self, robot: Robot, stop_distance_m: float = 1.5, max_speed: float = 0.3,
                  max_yaw_rate: float = 1.0, look_s: float = 7.0, give_up_s: float = 45.0,
                  same_place_m: float = 0.8, clearance_m: float = 0.45, name: str = "ApproachSighting") -> None:
-        super().__init__(name=name)
         require_non_negative("stop_distance_m", stop_distance_m, name)
         for label, value in (("max_speed", max_speed), ("max_yaw_rate", max_yaw_rate), ("look_s", look_s),
                              ("give_up_s", give_up_s), ("same_place_m", same_place_m), ("clearance_m", clearance_m)):
             require_positive_finite(label, value, name)
-        self.robot = robot
-        self._out = command_out(robot)  # the mux's mission input
+        super().__init__(name, robot, PointDrive(robot, stop_distance_m, max_speed, max_yaw_rate, clearance_m,
+                                                 goal_clear_radius_m=0.5))
         self.stop_distance_m = stop_distance_m
         self.max_yaw_rate = max_yaw_rate
         self.look_s = look_s
         self.give_up_s = give_up_s
         self.same_place_m = same_place_m
-        self.drive = PointDrive(robot, stop_distance_m, max_speed, max_yaw_rate, clearance_m, goal_clear_radius_m=0.5)
         self._place: Optional[tuple[float, float, float]] = None
         self._since = 0.0
         self._arrived_at: Optional[float] = None
@@ -78,15 +75,13 @@ class ApproachSighting(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.VLM_SIGHTING)
         keys.register(self.blackboard, keys.REJECTED_POINTS, write=True)
 
-    def initialise(self) -> None:
-        # The places judged and the time spent on the current one are the mission's memory of
-        # sightings and outlive a run; how the last run was steering round obstacles does not.
+    def new_run(self) -> None:
+        # The places judged and the time spent on the current one outlive an entry of this leaf
+        # (PointDriving.initialise forgets only the steering) but not a run of the pattern; the
+        # places rejected stay on the blackboard for the mission.
+        self._place, self._since, self._arrived_at = None, 0.0, None
+        self._given_up = []
         self.drive.reset()
-
-    def _stop(self, status: py_trees.common.Status, note: str) -> py_trees.common.Status:
-        self._out.publish(Twist.zero())
-        self.feedback_message = note
-        return status
 
     def update(self) -> py_trees.common.Status:
         sighting: Optional[VlmSighting] = keys.read(self.blackboard, keys.VLM_SIGHTING)
@@ -126,6 +121,3 @@ class ApproachSighting(py_trees.behaviour.Behaviour):
         self._out.publish(command)
         self.feedback_message = note or f"{distance:.2f} m to the sighting; approaching until the detector can judge it"
         return py_trees.common.Status.RUNNING
-
-    def terminate(self, new_status: py_trees.common.Status) -> None:
-        self._out.publish(Twist.zero())

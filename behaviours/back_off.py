@@ -51,6 +51,9 @@ class BackOff(py_trees.behaviour.Behaviour):
         self._start: Optional[tuple[float, float, float]] = None
         self._goal_m = distance_m
 
+    def new_run(self) -> None:
+        self.uses = 0  # each run of the pattern backs off from the first step again
+
     def initialise(self) -> None:
         pose = self.robot.pose()
         self._start = (pose.x, pose.y, self.robot.now())

@@ -20,7 +20,7 @@ import py_trees
 from behaviours import keys
 from behaviours.robot import Robot
 from perception.detector import Detector
-from perception.params import require_positive
+from perception.params import require_count, require_positive
 
 
 class Detect(py_trees.behaviour.Behaviour):
@@ -51,8 +51,7 @@ class Detect(py_trees.behaviour.Behaviour):
                  max_consecutive_errors: int = 5) -> None:
         super().__init__(name=name)
         require_positive("rate_hz", rate_hz, "Detect")
-        if max_consecutive_errors < 1:
-            raise ValueError(f"Detect max_consecutive_errors must be >= 1, got {max_consecutive_errors!r}")
+        require_count("max_consecutive_errors", max_consecutive_errors, 1, "Detect")
         self.robot = robot
         self.detector = detector
         self.period = 1.0 / rate_hz
@@ -72,6 +71,10 @@ class Detect(py_trees.behaviour.Behaviour):
     def failed(self) -> bool:
         """Whether the detector has raised on ``max_consecutive_errors`` frames in a row."""
         return self.consecutive_errors >= self.max_consecutive_errors
+
+    def new_run(self) -> None:
+        # A new run of the pattern looks at once; the call and error counts are the mission's.
+        self._last = -float("inf")
 
     def setup(self, **kwargs) -> None:
         self.monitor = kwargs.get("monitor", self.monitor)

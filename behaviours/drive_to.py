@@ -92,7 +92,38 @@ class PointDrive:
         return self.detour.steer(now, clearance, side, self.wanted(pose, goal), (pose.x, pose.y))
 
 
-class DriveTo(py_trees.behaviour.Behaviour):
+class PointDriving(py_trees.behaviour.Behaviour):
+    """The base of a leaf that drives to a point through a :class:`PointDrive`.
+
+    What every such leaf shares: it publishes through the mux's mission input, starts each
+    run with the obstacle rule's state forgotten, and stops the robot whenever it stops
+    running (and when it ends a tick with a result, through :meth:`_stop`).
+
+    Args:
+        name: the leaf's name.
+        robot: the robot.
+        drive: how it drives.
+    """
+
+    def __init__(self, name: str, robot: Robot, drive: PointDrive) -> None:
+        super().__init__(name=name)
+        self.robot = robot
+        self._out = command_out(robot)  # the mux's mission input
+        self.drive = drive
+
+    def initialise(self) -> None:
+        self.drive.reset()
+
+    def _stop(self, status: py_trees.common.Status, note: str) -> py_trees.common.Status:
+        self._out.publish(Twist.zero())
+        self.feedback_message = note
+        return status
+
+    def terminate(self, new_status: py_trees.common.Status) -> None:
+        self._out.publish(Twist.zero())
+
+
+class DriveTo(PointDriving):
     """Drives to ``stop_distance_m`` before the point in ``goal_key``, avoiding obstacles, and faces it.
 
     Blackboard:
@@ -130,7 +161,6 @@ class DriveTo(py_trees.behaviour.Behaviour):
                  goal_clear_radius_m: Optional[float] = None, timeout_s: Optional[float] = None,
                  on_timeout: py_trees.common.Status = py_trees.common.Status.FAILURE,
                  turn_in_place_when_close: bool = True, name: str = "DriveTo") -> None:
-        super().__init__(name=name)
         require_non_negative("stop_distance_m", stop_distance_m, name)
         require_non_negative("arrive_tolerance_m", arrive_tolerance_m, name)
         for label, value in (("max_speed", max_speed), ("max_yaw_rate", max_yaw_rate),
@@ -144,8 +174,8 @@ class DriveTo(py_trees.behaviour.Behaviour):
             require_positive("timeout_s", timeout_s, name)
         if on_timeout not in (py_trees.common.Status.SUCCESS, py_trees.common.Status.FAILURE):
             raise ValueError(f"{name} on_timeout must be SUCCESS or FAILURE, got {on_timeout!r}")
-        self.robot = robot
-        self._out = command_out(robot)  # the mux's mission input
+        super().__init__(name, robot, PointDrive(robot, stop_distance_m, max_speed, max_yaw_rate, clearance_m,
+                                                 half_width_m, goal_clear_radius_m))
         self.goal_key = goal_key
         self.stop_distance_m = stop_distance_m
         self.arrive_tolerance_m = arrive_tolerance_m
@@ -153,20 +183,13 @@ class DriveTo(py_trees.behaviour.Behaviour):
         self.timeout_s = timeout_s
         self.on_timeout = on_timeout
         self.turn_in_place_when_close = turn_in_place_when_close
-        self.drive = PointDrive(robot, stop_distance_m, max_speed, max_yaw_rate, clearance_m, half_width_m,
-                                goal_clear_radius_m)
         self._started = 0.0
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, goal_key)
 
     def initialise(self) -> None:
+        super().initialise()
         self._started = self.robot.now()
-        self.drive.reset()
-
-    def _stop(self, status: py_trees.common.Status, note: str) -> py_trees.common.Status:
-        self._out.publish(Twist.zero())
-        self.feedback_message = note
-        return status
 
     def update(self) -> py_trees.common.Status:
         goal = goal_point(keys.read(self.blackboard, self.goal_key))
@@ -188,6 +211,3 @@ class DriveTo(py_trees.behaviour.Behaviour):
         self._out.publish(command)
         self.feedback_message = note or f"{distance:.2f} m to the goal"
         return py_trees.common.Status.RUNNING
-
-    def terminate(self, new_status: py_trees.common.Status) -> None:
-        self._out.publish(Twist.zero())

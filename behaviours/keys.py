@@ -53,10 +53,13 @@ MEMORY_HIT = Key("/memory_hit", "perception.memory.MemoryHit | None", "Recall",
                  "the remembered sighting the mission went back to (None: memory had nothing)")
 GOAL_POINT = Key("/goal_point", "tuple[float, float] | None", "Recall",
                  "world point the memory mission drives to (DriveTo): where the recalled object was")
+LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | None", "LocalSearchFirst",
+                   "while a memory-first mission searches at the recalled place: that place and how near it a "
+                   "candidate must be (None otherwise)")
 
 ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, TARGET_TRACK, VANTAGE, VANTAGES_LEFT,
                              VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, MISSION_PHASE,
-                             MEMORY_HIT, GOAL_POINT)
+                             MEMORY_HIT, GOAL_POINT, LOCAL_SEARCH)
 
 
 def register(client, key: Key, write: bool = False) -> None:

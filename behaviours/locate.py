@@ -70,6 +70,11 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.REJECTED_POINTS)
         keys.register(self.blackboard, keys.VLM_SIGHTING, write=True)
 
+    def new_run(self) -> None:
+        # A new run of the pattern may ask at once (a request in flight was cancelled when the
+        # last run was stopped); the latest sighting on the blackboard is the mission's.
+        self._last_submit = -math.inf
+
     def setup(self, **kwargs) -> None:
         self.blackboard.set(keys.VLM_SIGHTING.name, None, overwrite=True)
 

@@ -83,6 +83,11 @@ class OpinionLedger:
         self.min_size_ratio = min_size_ratio
         self._candidates: list[_Candidate] = []
 
+    def new_run(self) -> None:
+        """Forgets every opinion: a new run of the pattern judges each candidate afresh (what the
+        VLM rejected stays rejected through ``/rejected_points``)."""
+        self._candidates = []
+
     def _find(self, track_id: Optional[int], world_point) -> Optional[_Candidate]:
         for candidate in self._candidates:
             if track_id is not None and track_id in candidate.track_ids:

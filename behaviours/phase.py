@@ -13,6 +13,7 @@ States and triggers::
     approach --arrived-->  verify
     verify  --verified-->  done
     verify  --rejected-->  search
+    any other --restart--> search    (a new run of the pattern: memory-first's full search)
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ class Trigger(str, Enum):
     ARRIVED = "arrived"
     VERIFIED = "verified"
     REJECTED = "rejected"
+    RESTART = "restart"
 
     def __str__(self) -> str:
         return self.value
@@ -66,6 +68,7 @@ TRIGGERS = (
     {"trigger": "arrived", "source": "approach", "dest": "verify"},
     {"trigger": "verified", "source": "verify", "dest": "done"},
     {"trigger": "rejected", "source": "verify", "dest": "search"},
+    {"trigger": "restart", "source": ["approach", "verify", "done"], "dest": "search"},
 )
 
 
@@ -92,6 +95,11 @@ class MissionPhases:
         self.refused: list[tuple[float, str, str]] = []
         self.machine = Machine(model=self, states=list(PHASES), transitions=[dict(t) for t in TRIGGERS],
                                initial="search", auto_transitions=False, ignore_invalid_triggers=False)
+
+    def new_run(self) -> None:
+        """A new run of the pattern starts in the search phase (the history keeps the restart)."""
+        if self.phase != Phase.SEARCH:
+            self.fire(Trigger.RESTART)
 
     @property
     def phase(self) -> Phase:
@@ -157,6 +165,10 @@ class PhaseTransition(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.MISSION_PHASE, write=True)
 
     def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.MISSION_PHASE.name, self.phases.phase, overwrite=True)
+
+    def new_run(self) -> None:
+        # The machine has just started a new run (run_state.start_run resets it first).
         self.blackboard.set(keys.MISSION_PHASE.name, self.phases.phase, overwrite=True)
 
     def update(self) -> py_trees.common.Status:

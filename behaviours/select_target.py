@@ -8,9 +8,9 @@ second ball does not steal the track), and publishes the filtered track with its
 Two inputs from the VLM shape the choice: candidates near a world point the VLM rejected are
 never selected again (and a track that turns out to sit on one is dropped), and with
 ``require_sighting`` a track may only start on a candidate near the VLM's latest sighting
-(the parallel and adaptive patterns, where the VLM says *which* ball). With ``near_goal_m``
-a track may only start near ``/goal_point``: a memory-first mission looking at the place
-where the object was remembered ignores the other balls in view.
+(the parallel and adaptive patterns, where the VLM says *which* ball). While a memory-first
+mission searches locally (``/local_search``), a track may only start near the remembered
+place, which stands in for a sighting: it ignores the other balls in view.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from behaviours import keys
 from perception.geometry import box_to_world
 from perception.tracker import BoxTracker
 from perception.types import Detection, Observation, TargetTrack
+from perception.params import require_fraction
 
 
 def best_candidate(detections: Sequence[Detection], label: str, min_score: float) -> Optional[Detection]:
@@ -46,7 +47,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
 
     Blackboard:
         reads ``/observation``, ``/detections``, ``/rejected_points``, ``/vlm_sighting``,
-        ``/goal_point``; writes ``/target_track``.
+        ``/local_search``; writes ``/target_track``.
 
     Parameters:
         target_label: the detector class of the target (e.g. ``"sports ball"``).
@@ -55,7 +56,6 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         exclusion_radius_m: candidates this close to a rejected point are ignored.
         require_sighting: only start a track near the VLM's latest sighting.
         sighting_radius_m: how near counts, metres.
-        near_goal_m: only start a track within this of ``/goal_point`` (None: anywhere).
 
     Setup:
         ``monitor`` (optional): gets each tick's wall milliseconds as ``tracker``.
@@ -66,21 +66,17 @@ class SelectTarget(py_trees.behaviour.Behaviour):
 
     def __init__(self, target_label: str, min_score: float = 0.35, max_coast_s: float = 2.0,
                  exclusion_radius_m: float = 0.5, require_sighting: bool = False, sighting_radius_m: float = 0.8,
-                 near_goal_m: Optional[float] = None, name: str = "SelectTarget") -> None:
+                 name: str = "SelectTarget") -> None:
         super().__init__(name=name)
         if not target_label:
             raise ValueError("SelectTarget needs a non-empty target_label")
-        if not 0.0 <= min_score <= 1.0:
-            raise ValueError(f"SelectTarget min_score must be in [0, 1], got {min_score!r}")
+        require_fraction("min_score", min_score, "SelectTarget")
         self.target_label = target_label
         self.min_score = min_score
         self.tracker = BoxTracker(max_coast_s=max_coast_s)
         self.exclusion_radius_m = exclusion_radius_m
         self.require_sighting = require_sighting
         self.sighting_radius_m = sighting_radius_m
-        if near_goal_m is not None and not (math.isfinite(near_goal_m) and near_goal_m > 0):
-            raise ValueError(f"SelectTarget near_goal_m must be > 0, got {near_goal_m!r}")
-        self.near_goal_m = near_goal_m
         self._track_id = 0
         self._last_frame = -float("inf")
         self._world_point: Optional[tuple[float, float, float]] = None
@@ -90,8 +86,16 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.DETECTIONS)
         keys.register(self.blackboard, keys.REJECTED_POINTS)
         keys.register(self.blackboard, keys.VLM_SIGHTING)
-        keys.register(self.blackboard, keys.GOAL_POINT)
+        keys.register(self.blackboard, keys.LOCAL_SEARCH)
         keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
+
+    def new_run(self) -> None:
+        # No track survives into a new run of the pattern; track ids go on counting, so a
+        # verdict on a track of the last run is never read as one on a track of this one.
+        self.tracker.reset()
+        self._last_frame = -float("inf")
+        self._world_point = None
+        self._object_id = ""
 
     def setup(self, **kwargs) -> None:
         self.monitor = kwargs.get("monitor")
@@ -104,10 +108,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
     def _new_candidate(self, detections: Sequence[Detection], observation: Observation) -> Optional[Detection]:
         rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
-        if self.require_sighting and (sighting is None or sighting.world_point is None):
-            return None
-        goal = keys.read(self.blackboard, keys.GOAL_POINT) if self.near_goal_m is not None else None
-        if self.near_goal_m is not None and goal is None:
+        local = keys.read(self.blackboard, keys.LOCAL_SEARCH)
+        need_sighting = self.require_sighting and local is None
+        if need_sighting and (sighting is None or sighting.world_point is None):
             return None
         candidates = [d for d in detections if d.label == self.target_label and d.score >= self.min_score]
         allowed = []
@@ -115,9 +118,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             point = self._point_of(det, observation)
             if near_any(point, rejected, self.exclusion_radius_m):
                 continue
-            if self.require_sighting and not near_any(point, [sighting.world_point], self.sighting_radius_m):
+            if need_sighting and not near_any(point, [sighting.world_point], self.sighting_radius_m):
                 continue
-            if goal is not None and not near_any(point, [goal], self.near_goal_m):
+            if local is not None and not near_any(point, [local.point], local.radius_m):
                 continue
             allowed.append(det)
         return best_candidate(allowed, self.target_label, self.min_score)

@@ -28,6 +28,7 @@ from behaviours.subject import SOURCES, Absence, NoSubject, current_subject
 from perception.types import Box, Verdict
 from perception.verdict import Judgement, judge_verify_answer
 from perception.vlm import PendingAnswer, Vlm
+from perception.params import require_count, require_fraction
 
 
 class VerifyTarget(py_trees.behaviour.Behaviour):
@@ -71,10 +72,9 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         if not description.strip():
             raise ValueError("VerifyTarget needs a non-empty description")
-        if not 0.0 <= min_confidence <= 1.0:
-            raise ValueError(f"min_confidence must be in [0, 1], got {min_confidence!r}")
-        if votes < 1 or max_attempts < 1 or votes_to_reject < 1:
-            raise ValueError("votes, votes_to_reject and max_attempts must be >= 1")
+        require_fraction("min_confidence", min_confidence, name)
+        for label, count in (("votes", votes), ("votes_to_reject", votes_to_reject), ("max_attempts", max_attempts)):
+            require_count(label, count, 1, name)
         if source not in SOURCES:
             raise ValueError(f"source must be 'track' or 'sighting', got {source!r}")
         self.votes_to_reject = votes_to_reject
@@ -93,7 +93,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         self._asked_about: Optional[tuple] = None
         self._viewpoint: Optional[Viewpoint] = None
         self._failures = 0
-        self._reframe = 0  # never reset: each unusable answer is followed by a new framing
+        self._reframe = 0  # kept across entries: each unusable answer is followed by a new framing
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
         keys.register(self.blackboard, keys.VLM_SIGHTING)
@@ -104,6 +104,9 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         for key, value in ((keys.VERDICT, None), (keys.VERIFIED_POINTS, ()), (keys.REJECTED_POINTS, ())):
             if not self.blackboard.exists(key.name):
                 self.blackboard.set(key.name, value, overwrite=True)
+
+    def new_run(self) -> None:
+        self._reframe = 0  # a new run of the pattern asks in the first framing again
 
     def initialise(self) -> None:
         # A run starts afresh: no question in flight, no unusable answers counted, and no pause

@@ -12,6 +12,8 @@ from typing import Sequence
 
 import py_trees
 
+from behaviours.run_state import RunScoped, start_run
+
 
 def continuous(children: Sequence[py_trees.behaviour.Behaviour], name: str = "Perceive") -> py_trees.behaviour.Behaviour:
     """Leaves that run every tick for the whole mission (perception), in order.
@@ -26,11 +28,31 @@ def continuous(children: Sequence[py_trees.behaviour.Behaviour], name: str = "Pe
         children=[py_trees.decorators.SuccessIsRunning(name=f"Keep{c.name}", child=c) for c in children])
 
 
+class PatternRun(py_trees.composites.Parallel):
+    """Perception beside the body, every tick; each time it starts, the pattern's run starts afresh.
+
+    Why a node of its own: the parallel is the one place that knows when a run of the pattern
+    begins (it is entered while not RUNNING), so it is where the run state of every leaf
+    under it and of what they share is reset (``behaviours.run_state``).
+
+    Args:
+        name: the node's name (the pattern's).
+        perception: leaves kept running every tick (see :func:`continuous`).
+        body: the search / approach / verify logic; its result is the run's.
+        shared: run-scoped objects the leaves share (opinion ledger, phase machine).
+    """
+
+    def __init__(self, name: str, perception: py_trees.behaviour.Behaviour, body: py_trees.behaviour.Behaviour,
+                 shared: Sequence[RunScoped] = ()) -> None:
+        policy = py_trees.common.ParallelPolicy.SuccessOnSelected(children=[body], synchronise=False)
+        super().__init__(name=name, policy=policy, children=[perception, body])
+        self.shared = tuple(shared)
+
+    def initialise(self) -> None:
+        start_run(self, self.shared)
+
+
 def beside_perception(perception: py_trees.behaviour.Behaviour, body: py_trees.behaviour.Behaviour,
-                      name: str) -> py_trees.behaviour.Behaviour:
+                      name: str, shared: Sequence[RunScoped] = ()) -> PatternRun:
     """Ticks ``perception`` then ``body`` every tick; the result is the body's (or a perception failure)."""
-    return py_trees.composites.Parallel(
-        name=name, policy=py_trees.common.ParallelPolicy.SuccessOnSelected(children=[body], synchronise=False),
-        children=[perception, body])
-
-
+    return PatternRun(name, perception, body, shared)

@@ -1,23 +1,29 @@
 """Memory-first missions: recall, go to the last known place while looking, else search.
 
 Why: a robot that verified an object before should not search blindly for it again. This
-module wraps any verifying mission pattern (``trees.patterns``) in the memory-first plan::
+module wraps any verifying mission pattern (``trees.patterns``), built once, in the
+memory-first plan::
 
     MemoryFirst (sequence)
-      Find (selector)
-        FromMemory (sequence)
-          Recall            latest verified, not-stale sighting of the query -> /goal_point
-          LocalSearch       the pattern, its explore step replaced by GoThere:
-                              GoToPoint (stop short, face it) -> look for a moment
-                              -> MarkStale -> NotHere (fail)
-                            Perception runs all the way and only candidates near the
-                            recalled place are taken up, so the object is checked and
-                            approached as soon as it comes into view. Own time budget.
-        FullSearch          the pattern as it runs without memory
-      Remember              the verified target's world point -> memory
+      Recall (failure is fine)   latest verified, not-stale sighting of the query -> /goal_point
+      LocalThenFullSearch        runs the pattern twice at most (behaviours.local_search_first):
+        <pattern>                  1. a local search at /goal_point, in its own time budget:
+                                      only candidates near the place count (/local_search), and
+                                      the explore step is GoThere: GoToPoint (stop short, face it)
+                                      -> look for a moment -> MarkStale -> NotHere (fail);
+                                   2. if that fails, the pattern afresh, exploring everywhere
+      Remember                   the verified target's world point -> memory
 
-When memory holds nothing for the query, Recall fails at once and the mission is the plain
-pattern (plus Remember). Every success is verified by the VLM before it is remembered.
+The pattern's explore step holds both ways of exploring (:func:`explore_near_first`)::
+
+    ExploreNearFirst (selector)
+      NearRecalled: SearchingLocally? -> GoThere
+      Everywhere:   not SearchingLocally? -> the pattern's own explore step
+
+Perception runs all the way, so the object is checked and approached as soon as it comes
+into view. When memory holds nothing for the query there is no local search: the mission is
+the plain pattern (plus Remember). Every success is verified by the VLM before it is
+remembered.
 
 A sighting is marked stale only when the robot got there and looked at the place without
 finding it (and the VLM rejected nothing there, see ``behaviours.recall``): a leg that timed
@@ -28,15 +34,17 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Optional, Union
+from typing import TYPE_CHECKING, Any, Callable, Optional, Union
 
 import py_trees
 
 from behaviours import keys
 from behaviours.drive_to import DriveTo
+from behaviours.local_search_first import LocalSearchFirst
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
 from behaviours.robot import Robot
+from behaviours.searching_locally import SearchingLocally
 from behaviours.wait import SimWait
 
 if TYPE_CHECKING:  # a type only: importing the store loads the text embedder's dependencies
@@ -99,7 +107,7 @@ class MemoryFirst(py_trees.composites.Sequence):
     Args:
         name: the node's name.
         memory: the sequence's memory (py_trees' meaning: resume at the running child).
-        children: Find, then Remember.
+        children: Recall, the local-then-full search, Remember.
         store: the spatial memory (a :class:`DeferredMemory` is opened here).
     """
 
@@ -146,10 +154,35 @@ def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_
     ])
 
 
+def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float = 1.5,
+                       max_yaw_rate: float = 1.0
+                       ) -> Callable[[py_trees.behaviour.Behaviour], py_trees.behaviour.Behaviour]:
+    """The explore wrapper of a memory-first pattern (``PatternContext.explore``).
+
+    Args:
+        robot: the robot.
+        memory: the spatial memory (MarkStale writes it).
+        stop_short_m: see :func:`go_there`.
+        max_yaw_rate: see :func:`go_there`.
+
+    Returns:
+        A function from the pattern's own explore step to a selector that goes to the
+        remembered place during the local search and explores as the pattern does otherwise.
+    """
+    def wrap(own: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
+        return py_trees.composites.Selector(name="ExploreNearFirst", memory=False, children=[
+            py_trees.composites.Sequence(name="NearRecalled", memory=False, children=[
+                SearchingLocally(), go_there(robot, memory, stop_short_m=stop_short_m, max_yaw_rate=max_yaw_rate)]),
+            py_trees.composites.Sequence(name="Everywhere", memory=False, children=[
+                py_trees.decorators.Inverter(name="NotLocally", child=SearchingLocally()), own]),
+        ])
+    return wrap
+
+
 def memory_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", query: str, label: str,
-                 local_search: py_trees.behaviour.Behaviour,
-                 full_search: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
-    """Builds the memory-first plan around two instances of one pattern.
+                 pattern: py_trees.behaviour.Behaviour, local_budget_s: float = 60.0,
+                 local_radius_m: float = 0.8) -> py_trees.behaviour.Behaviour:
+    """Builds the memory-first plan around one pattern.
 
     Args:
         robot: the robot.
@@ -157,14 +190,14 @@ def memory_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", query: 
             :class:`DeferredMemory` is opened when the plan is set up.
         query: the user's words.
         label: the detector class of the object (recall and remember use it).
-        local_search: the pattern built with :func:`go_there` as its explore step and
-            ``goal_radius_m`` set, bounded in time.
-        full_search: the pattern to run when memory did not help.
+        pattern: the pattern's root (a ``trees.composition.PatternRun``), built with
+            :func:`explore_near_first` as its explore wrapper.
+        local_budget_s: robot seconds the local search may take.
+        local_radius_m: during the local search only candidates this near the place count.
 
     Returns:
         The plan's root (without a mission budget; the caller adds one).
     """
-    from_memory = py_trees.composites.Sequence(name="FromMemory", memory=True, children=[
-        Recall(memory, query, label=label), local_search])
-    find = py_trees.composites.Selector(name="Find", memory=True, children=[from_memory, full_search])
-    return MemoryFirst(children=[find, Remember(memory, robot, query, label)], store=memory)
+    recall = py_trees.decorators.FailureIsSuccess(name="RecallIfAny", child=Recall(memory, query, label=label))
+    find = LocalSearchFirst(pattern, robot, local_budget_s, local_radius_m)
+    return MemoryFirst(children=[recall, find, Remember(memory, robot, query, label)], store=memory)

@@ -16,14 +16,13 @@ import py_trees
 
 from behaviours.decorators import SimTimeout
 from behaviours.detect import Detect
-from behaviours.phase import Phase
 from behaviours.robot import Robot
 from behaviours.select_target import SelectTarget
 from perception.detector import Detector
 from perception.vlm import Vlm
 from perception.vocabulary import detector_class_for
 from trees.composition import continuous
-from trees.memory import go_there, memory_first, open_later
+from trees.memory import explore_near_first, memory_first, open_later
 from trees.mission import Mission
 from trees.patterns import PatternSettings, build_pattern, get_pattern
 from trees.search import vantage_ring
@@ -129,15 +128,11 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
     if not get_pattern(settings.pattern).verifies:
         raise ValueError(f"memory needs a verifying pattern: {settings.pattern} never verifies, so it cannot remember")
     store = open_later(memory)
-    local = build_pattern(settings.pattern, robot, detector, vlm, query, resolved, (), settings,
-                          budget_s=settings.memory_local_budget_s, goal_radius_m=settings.memory_goal_radius_m,
-                          explore=go_there(robot, store, stop_short_m=settings.memory_stop_short_m,
-                                           max_yaw_rate=settings.max_yaw_rate))
-    local.root.name = "LocalSearch"
-    full = build_pattern(settings.pattern, robot, detector, vlm, query, resolved, vantage_points, settings)
-    full.root.name = "FullSearch"
-    plan = memory_first(robot, store, query, resolved or "object", local.root, full.root)
-    stages = {phase: [*local.stages.get(phase, ()), *full.stages.get(phase, ())] for phase in Phase}
-    # No phase machine on the mission: the local and the full search each keep their own.
+    explore = explore_near_first(robot, store, stop_short_m=settings.memory_stop_short_m,
+                                 max_yaw_rate=settings.max_yaw_rate)
+    search = build_pattern(settings.pattern, robot, detector, vlm, query, resolved, vantage_points, settings,
+                           explore=explore, budget=False)
+    plan = memory_first(robot, store, query, resolved or "object", search.root,
+                        local_budget_s=settings.memory_local_budget_s, local_radius_m=settings.memory_goal_radius_m)
     return Mission(root=SimTimeout(plan, robot, settings.budget_s, name="MissionBudget"),
-                   pattern=f"{full.pattern}+memory", stages=stages, memory=store)
+                   pattern=f"{search.pattern}+memory", phases=search.phases, stages=search.stages, memory=store)

@@ -70,8 +70,7 @@ def build(ctx: PatternContext) -> PatternTree:
         ]),
     ])
     perception = [Detect(robot, ctx.detector, rate_hz=s.detect_rate_hz), vlm_in_search,
-                  SelectTarget(ctx.base_class, min_score=s.min_score, require_sighting=ctx.goal_radius_m is None,
-                               near_goal_m=ctx.goal_radius_m)]
+                  SelectTarget(ctx.base_class, min_score=s.min_score, require_sighting=True)]
     body = py_trees.composites.Selector(name="ByPhase", memory=False, children=[
         search_phase, approach_phase, verify_phase, InPhase(phases, Phase.DONE, name="Done?")])
     return PatternTree("Adaptive", perception, body, phases=phases, stages={

@@ -7,22 +7,32 @@ how a robot looks around or drives towards a VLM sighting; those steps are writt
 from __future__ import annotations
 
 import functools
-from typing import Callable, Optional, Sequence, Union
+from typing import TYPE_CHECKING, Callable, Optional, Sequence, Union
 
 import py_trees
 
 from behaviours.have_target import HaveTarget
 from behaviours.approach_sighting import ApproachSighting
 from behaviours.have_sighting import HaveSighting
+from behaviours.phase import Phase
 from behaviours.robot import Robot
+from trees.approach import approach
 from trees.search import scan_and_move
+from trees.verify import check_candidate, verify
+
+if TYPE_CHECKING:  # types only: the registry imports the patterns that import this module
+    from trees.patterns.registry import PatternContext, PatternTree
+
+#: See ``trees.patterns.registry.PatternContext.explore``.
+ExploreWrapper = Callable[[py_trees.behaviour.Behaviour], py_trees.behaviour.Behaviour]
 
 
 def explore_step(robot: Robot, vantage_points: Sequence[tuple[float, float]],
                  scan_yaw_rate: Union[float, Callable[[], float]],
-                 explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
-    """``explore`` when given, else scan a full turn and move to the nearest unvisited vantage point."""
-    return explore if explore is not None else scan_and_move(robot, vantage_points, scan_yaw_rate)
+                 explore: Optional[ExploreWrapper] = None) -> py_trees.behaviour.Behaviour:
+    """Scan a full turn and move to the nearest unvisited vantage point, as ``explore`` wraps it."""
+    own = scan_and_move(robot, vantage_points, scan_yaw_rate)
+    return own if explore is None else explore(own)
 
 
 def vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -> float:
@@ -43,7 +53,7 @@ def lazy_vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -
 
 def search_with_sightings(robot: Robot, vantage_points: Sequence[tuple[float, float]],
                           scan_yaw_rate: Union[float, Callable[[], float]], name: str = "Search",
-                          explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
+                          explore: Optional[ExploreWrapper] = None) -> py_trees.behaviour.Behaviour:
     """Search that drives towards a VLM sighting until the detector can judge it."""
     return py_trees.composites.Selector(name=name, memory=False, children=[
         HaveTarget(name="TargetSelected?"),
@@ -51,3 +61,28 @@ def search_with_sightings(robot: Robot, vantage_points: Sequence[tuple[float, fl
             HaveSighting(), ApproachSighting(robot)]),
         explore_step(robot, vantage_points, scan_yaw_rate, explore),
     ])
+
+
+def search_approach_verify(ctx: "PatternContext", name: str, perception: Sequence[py_trees.behaviour.Behaviour],
+                           searching: py_trees.behaviour.Behaviour) -> "PatternTree":
+    """A pattern whose body is search, then approach with a candidate check, then close-up verify.
+
+    Why: ``sequential`` and ``parallel`` differ in how they perceive and search (the VLM looks
+    alongside the detector in ``parallel``), not in how they approach and verify a candidate.
+
+    Args:
+        ctx: the pattern's context (its ledger is shared by the check and the verification).
+        name: the pattern's node name.
+        perception: the leaves kept running beside the body.
+        searching: the search subtree.
+    """
+    from trees.patterns.registry import PatternTree
+
+    s = ctx.settings
+    check = check_candidate(ctx.robot, ctx.vlm, ctx.query, ctx.ledger, stop_distance_m=s.stop_distance_m)
+    approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains, check=check)
+    verifying = verify(ctx.robot, ctx.vlm, ctx.query, ledger=ctx.ledger)
+    body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,
+                                        children=[searching, approaching, verifying])
+    return PatternTree(name, perception, body, stages={
+        Phase.SEARCH: [searching], Phase.APPROACH: [approaching], Phase.VERIFY: [verifying.decorated]})

@@ -5,22 +5,17 @@ say which candidate is meant. A track may only start on a YOLO candidate near th
 latest (grounded) sighting, merged on the blackboard by world position; where the VLM sights
 the object and the detector sees nothing there, the search drives towards the sighting
 until the detector can judge it. The same candidate check and close-up verification as
-``sequential``. With ``goal_radius_m`` (memory-first local search) the remembered, verified
-place stands in for the VLM's sighting: a track may start near ``/goal_point`` without one.
+``sequential``. During a memory-first local search (``/local_search``) the remembered,
+verified place stands in for the VLM's sighting: a track may start near it without one.
 """
 
 from __future__ import annotations
 
-import py_trees
-
 from behaviours.detect import Detect
 from behaviours.locate import LocateWithVlm
-from behaviours.phase import Phase
 from behaviours.select_target import SelectTarget
-from trees.approach import approach
-from trees.patterns.common import lazy_vlm_scan_rate, search_with_sightings
+from trees.patterns.common import lazy_vlm_scan_rate, search_approach_verify, search_with_sightings
 from trees.patterns.registry import PatternContext, PatternSpec, PatternTree, register
-from trees.verify import check_candidate, verify
 
 
 def build(ctx: PatternContext) -> PatternTree:
@@ -28,19 +23,11 @@ def build(ctx: PatternContext) -> PatternTree:
     s = ctx.settings
     perception = [Detect(ctx.robot, ctx.detector, rate_hz=s.detect_rate_hz),
                   LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=s.vlm_rate_hz),
-                  SelectTarget(ctx.base_class, min_score=s.min_score, require_sighting=ctx.goal_radius_m is None,
-                               near_goal_m=ctx.goal_radius_m)]
+                  SelectTarget(ctx.base_class, min_score=s.min_score, require_sighting=True)]
     searching = search_with_sightings(ctx.robot, ctx.vantage_points,
                                       lazy_vlm_scan_rate(ctx.robot, s.scan_yaw_rate, s.vlm_rate_hz),
                                       explore=ctx.explore)
-    approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains,
-                           check=check_candidate(ctx.robot, ctx.vlm, ctx.query, ctx.ledger,
-                                                 stop_distance_m=s.stop_distance_m))
-    verifying = verify(ctx.robot, ctx.vlm, ctx.query, ledger=ctx.ledger)
-    body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,
-                                        children=[searching, approaching, verifying])
-    return PatternTree("Parallel", perception, body, stages={
-        Phase.SEARCH: [searching], Phase.APPROACH: [approaching], Phase.VERIFY: [verifying.decorated]})
+    return search_approach_verify(ctx, "Parallel", perception, searching)
 
 
 SPEC = register(PatternSpec("parallel", build))

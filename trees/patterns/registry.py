@@ -23,9 +23,13 @@ from behaviours.opinions import OpinionLedger
 from perception.control import ServoGains
 from perception.detector import Detector
 from perception.vlm import Vlm
-from trees.composition import beside_perception, continuous
+from trees.composition import PatternRun, beside_perception, continuous
 from trees.mission import Mission
 from trees.patterns.settings import PatternSettings
+
+
+#: Turns a pattern's own explore step into the one the mission uses (see ``PatternContext.explore``).
+ExploreWrapper = Callable[[py_trees.behaviour.Behaviour], py_trees.behaviour.Behaviour]
 
 
 @dataclass
@@ -40,9 +44,9 @@ class PatternContext:
         base_class: the detector class candidates must have.
         vantage_points: where to look from after the first scan.
         settings: the mission's settings.
-        explore: replaces what the pattern does while it has found nothing (memory-first
-            missions go to the remembered place).
-        goal_radius_m: take up only candidates this near ``/goal_point`` (memory-first).
+        explore: given what the pattern does while it has found nothing, returns the step to
+            use instead (memory-first missions add "go to the remembered place" before it,
+            ``trees.memory.explore_near_first``); None: the pattern's own.
         ledger: the opinions the pattern's verify leaves share (one per built pattern).
     """
 
@@ -53,13 +57,16 @@ class PatternContext:
     base_class: Optional[str]
     vantage_points: Sequence[tuple[float, float]]
     settings: PatternSettings
-    explore: Optional[py_trees.behaviour.Behaviour] = None
-    goal_radius_m: Optional[float] = None
+    explore: Optional[ExploreWrapper] = None
     ledger: OpinionLedger = field(default_factory=OpinionLedger)
 
     @property
     def gains(self) -> ServoGains:
         return self.settings.gains()
+
+    def exploring(self, own: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
+        """The explore step to use, given the pattern's ``own``."""
+        return own if self.explore is None else self.explore(own)
 
 
 @dataclass
@@ -158,33 +165,33 @@ def resolve_pattern(name: str, vlm: Optional[Vlm], base_class: Optional[str], qu
     return spec
 
 
-def compose(tree: PatternTree, robot: Robot, budget_s: float, name: Optional[str] = None) -> py_trees.behaviour.Behaviour:
-    """Perception beside the body (its node named ``name`` or the pattern's), in a budget."""
-    body = beside_perception(continuous(list(tree.perception)), tree.body, name=name or tree.name)
-    return SimTimeout(body, robot, budget_s, name="MissionBudget")
+def compose(tree: PatternTree, ledger: OpinionLedger, name: Optional[str] = None) -> PatternRun:
+    """Perception beside the body (its node named ``name`` or the pattern's), each run afresh."""
+    shared = [ledger] + ([tree.phases] if tree.phases is not None else [])
+    return beside_perception(continuous(list(tree.perception)), tree.body, name=name or tree.name, shared=shared)
 
 
 def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm: Optional[Vlm], query: Optional[str],
                   base_class: Optional[str], vantage_points: Sequence[tuple[float, float]],
-                  settings: Optional[PatternSettings] = None, *, explore: Optional[py_trees.behaviour.Behaviour] = None,
-                  goal_radius_m: Optional[float] = None, name: Optional[str] = None, **overrides: Any) -> Mission:
-    """Builds a registered pattern inside the mission's robot-clock budget.
+                  settings: Optional[PatternSettings] = None, *, explore: Optional[ExploreWrapper] = None,
+                  name: Optional[str] = None, budget: bool = True, **overrides: Any) -> Mission:
+    """Builds a registered pattern, by default inside the mission's robot-clock budget.
 
     Args:
         pattern: a registered name (:func:`pattern_names`).
         robot, detector, vlm, query, base_class, vantage_points: see :class:`PatternContext`.
         settings: the mission's settings (default: the defaults).
-        explore: replaces what the pattern does while it has found nothing (default: scan,
-            then the nearest unvisited vantage point); memory-first missions pass "go to the
-            remembered place, look around, give up" (``trees.memory``), with
-            ``goal_radius_m`` so that only candidates near that place are taken up.
-        goal_radius_m: see :class:`PatternContext`.
-        name: the name of the node under the budget (default: the pattern's own).
+        explore: see :class:`PatternContext` (memory-first missions pass
+            ``trees.memory.explore_near_first``).
+        name: the name of the pattern's node (default: the pattern's own).
+        budget: wrap the pattern in a ``MissionBudget`` of ``settings.budget_s`` (a caller
+            that wraps the pattern further adds its own).
         **overrides: settings fields (``budget_s=60.0``) over ``settings``.
 
     Returns:
-        The :class:`Mission` (root: ``MissionBudget``; its ``pattern`` is the one that runs,
-        after a fall-back to ``vlm_only``).
+        The :class:`Mission` (root: ``MissionBudget``, or the pattern's
+        :class:`~trees.composition.PatternRun` without a budget; its ``pattern`` is the one
+        that runs, after a fall-back to ``vlm_only``).
 
     Raises:
         ValueError: bad settings, unknown pattern, a pattern that needs a VLM without one,
@@ -197,8 +204,9 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
     settings = PatternSettings.from_mapping({"pattern": pattern, **overrides}, base=settings)
     spec = resolve_pattern(settings.pattern, vlm, base_class, query)
     context = PatternContext(robot=robot, detector=detector, vlm=vlm, query=query, base_class=base_class,
-                             vantage_points=vantage_points, settings=settings, explore=explore,
-                             goal_radius_m=goal_radius_m)
+                             vantage_points=vantage_points, settings=settings, explore=explore)
     tree = spec.build(context)
-    return Mission(root=compose(tree, robot, settings.budget_s, name), pattern=spec.name, phases=tree.phases,
-                   stages=tree.stages)
+    root: py_trees.behaviour.Behaviour = compose(tree, context.ledger, name)
+    if budget:
+        root = SimTimeout(root, robot, settings.budget_s, name="MissionBudget")
+    return Mission(root=root, pattern=spec.name, phases=tree.phases, stages=tree.stages)

@@ -34,14 +34,12 @@ LOOK_WAIT_S = 4.0
 def build(ctx: PatternContext) -> PatternTree:
     """See the module docstring."""
     s = ctx.settings
-    explore = ctx.explore
     look_step = py_trees.composites.Sequence(name="TurnAndLook", memory=True, children=[
         Scan(ctx.robot, yaw_rate=0.6, sweep_rad=math.radians(60.0)), SimWait(ctx.robot, LOOK_WAIT_S, name="LookWait")])
-    if explore is None:
-        explore = py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
-            name="LookAroundThenMove", memory=True, children=[
-                py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
-                move_to_vantage(ctx.robot, ctx.vantage_points)]))
+    look_then_move = py_trees.composites.Sequence(name="LookAroundThenMove", memory=True, children=[
+        py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
+        move_to_vantage(ctx.robot, ctx.vantage_points)])
+    explore = ctx.exploring(py_trees.decorators.Repeat(name="Explore", num_success=-1, child=look_then_move))
     searching = py_trees.composites.Selector(name="Search", memory=False, children=[HaveSighting(), explore])
     going = py_trees.composites.Sequence(name="Approach", memory=False, children=[
         HaveSighting(),

@@ -17,7 +17,7 @@ from trees.search import search
 
 
 def build(ctx: PatternContext) -> PatternTree:
-    """See the module docstring (``explore`` and ``goal_radius_m`` do not apply: it never verifies)."""
+    """See the module docstring (``explore`` does not apply: it never verifies, so memory-first never wraps it)."""
     s = ctx.settings
     perception = [Detect(ctx.robot, ctx.detector, rate_hz=s.detect_rate_hz),
                   SelectTarget(ctx.base_class, min_score=s.min_score)]

@@ -1,0 +1,120 @@
+"""LocalSearchFirst: run a pattern at the remembered place first, then, if need be, everywhere.
+
+Why: a memory-first mission should not build its pattern twice (two sets of perception
+leaves writing the same blackboard keys, two trackers, two ledgers). It runs the one
+pattern twice instead: first as a local search — only candidates near the place memory
+recalled count, and exploring means going there and looking — within its own robot-clock
+budget; when that run fails (the object is not there) or its budget is spent, the pattern
+is stopped (its leaves stop the robot) and started again, in the same tick, as the plain
+search. The pattern's root starts each run afresh (``behaviours.run_state``); what is
+searched, and where, is told to its leaves through ``/local_search``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterator, Optional
+
+import py_trees
+
+from behaviours import keys
+from behaviours.robot import Robot
+from perception.params import require_positive_finite
+
+
+@dataclass(frozen=True)
+class LocalArea:
+    """Where a local search looks: the remembered place and how near it a candidate must be.
+
+    Attributes:
+        point: the recalled object's ``(x, y)``, world frame.
+        radius_m: candidates farther than this from ``point`` (planar) are not taken up.
+    """
+
+    point: tuple[float, float]
+    radius_m: float
+
+
+class LocalSearchFirst(py_trees.decorators.Decorator):
+    """Runs ``child`` as a local search at ``/goal_point`` first, then as the full search.
+
+    Blackboard:
+        reads ``/goal_point`` (Recall's: None when memory had nothing, and then there is no
+        local search); writes ``/local_search``.
+
+    Parameters:
+        child: the pattern (a ``trees.composition.PatternRun``: it starts each run afresh).
+        robot: the robot (its clock bounds the local search).
+        local_budget_s: robot seconds the local search may take.
+        radius_m: during the local search, only candidates this near the place count.
+
+    Returns:
+        The child's status; a local search that fails or runs out of time is not a failure
+        but the start of the full search, whose result is the decorator's.
+    """
+
+    def __init__(self, child: py_trees.behaviour.Behaviour, robot: Robot, local_budget_s: float,
+                 radius_m: float, name: str = "LocalThenFullSearch") -> None:
+        super().__init__(name=name, child=child)
+        require_positive_finite("local_budget_s", local_budget_s, name)
+        require_positive_finite("radius_m", radius_m, name)
+        self.robot = robot
+        self.local_budget_s = local_budget_s
+        self.radius_m = radius_m
+        self.deadline = math.inf
+        #: Why the last local search ended ("not there", "timed out"); None while none ended.
+        self.local_outcome: Optional[str] = None
+        self.blackboard = self.attach_blackboard_client(name=name)
+        keys.register(self.blackboard, keys.GOAL_POINT)
+        keys.register(self.blackboard, keys.LOCAL_SEARCH, write=True)
+
+    def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.LOCAL_SEARCH.name, None, overwrite=True)
+
+    @property
+    def searching_locally(self) -> bool:
+        return keys.read(self.blackboard, keys.LOCAL_SEARCH) is not None
+
+    def initialise(self) -> None:
+        goal = keys.read(self.blackboard, keys.GOAL_POINT)
+        area = None if goal is None else LocalArea((float(goal[0]), float(goal[1])), self.radius_m)
+        self.blackboard.set(keys.LOCAL_SEARCH.name, area, overwrite=True)
+        self.deadline = self.robot.now() + self.local_budget_s
+        self.local_outcome = None
+
+    def _local_search_over(self) -> Optional[str]:
+        status = self.decorated.status
+        if status == py_trees.common.Status.FAILURE:
+            return "not there"
+        if status == py_trees.common.Status.RUNNING and self.robot.now() >= self.deadline:
+            return f"timed out after {self.local_budget_s:.0f}s of robot time"
+        return None
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        # Decorator.tick, with one addition: the switch to the full search happens between the
+        # child's tick and this node's, so the full search's first tick is this tick.
+        if self.status != py_trees.common.Status.RUNNING:
+            self.initialise()
+        yield from self.decorated.tick()
+        ended = self._local_search_over() if self.searching_locally else None
+        if ended is not None:
+            if self.decorated.status == py_trees.common.Status.RUNNING:
+                self.decorated.stop(py_trees.common.Status.INVALID)
+            self.local_outcome = ended
+            self.blackboard.set(keys.LOCAL_SEARCH.name, None, overwrite=True)
+            yield from self.decorated.tick()
+        new_status = self.update()
+        if new_status != py_trees.common.Status.RUNNING:
+            self.stop(new_status)
+        self.status = new_status
+        yield self
+
+    def update(self) -> py_trees.common.Status:
+        status = self.decorated.status
+        if self.searching_locally:
+            self.feedback_message = f"searching at the remembered place, {self.deadline - self.robot.now():.1f}s left"
+        else:
+            self.feedback_message = "searching everywhere" + (
+                f" (local search: {self.local_outcome})" if self.local_outcome else "")
+        return status
