@@ -13,6 +13,7 @@ import py_trees
 
 from behaviours import keys
 from perception.types import TargetTrack
+from perception.params import require_count
 
 
 class HaveTarget(py_trees.behaviour.Behaviour):
@@ -30,9 +31,7 @@ class HaveTarget(py_trees.behaviour.Behaviour):
 
     def __init__(self, min_hits: int = 2, name: str = "HaveTarget?") -> None:
         super().__init__(name=name)
-        if min_hits < 1:
-            raise ValueError(f"HaveTarget min_hits must be >= 1, got {min_hits!r}")
-        self.min_hits = min_hits
+        self.min_hits = require_count("min_hits", min_hits, 1, "HaveTarget")
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
 

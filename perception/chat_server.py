@@ -6,7 +6,7 @@ network timeout, retries and token cap; one check keeps their errors alike and i
 
 from __future__ import annotations
 
-import math
+from perception.params import require_count, require_positive_finite
 
 
 def check_chat_server(what: str, base_url: str, model: str, timeout_s: float, retries: int,
@@ -20,9 +20,6 @@ def check_chat_server(what: str, base_url: str, model: str, timeout_s: float, re
         raise ValueError(f"{what} base URL must start with http:// or https://, got {base_url!r}")
     if not model:
         raise ValueError(f"{what} model name is empty (set TREEHOUND_{what}_MODEL or pass --{what.lower()}-model)")
-    if not (math.isfinite(timeout_s) and timeout_s > 0):
-        raise ValueError(f"timeout_s must be > 0, got {timeout_s!r}")
-    if retries < 0:
-        raise ValueError("retries must be >= 0")
-    if max_tokens < 1:
-        raise ValueError(f"max_tokens must be >= 1, got {max_tokens!r}")
+    require_positive_finite("timeout_s", timeout_s)
+    require_count("retries", retries, 0)
+    require_count("max_tokens", max_tokens, 1)

@@ -10,7 +10,7 @@ helpers keep one wording and one rule: NaN fails every check (``not nan > 0``), 
 from __future__ import annotations
 
 import math
-from numbers import Real
+from numbers import Integral, Real
 from typing import Optional
 
 
@@ -75,3 +75,29 @@ def require_positive_finite(name: str, value: object, owner: Optional[str] = Non
     if not (math.isfinite(number) and number > 0):
         raise ValueError(f"{_label(name, owner)} must be finite and > 0, got {value!r}")
     return number
+
+
+def require_fraction(name: str, value: object, owner: Optional[str] = None) -> float:
+    """Returns ``value`` as a float if it is a number in [0, 1] (a score, a probability).
+
+    Raises:
+        ValueError: ``"<owner> <name> must be in [0, 1], got <value>"``.
+    """
+    number = _number(name, value, owner)
+    if not 0.0 <= number <= 1.0:
+        raise ValueError(f"{_label(name, owner)} must be in [0, 1], got {value!r}")
+    return number
+
+
+def require_count(name: str, value: object, minimum: int = 1, owner: Optional[str] = None) -> int:
+    """Returns ``value`` if it is an integer >= ``minimum`` (a count of hits, votes, tokens).
+
+    A float, even a whole one, is refused: ``min_hits=2.0`` is a number given where a count
+    was meant, and so is a ``bool``.
+
+    Raises:
+        ValueError: ``"<owner> <name> must be an integer >= <minimum>, got <value>"``.
+    """
+    if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
+        raise ValueError(f"{_label(name, owner)} must be an integer >= {minimum}, got {value!r}")
+    return int(value)

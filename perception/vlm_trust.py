@@ -29,6 +29,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+from perception.params import require_count
+
 #: Things a crop of a household object cannot be (rotated through; words never shared with the query).
 CONTROL_DESCRIPTIONS = (
     "a giraffe",
@@ -55,9 +57,8 @@ class TrustPolicy:
     distrust_after: int = 2
 
     def __post_init__(self) -> None:
-        if self.control_every < 1 or self.distrust_after < 1:
-            raise ValueError(f"control_every and distrust_after must be >= 1, got "
-                             f"{self.control_every!r}, {self.distrust_after!r}")
+        require_count("control_every", self.control_every, 1)
+        require_count("distrust_after", self.distrust_after, 1)
 
 
 def _words(text: str) -> set[str]:

@@ -27,6 +27,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 from perception.latency import LatencyMonitor
+from perception.params import require_fraction
 from perception.types import Box, Detection
 
 #: The detector shipped with treehound (trained on rendered frames; see the README).
@@ -249,10 +250,8 @@ class YoloOnnxDetector:
                  iou_threshold: float = 0.45, classes: Optional[Sequence[str]] = None,
                  names: Union[Sequence[str], str, Path, None] = None, threads: int = 2,
                  agnostic_nms: bool = True, monitor: Optional[LatencyMonitor] = None) -> None:
-        if not 0.0 <= conf_threshold <= 1.0:
-            raise ValueError(f"conf_threshold must be in [0, 1], got {conf_threshold!r}")
-        if not 0.0 <= iou_threshold <= 1.0:
-            raise ValueError(f"iou_threshold must be in [0, 1], got {iou_threshold!r}")
+        require_fraction("conf_threshold", conf_threshold)
+        require_fraction("iou_threshold", iou_threshold)
         path = Path(model_path)
         if not path.is_file():
             raise ModelError(f"model file not found: {path}")

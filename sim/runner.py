@@ -31,6 +31,7 @@ from behaviours import keys
 from behaviours.detect import Detect
 from behaviours.mux import VelocityMux
 from perception.latency import LatencyMonitor, fps
+from perception.params import require_positive_finite
 from perception.types import Twist
 from sim.robot import SimRobot
 from sim.scenarios import EStopSpec, Scenario, TeleopSpec
@@ -155,10 +156,8 @@ def run_tree(root: "Mission | py_trees.behaviour.Behaviour", robot: SimRobot, ti
     Returns:
         The :class:`RunResult`.
     """
-    if not (math.isfinite(tick_hz) and tick_hz > 0):
-        raise ValueError(f"tick_hz must be > 0, got {tick_hz!r}")
-    if not (math.isfinite(time_limit_s) and time_limit_s > 0):
-        raise ValueError(f"time_limit_s must be > 0, got {time_limit_s!r}")
+    require_positive_finite("tick_hz", tick_hz)
+    require_positive_finite("time_limit_s", time_limit_s)
     root = root_of(root)
     dt = 1.0 / tick_hz
     mux = robot if isinstance(robot, VelocityMux) else None

@@ -36,6 +36,7 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
+from perception.params import require_fraction
 from perception.vocabulary import SYNONYMS, detector_class_for
 
 SERVERS = ("openai", "vllm", "ollama", "llamacpp")
@@ -121,8 +122,7 @@ class SimulatedLlm:
                  quirks: tuple[str, ...] = QUIRKS) -> None:
         if server not in SERVERS:
             raise ValueError(f"unknown server shape {server!r} (known: {', '.join(SERVERS)})")
-        if not 0.0 <= quirk_rate <= 1.0:
-            raise ValueError(f"quirk_rate must be in [0, 1], got {quirk_rate!r}")
+        require_fraction("quirk_rate", quirk_rate)
         unknown = [q for q in quirks if q not in QUIRKS]
         if unknown or not quirks:
             raise ValueError(f"unknown quirk(s) {unknown} (known: {', '.join(QUIRKS)})")
