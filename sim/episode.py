@@ -229,7 +229,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
             context["query"] = scenario.query
         mission = load_mission(tree, context=context, args=args)
         root = mission.root
-        root.mux = mux  # type: ignore[attr-defined]  # the text view shows its active source
+        mission.mux = mux  # the text view shows its active source
         result = run_tree(root, mux, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick,
                           monitor=monitor, inputs=ScriptedInputs(scenario.teleop, scenario.estop))
         summary = summarise(result, mux, scenario, monitor)

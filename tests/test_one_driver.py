@@ -16,6 +16,7 @@ import pytest
 
 from behaviours.mux import CommandSource, VelocityMux, command_out
 from perception.types import Observation, Pose2D, Twist
+from trees.mission import Mission
 
 ROOT = Path(__file__).resolve().parents[1]
 ROOMS = ("behaviours", "trees", "sim", "perception")
@@ -120,9 +121,10 @@ def test_the_text_view_shows_who_drives():
     mux.publish("teleop", Twist(0.2, -0.1))
     mux.publish("mission", Twist(0.4, 0.0))
     root = py_trees.behaviours.Running(name="Mission")
-    root.mux = mux
     line = mux_line(mux)
     assert line.startswith("mux: teleop") and "live: mission, teleop" in line and "locks: none" in line
     mux.engage("estop")
-    shown = render_status(root).splitlines()
+    shown = render_status(root, mux=mux).splitlines()
+    assert render_status(Mission(root=root, mux=mux)).splitlines()[1] == shown[1]
+    assert "mux:" not in render_status(root)
     assert shown[1].startswith("mux: none (zero)") and shown[1].endswith("locks: estop")

@@ -44,6 +44,8 @@ class Mission:
         memory: the spatial memory a memory-first mission reads and writes (opened at setup).
         command: the commander's tool that built this mission (``"find_object"``, ``"stop"``).
         command_verdict: the commander's validated verdict, when a sentence built it.
+        mux: the velocity mux the mission drives through, set by whoever runs it (the text
+            view shows who drives); None when not known.
     """
 
     root: py_trees.behaviour.Behaviour
@@ -53,6 +55,7 @@ class Mission:
     memory: Any = None
     command: Optional[str] = None
     command_verdict: Any = None
+    mux: Any = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.root, py_trees.behaviour.Behaviour):
@@ -63,7 +66,7 @@ class Mission:
         """The same mission under a new root (e.g. wrapped in a budget), optionally renamed."""
         return Mission(root=root, pattern=self.pattern if pattern is None else pattern, phases=self.phases,
                        stages=self.stages, memory=self.memory, command=self.command,
-                       command_verdict=self.command_verdict)
+                       command_verdict=self.command_verdict, mux=self.mux)
 
 
 def as_mission(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> Mission:

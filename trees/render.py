@@ -97,7 +97,7 @@ def mux_line(mux: Any) -> str:
 
 
 def render_status(tree: Union[Mission, py_trees.behaviour.Behaviour], header: str = "",
-                  extra: Optional[Mapping[str, str]] = None, phase: Optional[str] = None) -> str:
+                  extra: Optional[Mapping[str, str]] = None, phase: Optional[str] = None, mux: Any = None) -> str:
     """The whole text view.
 
     Args:
@@ -106,9 +106,8 @@ def render_status(tree: Union[Mission, py_trees.behaviour.Behaviour], header: st
         extra: more ``name: value`` lines (e.g. the robot's pose and command).
         phase: the phase to show; default the mission's phase machine while it runs, else
             :func:`mission_phase`.
-
-    A tree run through a velocity mux (``root.mux``, set by the episode) gets the mux's line
-    under the phase.
+        mux: the velocity mux (anything with a ``status()``) whose line is shown under the
+            phase; default the mission's (``Mission.mux``, set by the episode).
 
     Returns:
         Multi-line text.
@@ -119,7 +118,7 @@ def render_status(tree: Union[Mission, py_trees.behaviour.Behaviour], header: st
     if phase is None and mission.phases is not None and root.status == py_trees.common.Status.RUNNING:
         phase = f"{mission.phases.phase} (state machine)"
     lines.append(f"phase: {phase or mission_phase(mission)}")
-    mux = getattr(root, "mux", None)
+    mux = mission.mux if mux is None else mux
     if mux is not None:
         lines.append(mux_line(mux))
     lines.append(py_trees.display.unicode_tree(root, show_status=True).rstrip())

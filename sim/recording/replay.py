@@ -55,12 +55,11 @@ def render_ticks(recording: Recording, every: int = 0, at: Optional[float] = Non
     for record in select_ticks(ticks, every, at):
         data = record.data
         apply_tick(root, data["statuses"], data["feedback"])
-        root.mux = None if data.get("mux") is None else _RecordedMux(data["mux"])  # type: ignore[attr-defined]
         storage.clear()  # the recorded values stand in for the blackboard
         extra: dict[str, Any] = dict(data["blackboard"])
         extra.update(data["extra"])
         yield render_status(root, header=tick_header(data["tick"], data["t"], scenario), extra=extra,
-                            phase=data["phase"])
+                            phase=data["phase"], mux=None if data.get("mux") is None else _RecordedMux(data["mux"]))
 
 
 def recorded_trace_sha256(recording: Recording) -> str:

@@ -16,6 +16,7 @@ import pytest
 from sim.episode import run_episode
 from sim.runner import trace_sources
 from sim.scenarios import ScenarioError, scenario_definition, scenario_from_dict
+from trees.mission import as_mission
 
 BURST_T, BURST_S = 4.0, 2.0
 
@@ -30,7 +31,7 @@ def run(scenario, seed=0):
     ticks = []
 
     def on_tick(tick, root):
-        robot = root.mux.robot
+        robot = as_mission(root).mux.robot
         cmd = robot.last_command
         ticks.append((round(tick * 0.1, 3), (cmd.vx, cmd.wz), root.status.name))
 
