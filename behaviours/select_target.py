@@ -22,9 +22,10 @@ import py_trees
 
 from behaviours import keys
 from perception.geometry import box_to_world
+from perception.latency import timed
+from perception.params import require_fraction
 from perception.tracker import BoxTracker
 from perception.types import Detection, Observation, TargetTrack
-from perception.params import require_fraction
 
 
 def best_candidate(detections: Sequence[Detection], label: str, min_score: float) -> Optional[Detection]:
@@ -139,11 +140,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         return min(matching, key=lambda d: (d.box.center[0] - pu) ** 2 + (d.box.center[1] - pv) ** 2)
 
     def update(self) -> py_trees.common.Status:
-        monitor = getattr(self, "monitor", None)  # from setup(monitor=...); timing only, it decides nothing
-        if monitor is None:
-            return self._update()
-        with monitor.time("tracker"):
-            return self._update()
+        # The monitor comes from setup(monitor=...); timing only, it decides nothing.
+        return timed(getattr(self, "monitor", None), "tracker", self._update)
 
     def _update(self) -> py_trees.common.Status:
         observation: Optional[Observation] = keys.read(self.blackboard, keys.OBSERVATION)

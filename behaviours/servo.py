@@ -25,6 +25,7 @@ from behaviours.avoidance import Detour
 from behaviours.mux import command_out
 from behaviours.robot import Robot
 from perception.control import ServoError, ServoGains, pd_law, servo_error
+from perception.latency import timed
 from perception.params import require_positive_finite
 from perception.types import Observation, TargetTrack, Twist
 
@@ -94,11 +95,8 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         self.feedback_message = reason
 
     def update(self) -> py_trees.common.Status:
-        monitor = getattr(self, "monitor", None)  # from setup(monitor=...); timing only, it decides nothing
-        if monitor is None:
-            return self._update()
-        with monitor.time("servo"):
-            return self._update()
+        # The monitor comes from setup(monitor=...); timing only, it decides nothing.
+        return timed(getattr(self, "monitor", None), "servo", self._update)
 
     def _update(self) -> py_trees.common.Status:
         track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)

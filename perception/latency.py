@@ -21,9 +21,11 @@ from __future__ import annotations
 
 import time
 from contextlib import contextmanager
-from typing import Iterator, Mapping
+from typing import Callable, Iterator, Mapping, TypeVar
 
 import numpy as np
+
+T = TypeVar("T")
 
 #: The stages a summary always lists, in display order (others follow, sorted).
 STAGES = ("render", "detector_pre", "detector_inference", "detector_post", "detector", "tracker", "servo",
@@ -71,6 +73,14 @@ class LatencyMonitor:
         """Median, p95 and count per stage: the known :data:`STAGES` first, then any others."""
         names = [s for s in STAGES if s in self._samples] + sorted(set(self._samples) - set(STAGES))
         return {name: describe(self._samples[name]) for name in names}
+
+
+def timed(monitor: "LatencyMonitor | None", stage: str, work: Callable[[], T]) -> T:
+    """``work()``, timed as one sample of ``stage`` when there is a monitor (nothing else changes)."""
+    if monitor is None:
+        return work()
+    with monitor.time(stage):
+        return work()
 
 
 def fps(summary: Mapping[str, Mapping[str, float]], stage: str = "detector") -> "float | None":
