@@ -37,44 +37,61 @@ _last_frame: list = [None, None]  # [weak reference to the observation, its obst
 
 
 def _pixel_rays(shape: tuple[int, int], intrinsics: CameraIntrinsics, stride: int) -> tuple[np.ndarray, np.ndarray]:
-    """``((u - cx) / fx, (v - cy) / fy)`` of the strided pixel grid, built once per camera."""
+    """``(u - cx) / fx`` and ``(v - cy) / fy`` of the strided pixel grid, flat, built once per camera."""
     key = (shape, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, stride)
     rays = _rays.get(key)
     if rays is None:
         v, u = np.mgrid[0:shape[0]:stride, 0:shape[1]:stride]
-        rays = ((u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy)
+        rays = (((u - intrinsics.cx) / intrinsics.fx).ravel(), ((v - intrinsics.cy) / intrinsics.fy).ravel())
         _rays[key] = rays
     return rays
 
 
+def _world_axis(rot_row: np.ndarray, origin: float, z: np.ndarray, rx: np.ndarray, ry: np.ndarray) -> np.ndarray:
+    """``origin + z * (r0 rx + r1 ry + r2)``: one world coordinate of the points, in place."""
+    out = rot_row[0] * rx
+    out += rot_row[1] * ry
+    out += rot_row[2]
+    out *= z
+    out += origin
+    return out
+
+
 def frame_obstacles(observation: Observation) -> np.ndarray:
-    """World ``(x, y)`` of the obstacle points in ``observation``'s depth, ``(N, 2)``.
+    """World ``x`` and ``y`` of the obstacle points in ``observation``'s depth, ``(2, N)``.
 
     Every ``POINT_STRIDE``-th pixel with a depth within ``MAX_RANGE_M`` whose world point lies
     ``MIN_HEIGHT_M``-``MAX_HEIGHT_M`` above the floor. A point is ``position + z * R @ ray``,
     so a frame costs one pass over the strided depth with per-camera rays; the last frame's
-    result is kept, so every leaf checking clearance on one frame shares it.
+    result is kept, so every leaf checking clearance on one frame shares it. Rows, not
+    columns, hold the coordinates, so every later pass over them reads contiguous memory.
     """
     cached, points = _last_frame
     if cached is not None and cached() is observation:
         return points
     depth = observation.depth
     rx, ry = _pixel_rays(depth.shape, observation.intrinsics, POINT_STRIDE)
-    z = depth[::POINT_STRIDE, ::POINT_STRIDE].astype(np.float64)
+    z = depth[::POINT_STRIDE, ::POINT_STRIDE].ravel().astype(np.float64)
     rot, pos = observation.camera_pose.rotation, observation.camera_pose.position
-    height = pos[2] + z * (rot[2, 0] * rx + rot[2, 1] * ry + rot[2, 2])
+    height = _world_axis(rot[2], pos[2], z, rx, ry)
     keep = (z > 0.0) & (z < MAX_RANGE_M) & (height > MIN_HEIGHT_M) & (height < MAX_HEIGHT_M)
     z, rx, ry = z[keep], rx[keep], ry[keep]
-    points = np.empty((z.size, 2))
-    points[:, 0] = pos[0] + z * (rot[0, 0] * rx + rot[0, 1] * ry + rot[0, 2])
-    points[:, 1] = pos[1] + z * (rot[1, 0] * rx + rot[1, 1] * ry + rot[1, 2])
+    points = np.empty((2, z.size))
+    points[0] = _world_axis(rot[0], pos[0], z, rx, ry)
+    points[1] = _world_axis(rot[1], pos[1], z, rx, ry)
     _last_frame[0], _last_frame[1] = weakref.ref(observation), points
     return points
 
 
-def planar_clearance(obstacles: np.ndarray, x: float, y: float, yaw: float, half_width_m: float
-                     ) -> tuple[float, float]:
-    """``perception.geometry.corridor_clearance`` for obstacle points already cut to height, ``(N, 2)``.
+def planar_clearance(obstacles: np.ndarray, x: float, y: float, yaw: float, half_width_m: float,
+                     counted: Optional[np.ndarray] = None) -> tuple[float, float]:
+    """``perception.geometry.corridor_clearance`` for obstacle points already cut to height.
+
+    Args:
+        obstacles: ``(2, N)`` world ``x`` and ``y`` (see :func:`frame_obstacles`).
+        x, y, yaw: the robot's planar pose.
+        half_width_m: half the swept corridor.
+        counted: a boolean mask of the points that count (None: all).
 
     Returns:
         ``(clearance_m, side)``: forward distance to the nearest obstacle in the corridor
@@ -83,10 +100,12 @@ def planar_clearance(obstacles: np.ndarray, x: float, y: float, yaw: float, half
     if obstacles.size == 0:
         return math.inf, 1.0
     c, s = math.cos(yaw), math.sin(yaw)
-    dx, dy = obstacles[:, 0] - x, obstacles[:, 1] - y
+    dx, dy = obstacles[0] - x, obstacles[1] - y
     forward = c * dx + s * dy
     lateral = c * dy - s * dx
     ahead = forward > 0.0
+    if counted is not None:
+        ahead &= counted
     in_corridor = forward[ahead & (np.abs(lateral) <= half_width_m)]
     clearance = float(in_corridor.min()) if in_corridor.size else math.inf
     near = ahead & (forward < 2.0)
@@ -157,11 +176,12 @@ class Detour:
             ignore_radius_m: radius around ``ignore_near`` that is ignored.
         """
         points = frame_obstacles(robot.observe())
+        counted = None
         if ignore_near is not None and points.size:
-            keep = (points[:, 0] - ignore_near[0]) ** 2 + (points[:, 1] - ignore_near[1]) ** 2 > ignore_radius_m ** 2
-            points = points[keep]
+            gx, gy = points[0] - ignore_near[0], points[1] - ignore_near[1]
+            counted = gx * gx + gy * gy > ignore_radius_m ** 2
         pose = robot.pose()
-        return planar_clearance(points, pose.x, pose.y, pose.yaw, self.half_width_m)
+        return planar_clearance(points, pose.x, pose.y, pose.yaw, self.half_width_m, counted)
 
     def steer(self, now: float, clearance: float, free_side: float, wanted: Twist,
               position: Optional[tuple[float, float]] = None) -> tuple[Twist, str]:

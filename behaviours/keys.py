@@ -79,4 +79,9 @@ def register(client, key: Key, write: bool = False) -> None:
 
 def read(client, key: Key, default=None):
     """Reads ``key`` through ``client``, or ``default`` while nobody has written it yet."""
-    return client.get(key.name) if client.exists(key.name) else default
+    # One look-up, not exists() then get(): each goes through the client's access checks, and
+    # leaves read several keys every tick.
+    try:
+        return client.get(key.name)
+    except KeyError:
+        return default
