@@ -9,12 +9,14 @@ slows every backend alike and the ratios stay meaningful):
       level, one thread, parallel execution mode, spinning intra-op threads, denormals as zero);
     * with ``--alt PATH``, another quantisation of the model (e.g. the other graph format), timed
       and scored beside the shipped one;
+    * with ``--profile``, where each precision's forward pass goes: onnxruntime's profiler,
+      node time summed by op type;
 then mAP50 and ball recall of both precisions on the same held-out frames (the test
 protocol: seeds 900000.., each frame rendered once and seen by both models), and the
 real-time factor of whole missions with each detector at 10 Hz.
 
 Run: ``nice -n 10 .venv/bin/python bench/bench_yolo.py [--frames N] [--rounds N] [--eval N] [--options]
-[--alt other.int8.onnx] [--pt best.pt]``
+[--alt other.int8.onnx] [--profile] [--pt best.pt]``
 """
 
 from __future__ import annotations
@@ -89,6 +91,42 @@ def accuracy(count: int, alt=None) -> dict:
     return out
 
 
+def op_profile(path, tensors: list[np.ndarray], top: int = 8) -> tuple[float, list[tuple[str, float, int]]]:
+    """Where a forward pass goes: onnxruntime's own profiler over ``tensors``, summed by op type.
+
+    Returns:
+        ``(median ms per run as the profiler saw it, [(op type, share of node time, node count)])``
+        for the ``top`` op types by time.
+    """
+    import json
+
+    import onnxruntime as ort
+
+    from perception.yolo import session_options
+
+    options = session_options(2)
+    options.enable_profiling = True
+    sess = ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
+    name = sess.get_inputs()[0].name
+    for tensor in tensors:
+        sess.run(None, {name: tensor})
+    profile_file = sess.end_profiling()
+    with open(profile_file) as handle:
+        trace = json.load(handle)
+    os.remove(profile_file)
+    runs = [e["dur"] / 1e3 for e in trace if e.get("cat") == "Session" and e.get("name") == "model_run"]
+    per_op: dict[str, float] = {}
+    nodes: dict[str, set] = {}
+    for event in trace:
+        if event.get("cat") == "Node" and event["name"].endswith("_kernel_time"):
+            op = event.get("args", {}).get("op_name", "?")
+            per_op[op] = per_op.get(op, 0.0) + event["dur"]
+            nodes.setdefault(op, set()).add(event["name"])
+    total = sum(per_op.values()) or 1.0
+    ranked = sorted(per_op.items(), key=lambda kv: -kv[1])[:top]
+    return statistics.median(runs) if runs else float("nan"), [(op, t / total, len(nodes[op])) for op, t in ranked]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=50, help="frames per round")
@@ -99,6 +137,7 @@ def main() -> None:
     parser.add_argument("--alt", default=None, help="another int8 .onnx to time and score beside the shipped one")
     parser.add_argument("--missions", default="ball_in_view,ball_behind_robot,ball_far")
     parser.add_argument("--dump", default=None, help="also write the frames to this .npz (for bench_yolo_pt.py)")
+    parser.add_argument("--profile", action="store_true", help="also print where each precision's forward pass goes")
     ns = parser.parse_args()
     frames = [render_labelled(950_000 + i).rgb for i in range(ns.frames)]
     if ns.dump:
@@ -162,6 +201,11 @@ def main() -> None:
     agree = sum(len(fp32.detect(f)) == len(opencv_detect(f)[1]) for f in some)
     agree8 = sum(len(fp32.detect(f)) == len(int8.detect(f)) for f in some)
     print(f"detection counts agree: opencv vs fp32 {agree}/{len(some)} frames, int8 vs fp32 {agree8}/{len(some)}")
+    if ns.profile:
+        for path, tag in ((DEFAULT_MODEL, "fp32"), (INT8_MODEL, "int8")):
+            run_ms, ops = op_profile(path, tensors)
+            print(f"profile {tag}: {run_ms:.2f} ms median per run under the profiler; node time by op type: "
+                  + ", ".join(f"{op} {share:.0%} ({count})" for op, share, count in ops))
     if ns.pt:
         try:  # optional backend (the [train] extra): report, do not fail the benchmark
             from perception.yolo import UltralyticsDetector
