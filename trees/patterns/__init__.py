@@ -2,8 +2,9 @@
 
 Why: the fast detector knows fixed classes, the slow VLM knows words. How to combine them is
 the design choice of a mission, so each pattern is one small module sharing the Search,
-Approach and Verify subtrees, and :mod:`trees.patterns.registry` builds any of them the same
-way (perception beside the body, inside the mission's budget):
+Approach and Verify subtrees, registered by name (:mod:`trees.patterns.registry`), and
+:mod:`trees.patterns.build` builds any of them the same way (perception beside the body,
+inside the mission's budget):
 
 * ``sequential`` (default): YOLO candidates, each judged by the VLM, verified close up.
 * ``parallel``: YOLO and VLM locate side by side, merged by world position.
@@ -20,9 +21,10 @@ a module with a ``build(context) -> PatternTree`` registered with
 
 from __future__ import annotations
 
-from trees.patterns.registry import (PatternContext, PatternSpec, PatternTree, build_pattern, get_pattern,
-                                     pattern_names, register, resolve_pattern)
+from trees.patterns.registry import PatternSpec, get_pattern, pattern_names, register, resolve_pattern
 from trees.patterns.settings import PatternSettings
+from trees.patterns.context import PatternContext, PatternTree
+from trees.patterns.build import build_pattern
 from trees.patterns import sequential, parallel, adaptive, yolo_only, vlm_only  # noqa: E402,F401  (register, in order)
 from trees.patterns.common import vlm_scan_rate
 

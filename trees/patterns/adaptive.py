@@ -21,7 +21,8 @@ from behaviours.phase import InPhase, MissionPhases, Phase, PhaseTransition, Tri
 from behaviours.select_target import SelectTarget
 from trees.approach import approach
 from trees.patterns.common import explore_step, lazy_vlm_scan_rate
-from trees.patterns.registry import PatternContext, PatternSpec, PatternTree, register
+from trees.patterns.context import PatternContext, PatternTree
+from trees.patterns.registry import PatternSpec, register
 from trees.verify import check_candidate, verify_steps
 
 

@@ -7,7 +7,7 @@ how a robot looks around or drives towards a VLM sighting; those steps are writt
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING, Callable, Optional, Sequence, Union
+from typing import Callable, Optional, Sequence, Union
 
 import py_trees
 
@@ -17,14 +17,9 @@ from behaviours.have_sighting import HaveSighting
 from behaviours.phase import Phase
 from behaviours.robot import Robot
 from trees.approach import approach
+from trees.patterns.context import ExploreWrapper, PatternContext, PatternTree
 from trees.search import scan_and_move
 from trees.verify import check_candidate, verify
-
-if TYPE_CHECKING:  # types only: the registry imports the patterns that import this module
-    from trees.patterns.registry import PatternContext, PatternTree
-
-#: See ``trees.patterns.registry.PatternContext.explore``.
-ExploreWrapper = Callable[[py_trees.behaviour.Behaviour], py_trees.behaviour.Behaviour]
 
 
 def explore_step(robot: Robot, vantage_points: Sequence[tuple[float, float]],
@@ -63,8 +58,8 @@ def search_with_sightings(robot: Robot, vantage_points: Sequence[tuple[float, fl
     ])
 
 
-def search_approach_verify(ctx: "PatternContext", name: str, perception: Sequence[py_trees.behaviour.Behaviour],
-                           searching: py_trees.behaviour.Behaviour) -> "PatternTree":
+def search_approach_verify(ctx: PatternContext, name: str, perception: Sequence[py_trees.behaviour.Behaviour],
+                           searching: py_trees.behaviour.Behaviour) -> PatternTree:
     """A pattern whose body is search, then approach with a candidate check, then close-up verify.
 
     Why: ``sequential`` and ``parallel`` differ in how they perceive and search (the VLM looks
@@ -76,8 +71,6 @@ def search_approach_verify(ctx: "PatternContext", name: str, perception: Sequenc
         perception: the leaves kept running beside the body.
         searching: the search subtree.
     """
-    from trees.patterns.registry import PatternTree
-
     s = ctx.settings
     check = check_candidate(ctx.robot, ctx.vlm, ctx.query, ctx.ledger, stop_distance_m=s.stop_distance_m)
     approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains, check=check)

@@ -15,7 +15,8 @@ from behaviours.detect import Detect
 from behaviours.locate import LocateWithVlm
 from behaviours.select_target import SelectTarget
 from trees.patterns.common import lazy_vlm_scan_rate, search_approach_verify, search_with_sightings
-from trees.patterns.registry import PatternContext, PatternSpec, PatternTree, register
+from trees.patterns.context import PatternContext, PatternTree
+from trees.patterns.registry import PatternSpec, register
 
 
 def build(ctx: PatternContext) -> PatternTree:

@@ -13,7 +13,8 @@ from __future__ import annotations
 from behaviours.detect import Detect
 from behaviours.select_target import SelectTarget
 from trees.patterns.common import explore_step, search_approach_verify
-from trees.patterns.registry import PatternContext, PatternSpec, PatternTree, register
+from trees.patterns.context import PatternContext, PatternTree
+from trees.patterns.registry import PatternSpec, register
 from trees.search import search
 
 

@@ -14,6 +14,7 @@ from typing import Any, Mapping
 
 from perception.control import ServoGains
 from perception.params import require_finite, require_non_negative, require_positive
+from trees.patterns.registry import check_pattern_name
 
 
 @dataclass(frozen=True)
@@ -54,8 +55,6 @@ class PatternSettings:
     memory_goal_radius_m: float = 0.8
 
     def __post_init__(self) -> None:
-        from trees.patterns.registry import check_pattern_name
-
         check_pattern_name(self.pattern)
         for name in ("budget_s", "memory_local_budget_s"):
             require_positive(name, getattr(self, name))

@@ -12,7 +12,8 @@ from behaviours.detect import Detect
 from behaviours.phase import Phase
 from behaviours.select_target import SelectTarget
 from trees.approach import approach
-from trees.patterns.registry import PatternContext, PatternSpec, PatternTree, register
+from trees.patterns.context import PatternContext, PatternTree
+from trees.patterns.registry import PatternSpec, register
 from trees.search import search
 
 

@@ -1,0 +1,71 @@
+"""The one place a pattern becomes a mission.
+
+Why: every pattern is composed the same way — perception beside the body
+(``trees.composition.PatternRun``, which starts each run of the pattern afresh), inside the
+mission's robot-clock budget — so that is written once, here, and returns a
+:class:`trees.mission.Mission`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional, Sequence
+
+import py_trees
+
+from behaviours.decorators import SimTimeout
+from behaviours.opinions import OpinionLedger
+from behaviours.robot import Robot
+from perception.detector import Detector
+from perception.vlm import Vlm
+from trees.composition import PatternRun, beside_perception, continuous
+from trees.mission import Mission
+from trees.patterns.context import ExploreWrapper, PatternContext, PatternTree
+from trees.patterns.registry import resolve_pattern
+from trees.patterns.settings import PatternSettings
+
+
+def compose(tree: PatternTree, ledger: OpinionLedger, name: Optional[str] = None) -> PatternRun:
+    """Perception beside the body (its node named ``name`` or the pattern's), each run afresh."""
+    shared = [ledger] + ([tree.phases] if tree.phases is not None else [])
+    return beside_perception(continuous(list(tree.perception)), tree.body, name=name or tree.name, shared=shared)
+
+
+def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm: Optional[Vlm], query: Optional[str],
+                  base_class: Optional[str], vantage_points: Sequence[tuple[float, float]],
+                  settings: Optional[PatternSettings] = None, *, explore: Optional[ExploreWrapper] = None,
+                  name: Optional[str] = None, budget: bool = True, **overrides: Any) -> Mission:
+    """Builds a registered pattern, by default inside the mission's robot-clock budget.
+
+    Args:
+        pattern: a registered name (:func:`pattern_names`).
+        robot, detector, vlm, query, base_class, vantage_points: see :class:`PatternContext`.
+        settings: the mission's settings (default: the defaults).
+        explore: see :class:`PatternContext` (memory-first missions pass
+            ``trees.memory.explore_near_first``).
+        name: the name of the pattern's node (default: the pattern's own).
+        budget: wrap the pattern in a ``MissionBudget`` of ``settings.budget_s`` (a caller
+            that wraps the pattern further adds its own).
+        **overrides: settings fields (``budget_s=60.0``) over ``settings``.
+
+    Returns:
+        The :class:`Mission` (root: ``MissionBudget``, or the pattern's
+        :class:`~trees.composition.PatternRun` without a budget; its ``pattern`` is the one
+        that runs, after a fall-back to ``vlm_only``).
+
+    Raises:
+        ValueError: bad settings, unknown pattern, a pattern that needs a VLM without one,
+            or ``yolo_only`` without a detector class.
+    """
+    unknown = sorted(set(overrides) - set(PatternSettings.names()))
+    if unknown:
+        raise TypeError(f"build_pattern got unknown settings {', '.join(unknown)} "
+                        f"(known: {', '.join(PatternSettings.names())})")
+    settings = PatternSettings.from_mapping({"pattern": pattern, **overrides}, base=settings)
+    spec = resolve_pattern(settings.pattern, vlm, base_class, query)
+    context = PatternContext(robot=robot, detector=detector, vlm=vlm, query=query, base_class=base_class,
+                             vantage_points=vantage_points, settings=settings, explore=explore)
+    tree = spec.build(context)
+    root: py_trees.behaviour.Behaviour = compose(tree, context.ledger, name)
+    if budget:
+        root = SimTimeout(root, robot, settings.budget_s, name="MissionBudget")
+    return Mission(root=root, pattern=spec.name, phases=tree.phases, stages=tree.stages)
