@@ -16,10 +16,9 @@ import urllib.request
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
-from perception.chat_server import check_chat_server
+from perception.chat_server import TOKEN_PARAMS, check_chat_server, refuses_token_param
 from perception.llm_backend import LlmUnavailable
 from perception.llm_reply import MAX_REPLY_BYTES
-from perception.vlm_openai import TOKEN_PARAMS, refuses_token_param
 
 
 @dataclass(frozen=True)

@@ -43,26 +43,24 @@ import http.client
 import json
 import math
 import os
-import queue
-import re
 import threading
 import time
 import urllib.error
 import urllib.request
 from concurrent.futures import Future
 from dataclasses import dataclass
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 import numpy as np
 
-from perception.chat_server import check_chat_server
+from perception.chat_server import (TOKEN_PARAMS, check_chat_server, error_fields,  # noqa: F401 (handed on)
+                                    refuses_response_format, refuses_token_param)
+from perception.daemon_workers import DaemonWorkers
 from perception.types import Box
 from perception.vlm_backend import VlmUnavailable
 from perception.vlm_families import check_family, family_for_model
 from perception.vlm_parse import BOX_FORMATS, box_format_for_model
 
-#: The two names of the token cap.
-TOKEN_PARAMS = ("max_tokens", "max_completion_tokens")
 #: ``response_format`` rungs, tried in this order.
 RESPONSE_FORMATS = ("json_schema", "json_object", "none")
 #: Bytes of a server reply read at most (an error body can echo the whole request, images included).
@@ -167,152 +165,6 @@ def encode_image(image: np.ndarray, max_side: int, quality: int) -> tuple[str, t
     return url, (sent_w, sent_h), width / float(sent_w)
 
 
-# --------------------------------------------------------------------------- refusals
-
-_REFUSAL_WORDS = re.compile(
-    r"unsupported|not supported|unrecogni[sz]ed|unknown (?:field|param|arg)|not (?:permitted|allowed)|"
-    r"extra (?:inputs|fields)|must be one of|does not support|doesn't support|use '?max_|instead")
-
-
-def error_fields(body: str) -> tuple[str, set[str], str]:
-    """``(message text, parameter names, code)`` of an error body, lower case.
-
-    Reads OpenAI's ``{"error": {"message", "param", "code"}}``, vLLM's older top-level
-    ``{"object": "error", "message", "param"}``, llama.cpp's ``{"error": {"code", "message"}}``,
-    pydantic's ``{"detail": [{"loc": [...], "msg"}]}`` and plain text. Fields that echo the
-    request (pydantic's ``input``) are not read, so a request body quoted back does not look
-    like a refusal of every field it contains.
-    """
-    try:
-        data = json.loads(body[:65536])
-    except ValueError:
-        return body[:2000].lower(), set(), ""
-    texts: list[str] = []
-    params: set[str] = set()
-    code = ""
-    records = [data] if isinstance(data, dict) else []
-    if isinstance(data, dict):
-        if isinstance(data.get("error"), dict):
-            records.append(data["error"])
-        elif isinstance(data.get("error"), str):
-            texts.append(data["error"])
-        detail = data.get("detail")
-        if isinstance(detail, str):
-            texts.append(detail)
-        elif isinstance(detail, list):
-            for item in detail[:20]:
-                if isinstance(item, dict):
-                    if isinstance(item.get("msg"), str):
-                        texts.append(item["msg"])
-                    if isinstance(item.get("loc"), list):
-                        params.update(str(part) for part in item["loc"][:6])
-    for record in records:
-        if isinstance(record.get("message"), str):
-            texts.append(record["message"])
-        if isinstance(record.get("param"), str):
-            params.add(record["param"])
-        if isinstance(record.get("code"), str):
-            code = record["code"]
-    return " ".join(texts)[:2000].lower(), {p.lower() for p in params}, code.lower()
-
-
-_SUGGESTION = re.compile(r"use '?[a-z_]+'?(?: instead)?")
-
-
-def _names(text: str, params: set[str], name: str) -> bool:
-    """Whether the error is about the field ``name``.
-
-    A structured ``param``/``loc`` is believed over the message; in a message, a suggestion
-    ("Use 'max_completion_tokens' instead") does not name the suggested field.
-    """
-    if params - {"body"}:
-        return name in params
-    text = _SUGGESTION.sub(" ", text)
-    return re.search(rf"(?<![a-z_]){re.escape(name)}(?![a-z_])", text) is not None
-
-
-def refuses_token_param(status: int, body: str, name: str) -> bool:
-    """Whether an error answer refuses the token-cap parameter ``name`` (not merely its value)."""
-    if status < 400:
-        return False
-    text, params, code = error_fields(body)
-    return _names(text, params, name) and (code == "unsupported_parameter" or _REFUSAL_WORDS.search(text) is not None)
-
-
-def refuses_response_format(status: int, body: str, sent: str) -> bool:
-    """Whether an error answer refuses the ``response_format`` rung ``sent``.
-
-    A 400/422 that names the field is a refusal (the value we send is well-formed, so the
-    server does not take it); a 5xx must also say it is unsupported.
-    """
-    if status < 400 or sent == "none":
-        return False
-    text, params, _ = error_fields(body)
-    if not any(_names(text, params, n) for n in ("response_format", sent)):
-        return False
-    return status in (400, 422) or _REFUSAL_WORDS.search(text) is not None
-
-
-# --------------------------------------------------------------------------- workers
-
-class _Workers:
-    """A few daemon threads running queued calls into futures.
-
-    Why not ``ThreadPoolExecutor``: its threads are joined at interpreter exit, so a request
-    stuck on a slow server kept the process alive for the whole network timeout after the
-    mission had ended. Daemon threads never hold the process; ``close()`` cancels what has
-    not started and returns at once (a call already on the wire finishes or times out in
-    the background and its answer is dropped).
-    """
-
-    def __init__(self, count: int, name: str) -> None:
-        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
-        self._lock = threading.Lock()
-        self._closed = False
-        self.threads = [threading.Thread(target=self._run, name=f"{name}-{i}", daemon=True) for i in range(count)]
-        for thread in self.threads:
-            thread.start()
-
-    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
-        future: Future = Future()
-        with self._lock:
-            if not self._closed:
-                self._jobs.put((future, fn, args))
-                return future
-        future.set_exception(VlmUnavailable("the VLM backend is closed"))
-        return future
-
-    def _run(self) -> None:
-        while True:
-            job = self._jobs.get()
-            if job is None:
-                return
-            future, fn, args = job
-            if not future.set_running_or_notify_cancel():
-                continue
-            try:
-                result = fn(*args)
-            except BaseException as error:  # handed to the poller, never lost in a thread
-                future.set_exception(error)
-            else:
-                future.set_result(result)
-
-    def close(self) -> None:
-        with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-        while True:
-            try:
-                job = self._jobs.get_nowait()
-            except queue.Empty:
-                break
-            if job is not None:
-                job[0].cancel()
-        for _ in self.threads:
-            self._jobs.put(None)
-
-
 class _HttpRequest:
     """A worker future for one chat completion, as a :class:`perception.vlm.RawRequest`."""
 
@@ -356,7 +208,8 @@ class OpenAIVlmBackend:
         self.settings = settings
         self.box_format = settings.box_format or box_format_for_model(settings.model)
         self.family = check_family(settings.family or family_for_model(settings.model))
-        self._workers = _Workers(max(1, workers), "treehound-vlm")
+        self._workers = DaemonWorkers(max(1, workers), "treehound-vlm",
+                                      closed_error=lambda: VlmUnavailable("the VLM backend is closed"))
         self._lock = threading.Lock()
         self._token_param = settings.token_param
         self._token_switched = False

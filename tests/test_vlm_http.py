@@ -24,8 +24,8 @@ from perception.types import Box
 from perception.vlm import Vlm
 from perception.vlm_families import locate_prompt
 from perception.vlm_trust import TrustPolicy
-from perception.vlm_openai import (LOCATE_SCHEMA, VERIFY_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, error_fields,
-                                   refuses_response_format, refuses_token_param)
+from perception.chat_server import error_fields, refuses_response_format, refuses_token_param
+from perception.vlm_openai import LOCATE_SCHEMA, VERIFY_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 
