@@ -12,11 +12,10 @@ import http.client
 import json
 import os
 import urllib.error
-import urllib.request
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
-from perception.chat_server import TOKEN_PARAMS, check_chat_server, refuses_token_param
+from perception.chat_server import TOKEN_PARAMS, check_chat_server, post_chat_completion, refuses_token_param
 from perception.llm_backend import LlmUnavailable
 from perception.llm_reply import MAX_REPLY_BYTES
 
@@ -82,20 +81,9 @@ class OpenAIToolsBackend:
         return self.settings.model
 
     def _post(self, payload: bytes) -> tuple[int, str]:
-        url = self.settings.base_url.rstrip("/") + "/chat/completions"
-        headers = {"Content-Type": "application/json"}
-        if self.settings.api_key:
-            headers["Authorization"] = f"Bearer {self.settings.api_key}"
-        request = urllib.request.Request(url, data=payload, headers=headers, method="POST")
         self.http_calls += 1
-        try:
-            with urllib.request.urlopen(request, timeout=self.settings.timeout_s) as response:
-                data = response.read(MAX_REPLY_BYTES + 1)
-                if len(data) > MAX_REPLY_BYTES:
-                    raise LlmUnavailable(f"the server's reply is larger than {MAX_REPLY_BYTES} bytes")
-                return response.status, data.decode("utf-8", errors="replace")
-        except urllib.error.HTTPError as error:
-            return error.code, error.read(65536).decode("utf-8", errors="replace")
+        return post_chat_completion(self.settings.base_url, self.settings.api_key, self.settings.timeout_s, payload,
+                                    MAX_REPLY_BYTES, LlmUnavailable)
 
     def complete(self, payload: Mapping[str, Any]) -> str:
         tries = 1 + self.settings.retries

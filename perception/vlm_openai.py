@@ -46,7 +46,6 @@ import os
 import threading
 import time
 import urllib.error
-import urllib.request
 from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any, Optional
@@ -54,7 +53,7 @@ from typing import Any, Optional
 import numpy as np
 
 from perception.chat_server import (TOKEN_PARAMS, check_chat_server, error_fields,  # noqa: F401 (handed on)
-                                    refuses_response_format, refuses_token_param)
+                                    post_chat_completion, refuses_response_format, refuses_token_param)
 from perception.daemon_workers import DaemonWorkers
 from perception.types import Box
 from perception.vlm_backend import VlmUnavailable
@@ -261,21 +260,10 @@ class OpenAIVlmBackend:
     # ------------------------------------------------------------------ the wire
 
     def _post(self, payload: bytes) -> tuple[int, str]:
-        url = self.settings.base_url.rstrip("/") + "/chat/completions"
-        headers = {"Content-Type": "application/json"}
-        if self.settings.api_key:
-            headers["Authorization"] = f"Bearer {self.settings.api_key}"
-        request = urllib.request.Request(url, data=payload, headers=headers, method="POST")
         with self._lock:
             self.http_calls += 1
-        try:
-            with urllib.request.urlopen(request, timeout=self.settings.timeout_s) as response:
-                data = response.read(MAX_REPLY_BYTES + 1)
-                if len(data) > MAX_REPLY_BYTES:
-                    raise VlmUnavailable(f"the server's reply is larger than {MAX_REPLY_BYTES} bytes")
-                return response.status, data.decode("utf-8", errors="replace")
-        except urllib.error.HTTPError as error:
-            return error.code, error.read(65536).decode("utf-8", errors="replace")
+        return post_chat_completion(self.settings.base_url, self.settings.api_key, self.settings.timeout_s, payload,
+                                    MAX_REPLY_BYTES, VlmUnavailable)
 
     def _adapt(self, status: int, body: str, token_param: str, rung: str) -> bool:
         """Learns from a refusal; ``True`` when the request should be sent again as the wire is now."""
