@@ -22,7 +22,7 @@ import numpy as np
 
 from behaviours.robot import Robot
 from perception.control import DetourRule, DetourState, detour_step
-from perception.types import CameraIntrinsics, Observation, Twist
+from perception.types import CameraIntrinsics, Observation, Pose2D, Twist
 
 #: Pixel stride of the obstacle points, the range beyond which depth is not trusted, and the
 #: band above the floor where a point is an obstacle (the floor itself and things above the
@@ -167,20 +167,22 @@ class Detour:
         return self.state.engaged(now)
 
     def clearance(self, robot: Robot, ignore_near: Optional[tuple[float, float]] = None,
-                  ignore_radius_m: float = 0.35) -> tuple[float, float]:
+                  ignore_radius_m: float = 0.35, pose: Optional[Pose2D] = None) -> tuple[float, float]:
         """Free distance ahead and the freer side, from the robot's current depth image.
 
         Args:
             robot: the robot (its cached observation is reused).
             ignore_near: a world point whose surroundings are not obstacles (the goal itself).
             ignore_radius_m: radius around ``ignore_near`` that is ignored.
+            pose: the robot's pose now, when the caller has read it already.
         """
         points = frame_obstacles(robot.observe())
         counted = None
         if ignore_near is not None and points.size:
             gx, gy = points[0] - ignore_near[0], points[1] - ignore_near[1]
             counted = gx * gx + gy * gy > ignore_radius_m ** 2
-        pose = robot.pose()
+        if pose is None:
+            pose = robot.pose()
         return planar_clearance(points, pose.x, pose.y, pose.yaw, self.half_width_m, counted)
 
     def steer(self, now: float, clearance: float, free_side: float, wanted: Twist,

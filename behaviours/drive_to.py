@@ -85,10 +85,10 @@ class PointDrive:
     def towards(self, now: float, pose: Pose2D, goal: tuple[float, float]) -> tuple[Twist, str]:
         """``(command, note)``: the pose law's command through the obstacle rule."""
         if self.goal_clear_radius_m is None:
-            clearance, side = self.detour.clearance(self.robot)
+            clearance, side = self.detour.clearance(self.robot, pose=pose)
         else:
             clearance, side = self.detour.clearance(self.robot, ignore_near=goal,
-                                                    ignore_radius_m=self.goal_clear_radius_m)
+                                                    ignore_radius_m=self.goal_clear_radius_m, pose=pose)
         return self.detour.steer(now, clearance, side, self.wanted(pose, goal), (pose.x, pose.y))
 
 

@@ -130,12 +130,12 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         stamp = observation.stamp
         if not self.tracker.active:
             return self._new_candidate(detections, observation)
-        matching = [d for d in detections if d.label == self.target_label and d.score >= self.min_score
-                    and self.tracker.matches(d.box, stamp)]
-        if not matching:
-            return None
         predicted = self.tracker.predicted_box(stamp)
         assert predicted is not None
+        matching = [d for d in detections if d.label == self.target_label and d.score >= self.min_score
+                    and self.tracker.matches(d.box, stamp, predicted)]
+        if not matching:
+            return None
         pu, pv = predicted.center
         return min(matching, key=lambda d: (d.box.center[0] - pu) ** 2 + (d.box.center[1] - pv) ** 2)
 

@@ -109,10 +109,11 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         if unseen > self.watchdog_s and not self.detour.engaged(now):
             self._reset(f"watchdog: target unseen for {unseen:.1f}s")
             return py_trees.common.Status.RUNNING
+        pose = self.robot.pose()
         if self._previous is None or track.stamp > self._previous_stamp:
             range_m = None
             if track.world_point is not None:
-                range_m = self.robot.pose().distance_to(track.world_point[0], track.world_point[1])
+                range_m = pose.distance_to(track.world_point[0], track.world_point[1])
             error = servo_error(track.box, observation.intrinsics, self.stop_distance_m, range_m)
             dt = track.stamp - self._previous_stamp if self._previous is not None else 0.0
             self._command = pd_law(error, self._previous, dt, self.gains)
@@ -122,8 +123,7 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         command = self._command
         if command.vx > 0.0 or self.detour.engaged(now):
             ignore = None if track.world_point is None else (track.world_point[0], track.world_point[1])
-            clearance, side = self.detour.clearance(self.robot, ignore_near=ignore)
-            pose = self.robot.pose()
+            clearance, side = self.detour.clearance(self.robot, ignore_near=ignore, pose=pose)
             command, note = self.detour.steer(now, clearance, side, command, (pose.x, pose.y))
             if note:
                 self._previous = None  # the PD history is meaningless across a detour

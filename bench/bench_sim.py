@@ -8,7 +8,8 @@ Figures (medians over repeats, measured side by side in one run):
       obstacle clearance included, in a scenario that drives (servo) and in one that detours;
     * the same overhead on the ticks that servo (the servo leaf ran: tracker, PD law,
       obstacle clearance), and where those ticks go: each leaf's own wall time, median over
-      the ticks it ran in (the detector's leaf includes the detector and the lazy render);
+      the ticks it ran in (the detector's leaf includes the detector and the lazy render),
+      from separate runs, because timing every leaf adds its own cost to the tick;
     * beside it, a bare py_trees tree of the same shape (same composites, decorators and
       parallel policies; every leaf a trivial behaviour): what py_trees itself costs;
     * the real-time factor of whole missions (simulated seconds per wall second).
@@ -85,9 +86,12 @@ class TickTimes:
         self.leaves: dict[str, list[float]] = {}
 
 
-def tick_overheads(scenario_name: str, seed: int = 0, times: TickTimes | None = None) -> list[float]:
+def tick_overheads(scenario_name: str, seed: int = 0, times: TickTimes | None = None,
+                   per_leaf: bool = False) -> list[float]:
     """The mission tree's per-tick overhead (us) in ``scenario_name``; with ``times``, also
-    the servo ticks' overheads and each leaf's own wall time, gathered into it."""
+    the servo ticks' overheads gathered into it, and with ``per_leaf`` each leaf's own wall
+    time (each leaf's ``update`` is then wrapped in a timer, which adds its own cost to the
+    tick: the headline figures come from runs without it)."""
     from sim.episode import arena_vantage_points
     from sim.runner import run_tree
     from trees.missions import find_object
@@ -99,8 +103,20 @@ def tick_overheads(scenario_name: str, seed: int = 0, times: TickTimes | None = 
     with SimRobot(scenario, seed=seed) as robot:
         detector = TimedDetector(GroundTruthDetector(robot, seed=seed))
         root = find_object(robot, detector, vantage_points=arena_vantage_points(scenario)).root
+        servo_leaves = {id(n) for n in root.iterate() if type(n).__name__ == "ServoToTarget"}
+        servo_ran: list[bool] = [False]
         for node in root.iterate():
             if node.children:
+                continue
+            if not per_leaf:
+                if id(node) in servo_leaves:
+                    update = node.update
+
+                    def noted_update(update=update):
+                        servo_ran[0] = True
+                        return update()
+
+                    node.update = noted_update  # type: ignore[method-assign]
                 continue
             update, label = node.update, type(node).__name__
 
@@ -116,12 +132,13 @@ def tick_overheads(scenario_name: str, seed: int = 0, times: TickTimes | None = 
 
         def timed_tick() -> None:
             this_tick.clear()
+            servo_ran[0] = False
             before = detector.spent
             start = time.perf_counter()
             original()
             overhead = (time.perf_counter() - start - (detector.spent - before)) * 1e6
             times.overheads.append(overhead)
-            if "ServoToTarget" in this_tick:
+            if servo_ran[0] or "ServoToTarget" in this_tick:
                 times.servo_overheads.append(overhead)
             for label, spent in this_tick.items():
                 times.leaves.setdefault(label, []).append(spent)
@@ -187,12 +204,13 @@ def main() -> None:
     steps = [physics_rate(scenario) for _ in range(ns.repeats)]
     renders = [render_rates(scenario) for _ in range(ns.repeats)]
     overheads, detours, bare = [], [], []
-    servo = TickTimes()
+    servo, breakdown = TickTimes(), TickTimes()
     for _ in range(ns.repeats):
         overheads.extend(tick_overheads(ns.scenario, times=servo))
         detours.extend(tick_overheads("ball_behind_obstacle"))
         nodes, times = bare_tick_times(ns.scenario)
         bare.extend(times)
+        tick_overheads(ns.scenario, times=breakdown, per_leaf=True)
     rtfs, walls = [], []
     for _ in range(ns.repeats):
         ep = run_episode(ns.scenario, detector="truth")
@@ -212,8 +230,9 @@ def main() -> None:
     print(f"tree tick overhead (us), ball_behind_obstacle {describe_us(detours)}")
     print(f"bare py_trees tree, same {nodes} nodes (us)  {describe_us(bare)}")
     print(f"mission tick / bare tick (medians)   {statistics.median(overheads) / statistics.median(bare):10.1f}x")
-    print(f"where a tick goes, {ns.scenario} (each leaf's own wall us, median over the ticks it ran):")
-    for label, spent in sorted(servo.leaves.items(), key=lambda item: -statistics.median(item[1])):
+    print(f"where a tick goes, {ns.scenario} (separate runs with every leaf timed; those timers make the tick "
+          f"{statistics.median(breakdown.overheads):.1f} us; each leaf's own wall us, median over the ticks it ran):")
+    for label, spent in sorted(breakdown.leaves.items(), key=lambda item: -statistics.median(item[1])):
         note = "  (detector and lazy render included)" if label == "Detect" else ""
         print(f"  {label:24s} {describe_us(spent)}{note}")
     print(f"mission real-time factor (truth)    median {statistics.median(rtfs):10.1f}x  "

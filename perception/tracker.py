@@ -63,7 +63,6 @@ class BoxTracker:
         # Work buffers of the step: one per intermediate product of filterpy's equations.
         self._z = np.zeros((4, 1))
         self._x8 = np.zeros((8, 1))
-        self._hx = np.zeros((4, 1))
         self._y = np.zeros((4, 1))
         self._pht = np.zeros((8, 4))
         self._s = np.zeros((4, 4))
@@ -134,22 +133,23 @@ class BoxTracker:
 
     def _update(self, box: Box) -> None:
         kf = self._kf
-        x, P, H, R = kf.x, kf.P, kf.H, kf.R
+        x, P, R = kf.x, kf.P, kf.R
         z = self._z
         cx, cy = box.center
         z[0, 0], z[1, 0], z[2, 0], z[3, 0] = cx, cy, box.width, box.height
         # filterpy's update: y = z - H x; S = H P H^T + R; K = P H^T S^-1; x += K y;
-        # P = (I - K H) P (I - K H)^T + K R K^T (Joseph form).
-        np.dot(H, x, out=self._hx)
-        np.subtract(z, self._hx, out=self._y)
-        np.dot(P, H.T, out=self._pht)
-        np.dot(H, self._pht, out=self._s)
-        self._s += R
+        # P = (I - K H) P (I - K H)^T + K R K^T (Joseph form). H is [I 0], so H x, P H^T and
+        # H P H^T are slices of x and P, and I - K H is I with K taken off its first four
+        # columns: every product by H's ones and zeros is exact, so the slices are the same
+        # floats as the products, without four matrix products a frame.
+        np.subtract(z, x[:4], out=self._y)
+        np.copyto(self._pht, P[:, :4])  # contiguous, as the product was, for the same product below
+        np.add(P[:4, :4], R, out=self._s)
         np.dot(self._pht, kf.inv(self._s), out=self._k)
         np.dot(self._k, self._y, out=self._x8)
         x += self._x8
-        np.dot(self._k, H, out=self._a88)
-        np.subtract(kf._I, self._a88, out=self._i_kh)
+        np.copyto(self._i_kh, kf._I)
+        self._i_kh[:, :4] -= self._k
         np.dot(self._i_kh, P, out=self._a88)
         np.dot(self._a88, self._i_kh.T, out=self._b88)
         np.dot(self._k, R, out=self._kr)
@@ -165,9 +165,16 @@ class BoxTracker:
         return Box.from_center(x[0] + x[4] * dt, x[1] + x[5] * dt, max(x[2] + x[6] * dt, 1.0),
                                max(x[3] + x[7] * dt, 1.0))
 
-    def matches(self, box: Box, stamp: float) -> bool:
-        """Whether a measurement plausibly belongs to the current track (gating)."""
-        predicted = self.predicted_box(stamp)
+    def matches(self, box: Box, stamp: float, predicted: Optional[Box] = None) -> bool:
+        """Whether a measurement plausibly belongs to the current track (gating).
+
+        Args:
+            box: the measurement.
+            stamp: its frame's time.
+            predicted: :meth:`predicted_box` at ``stamp``, when the caller has it already.
+        """
+        if predicted is None:
+            predicted = self.predicted_box(stamp)
         if predicted is None:
             return True
         if iou(predicted, box) > 0.1:
