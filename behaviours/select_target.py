@@ -5,6 +5,13 @@ Why: the detector reports every object of every class in every frame; the missio
 of the target class, associates later detections with it (gating on the predicted box, so a
 second ball does not steal the track), and publishes the filtered track with its world point.
 
+A detection is the tracked object only if it is where that object is: near the predicted box
+in the image and, when both have a depth, near the track's world point (within
+``same_object_m``, plus ``max_target_speed_mps`` for every second since it was last seen).
+Two balls a few pixels apart in the image are metres apart in the world, so a missed frame
+hands the track to neither: it coasts instead of taking up the other ball, whose verdict
+would then be filed under the first one's place.
+
 Two inputs from the VLM shape the choice: candidates near a world point the VLM rejected are
 never selected again (and a track that turns out to sit on one is dropped), and with
 ``require_sighting`` a track may only start on a candidate near the VLM's latest sighting
@@ -23,7 +30,7 @@ import py_trees
 from behaviours import keys
 from perception.geometry import box_to_world
 from perception.latency import timed
-from perception.params import require_fraction
+from perception.params import require_fraction, require_non_negative, require_positive_finite
 from perception.tracker import BoxTracker
 from perception.types import Detection, Observation, TargetTrack
 
@@ -34,6 +41,10 @@ def best_candidate(detections: Sequence[Detection], label: str, min_score: float
     if not candidates:
         return None
     return max(candidates, key=lambda d: (d.score, d.box.area))
+
+
+#: A detection and its world point (None where the box has no valid depth), or ``(None, None)``.
+Candidate = tuple[Optional[Detection], Optional[tuple[float, float, float]]]
 
 
 def near_any(point: Optional[Sequence[float]], points: Sequence[Sequence[float]], radius_m: float) -> bool:
@@ -57,6 +68,11 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         exclusion_radius_m: candidates this close to a rejected point are ignored.
         require_sighting: only start a track near the VLM's latest sighting.
         sighting_radius_m: how near counts, metres.
+        same_object_m: a detection farther than this from the track's world point is
+            another object (the radius within which the opinion ledger and the rejected
+            points also take two places for one).
+        max_target_speed_mps: how fast the target may move: the gate grows by this much per
+            second since the track was last updated.
 
     Setup:
         ``monitor`` (optional): gets each tick's wall milliseconds as ``tracker``.
@@ -67,7 +83,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
 
     def __init__(self, target_label: str, min_score: float = 0.35, max_coast_s: float = 2.0,
                  exclusion_radius_m: float = 0.5, require_sighting: bool = False, sighting_radius_m: float = 0.8,
-                 name: str = "SelectTarget") -> None:
+                 same_object_m: float = 0.5, max_target_speed_mps: float = 1.0, name: str = "SelectTarget") -> None:
         super().__init__(name=name)
         if not target_label:
             raise ValueError("SelectTarget needs a non-empty target_label")
@@ -78,6 +94,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self.exclusion_radius_m = exclusion_radius_m
         self.require_sighting = require_sighting
         self.sighting_radius_m = sighting_radius_m
+        self.same_object_m = require_positive_finite("same_object_m", same_object_m, "SelectTarget")
+        self.max_target_speed_mps = require_non_negative("max_target_speed_mps", max_target_speed_mps, "SelectTarget")
         self._track_id = 0
         self._last_frame = -float("inf")
         self._world_point: Optional[tuple[float, float, float]] = None
@@ -106,15 +124,15 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         point = box_to_world(detection.box, observation.depth, observation.intrinsics, observation.camera_pose)
         return None if point is None else (float(point[0]), float(point[1]), float(point[2]))
 
-    def _new_candidate(self, detections: Sequence[Detection], observation: Observation) -> Optional[Detection]:
+    def _new_candidate(self, detections: Sequence[Detection], observation: Observation) -> Candidate:
         rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         local = keys.read(self.blackboard, keys.LOCAL_SEARCH)
         need_sighting = self.require_sighting and local is None
         if need_sighting and (sighting is None or sighting.world_point is None):
-            return None
+            return None, None
         candidates = [d for d in detections if d.label == self.target_label and d.score >= self.min_score]
-        allowed = []
+        allowed, points = [], {}
         for det in candidates:
             point = self._point_of(det, observation)
             if near_any(point, rejected, self.exclusion_radius_m):
@@ -124,9 +142,12 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             if local is not None and not near_any(point, [local.point], local.radius_m):
                 continue
             allowed.append(det)
-        return best_candidate(allowed, self.target_label, self.min_score)
+            points[id(det)] = point
+        best = best_candidate(allowed, self.target_label, self.min_score)
+        return (None, None) if best is None else (best, points[id(best)])
 
-    def _measurement(self, detections: Sequence[Detection], observation: Observation) -> Optional[Detection]:
+    def _measurement(self, detections: Sequence[Detection], observation: Observation) -> Candidate:
+        """The detection that continues the track (or starts one), with its world point."""
         stamp = observation.stamp
         if not self.tracker.active:
             return self._new_candidate(detections, observation)
@@ -134,10 +155,14 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         assert predicted is not None
         matching = [d for d in detections if d.label == self.target_label and d.score >= self.min_score
                     and self.tracker.matches(d.box, stamp, predicted)]
-        if not matching:
-            return None
         pu, pv = predicted.center
-        return min(matching, key=lambda d: (d.box.center[0] - pu) ** 2 + (d.box.center[1] - pv) ** 2)
+        matching.sort(key=lambda d: (d.box.center[0] - pu) ** 2 + (d.box.center[1] - pv) ** 2)
+        gate_m = self.same_object_m + self.max_target_speed_mps * max(0.0, stamp - self.tracker.last_update)
+        for det in matching:
+            point = self._point_of(det, observation)
+            if point is None or self._world_point is None or near_any(point, [self._world_point], gate_m):
+                return det, point
+        return None, None
 
     def update(self) -> py_trees.common.Status:
         # The monitor comes from setup(monitor=...); timing only, it decides nothing.
@@ -152,7 +177,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
         if self.tracker.active and near_any(self._world_point, rejected, self.exclusion_radius_m):
             self.tracker.reset()  # the VLM rejected what we were tracking
-        measurement = self._measurement(detections, observation)
+        measurement, point = self._measurement(detections, observation)
         was_active = self.tracker.active
         box = self.tracker.step(observation.stamp, measurement.box if measurement else None)
         if box is None:
@@ -165,7 +190,6 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             self._track_id += 1
         if measurement is not None:
             self._object_id = measurement.object_id
-            point = self._point_of(measurement, observation)
             if point is not None:
                 self._world_point = point
         track = TargetTrack(label=self.target_label, box=box, stamp=observation.stamp,

@@ -69,3 +69,48 @@ def test_require_sighting():
     publish(0.2, [ball(RIGHT, 0.9), ball(LEFT, 0.5)], sighting=seen_left)
     leaf.tick_once()
     assert track() is not None and track().box.center[0] == 80
+
+
+def publish_depths(stamp: float, detections, depths) -> None:
+    """A frame whose depth is ``depths[i]`` metres inside the i-th detection's box, 9 m elsewhere."""
+    writer = py_trees.blackboard.Client(name="test")
+    for key in (keys.OBSERVATION, keys.DETECTIONS, keys.REJECTED_POINTS, keys.VLM_SIGHTING):
+        keys.register(writer, key, write=True)
+    depth = np.full((240, 320), 9.0, np.float32)
+    for det, metres in zip(detections, depths):
+        b = det.box
+        depth[int(b.y1):int(b.y2), int(b.x1):int(b.x2)] = metres
+    writer.set(keys.OBSERVATION.name, Observation(stamp, CAMERA, K, np.zeros((240, 320, 3), np.uint8), depth),
+               overwrite=True)
+    writer.set(keys.DETECTIONS.name, tuple(detections), overwrite=True)
+    writer.set(keys.REJECTED_POINTS.name, (), overwrite=True)
+    writer.set(keys.VLM_SIGHTING.name, None, overwrite=True)
+
+
+def test_a_missed_frame_never_hands_the_track_to_another_ball_near_it_in_the_image():
+    near_ball, far_ball = Box.from_center(150, 120, 16, 16), Box.from_center(172, 120, 16, 16)  # 22 px apart
+    leaf = SelectTarget("sports ball")
+    leaf.setup()
+    for i in range(3):
+        publish_depths(0.1 * (i + 1), [ball(near_ball, 0.9)], [2.0])
+        leaf.tick_once()
+    first = track()
+    assert first.hits == 3 and abs(first.world_point[0] - 2.0) < 0.1
+    # The tracked ball is missed; the one beside it in the image is 3 m farther away: not the same object.
+    publish_depths(0.4, [ball(far_ball, 0.9)], [5.0])
+    leaf.tick_once()
+    coasting = track()
+    assert coasting.track_id == first.track_id and coasting.world_point == first.world_point
+    assert coasting.last_seen == first.last_seen  # no measurement was taken up
+    publish_depths(0.5, [ball(near_ball, 0.9), ball(far_ball, 0.9)], [2.0, 5.0])
+    leaf.tick_once()
+    assert track().track_id == first.track_id and abs(track().world_point[0] - 2.0) < 0.1 and track().hits == 4
+
+
+def test_the_same_ball_moving_is_followed_within_the_gate():
+    leaf = SelectTarget("sports ball")
+    leaf.setup()
+    for i, metres in enumerate((2.0, 2.05, 2.1, 2.15)):  # walking away at 0.5 m/s
+        publish_depths(0.1 * (i + 1), [ball(Box.from_center(150, 120, 16, 16), 0.9)], [metres])
+        leaf.tick_once()
+    assert track().hits == 4 and abs(track().world_point[0] - 2.15) < 0.1
