@@ -121,29 +121,19 @@ class Detour:
     leaf's ticks and reads the clearance from the robot's depth image.
 
     Args:
-        clearance_m: an obstacle nearer than this ahead blocks the way.
-        turn_rate: yaw rate while turning away, rad/s.
-        detour_speed: forward speed of the detour, m/s.
-        detour_s: how long the detour drives, robot seconds.
-        half_width_m: half the robot's swept corridor.
-        stuck_s: robot seconds of forward command without progress that count as stuck.
-        backup_s: how long a stuck robot backs up, then turns.
+        rule: the rule's settings.
+        **settings: instead of ``rule``, its fields (``clearance_m=0.5, stuck_s=1.0``, ...).
     """
 
-    def __init__(self, clearance_m: float = 0.55, turn_rate: float = 0.6, detour_speed: float = 0.25,
-                 detour_s: float = 1.5, half_width_m: float = 0.3, stuck_s: float = 2.0,
-                 backup_s: float = 1.0) -> None:
-        self.rule = DetourRule(clearance_m=clearance_m, turn_rate=turn_rate, detour_speed=detour_speed,
-                               detour_s=detour_s, half_width_m=half_width_m, stuck_s=stuck_s, backup_s=backup_s)
+    def __init__(self, rule: Optional[DetourRule] = None, **settings: float) -> None:
+        self.rule = rule if rule is not None else DetourRule(**settings)
         self.state = DetourState()
 
     @classmethod
     def for_limits(cls, max_speed: float, max_yaw_rate: float, clearance_m: float,
                    half_width_m: float = 0.3) -> "Detour":
         """The detour of a driving leaf with these limits (see :meth:`DetourRule.for_limits`)."""
-        rule = DetourRule.for_limits(max_speed, max_yaw_rate, clearance_m, half_width_m)
-        return cls(clearance_m=rule.clearance_m, turn_rate=rule.turn_rate, detour_speed=rule.detour_speed,
-                   half_width_m=rule.half_width_m)
+        return cls(DetourRule.for_limits(max_speed, max_yaw_rate, clearance_m, half_width_m))
 
     @property
     def clearance_m(self) -> float:

@@ -41,5 +41,5 @@ def start_run(root: py_trees.behaviour.Behaviour, shared: Iterable[RunScoped] = 
     for item in shared:
         item.new_run()
     for node in root.iterate():
-        if node is not root and isinstance(node, RunScoped):
+        if isinstance(node, RunScoped):
             node.new_run()

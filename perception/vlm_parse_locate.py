@@ -128,6 +128,14 @@ def _label_of(obj: dict) -> str:
     return ""
 
 
+def _box_item(raw: object, box_key: str, convention: str, obj: dict) -> _Item:
+    """The candidate a box field holds, or why it is refused."""
+    values = finite_numbers(raw, 4)
+    if values is None:
+        return _Refusal(f"field '{box_key}' is not a list of four finite numbers")
+    return _Candidate(values, convention, _label_of(obj))
+
+
 def _read_dict(obj: dict, convention: str, depth: int) -> Iterable[_Item]:
     box_key = next((k for k in BOX_KEYS if k in obj), None)
     if "found" in obj:
@@ -145,22 +153,11 @@ def _read_dict(obj: dict, convention: str, depth: int) -> Iterable[_Item]:
         if raw is None:
             yield _Refusal("inconsistent: found is true but no box was given")
             return
-        values = finite_numbers(raw, 4)
-        if values is None:
-            yield _Refusal(f"field '{box_key}' is not a list of four finite numbers")
-            return
-        yield _Candidate(values, convention, _label_of(obj))
+        yield _box_item(raw, box_key, convention, obj)
         return
     if box_key is not None:
         raw = obj[box_key]
-        if raw is None or raw == []:
-            yield _NotFound()
-            return
-        values = finite_numbers(raw, 4)
-        if values is None:
-            yield _Refusal(f"field '{box_key}' is not a list of four finite numbers")
-            return
-        yield _Candidate(values, convention, _label_of(obj))
+        yield _NotFound() if raw is None or raw == [] else _box_item(raw, box_key, convention, obj)
         return
     if depth < 2:  # wrappers such as {"objects": [...]} or {"detections": [...]}
         for value in obj.values():
