@@ -46,6 +46,10 @@ def test_sigkill_while_writing_loses_no_returned_write(tmp_path):
     finally:
         writer.kill()
         writer.wait(timeout=30)
+    # The writer runs on while the kill is on its way, so writes after the 300th may have returned
+    # and been printed: every line in the pipe is a returned write, and the check must know them all.
+    returned.extend(tuple(int(v) for v in line.split()) for line in writer.stdout.read().splitlines() if line.strip())
+    writer.stdout.close()
     assert writer.returncode == -signal.SIGKILL
     assert len(returned) >= 300
 
