@@ -134,7 +134,13 @@ def test_ctrl_c_keeps_what_is_done_and_the_same_command_resumes(tmp_path):
     suite_file.write_text(json.dumps(tiny(seeds=[0, 1, 2, 3])))
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "sim", "eval", str(suite_file), "--out", str(out), "--workers", "1", "--no-plots"]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # A shell without job control starts background jobs with SIGINT ignored, and Python keeps an
+    # ignored SIGINT: this test would then pass or fail by how the suite was launched. A terminal's
+    # foreground job has the default handler, so the driver is started with that one.
+    as_in_a_terminal = [sys.executable, "-c", "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                        "from sim.cli import main; sys.exit(main())", *argv[3:]]
+    proc = subprocess.Popen(as_in_a_terminal, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     deadline = time.monotonic() + 240
     while not read_records(out / RESULTS_FILE) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
