@@ -1,5 +1,8 @@
 """Shared fixtures: headless rendering, a clean blackboard for every test, and the held-out
-detections of the shipped detector in both precisions (rendered once per session)."""
+detections of the shipped detector in both precisions (rendered once per session).
+
+The suite runs under pytest-xdist with ``--dist loadscope`` (see pyproject.toml): each module
+goes whole to one worker, so a session fixture used by one module is still built once."""
 
 from __future__ import annotations
 
