@@ -14,6 +14,33 @@ import py_trees  # noqa: E402
 import pytest  # noqa: E402
 
 
+#: A worker's peak memory is about 0.7 GB (torch and the sentence model, MuJoCo, onnxruntime);
+#: this leaves room for the episodes' child processes.
+WORKER_MEMORY_BYTES = 2 * 1024 ** 3
+
+
+def pytest_xdist_auto_num_workers(config) -> int:
+    """``-n auto``: one worker per core this process may use, no more than memory holds.
+
+    xdist's own count is every core of the host; a container limited by affinity or by a CPU
+    quota would start more workers than it can run, each loading torch.
+    """
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    try:  # cgroup v2 quota: "max 100000" when unlimited, "200000 100000" for two cores
+        quota, period = open("/sys/fs/cgroup/cpu.max").read().split()
+        if quota != "max":
+            cores = min(cores, max(1, int(quota) // int(period)))
+    except (OSError, ValueError):
+        pass
+    try:  # MemAvailable counts the page cache the kernel would give back; MemFree does not
+        with open("/proc/meminfo") as meminfo:
+            available_kb = next(int(line.split()[1]) for line in meminfo if line.startswith("MemAvailable:"))
+        cores = min(cores, max(1, available_kb * 1024 // WORKER_MEMORY_BYTES))
+    except (OSError, ValueError, StopIteration):
+        pass
+    return max(1, cores)
+
+
 @pytest.fixture(autouse=True)
 def clean_blackboard():
     py_trees.blackboard.Blackboard.storage.clear()
