@@ -19,26 +19,19 @@ import pytest  # noqa: E402
 WORKER_MEMORY_BYTES = 2 * 1024 ** 3
 
 
-def pytest_xdist_auto_num_workers(config) -> int:
-    """``-n auto``: one worker per core this process may use, no more than memory holds.
+@pytest.hookimpl(hookwrapper=True)
+def pytest_xdist_auto_num_workers(config):
+    """``-n auto``: xdist's count of cores, but no more workers than memory holds.
 
-    xdist's own count is every core of the host; a container limited by affinity or by a CPU
-    quota would start more workers than it can run, each loading torch.
+    Each worker loads torch, so a many-core host with little memory per core would swap.
     """
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    try:  # cgroup v2 quota: "max 100000" when unlimited, "200000 100000" for two cores
-        quota, period = open("/sys/fs/cgroup/cpu.max").read().split()
-        if quota != "max":
-            cores = min(cores, max(1, int(quota) // int(period)))
-    except (OSError, ValueError):
-        pass
+    outcome = yield
     try:  # MemAvailable counts the page cache the kernel would give back; MemFree does not
         with open("/proc/meminfo") as meminfo:
             available_kb = next(int(line.split()[1]) for line in meminfo if line.startswith("MemAvailable:"))
-        cores = min(cores, max(1, available_kb * 1024 // WORKER_MEMORY_BYTES))
     except (OSError, ValueError, StopIteration):
-        pass
-    return max(1, cores)
+        return
+    outcome.force_result(max(1, min(outcome.get_result(), available_kb * 1024 // WORKER_MEMORY_BYTES)))
 
 
 @pytest.fixture(autouse=True)

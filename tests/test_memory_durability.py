@@ -36,11 +36,11 @@ def test_sigkill_while_writing_loses_no_returned_write(tmp_path):
     root = Path(__file__).resolve().parent.parent
     env = dict(os.environ, PYTHONPATH=str(root) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     writer = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE, text=True, env=env)
-    returned = []
+    printed = []
     try:
         for line in writer.stdout:
-            returned.append(tuple(int(v) for v in line.split()))
-            if len(returned) >= 300:
+            printed.append(line)
+            if len(printed) >= 300:
                 writer.send_signal(signal.SIGKILL)  # mid-loop: the next write is in flight
                 break
     finally:
@@ -48,8 +48,9 @@ def test_sigkill_while_writing_loses_no_returned_write(tmp_path):
         writer.wait(timeout=30)
     # The writer runs on while the kill is on its way, so writes after the 300th may have returned
     # and been printed: every line in the pipe is a returned write, and the check must know them all.
-    returned.extend(tuple(int(v) for v in line.split()) for line in writer.stdout.read().splitlines() if line.strip())
+    printed += writer.stdout.readlines()
     writer.stdout.close()
+    returned = [tuple(int(v) for v in line.split()) for line in printed if line.strip()]
     assert writer.returncode == -signal.SIGKILL
     assert len(returned) >= 300
 
