@@ -18,6 +18,7 @@ import sys
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 from perception.llm_tools import OpenAILlmSettings, OpenAIToolsBackend, ToolCallClient, ToolVerdict
+from sim.runner import trace_poses
 from sim.watch import tree_watcher
 
 #: The commands of ``treehound ask --table``; the last two must never move the robot.
@@ -49,17 +50,6 @@ def make_commander(kind: str = "sim", seed: int = 0, options: Optional[Mapping[s
     if kind == "openai":
         return ToolCallClient(OpenAIToolsBackend(OpenAILlmSettings.from_env(**options)))
     raise ValueError(f"unknown LLM {kind!r} (known: {', '.join(LLMS)})")
-
-
-def trace_poses(trace: Sequence[str]) -> list[tuple[float, float, float]]:
-    """The robot's ``(x, y, yaw)`` on every tick of a run's trace (``sim.runner.trace_line``)."""
-    poses = []
-    for line in trace:
-        if line.startswith("#"):
-            continue
-        parts = line.split()
-        poses.append((float(parts[-3]), float(parts[-2]), float(parts[-1])))
-    return poses
 
 
 def motion_from_trace(trace: Sequence[str], start: tuple[float, float, float]) -> dict:
@@ -312,5 +302,5 @@ def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict) -> int:
     return 0
 
 
-__all__ = ["TABLE_COMMANDS", "ADVERSARIAL_COMMANDS", "make_commander", "trace_poses", "motion_from_trace",
+__all__ = ["TABLE_COMMANDS", "ADVERSARIAL_COMMANDS", "make_commander", "motion_from_trace",
            "ask_episode", "command_table", "format_table", "describe_verdict", "add_ask_parser", "cmd_ask"]

@@ -14,14 +14,7 @@ import numpy as np
 import py_trees
 
 from behaviours import keys
-
-
-def _path_from_trace(trace: list[str]) -> np.ndarray:
-    points = []
-    for line in trace[1:]:
-        parts = line.split()
-        points.append((float(parts[3]), float(parts[4])))
-    return np.array(points) if points else np.zeros((0, 2))
+from sim.runner import trace_poses
 
 
 def save_pictures(episode, out: Path, scale: int = 60) -> list[Path]:
@@ -55,7 +48,7 @@ def save_pictures(episode, out: Path, scale: int = 60) -> list[Path]:
             cv2.circle(img, px(obj.x, obj.y), int(scenario.success_radius_m * scale), (0, 160, 0), 1)
         cv2.putText(img, obj.cls, (px(obj.x, obj.y)[0] + 8, px(obj.x, obj.y)[1]), cv2.FONT_HERSHEY_PLAIN, 0.8,
                     (40, 40, 40), 1)
-    path = _path_from_trace(episode.result.trace)
+    path = np.array([pose[:2] for pose in trace_poses(episode.result.trace)]).reshape(-1, 2)
     for a, b in zip(path[:-1], path[1:]):
         cv2.line(img, px(*a), px(*b), (200, 60, 30), 2)
     if len(path):

@@ -23,7 +23,7 @@ import hashlib
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable, Optional, Sequence
 
 import py_trees
 
@@ -126,6 +126,21 @@ def trace_line(tick: int, robot: SimRobot, root: py_trees.behaviour.Behaviour,
     pose = robot.pose()
     source = "" if mux is None else f" {mux.active or '-'}"
     return f"{tick} {robot.now():.3f} {statuses}{source} {pose.x:+.4f} {pose.y:+.4f} {pose.yaw:+.4f}"
+
+
+def trace_poses(trace: Sequence[str]) -> list[tuple[float, float, float]]:
+    """The robot's ``(x, y, yaw)`` on every tick of a trace (see :func:`trace_line`).
+
+    The pose is always the last three fields, whatever stands between (with or without the
+    mux's source), so every reader of a trace takes it from here.
+    """
+    poses = []
+    for line in trace:
+        if line.startswith("#"):
+            continue
+        parts = line.split()
+        poses.append((float(parts[-3]), float(parts[-2]), float(parts[-1])))
+    return poses
 
 
 def trace_sources(trace: list[str]) -> list[str]:

@@ -147,3 +147,26 @@ def test_memory_without_a_query_is_refused(tmp_path):
     proc = treehound("run", "--scenario", "ball_in_view", "--memory", str(tmp_path / "m.db"), "--quiet")
     assert proc.returncode == 2 and "needs a query" in proc.stderr
     assert not (tmp_path / "m.db").exists()
+
+
+def test_save_and_record_a_successful_mission_in_the_default_world(tmp_path):
+    """The README's ``run --save out/``: both pictures written, the path drawn from the trace,
+    and a recording taken at the same time keeps the run's summary."""
+    import cv2
+    import numpy as np
+
+    from sim.recording.reader import Recording
+
+    out, record = tmp_path / "out", tmp_path / "run.mcap"
+    proc = treehound("run", "--save", str(out), "--record", str(record), "--quiet", "--json")
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["outcome"] == "success"
+    assert sorted(summary["pictures"]) == sorted([str(out / "path.png"), str(out / "last_frame.png")])
+    path = cv2.imread(str(out / "path.png"))
+    frame = cv2.imread(str(out / "last_frame.png"))
+    assert path is not None and frame is not None and frame.shape[:2] == (240, 320)
+    # The path is drawn in (200, 60, 30) BGR, segment by segment from the trace's poses.
+    assert np.count_nonzero(np.all(path == (200, 60, 30), axis=2)) > 50
+    stored = Recording.open(record).first("/summary")
+    assert stored is not None and stored.data["outcome"] == "success"

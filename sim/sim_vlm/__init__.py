@@ -35,7 +35,7 @@ logic is tuned against an oracle. Two profiles:
     when nothing is found; a bare "yes"/"no" to verify); every matching object in one answer; prose or a code fence around the JSON now and then. Verify answers
     come in the shapes real models use, at the rates of :data:`VERIFY_SHAPES`.
 
-Rates (orders of magnitude, not targets; ``/work/shared/VLM_FIGURES.md``):
+Rates (orders of magnitude, not targets; each with its published source):
 
 * base miss ``miss_rate=0.05`` and base colour confusion ``wrong_rate=0.03`` near and large:
   section 1, Qwen2.5-VL-7B, RefCOCO val/testA Acc@0.5 90.0/92.5 (about 8-10 % wrong or no
