@@ -30,12 +30,12 @@ class ApproachSighting(PointDriving):
     sighting (avoiding obstacles, following newer sightings of the same place), then looks
     for ``look_s``: if neither the detector (a target would have pre-empted it) nor the VLM
     (a sighting of the place from a frame taken after arrival) sees anything there, the place
-    is empty and goes on ``/rejected_points``; if only the VLM still sees it, it looks twice
+    is empty and goes on ``/empty_sightings``; if only the VLM still sees it, it looks twice
     as long before rejecting it (the detector, close up, is the judge of what can be
     approached).
 
     Blackboard:
-        reads ``/vlm_sighting``, ``/rejected_points``; writes ``/rejected_points``.
+        reads ``/vlm_sighting``, ``/rejected_points``, ``/empty_sightings``; writes ``/empty_sightings``.
 
     Parameters:
         robot: the robot (pose, depth for obstacles).
@@ -73,7 +73,8 @@ class ApproachSighting(PointDriving):
         self.rejected_places: list[tuple[float, float, float]] = []
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.VLM_SIGHTING)
-        keys.register(self.blackboard, keys.REJECTED_POINTS, write=True)
+        keys.register(self.blackboard, keys.REJECTED_POINTS)
+        keys.register(self.blackboard, keys.EMPTY_SIGHTINGS, write=True)
 
     def new_run(self) -> None:
         # The places judged and the time spent on the current one outlive an entry of this leaf
@@ -85,7 +86,7 @@ class ApproachSighting(PointDriving):
 
     def update(self) -> py_trees.common.Status:
         sighting: Optional[VlmSighting] = keys.read(self.blackboard, keys.VLM_SIGHTING)
-        rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
+        rejected = keys.read_judged_places(self.blackboard)
         if sighting is None or sighting.world_point is None:
             return self._stop(py_trees.common.Status.FAILURE, "no sighting")
         point = sighting.world_point
@@ -108,7 +109,8 @@ class ApproachSighting(PointDriving):
             seen_since = sighting.stamp >= self._arrived_at
             looked = now - self._arrived_at
             if looked >= (2.0 if seen_since else 1.0) * self.look_s:
-                self.blackboard.set(keys.REJECTED_POINTS.name, tuple(rejected) + (point,), overwrite=True)
+                empty = tuple(keys.read(self.blackboard, keys.EMPTY_SIGHTINGS, ()))
+                self.blackboard.set(keys.EMPTY_SIGHTINGS.name, empty + (point,), overwrite=True)
                 self.rejected_places.append(point)
                 return self._stop(py_trees.common.Status.FAILURE,
                                   "nothing the detector can judge at the sighting: place rejected")

@@ -43,9 +43,10 @@ VLM_SIGHTING = Key("/vlm_sighting", "perception.types.VlmSighting | None", "Loca
 VERDICT = Key("/verdict", "perception.types.Verdict | None", "VerifyTarget", "the latest VLM verdict on a target")
 VERIFIED_POINTS = Key("/verified_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget",
                       "world points of targets the VLM confirmed")
-REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget, ApproachSighting",
-                      "world points of candidates the VLM rejected, and of VLM sightings found empty on "
-                      "arrival: never selected again this mission")
+REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget",
+                      "world points of candidates the VLM rejected: never selected again this mission")
+EMPTY_SIGHTINGS = Key("/empty_sightings", "tuple[tuple[float, float, float], ...]", "ApproachSighting",
+                      "world points of VLM sightings found empty on arrival: never approached again this mission")
 MISSION_PHASE = Key("/mission_phase", "str", "PhaseTransition",
                     "the adaptive mission's phase, kept by its transitions state machine")
 
@@ -57,8 +58,11 @@ LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | N
                    "while a memory-first mission searches at the recalled place: that place and how near it a "
                    "candidate must be (None otherwise)")
 
+#: The places a mission never goes back to: candidates the VLM rejected, sightings found empty.
+JUDGED_PLACES: tuple[Key, ...] = (REJECTED_POINTS, EMPTY_SIGHTINGS)
+
 ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, TARGET_TRACK, VANTAGE, VANTAGES_LEFT,
-                             VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, MISSION_PHASE,
+                             VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS, MISSION_PHASE,
                              MEMORY_HIT, GOAL_POINT, LOCAL_SEARCH)
 
 
@@ -85,3 +89,8 @@ def read(client, key: Key, default=None):
         return client.get(key.name)
     except KeyError:
         return default
+
+
+def read_judged_places(client) -> tuple[tuple[float, float, float], ...]:
+    """Every place in :data:`JUDGED_PLACES`, read through ``client`` (registered for both keys)."""
+    return tuple(read(client, REJECTED_POINTS, ())) + tuple(read(client, EMPTY_SIGHTINGS, ()))

@@ -30,7 +30,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
     """Keeps a VLM locate request in flight at a bounded rate and publishes grounded sightings.
 
     Blackboard:
-        reads ``/target_track`` (with ``pause_while_tracking``), ``/rejected_points``; writes
+        reads ``/target_track`` (with ``pause_while_tracking``), ``/rejected_points``, ``/empty_sightings``; writes
         ``/vlm_sighting``.
 
     Parameters:
@@ -67,7 +67,8 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         self.grounding_rejections = 0
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
-        keys.register(self.blackboard, keys.REJECTED_POINTS)
+        for key in keys.JUDGED_PLACES:
+            keys.register(self.blackboard, key)
         keys.register(self.blackboard, keys.VLM_SIGHTING, write=True)
 
     def new_run(self) -> None:
@@ -94,7 +95,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
             return
         point = box_to_world(answer.box, depth, frame.intrinsics, frame.camera_pose)
         world = None if point is None else (float(point[0]), float(point[1]), float(point[2]))
-        if near_any(world, keys.read(self.blackboard, keys.REJECTED_POINTS, ()), self.rejected_radius_m):
+        if near_any(world, keys.read_judged_places(self.blackboard), self.rejected_radius_m):
             self.feedback_message = "VLM sees it at a place already rejected"
             return
         self.blackboard.set(keys.VLM_SIGHTING.name, VlmSighting(self.description, answer.box, frame.stamp, world,
@@ -106,7 +107,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         now = self.robot.now()
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         if sighting is not None and (now - sighting.stamp > self.sighting_ttl_s or near_any(
-                sighting.world_point, keys.read(self.blackboard, keys.REJECTED_POINTS, ()), self.rejected_radius_m)):
+                sighting.world_point, keys.read_judged_places(self.blackboard), self.rejected_radius_m)):
             self.blackboard.set(keys.VLM_SIGHTING.name, None, overwrite=True)
         if self._pending is not None:
             answer = self._pending.poll()

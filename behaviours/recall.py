@@ -79,7 +79,7 @@ class MarkStale(py_trees.behaviour.Behaviour):
     """Marks the recalled sighting stale: the robot looked there and the object was not found.
 
     Blackboard:
-        reads ``/memory_hit`` and ``/rejected_points``.
+        reads ``/memory_hit``, ``/rejected_points`` and ``/empty_sightings``.
 
     Parameters:
         memory: the spatial memory.
@@ -100,7 +100,8 @@ class MarkStale(py_trees.behaviour.Behaviour):
         self.marked: list[int] = []
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.MEMORY_HIT)
-        keys.register(self.blackboard, keys.REJECTED_POINTS)
+        for key in keys.JUDGED_PLACES:
+            keys.register(self.blackboard, key)
 
     def update(self) -> py_trees.common.Status:
         hit: Optional[MemoryHit] = keys.read(self.blackboard, keys.MEMORY_HIT)
@@ -108,7 +109,7 @@ class MarkStale(py_trees.behaviour.Behaviour):
             self.feedback_message = "nothing recalled"
             return py_trees.common.Status.SUCCESS
         x, y = hit.observation.xy
-        rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
+        rejected = keys.read_judged_places(self.blackboard)
         if any(math.hypot(p[0] - x, p[1] - y) <= self.keep_radius_m for p in rejected):
             self.feedback_message = "something else is there: sighting kept"
             return py_trees.common.Status.SUCCESS

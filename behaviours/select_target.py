@@ -58,7 +58,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
     """Tracks the best detection of ``target_label`` through the frames.
 
     Blackboard:
-        reads ``/observation``, ``/detections``, ``/rejected_points``, ``/vlm_sighting``,
+        reads ``/observation``, ``/detections``, ``/rejected_points``, ``/empty_sightings``, ``/vlm_sighting``,
         ``/local_search``; writes ``/target_track``.
 
     Parameters:
@@ -103,7 +103,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.OBSERVATION)
         keys.register(self.blackboard, keys.DETECTIONS)
-        keys.register(self.blackboard, keys.REJECTED_POINTS)
+        for key in keys.JUDGED_PLACES:
+            keys.register(self.blackboard, key)
         keys.register(self.blackboard, keys.VLM_SIGHTING)
         keys.register(self.blackboard, keys.LOCAL_SEARCH)
         keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
@@ -125,7 +126,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         return None if point is None else (float(point[0]), float(point[1]), float(point[2]))
 
     def _new_candidate(self, detections: Sequence[Detection], observation: Observation) -> Candidate:
-        rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
+        rejected = keys.read_judged_places(self.blackboard)
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         local = keys.read(self.blackboard, keys.LOCAL_SEARCH)
         need_sighting = self.require_sighting and local is None
@@ -174,7 +175,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.SUCCESS
         self._last_frame = observation.stamp
         detections = keys.read(self.blackboard, keys.DETECTIONS, ())
-        rejected = keys.read(self.blackboard, keys.REJECTED_POINTS, ())
+        rejected = keys.read_judged_places(self.blackboard)
         if self.tracker.active and near_any(self._world_point, rejected, self.exclusion_radius_m):
             self.tracker.reset()  # the VLM rejected what we were tracking
         measurement, point = self._measurement(detections, observation)

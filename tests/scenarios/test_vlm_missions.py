@@ -174,13 +174,13 @@ def test_a_sighting_the_detector_cannot_judge_is_approached_then_rejected(patter
             closest.append(robot.pose().distance_to(red.x, red.y))
 
         result = run_tree(root, robot, time_limit_s=110.0, on_tick=on_tick)
-        rejected = py_trees.blackboard.Blackboard.storage["/rejected_points"]
+        rejected = py_trees.blackboard.Blackboard.storage["/empty_sightings"]
         approachers = [n for n in root.iterate() if isinstance(n, ApproachSighting)]
         assert result.status != py_trees.common.Status.SUCCESS
         assert robot.last_command.is_zero()
     # It drove towards the VLM's sighting (it did not wait, facing it, from afar) ...
     assert min(closest) < 0.5 * start and min(closest) < 2.5
-    # ... and, with nothing the detector could judge there, rejected that place for the mission.
+    # ... and, with nothing the detector could judge there, gave that place up for the mission.
     assert any(distance(p, red) < 0.8 for p in rejected), rejected
     assert any(distance(p, red) < 0.8 for n in approachers for p in n.rejected_places)
 

@@ -1,0 +1,55 @@
+"""Each blackboard key has exactly the one writer ``behaviours.keys`` declares for it.
+
+Why: the blackboard is the only channel between leaves, and a key with two writers makes the
+data flow depend on tick order. The check reads what every leaf of every built tree actually
+registered with py_trees (a client's ``writes``), so it cannot drift from the code.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import py_trees
+import pytest
+
+from behaviours import keys
+from trees.missions import find_object
+from trees.patterns import PATTERNS, build_pattern
+
+from tests.test_patterns import BlindRobot, Detector
+
+
+def _writers(*roots: py_trees.behaviour.Behaviour) -> dict[str, set[str]]:
+    found: dict[str, set[str]] = defaultdict(set)
+    for root in roots:
+        for node in root.iterate():
+            for client in vars(node).values():
+                if isinstance(client, py_trees.blackboard.Client):
+                    for name in client.write | client.exclusive:
+                        found[name].add(type(node).__name__)
+    return found
+
+
+@pytest.fixture(scope="module")
+def every_tree(tmp_path_factory) -> list[py_trees.behaviour.Behaviour]:
+    trees = [build_pattern(p, BlindRobot(), Detector(), object(), "red ball", "sports ball", [(1.0, 0.0)]).root
+             for p in PATTERNS]
+    trees.append(find_object(BlindRobot(), Detector(), query="red ball", vlm=object(),
+                             memory=tmp_path_factory.mktemp("m") / "memory.db").root)
+    trees.append(find_object(BlindRobot(), Detector()).root)
+    return trees
+
+
+def test_every_written_key_is_declared_with_that_writer(every_tree):
+    declared = {key.name: key.writer for key in keys.ALL_KEYS}
+    writers = _writers(*every_tree)
+    assert writers, "no leaf registered a write: the check reads nothing"
+    undeclared = sorted(set(writers) - set(declared))
+    assert not undeclared, f"written but not declared in behaviours.keys: {undeclared}"
+    wrong = {name: sorted(classes) for name, classes in writers.items() if classes != {declared[name]}}
+    assert not wrong, f"keys written by other classes than their one declared writer: {wrong}"
+
+
+def test_every_declared_writer_is_one_class():
+    for key in keys.ALL_KEYS:
+        assert key.writer.isidentifier(), f"{key.name} declares {key.writer!r}: one class writes a key"
