@@ -136,13 +136,13 @@ def test_max_worlds_keeps_the_first_worlds_of_each_item_in_proportion():
         generalise.with_overrides(max_worlds=0)
 
 
-def test_the_readme_suite_example_parses(tmp_path):
+def test_the_documented_suite_example_parses(tmp_path):
     import re
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    text = (Path(__file__).resolve().parent.parent / "docs" / "evaluation.md").read_text()
     block = re.search(r"```yaml\n(name: mine\n.*?)```", text, re.S)
-    assert block, "README lost its suite example"
+    assert block, "docs/evaluation.md lost its suite example"
     (tmp_path / "my_world.yaml").write_text(yaml.safe_dump({"name": "my_world", "objects": []}))
     suite = suite_from_dict(yaml.safe_load(block.group(1)), base=tmp_path)
     assert len(suite.worlds) == 52 and len(suite.episodes()) == 52 * 2 * 2
