@@ -2,6 +2,6 @@
 
 Thin by design: leaves read and write the blackboard (keys declared in ``behaviours.keys``)
 and call ``perception`` and its pure control laws. They talk to the robot only through the
-``behaviours.robot.Robot`` protocol and never import the simulator, so the same leaves run
+``robot_api.robot.Robot`` protocol and never import the simulator, so the same leaves run
 on a real robot.
 """

@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.control import DetourRule, DetourState, detour_step
 from perception.types import CameraIntrinsics, Observation, Pose2D, Twist
 

@@ -11,7 +11,7 @@ import math
 
 import py_trees
 
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.params import require_positive_finite
 
 

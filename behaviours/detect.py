@@ -13,21 +13,39 @@ the error, which ends the run as an error rather than a mission outcome.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Optional
 
 import py_trees
 
 from behaviours import keys
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.detector import Detector
 from perception.params import require_count, require_positive
+
+
+@dataclass(frozen=True)
+class DetectorHealth:
+    """How the detector has fared this run: what a driver needs to end a run it cannot go on with.
+
+    Attributes:
+        errors: frames on which the detector raised.
+        consecutive: of those, how many in a row up to now.
+        first_error: the first error's message (None: none yet).
+        failed: the detector raised on too many frames in a row: the run cannot go on.
+    """
+
+    errors: int = 0
+    consecutive: int = 0
+    first_error: Optional[str] = None
+    failed: bool = False
 
 
 class Detect(py_trees.behaviour.Behaviour):
     """Runs ``detector`` on a fresh observation every ``1 / rate_hz`` robot seconds.
 
     Blackboard:
-        writes ``/observation``, ``/detections``, ``/detector_calls``.
+        writes ``/observation``, ``/detections``, ``/detector_calls``, ``/detector_health``.
 
     Parameters:
         robot: the robot (its clock and camera).
@@ -64,7 +82,7 @@ class Detect(py_trees.behaviour.Behaviour):
         self.monitor = None
         self._last = -float("inf")
         self.blackboard = self.attach_blackboard_client(name=name)
-        for key in (keys.OBSERVATION, keys.DETECTIONS, keys.DETECTOR_CALLS):
+        for key in (keys.OBSERVATION, keys.DETECTIONS, keys.DETECTOR_CALLS, keys.DETECTOR_HEALTH):
             keys.register(self.blackboard, key, write=True)
 
     @property
@@ -80,6 +98,11 @@ class Detect(py_trees.behaviour.Behaviour):
         self.monitor = kwargs.get("monitor", self.monitor)
         self.blackboard.set(keys.DETECTIONS.name, (), overwrite=True)
         self.blackboard.set(keys.DETECTOR_CALLS.name, 0, overwrite=True)
+        self._publish_health()
+
+    def _publish_health(self) -> None:
+        self.blackboard.set(keys.DETECTOR_HEALTH.name, DetectorHealth(self.errors, self.consecutive_errors,
+                                                                      self.first_error, self.failed), overwrite=True)
 
     def update(self) -> py_trees.common.Status:
         now = self.robot.now()
@@ -103,10 +126,13 @@ class Detect(py_trees.behaviour.Behaviour):
             if self.first_error is None:
                 self.first_error = message
             self.feedback_message = f"detector error ({self.consecutive_errors} in a row): {message}"
+            self._publish_health()
             return py_trees.common.Status.FAILURE if self.failed else py_trees.common.Status.SUCCESS
         if self.monitor is not None:
             self.monitor.record("detector", (time.perf_counter() - start) * 1e3)
-        self.consecutive_errors = 0
+        if self.consecutive_errors:
+            self.consecutive_errors = 0
+            self._publish_health()
         self.calls += 1
         self.blackboard.set(keys.OBSERVATION.name, observation, overwrite=True)
         self.blackboard.set(keys.DETECTIONS.name, tuple(detections), overwrite=True)

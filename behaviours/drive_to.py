@@ -20,8 +20,8 @@ import py_trees
 
 from behaviours import keys
 from behaviours.avoidance import Detour
-from behaviours.mux import command_out
-from behaviours.robot import Robot
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 from perception.control import drive_to_point
 from perception.params import require_non_negative, require_positive, require_positive_finite
 from perception.types import Pose2D, Twist

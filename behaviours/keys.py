@@ -32,6 +32,9 @@ OBSERVATION = Key("/observation", "perception.types.Observation", "Detect",
 DETECTIONS = Key("/detections", "tuple[perception.types.Detection, ...]", "Detect",
                  "detections in /observation, all classes")
 DETECTOR_CALLS = Key("/detector_calls", "int", "Detect", "how many frames were run through the detector")
+DETECTOR_HEALTH = Key("/detector_health", "behaviours.detect.DetectorHealth", "Detect",
+                      "frames on which the detector raised, how many in a row now, the first message, and "
+                      "whether the run cannot go on")
 TARGET_TRACK = Key("/target_track", "perception.types.TargetTrack | None", "SelectTarget",
                    "the Kalman-smoothed target, None when no target is tracked")
 VANTAGE = Key("/vantage", "behaviours.vantage.VantageGoal | None", "NextVantage",
@@ -54,6 +57,10 @@ MEMORY_HIT = Key("/memory_hit", "perception.memory.MemoryHit | None", "Recall",
                  "the remembered sighting the mission went back to (None: memory had nothing)")
 GOAL_POINT = Key("/goal_point", "tuple[float, float] | None", "Recall",
                  "world point the memory mission drives to (DriveTo): where the recalled object was")
+MEMORY_MARKED_STALE = Key("/memory_marked_stale", "tuple[int, ...]", "MarkStale",
+                          "ids of remembered sightings found gone and marked stale this mission")
+MEMORY_REMEMBERED = Key("/memory_remembered", "tuple[perception.memory.MemoryRecord, ...]", "Remember",
+                        "the observations this mission wrote to memory")
 LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | None", "LocalSearchFirst",
                    "while a memory-first mission searches at the recalled place: that place and how near it a "
                    "candidate must be (None otherwise)")
@@ -61,9 +68,9 @@ LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | N
 #: The places a mission never goes back to: candidates the VLM rejected, sightings found empty.
 JUDGED_PLACES: tuple[Key, ...] = (REJECTED_POINTS, EMPTY_SIGHTINGS)
 
-ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, TARGET_TRACK, VANTAGE, VANTAGES_LEFT,
+ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_HEALTH, TARGET_TRACK, VANTAGE, VANTAGES_LEFT,
                              VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS, MISSION_PHASE,
-                             MEMORY_HIT, GOAL_POINT, LOCAL_SEARCH)
+                             MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, LOCAL_SEARCH)
 
 
 def register(client, key: Key, write: bool = False) -> None:
@@ -94,3 +101,30 @@ def read(client, key: Key, default=None):
 def read_judged_places(client) -> tuple[tuple[float, float, float], ...]:
     """Every place in :data:`JUDGED_PLACES`, read through ``client`` (registered for both keys)."""
     return tuple(read(client, REJECTED_POINTS, ())) + tuple(read(client, EMPTY_SIGHTINGS, ()))
+
+
+_OUTSIDE_READER = None
+
+
+def peek(key: Key, default=None):
+    """Reads ``key`` from outside the tree (a report, the text view, a recorder, a picture).
+
+    Through one py_trees client with read access to every declared key, never py_trees'
+    global storage: what outside code may see is exactly what :data:`ALL_KEYS` declares.
+    """
+    global _OUTSIDE_READER
+    if _OUTSIDE_READER is None:
+        import py_trees
+
+        reader = py_trees.blackboard.Client(name="outside the tree")
+        for declared in ALL_KEYS:
+            register(reader, declared)
+        _OUTSIDE_READER = reader
+    return read(_OUTSIDE_READER, key, default)
+
+
+def clear() -> None:
+    """Forgets every value on the blackboard: a new run starts with nothing left by the last one."""
+    import py_trees
+
+    py_trees.blackboard.Blackboard.storage.clear()

@@ -18,7 +18,7 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.select_target import near_any
 from perception.geometry import box_grounding, box_to_world
 from perception.params import require_positive_finite

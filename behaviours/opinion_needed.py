@@ -11,7 +11,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.opinions import OpinionLedger, decide
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.subject import NoSubject, current_subject
 
 

@@ -18,7 +18,7 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.memory import MemoryFileError, MemoryHit, MemoryWriteError, SpatialMemory
 
 
@@ -79,7 +79,8 @@ class MarkStale(py_trees.behaviour.Behaviour):
     """Marks the recalled sighting stale: the robot looked there and the object was not found.
 
     Blackboard:
-        reads ``/memory_hit``, ``/rejected_points`` and ``/empty_sightings``.
+        reads ``/memory_hit``, ``/rejected_points`` and ``/empty_sightings``; writes
+        ``/memory_marked_stale``.
 
     Parameters:
         memory: the spatial memory.
@@ -102,6 +103,10 @@ class MarkStale(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.MEMORY_HIT)
         for key in keys.JUDGED_PLACES:
             keys.register(self.blackboard, key)
+        keys.register(self.blackboard, keys.MEMORY_MARKED_STALE, write=True)
+
+    def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.MEMORY_MARKED_STALE.name, (), overwrite=True)
 
     def update(self) -> py_trees.common.Status:
         hit: Optional[MemoryHit] = keys.read(self.blackboard, keys.MEMORY_HIT)
@@ -119,5 +124,6 @@ class MarkStale(py_trees.behaviour.Behaviour):
             self.feedback_message = f"not there, but could not mark it stale: {error}"
             return py_trees.common.Status.SUCCESS
         self.marked.append(hit.observation.id)
+        self.blackboard.set(keys.MEMORY_MARKED_STALE.name, tuple(self.marked), overwrite=True)
         self.feedback_message = f"not at ({x:+.2f}, {y:+.2f}) any more: marked stale"
         return py_trees.common.Status.SUCCESS

@@ -12,7 +12,7 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.memory import MemoryRecord, MemoryWriteError, SpatialMemory
 from perception.types import Verdict
 
@@ -21,7 +21,7 @@ class Remember(py_trees.behaviour.Behaviour):
     """Stores the verified target as an observation.
 
     Blackboard:
-        reads ``/verdict`` and ``/verified_points``.
+        reads ``/verdict`` and ``/verified_points``; writes ``/memory_remembered``.
 
     Parameters:
         memory: the spatial memory.
@@ -48,6 +48,10 @@ class Remember(py_trees.behaviour.Behaviour):
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.VERDICT)
         keys.register(self.blackboard, keys.VERIFIED_POINTS)
+        keys.register(self.blackboard, keys.MEMORY_REMEMBERED, write=True)
+
+    def setup(self, **kwargs) -> None:
+        self.blackboard.set(keys.MEMORY_REMEMBERED.name, (), overwrite=True)
 
     def update(self) -> py_trees.common.Status:
         verdict: Optional[Verdict] = keys.read(self.blackboard, keys.VERDICT)
@@ -66,5 +70,6 @@ class Remember(py_trees.behaviour.Behaviour):
             self.feedback_message = f"found, but not remembered: {error}"
             return py_trees.common.Status.SUCCESS
         self.stored.append(observation)
+        self.blackboard.set(keys.MEMORY_REMEMBERED.name, tuple(self.stored), overwrite=True)
         self.feedback_message = f"remembered {self.description!r} at ({point[0]:+.2f}, {point[1]:+.2f})"
         return py_trees.common.Status.SUCCESS

@@ -12,8 +12,8 @@ from typing import Callable, Union
 
 import py_trees
 
-from behaviours.mux import command_out
-from behaviours.robot import Robot
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 from perception.params import require_positive_finite
 from perception.types import Twist, wrap_angle
 

@@ -22,8 +22,8 @@ import py_trees
 
 from behaviours import keys
 from behaviours.avoidance import Detour
-from behaviours.mux import command_out
-from behaviours.robot import Robot
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 from perception.control import ServoError, ServoGains, pd_law, servo_error
 from perception.latency import timed
 from perception.params import require_positive_finite

@@ -12,7 +12,7 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.params import require_positive_finite
 from perception.types import TargetTrack
 

@@ -22,7 +22,7 @@ from typing import Optional, Sequence
 import py_trees
 
 from behaviours import keys
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.types import Pose2D
 
 

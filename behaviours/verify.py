@@ -22,7 +22,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.opinions import Opinion, OpinionLedger, Viewpoint, decide
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.select_target import near_any
 from behaviours.subject import SOURCES, Absence, NoSubject, current_subject
 from perception.types import Box, Verdict

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import py_trees
 
-from behaviours.mux import command_out
-from behaviours.robot import Robot
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 from perception.params import require_finite, require_non_negative
 from perception.types import Twist
 

@@ -93,7 +93,7 @@ def tick_overheads(scenario_name: str, seed: int = 0, times: TickTimes | None = 
     time (each leaf's ``update`` is then wrapped in a timer, which adds its own cost to the
     tick: the headline figures come from runs without it)."""
     from sim.episode import arena_vantage_points
-    from sim.runner import run_tree
+    from trees.driver import run_tree
     from trees.missions import find_object
 
     scenario = get_scenario(scenario_name)

@@ -18,7 +18,7 @@ import sys
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 from perception.llm_tools import OpenAILlmSettings, OpenAIToolsBackend, ToolCallClient, ToolVerdict
-from sim.runner import trace_poses
+from trees.driver import trace_poses
 from sim.watch import tree_watcher
 
 #: The commands of ``treehound ask --table``; the last two must never move the robot.

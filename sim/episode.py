@@ -15,17 +15,18 @@ from typing import Any, Callable, Mapping, Optional
 import numpy as np
 import py_trees
 
-from behaviours.mux import VelocityMux
+from robot_api.mux import VelocityMux
 from perception.latency import LatencyMonitor
 from perception.memory import SpatialMemory
 from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, load_detector
 from perception.vlm import Vlm
 from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
 from sim.robot import SimRobot
-from sim.runner import RunResult, ScriptedInputs, run_tree, summarise
+from sim.runner import ScriptedInputs, summarise
 from sim.sim_vlm import SimulatedVlm
 from sim.scenarios import Scenario, get_scenario
 from sim.truth_detector import GroundTruthDetector
+from trees.driver import RunResult, run_tree
 from trees.loader import DEFAULT_TREE, load_mission
 from trees.mission import Mission
 from trees.search import vantage_ring
@@ -53,27 +54,6 @@ class Episode:
     summary: dict
     vlm: Optional[Vlm] = None
     mission: Optional[Mission] = None  # the tree factory's mission (pattern, phases, command), around root
-
-
-def memory_summary(root: py_trees.behaviour.Behaviour) -> dict:
-    """What a memory-first mission did with its memory: recalled, marked stale, remembered."""
-    from behaviours import keys
-    from behaviours.recall import MarkStale, Recall
-    from behaviours.remember import Remember
-
-    summary: dict = {"memory_recalled": None, "memory_marked_stale": [], "memory_remembered": []}
-    for node in root.iterate():
-        if isinstance(node, Recall):
-            hit = py_trees.blackboard.Blackboard.storage.get(keys.MEMORY_HIT.name)
-            summary["memory_recalled"] = None if hit is None else {
-                "id": hit.observation.id, "description": hit.observation.description,
-                "position": [round(v, 3) for v in hit.observation.position], "similarity": round(hit.similarity, 3)}
-        elif isinstance(node, MarkStale):
-            summary["memory_marked_stale"] = list(node.marked)
-        elif isinstance(node, Remember):
-            summary["memory_remembered"] = [{"id": o.id, "position": [round(v, 3) for v in o.position]}
-                                            for o in node.stored]
-    return summary
 
 
 def arena_vantage_points(scenario: Scenario, count: int = 6, fraction: float = 0.3) -> list[tuple[float, float]]:
@@ -232,7 +212,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         mission.mux = mux  # the text view shows its active source
         result = run_tree(root, mux, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick,
                           monitor=monitor, inputs=ScriptedInputs(scenario.teleop, scenario.estop))
-        summary = summarise(result, mux, scenario, monitor)
+        summary = summarise(result, mux, scenario, monitor, mission)
         summary.update({"tree": tree, "seed": seed, "detector": detector,
                         "pattern": mission.pattern,
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections,
@@ -241,7 +221,6 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         if vlm == "sim":
             summary.update({"vlm_profile": client.backend.profile, "vlm_family": client.backend.family})
         if store is not None:
-            summary.update(memory_summary(root))
             summary["memory_errors"] = store.write_errors[errors_before:]  # refused writes, never silent
         return Episode(scenario=scenario, robot=robot, mux=mux, root=root, result=result, summary=summary, vlm=client,
                        mission=mission)

@@ -11,10 +11,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import py_trees
 
 from behaviours import keys
-from sim.runner import trace_poses
+from trees.driver import trace_poses
 
 
 def save_pictures(episode, out: Path, scale: int = 60) -> list[Path]:
@@ -62,8 +61,7 @@ def save_pictures(episode, out: Path, scale: int = 60) -> list[Path]:
     cv2.imwrite(str(files[0]), img)
 
     frame = cv2.cvtColor(episode.robot.observe().rgb, cv2.COLOR_RGB2BGR).copy()
-    storage = py_trees.blackboard.Blackboard.storage
-    for det in storage.get(keys.DETECTIONS.name, ()):
+    for det in keys.peek(keys.DETECTIONS, ()):
         b = det.box
         cv2.rectangle(frame, (int(b.x1), int(b.y1)), (int(b.x2), int(b.y2)), (0, 220, 220), 1)
         cv2.putText(frame, f"{det.label} {det.score:.2f}", (int(b.x1), max(10, int(b.y1) - 3)),

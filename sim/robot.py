@@ -1,6 +1,6 @@
 """SimRobot: a velocity-controlled mobile base with a forward RGB-D camera, in MuJoCo (SIMULATION).
 
-Why: it satisfies ``behaviours.robot.Robot`` structurally (``now``, ``observe``, ``command``,
+Why: it satisfies ``robot_api.robot.Robot`` structurally (``now``, ``observe``, ``command``,
 ``pose``) so a mission tree runs against it exactly as against a real base, and it adds the
 ground truth a scenario test needs (object positions, the robot's true velocity, counts of
 rendered frames).

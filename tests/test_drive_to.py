@@ -14,7 +14,7 @@ from behaviours.vantage import NextVantage, VantageBook, VantageGoal, VantageVis
 from perception.control import DetourState, drive_to_point
 from perception.types import Pose2D, Twist, VlmSighting
 from sim.robot import SimRobot
-from sim.runner import run_tree
+from trees.driver import run_tree
 from sim.scenarios import get_scenario
 
 S = py_trees.common.Status

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from behaviours.mux import DEFAULT_TIMEOUT_S, MuxLock, MuxSource, VelocityMux
-from behaviours.robot import Robot
+from robot_api.mux import DEFAULT_TIMEOUT_S, MuxLock, MuxSource, VelocityMux
+from robot_api.robot import Robot
 from perception.types import Pose2D, Twist
 
 

@@ -14,13 +14,13 @@ from pathlib import Path
 
 import pytest
 
-from behaviours.mux import CommandSource, VelocityMux, command_out
+from robot_api.mux import CommandSource, VelocityMux, command_out
 from perception.types import Observation, Pose2D, Twist
 from trees.mission import Mission
 
 ROOT = Path(__file__).resolve().parents[1]
 ROOMS = ("behaviours", "trees", "sim", "perception")
-THE_MUX = Path("behaviours/mux.py")
+THE_MUX = Path("robot_api/mux.py")
 
 
 def command_calls(source: str) -> list[int]:

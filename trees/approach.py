@@ -13,7 +13,7 @@ import py_trees
 
 from behaviours.have_target import HaveTarget
 from behaviours.target_close import TargetClose
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.servo import ServoToTarget
 from behaviours.stop import Stop
 from perception.control import ServoGains

@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 import py_trees
 
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.stop import Stop
 from behaviours.wait import SimWait
 from perception.detector import Detector

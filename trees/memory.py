@@ -43,7 +43,7 @@ from behaviours.drive_to import DriveTo
 from behaviours.local_search_first import LocalSearchFirst
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.searching_locally import SearchingLocally
 from behaviours.wait import SimWait
 

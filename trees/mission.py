@@ -17,6 +17,7 @@ from typing import Any, Mapping, Optional, Sequence, Union
 
 import py_trees
 
+from behaviours import keys
 from behaviours.phase import MissionPhases, Phase
 
 #: The pattern name of a tree that did not say what it is (a user's function returning a root).
@@ -62,6 +63,11 @@ class Mission:
             raise TypeError(f"a Mission's root must be a py_trees behaviour, got {type(self.root).__name__}")
         _BY_ROOT[self.root] = weakref.ref(self)
 
+    def report(self) -> dict:
+        """What the tree did, read from the blackboard's declared keys (see :func:`tree_report`);
+        with memory, what it recalled, marked stale and remembered."""
+        return tree_report(with_memory=self.memory is not None)
+
     def with_root(self, root: py_trees.behaviour.Behaviour, pattern: Optional[str] = None) -> "Mission":
         """The same mission under a new root (e.g. wrapped in a budget), optionally renamed."""
         return Mission(root=root, pattern=self.pattern if pattern is None else pattern, phases=self.phases,
@@ -87,3 +93,28 @@ def as_mission(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> Mission:
 def root_of(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> py_trees.behaviour.Behaviour:
     """The behaviour to tick: a Mission's root, or ``tree`` itself."""
     return tree.root if isinstance(tree, Mission) else tree
+
+
+def tree_report(with_memory: bool = False) -> dict:
+    """What the tree that ran last did, from the blackboard's declared keys alone.
+
+    Why not from the leaves: an application that reads leaf attributes must know which leaf
+    classes a tree holds; the keys are the tree's published contract (``behaviours.keys``).
+
+    Args:
+        with_memory: add ``memory_recalled`` (the recalled sighting, or None),
+            ``memory_marked_stale`` (ids) and ``memory_remembered`` (ids and positions).
+
+    Returns:
+        ``detector_calls``, and the memory fields when asked.
+    """
+    report: dict = {"detector_calls": int(keys.peek(keys.DETECTOR_CALLS, 0))}
+    if with_memory:
+        hit = keys.peek(keys.MEMORY_HIT)
+        report["memory_recalled"] = None if hit is None else {
+            "id": hit.observation.id, "description": hit.observation.description,
+            "position": [round(v, 3) for v in hit.observation.position], "similarity": round(hit.similarity, 3)}
+        report["memory_marked_stale"] = list(keys.peek(keys.MEMORY_MARKED_STALE, ()))
+        report["memory_remembered"] = [{"id": o.id, "position": [round(v, 3) for v in o.position]}
+                                       for o in keys.peek(keys.MEMORY_REMEMBERED, ())]
+    return report

@@ -16,7 +16,7 @@ import py_trees
 
 from behaviours.decorators import SimTimeout
 from behaviours.detect import Detect
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.select_target import SelectTarget
 from perception.detector import Detector
 from perception.vlm import Vlm

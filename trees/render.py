@@ -71,22 +71,33 @@ def _format(value: Any) -> str:
         return f"frame t={value.stamp:.1f}s"
     if isinstance(value, tuple) and len(value) == 2 and isinstance(value[0], int) and isinstance(value[1], tuple):
         return f"#{value[0]} ({value[1][0]:+.1f}, {value[1][1]:+.1f})"
+    if hasattr(value, "consecutive") and hasattr(value, "first_error"):
+        if not value.errors:
+            return "ok"
+        return f"{value.errors} error(s), {value.consecutive} in a row; first: {value.first_error}"
+    if isinstance(value, tuple) and value and all(hasattr(o, "id") and hasattr(o, "position") for o in value):
+        return ", ".join(f"#{o.id} ({o.position[0]:+.2f}, {o.position[1]:+.2f})" for o in value)
+    if isinstance(value, tuple) and value and all(isinstance(i, int) for i in value):
+        return ", ".join(f"#{i}" for i in value)
     if isinstance(value, tuple) and all(isinstance(p, tuple) and len(p) == 3 for p in value):
         return ", ".join(f"({p[0]:+.2f}, {p[1]:+.2f})" for p in value) if value else "none"
     return str(value)
 
 
+_UNSET = object()
+
+
 def blackboard_values(declared: Iterable[keys.Key] = keys.ALL_KEYS) -> dict[str, str]:
     """The declared keys' current values, formatted (keys not yet written are left out)."""
-    storage = py_trees.blackboard.Blackboard.storage
-    return {key.name: _format(storage[key.name]) for key in declared if key.name in storage}
+    values = ((key, keys.peek(key, _UNSET)) for key in declared)
+    return {key.name: _format(value) for key, value in values if value is not _UNSET}
 
 
 def mux_line(mux: Any) -> str:
     """The mux's state in one line: the active source, the live ones, the engaged locks.
 
     Args:
-        mux: a :class:`behaviours.mux.VelocityMux` (anything with its ``status()``).
+        mux: a :class:`robot_api.mux.VelocityMux` (anything with its ``status()``).
     """
     status = mux.status()
     vx, wz = status["output"]

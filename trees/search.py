@@ -13,7 +13,7 @@ from typing import Callable, Optional, Sequence, Union
 import py_trees
 
 from behaviours.have_target import HaveTarget
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.scan import Scan
 from behaviours import keys
 from behaviours.drive_to import DriveTo

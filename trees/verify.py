@@ -25,7 +25,7 @@ import py_trees
 from behaviours.back_off import BackOff
 from behaviours.opinion_needed import OpinionNeeded
 from behaviours.opinions import OpinionLedger
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from behaviours.stop import Stop
 from behaviours.target_close import TargetClose
 from behaviours.target_large_enough import TargetLargeEnough

@@ -153,7 +153,7 @@ class Recording:
 
 
 def trace_from(recording: Recording) -> list[str]:
-    """The run's trace rebuilt from the tree channel (header line included), as ``sim.runner`` wrote it."""
+    """The run's trace rebuilt from the tree channel (header line included), as ``trees.driver`` wrote it."""
     shape, ticks = recording.require_tree()
     return ["# " + shape["names"]] + [record.data["line"] for record in ticks]
 

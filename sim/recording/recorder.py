@@ -211,7 +211,7 @@ class Recorder:
 
         Args:
             robot: the :class:`sim.robot.SimRobot`.
-            mux: the :class:`behaviours.mux.VelocityMux` in front of it.
+            mux: the :class:`robot_api.mux.VelocityMux` in front of it.
             vlm: the :class:`perception.vlm.Vlm` client (its ``observer`` is set here).
             metadata: written as the file's ``treehound.run`` metadata record (values as text).
         """
@@ -286,7 +286,7 @@ class Recorder:
         self._guard(lambda: self._record_tick(tick, root))
 
     def _record_tick(self, tick: int, root: py_trees.behaviour.Behaviour) -> None:
-        from sim.runner import trace_line
+        from trees.driver import trace_line
         from sim.watch import robot_lines
         from trees.render import blackboard_values, mission_phase
 
@@ -297,8 +297,7 @@ class Recorder:
             self.tree_structure.log(json.dumps({"names": " ".join(n.name for n in root.iterate()),
                                                 "root": structure(root)}), log_time=ns)
         self.ticks += 1
-        storage = py_trees.blackboard.Blackboard.storage
-        machine_phase = storage.get(keys.MISSION_PHASE.name)
+        machine_phase = keys.peek(keys.MISSION_PHASE)
         if machine_phase is not None and root.status == py_trees.common.Status.RUNNING:
             phase = f"{machine_phase} (state machine)"
         else:
@@ -383,11 +382,10 @@ class Recorder:
 
     def _annotations(self, now: float) -> fxm.ImageAnnotations:
         """The detector's boxes of this frame (when it ran on it) and the VLM's recent boxes."""
-        storage = py_trees.blackboard.Blackboard.storage
-        observation = storage.get(keys.OBSERVATION.name)
+        observation = keys.peek(keys.OBSERVATION)
         boxes: list[tuple[str, float, str, tuple[float, float, float, float]]] = []
         if observation is not None and abs(observation.stamp - now) < 1e-9:
-            for det in storage.get(keys.DETECTIONS.name) or ():
+            for det in keys.peek(keys.DETECTIONS) or ():
                 boxes.append((det.label, float(det.score), det.source or "detector",
                               (det.box.x1, det.box.y1, det.box.x2, det.box.y2)))
         self._vlm_boxes = [b for b in self._vlm_boxes if now - b[0] <= VLM_BOX_HOLD_S]

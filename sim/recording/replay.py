@@ -12,8 +12,7 @@ from __future__ import annotations
 import hashlib
 from typing import Any, Iterator, Optional
 
-import py_trees
-
+from behaviours import keys
 from sim.recording.reader import Recording, Record, trace_from
 from sim.recording.tree_state import apply_tick, rebuild
 
@@ -51,11 +50,10 @@ def render_ticks(recording: Recording, every: int = 0, at: Optional[float] = Non
     shape, ticks = recording.require_tree()
     scenario = recording.run_metadata().get("scenario", "?")
     root = rebuild(shape["root"])
-    storage = py_trees.blackboard.Blackboard.storage
     for record in select_ticks(ticks, every, at):
         data = record.data
         apply_tick(root, data["statuses"], data["feedback"])
-        storage.clear()  # the recorded values stand in for the blackboard
+        keys.clear()  # the recorded values stand in for the blackboard
         extra: dict[str, Any] = dict(data["blackboard"])
         extra.update(data["extra"])
         yield render_status(root, header=tick_header(data["tick"], data["t"], scenario), extra=extra,

@@ -14,7 +14,7 @@ import math
 import pytest
 
 from sim.episode import run_episode
-from sim.runner import trace_sources
+from trees.driver import trace_sources
 from sim.scenarios import ScenarioError, scenario_definition, scenario_from_dict
 from trees.mission import as_mission
 

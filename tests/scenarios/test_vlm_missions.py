@@ -17,7 +17,7 @@ from behaviours.opinions import Opinion, OpinionLedger, Viewpoint, decide, disti
 from behaviours.verify import VerifyTarget
 from sim.episode import arena_vantage_points, make_vlm, run_episode
 from sim.robot import SimRobot
-from sim.runner import run_tree
+from trees.driver import run_tree
 from sim.scenarios import get_scenario
 from tests.scenarios.test_find_ball import assert_stopped_where_the_servo_stops
 from trees.patterns import build_pattern

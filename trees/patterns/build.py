@@ -14,7 +14,7 @@ import py_trees
 
 from behaviours.decorators import SimTimeout
 from behaviours.opinions import OpinionLedger
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.detector import Detector
 from perception.vlm import Vlm
 from trees.composition import PatternRun, beside_perception, continuous

@@ -15,7 +15,7 @@ from behaviours.have_target import HaveTarget
 from behaviours.approach_sighting import ApproachSighting
 from behaviours.have_sighting import HaveSighting
 from behaviours.phase import Phase
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from trees.approach import approach
 from trees.patterns.context import ExploreWrapper, PatternContext, PatternTree
 from trees.search import scan_and_move

@@ -14,7 +14,7 @@ import py_trees
 
 from behaviours.opinions import OpinionLedger
 from behaviours.phase import MissionPhases, Phase
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.control import ServoGains
 from perception.detector import Detector
 from perception.vlm import Vlm

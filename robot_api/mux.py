@@ -17,7 +17,7 @@ publishing, and locks (an e-stop) silence inputs. Differences from twist_mux, on
   twist is at most ``timeout_s`` (default 0.5 s) old in robot time, so simulated runs are
   deterministic and a paused simulation pauses the timeouts.
 
-The mux wraps any object satisfying :class:`behaviours.robot.Robot` and satisfies it too:
+The mux wraps any object satisfying :class:`robot_api.robot.Robot` and satisfies it too:
 ``now``, ``observe`` and ``pose`` pass through, and its own ``command(twist)`` publishes to
 the ``mission`` source (so code written against a bare robot still goes through it). Other
 attributes of the wrapped robot (``step``, ``last_command``, ...) are reached through the
@@ -39,7 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
-from behaviours.robot import Robot
+from robot_api.robot import Robot
 from perception.params import require_finite, require_non_negative
 from perception.types import Observation, Pose2D, Twist
 
@@ -107,7 +107,7 @@ class VelocityMux:
     """Priorities, robot-clock timeouts and locks between command sources and one robot.
 
     Args:
-        robot: the robot to drive (anything satisfying :class:`behaviours.robot.Robot`).
+        robot: the robot to drive (anything satisfying :class:`robot_api.robot.Robot`).
         sources: the inputs (names unique).
         locks: the locks (names unique).
         default_source: the source ``command(twist)`` publishes to.
