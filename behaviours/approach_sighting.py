@@ -17,7 +17,7 @@ import py_trees
 from behaviours import keys
 from behaviours.drive_to import PointDrive, PointDriving
 from robot_api.robot import Robot
-from behaviours.select_target import near_any
+from perception.geometry import near_any
 from perception.params import require_non_negative, require_positive_finite
 from perception.types import Twist, VlmSighting
 

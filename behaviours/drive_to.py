@@ -4,7 +4,7 @@ Why one leaf: exploring to a vantage point, going to a VLM sighting and going ba
 remembered place are the same job: a point on the blackboard, a pose controller towards it
 (``perception.control.drive_to_point``), the shared obstacle rule on the way
 (``perception.control.detour_step``, fed by the depth image through
-``behaviours.avoidance``), a stop distance, maybe a final turn to face it, and a robot-clock
+``perception.obstacles``), a stop distance, maybe a final turn to face it, and a robot-clock
 limit. What differs between them is parameters, not code, so they are parameters here.
 
 The goal is read every tick from a blackboard key: anything with a ``world_point``
@@ -19,7 +19,7 @@ from typing import Any, Optional
 import py_trees
 
 from behaviours import keys
-from behaviours.avoidance import Detour
+from perception.obstacles import Detour
 from robot_api.mux import command_out
 from robot_api.robot import Robot
 from perception.control import drive_to_point

@@ -6,7 +6,7 @@ pattern twice instead: first as a local search — only candidates near the plac
 recalled count, and exploring means going there and looking — within its own robot-clock
 budget; when that run fails (the object is not there) or its budget is spent, the pattern
 is stopped (its leaves stop the robot) and started again, in the same tick, as the plain
-search. The pattern's root starts each run afresh (``behaviours.run_state``); what is
+search. The pattern's root starts each run afresh (``trees.run_state``); what is
 searched, and where, is told to its leaves through ``/local_search``.
 """
 

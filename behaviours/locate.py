@@ -19,8 +19,7 @@ import py_trees
 
 from behaviours import keys
 from robot_api.robot import Robot
-from behaviours.select_target import near_any
-from perception.geometry import box_grounding, box_to_world
+from perception.geometry import box_grounding, box_to_world, near_any
 from perception.params import require_positive_finite
 from perception.types import Observation, VlmSighting
 from perception.vlm import PendingAnswer, Vlm

@@ -16,7 +16,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Optional
 
-from behaviours.select_target import near_any
+from perception.geometry import near_any
+
 
 
 @dataclass(frozen=True)

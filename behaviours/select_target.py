@@ -22,13 +22,12 @@ place, which stands in for a sighting: it ignores the other balls in view.
 
 from __future__ import annotations
 
-import math
 from typing import Optional, Sequence
 
 import py_trees
 
 from behaviours import keys
-from perception.geometry import box_to_world
+from perception.geometry import box_to_world, near_any
 from perception.latency import timed
 from perception.params import require_fraction, require_non_negative, require_positive_finite
 from perception.tracker import BoxTracker
@@ -45,13 +44,6 @@ def best_candidate(detections: Sequence[Detection], label: str, min_score: float
 
 #: A detection and its world point (None where the box has no valid depth), or ``(None, None)``.
 Candidate = tuple[Optional[Detection], Optional[tuple[float, float, float]]]
-
-
-def near_any(point: Optional[Sequence[float]], points: Sequence[Sequence[float]], radius_m: float) -> bool:
-    """Whether ``point`` lies within ``radius_m`` (planar) of any of ``points``."""
-    if point is None:
-        return False
-    return any(math.hypot(point[0] - p[0], point[1] - p[1]) <= radius_m for p in points)
 
 
 class SelectTarget(py_trees.behaviour.Behaviour):

@@ -21,7 +21,7 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from behaviours.avoidance import Detour
+from perception.obstacles import Detour
 from robot_api.mux import command_out
 from robot_api.robot import Robot
 from perception.control import ServoError, ServoGains, pd_law, servo_error

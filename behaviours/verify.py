@@ -23,8 +23,8 @@ import py_trees
 from behaviours import keys
 from behaviours.opinions import Opinion, OpinionLedger, Viewpoint, decide
 from robot_api.robot import Robot
-from behaviours.select_target import near_any
 from behaviours.subject import SOURCES, Absence, NoSubject, current_subject
+from perception.geometry import near_any
 from perception.types import Box, Verdict
 from perception.verdict import Judgement, judge_verify_answer
 from perception.vlm import PendingAnswer, Vlm

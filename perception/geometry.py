@@ -9,7 +9,7 @@ they can be checked against the simulator's ground truth without a tree or a mod
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -226,3 +226,10 @@ def box_grounding(depth: np.ndarray, box: Box, intrinsics: CameraIntrinsics, cam
         if side.size and np.mean(side > inner + min_step_m) < min_background_fraction:
             return False, "depth shows no object standing out of its surroundings in the box"
     return True, ""
+
+
+def near_any(point: Optional[Sequence[float]], points: Sequence[Sequence[float]], radius_m: float) -> bool:
+    """Whether ``point`` lies within ``radius_m`` (planar) of any of ``points``."""
+    if point is None:
+        return False
+    return any(math.hypot(point[0] - p[0], point[1] - p[1]) <= radius_m for p in points)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from behaviours.avoidance import Detour
+from perception.obstacles import Detour
 from perception.types import Twist
 
 

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from behaviours.avoidance import Detour, frame_obstacles
+from perception.obstacles import Detour, frame_obstacles
 from perception.geometry import corridor_clearance, depth_to_points
 from perception.types import Twist
 from sim.robot import SimRobot

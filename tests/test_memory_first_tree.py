@@ -18,7 +18,7 @@ from behaviours import keys
 from behaviours.local_search_first import LocalArea, LocalSearchFirst
 from behaviours.opinions import Opinion, OpinionLedger, Viewpoint
 from behaviours.phase import MissionPhases, Phase, Trigger
-from behaviours.run_state import RunScoped, start_run
+from trees.run_state import RunScoped, start_run
 from behaviours.select_target import SelectTarget
 from perception.types import Box, CameraIntrinsics, Detection, Observation, Pose3D
 from trees.composition import PatternRun, beside_perception, continuous

@@ -12,7 +12,7 @@ from typing import Sequence
 
 import py_trees
 
-from behaviours.run_state import RunScoped, start_run
+from trees.run_state import RunScoped, start_run
 
 
 def continuous(children: Sequence[py_trees.behaviour.Behaviour], name: str = "Perceive") -> py_trees.behaviour.Behaviour:
@@ -33,7 +33,7 @@ class PatternRun(py_trees.composites.Parallel):
 
     Why a node of its own: the parallel is the one place that knows when a run of the pattern
     begins (it is entered while not RUNNING), so it is where the run state of every leaf
-    under it and of what they share is reset (``behaviours.run_state``).
+    under it and of what they share is reset (``trees.run_state``).
 
     Args:
         name: the node's name (the pattern's).

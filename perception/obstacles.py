@@ -16,11 +16,10 @@ from __future__ import annotations
 
 import math
 import weakref
-from typing import Optional
+from typing import Optional, Protocol
 
 import numpy as np
 
-from robot_api.robot import Robot
 from perception.control import DetourRule, DetourState, detour_step
 from perception.types import CameraIntrinsics, Observation, Pose2D, Twist
 
@@ -114,6 +113,16 @@ def planar_clearance(obstacles: np.ndarray, x: float, y: float, yaw: float, half
     return clearance, (1.0 if left <= right else -1.0)
 
 
+class Sensing(Protocol):
+    """What :meth:`Detour.clearance` reads of a robot: its latest observation and its pose."""
+
+    def observe(self) -> Observation:
+        ...
+
+    def pose(self) -> Pose2D:
+        ...
+
+
 class Detour:
     """The obstacle rule of :func:`perception.control.detour_step`, with its small state, for one leaf.
 
@@ -156,7 +165,7 @@ class Detour:
         """Whether the rule is steering now (backing up, turning away, or on its detour)."""
         return self.state.engaged(now)
 
-    def clearance(self, robot: Robot, ignore_near: Optional[tuple[float, float]] = None,
+    def clearance(self, robot: Sensing, ignore_near: Optional[tuple[float, float]] = None,
                   ignore_radius_m: float = 0.35, pose: Optional[Pose2D] = None) -> tuple[float, float]:
         """Free distance ahead and the freer side, from the robot's current depth image.
 
