@@ -18,13 +18,11 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
 
 import cv2
 import foxglove
-import mujoco
 import numpy as np
 import py_trees
 from foxglove import channels as fxc
@@ -32,6 +30,7 @@ from foxglove import messages as fxm
 
 from behaviours import keys
 from sim.recording import topics
+from sim.recording.messages import answer_record, box_points, json_schema_channel, quaternion, stamp, world_scene, yaw_matrix
 from sim.recording.tree_state import feedback, statuses, structure
 
 #: JPEG quality of the camera channel: boxes and colours stay readable at a few MB per minute.
@@ -44,55 +43,12 @@ FLUSH_EVERY_S = 2.0
 VLM_BOX_HOLD_S = 2.0
 
 _MUJOCO_TO_OPTICAL = np.diag([1.0, -1.0, -1.0])
-_WORLD_PREFIXES = ("wall:", "obstacle:", "obj:")
 
 _log = logging.getLogger(__name__)
 
 
 class RecordingError(RuntimeError):
     """The recording could not be opened or written (the run itself is not affected)."""
-
-
-def json_schema_channel(topic: str, context: foxglove.Context, properties: Mapping[str, Any]) -> foxglove.Channel:
-    """A JSON channel whose schema is a JSON Schema named as in :data:`topics.SCHEMAS`."""
-    schema = {"type": "object", "properties": dict(properties)}
-    return foxglove.Channel(topic, schema=foxglove.Schema(name=topics.SCHEMAS[topic], encoding="jsonschema",
-                                                          data=json.dumps(schema).encode()),
-                            message_encoding="json", context=context)
-
-
-def stamp(seconds: float) -> fxm.Timestamp:
-    """A Foxglove timestamp of robot seconds."""
-    ns = topics.to_ns(seconds)
-    return fxm.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
-
-
-def quaternion(matrix: np.ndarray) -> fxm.Quaternion:
-    """A rotation matrix as a Foxglove quaternion."""
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(matrix, dtype=np.float64).reshape(9))
-    return fxm.Quaternion(x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0]))
-
-
-def yaw_matrix(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def box_points(x1: float, y1: float, x2: float, y2: float) -> list[fxm.Point2]:
-    """A box's corners, for a LINE_LOOP points annotation."""
-    return [fxm.Point2(x=x1, y=y1), fxm.Point2(x=x2, y=y1), fxm.Point2(x=x2, y=y2), fxm.Point2(x=x1, y=y2)]
-
-
-def answer_record(answer: Any) -> dict[str, Any]:
-    """A VLM answer (``LocateAnswer`` or ``VerifyAnswer``) as JSON: verdict, raw text, box."""
-    record: dict[str, Any] = {"accepted": not answer.rejected, "rejected": answer.rejected, "text": answer.text}
-    if hasattr(answer, "found"):
-        record.update(found=answer.found, label=answer.label,
-                      box=None if answer.box is None else [answer.box.x1, answer.box.y1, answer.box.x2, answer.box.y2])
-    else:
-        record.update(match=answer.match, confidence=answer.confidence, reason=answer.reason)
-    return record
 
 
 class ObservedToolsBackend:
@@ -406,43 +362,8 @@ class Recorder:
 
     def _write_scene(self) -> None:
         """The world's walls, crates and objects as a scene (geometry read from the MuJoCo model)."""
-        robot = self.robot
-        model, data = robot.model, robot.data
-        now = robot.now()
-        ts = stamp(now)
-        entities = []
-        for geom, name in enumerate(robot.geom_names):
-            if not name.startswith(_WORLD_PREFIXES):
-                continue
-            gtype, size = int(model.geom_type[geom]), np.asarray(model.geom_size[geom], dtype=float)
-            rgba = model.geom_rgba[geom]
-            pose = fxm.Pose(position=fxm.Vector3(x=float(data.geom_xpos[geom][0]), y=float(data.geom_xpos[geom][1]),
-                                                 z=float(data.geom_xpos[geom][2])),
-                            orientation=quaternion(np.asarray(data.geom_xmat[geom]).reshape(3, 3)))
-            color = fxm.Color(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
-            shapes: dict[str, list] = {}
-            if gtype == mujoco.mjtGeom.mjGEOM_BOX:
-                shapes["cubes"] = [fxm.CubePrimitive(pose=pose, size=fxm.Vector3(x=2 * size[0], y=2 * size[1],
-                                                                                  z=2 * size[2]), color=color)]
-            elif gtype in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_ELLIPSOID):
-                d = 2 * float(size[0])
-                shapes["spheres"] = [fxm.SpherePrimitive(pose=pose, size=fxm.Vector3(x=d, y=d, z=d), color=color)]
-            elif gtype in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
-                d, h = 2 * float(size[0]), 2 * float(size[1])
-                shapes["cylinders"] = [fxm.CylinderPrimitive(pose=pose, size=fxm.Vector3(x=d, y=d, z=h),
-                                                             bottom_scale=1.0, top_scale=1.0, color=color)]
-            else:
-                continue
-            entities.append(fxm.SceneEntity(timestamp=ts, frame_id=topics.WORLD_FRAME, id=name,
-                                            frame_locked=False, **shapes))
-        body = robot.body
-        entities.append(fxm.SceneEntity(timestamp=ts, frame_id=topics.BASE_FRAME, id="robot", frame_locked=True,
-                                        cubes=[fxm.CubePrimitive(
-                                            pose=fxm.Pose(position=fxm.Vector3(x=0.0, y=0.0, z=body.body_z),
-                                                          orientation=fxm.Quaternion(w=1.0)),
-                                            size=fxm.Vector3(x=2 * body.half_length, y=2 * body.half_width, z=0.16),
-                                            color=fxm.Color(r=0.2, g=0.4, b=0.9, a=1.0))]))
-        self.scene.log(fxm.SceneUpdate(entities=entities), log_time=topics.to_ns(now))
+        now = self.robot.now()
+        self.scene.log(world_scene(self.robot, now), log_time=topics.to_ns(now))
 
     # ------------------------------------------------------------------ models and log
 
