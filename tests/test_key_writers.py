@@ -7,7 +7,9 @@ registered with py_trees (a client's ``writes``), so it cannot drift from the co
 
 from __future__ import annotations
 
+import re
 from collections import defaultdict
+from pathlib import Path
 
 import py_trees
 import pytest
@@ -53,3 +55,25 @@ def test_every_written_key_is_declared_with_that_writer(every_tree):
 def test_every_declared_writer_is_one_class():
     for key in keys.ALL_KEYS:
         assert key.writer.isidentifier(), f"{key.name} declares {key.writer!r}: one class writes a key"
+
+
+def _sources(*rooms: str):
+    root = Path(__file__).resolve().parent.parent
+    for room in rooms:
+        for path in (root / room).rglob("*.py"):
+            yield path.relative_to(root).as_posix(), path.read_text()
+
+
+def test_only_the_keys_module_touches_py_trees_global_storage():
+    touching = sorted(name for name, text in _sources("perception", "robot_api", "behaviours", "trees", "sim",
+                                                        "treehound")
+                      if "Blackboard.storage" in text)
+    assert touching == ["behaviours/keys.py"], touching
+
+
+def test_the_robots_and_the_application_read_no_leaf():
+    """What a tree did reaches sim and the application through Mission.report() and
+    keys.peek(), never by finding a leaf class in the tree and reading its attributes."""
+    leaves = re.compile(r"^\s*(from behaviours\.(?!keys\b)\w+ import|import behaviours\.(?!keys\b))", re.M)
+    reading = sorted(name for name, text in _sources("sim", "treehound") if leaves.search(text))
+    assert not reading, reading
