@@ -56,6 +56,7 @@ import yaml
 
 from sim.evaluation.worlds import WorldError, WorldKnobs, generate_world
 from sim.scenarios import Scenario, ScenarioError, get_scenario, load_scenario_file, scenario_from_dict
+from sim.scenarios.schema_errors import field_path, first_error, one_line
 
 SUITES_DIR = Path(__file__).resolve().parent / "suites"
 #: The profile name that means "pass no profile option to the simulated VLM".
@@ -229,27 +230,15 @@ class Suite:
 
 
 def _where(error: jsonschema.ValidationError) -> str:
-    path = ""
-    for part in error.absolute_path:
-        path += f"[{part}]" if isinstance(part, int) else (f".{part}" if path else str(part))
-    return path or "suite"
+    return field_path(error.absolute_path, "suite")
 
 
-def _schema_message(error: jsonschema.ValidationError) -> str:
-    """One readable line for the most relevant schema error."""
+def _body(error: jsonschema.ValidationError) -> str:
+    """The words for a schema error: a world item that is not exactly one kind is said so."""
     if error.validator == "oneOf" and error.schema is SUITE_SCHEMA["properties"]["worlds"]["items"]:
         keys = sorted(k for k in ("scenario", "file", "generate") if isinstance(error.instance, dict) and k in error.instance)
-        return (f"{_where(error)}: a world is exactly one of 'scenario', 'file' or 'generate' "
-                f"(got {', '.join(keys) or 'none'})")
-    if error.validator == "additionalProperties":
-        allowed = sorted(error.schema.get("properties", {}))
-        extra = sorted(set(error.instance) - set(allowed))
-        return f"{_where(error)}: unknown field(s) {', '.join(extra)} (allowed: {', '.join(allowed)})"
-    if error.context:
-        deepest = max(error.context, key=lambda e: len(e.absolute_path))
-        if len(deepest.absolute_path) > len(error.absolute_path):
-            return _schema_message(deepest)
-    return f"{_where(error)}: {error.message}"
+        return f"a world is exactly one of 'scenario', 'file' or 'generate' (got {', '.join(keys) or 'none'})"
+    return error.message
 
 
 def _seed_list(value: Any) -> tuple[int, ...]:
@@ -342,10 +331,9 @@ def suite_from_dict(data: Any, base: Path = Path("."), source: Optional[Path] = 
     Raises:
         SuiteError: naming the first offending field.
     """
-    validator = jsonschema.Draft202012Validator(SUITE_SCHEMA)
-    error = jsonschema.exceptions.best_match(validator.iter_errors(data))
+    error = first_error(jsonschema.Draft202012Validator(SUITE_SCHEMA), data)
     if error is not None:
-        raise SuiteError(_schema_message(error))
+        raise SuiteError(one_line(error, _where, _body))
     limits = data.get("limits", {})
     _check_settings(data)
     return Suite(
