@@ -43,8 +43,9 @@ base clamps further); at most 200 objects, 200 obstacles, 200 teleop and 200 e-s
 :mod:`sim.scenario_file` (size, YAML nodes, aliases, nesting).
 
 The package, one concept per module: :mod:`~sim.scenarios.schema` (the types, kinds,
-colours and ranges), :mod:`~sim.scenarios.validate` (a mapping or a file to a checked
-:class:`Scenario`), :mod:`~sim.scenarios.registry` (the named worlds) and
+colours, ranges and the file's JSON Schema), :mod:`~sim.scenarios.schema_errors` (a JSON
+Schema error as one line, for scenario and suite files), :mod:`~sim.scenarios.validate` (a
+mapping or a file to a checked :class:`Scenario`), :mod:`~sim.scenarios.registry` (the named worlds) and
 :mod:`~sim.scenarios.generators` (seeded layouts and later visits). Import from
 ``sim.scenarios``.
 """

@@ -1,14 +1,19 @@
-"""What a scenario is made of: its types, the object kinds and colours, and the documented ranges.
+"""What a scenario is made of: its types, the object kinds and colours, the documented ranges and
+the file's JSON Schema.
 
 Why: the scene builder, the runner, the sensors and the validator all read these; the file
-schema itself is described in :mod:`sim.scenarios` (SIMULATION configuration).
+schema is described for readers in :mod:`sim.scenarios` (SIMULATION configuration) and for
+``jsonschema`` in :data:`SCENARIO_SCHEMA`, built from the same ranges so the two cannot drift.
 """
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from typing import Any, Optional
+
+import jsonschema
 
 
 class ScenarioError(ValueError):
@@ -137,3 +142,88 @@ ROBOT_RADIUS_M = 0.3
 #: Scripted joystick limits (m/s, rad/s): wide enough for any base, finite so nothing odd reaches one.
 TELEOP_MAX_VX = 2.0
 TELEOP_MAX_WZ = 4.0
+
+
+# --------------------------------------------------------------------------- the file's JSON Schema
+
+def _number(low: Optional[float] = None, high: Optional[float] = None, positive: bool = False) -> dict[str, Any]:
+    """A finite number in ``[low, high]`` (``> 0`` when ``positive``)."""
+    spec: dict[str, Any] = {"type": "number"}
+    if positive:
+        spec["exclusiveMinimum"] = 0
+    if low is not None:
+        spec["minimum"] = low
+    if high is not None:
+        spec["maximum"] = high
+    return spec
+
+
+def _record(required: list[str], **properties: dict[str, Any]) -> dict[str, Any]:
+    """A mapping of exactly these fields, ``required`` among them."""
+    return {"type": "object", "additionalProperties": False, "required": required, "properties": properties}
+
+
+def _items(item: dict[str, Any]) -> dict[str, Any]:
+    """A list of at most :data:`MAX_ITEMS` entries, each ``item``."""
+    return {"type": "array", "maxItems": MAX_ITEMS, "items": item}
+
+
+_NAME = {"type": "string", "description": "a name of 1-64 letters, digits, spaces, '_', '.' or '-' "
+                                          "(starting with a letter, digit or '_')",
+         # (?![\s\S]): the end of the text; "$" would also match before a final newline.
+         "pattern": rf"^(?:{NAME_PATTERN.pattern})(?![\s\S])"}
+_COORD = _number(-ARENA_RANGE_M[1], ARENA_RANGE_M[1])
+_YAW = _number(-MAX_YAW_DEG, MAX_YAW_DEG)
+_COLOR = {"description": "a colour name or [r, g, b] in [0, 1]", "oneOf": [
+    {"type": "string", "title": "colour", "enum": sorted(COLORS)},
+    {"type": "array", "description": "[r, g, b] in [0, 1]", "minItems": 3, "maxItems": 3, "items": _number(0.0, 1.0)},
+]}
+_WINDOW = {"t": _number(0.0, TIME_LIMIT_MAX_S), "duration_s": _number(high=TIME_LIMIT_MAX_S, positive=True)}
+
+#: The scenario file's JSON Schema (draft 2020-12): every field's type and documented range.
+#: What a schema cannot say is checked after it (:mod:`sim.scenarios.validate`): positions
+#: inside the arena, obstacles clear of the robot, unique names, the goal naming an object,
+#: sides within the arena and scripted inputs within the time limit. "number" here is a
+#: finite one (JSON has no NaN or infinity; Python's parsers accept them), see
+#: :data:`ScenarioValidator`.
+SCENARIO_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    **_record(
+        ["name", "objects"],
+        name=_NAME,
+        description={"type": "string", "maxLength": MAX_TEXT_CHARS},
+        arena=_record([], width=_number(*ARENA_RANGE_M), depth=_number(*ARENA_RANGE_M)),
+        robot=_record([], x=_COORD, y=_COORD, yaw_deg=_YAW),
+        objects=_items(_record(["name", "class", "x", "y"], name=_NAME, x=_COORD, y=_COORD, yaw_deg=_YAW,
+                               color=_COLOR, size=_number(high=OBJECT_SCALE_MAX, positive=True),
+                               **{"class": {"title": "class", "enum": list(SCENE_KINDS)}})),
+        obstacles=_items(_record(["x", "y", "size"], name=_NAME, x=_COORD, y=_COORD, yaw_deg=_YAW, color=_COLOR, size={
+            "type": "array", "description": "[sx, sy, sz] full extents > 0", "minItems": 3, "maxItems": 3,
+            "prefixItems": [_number(high=ARENA_RANGE_M[1], positive=True)] * 2
+            + [_number(high=OBSTACLE_HEIGHT_MAX_M, positive=True)]})),
+        goal={"type": ["string", "null"]},
+        query={"type": ["string", "null"], "description": "a non-empty string of at most 200 characters",
+               "pattern": r"\S", "maxLength": 200},
+        success_radius_m=_number(high=SUCCESS_RADIUS_MAX_M, positive=True),
+        time_limit_s=_number(high=TIME_LIMIT_MAX_S, positive=True),
+        teleop=_items(_record(["t", "duration_s"], **_WINDOW, vx=_number(-TELEOP_MAX_VX, TELEOP_MAX_VX),
+                              wz=_number(-TELEOP_MAX_WZ, TELEOP_MAX_WZ))),
+        estop=_items(_record(["t", "duration_s"], **_WINDOW)),
+    ),
+}
+
+
+def _is_number(checker: Any, value: Any) -> bool:
+    """A number JSON can hold: an int or a finite float, never a bool (True is an int in Python)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    return isinstance(value, int) or math.isfinite(value)
+
+
+#: Draft 2020-12 with two Python readings: a "number" is finite (``nan`` and ``inf`` parse from
+#: YAML and Python's JSON but are no JSON numbers), and an "array" may be a tuple (Python callers).
+ScenarioValidator = jsonschema.validators.extend(
+    jsonschema.Draft202012Validator,
+    type_checker=jsonschema.Draft202012Validator.TYPE_CHECKER.redefine_many(
+        {"number": _is_number, "array": lambda checker, value: isinstance(value, (list, tuple))}))
+ScenarioValidator.check_schema(SCENARIO_SCHEMA)

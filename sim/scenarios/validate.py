@@ -1,52 +1,50 @@
 """A scenario mapping or file to a checked :class:`~sim.scenarios.schema.Scenario`, or one clear error.
 
-Why: a scenario is user input. Every field is checked against the documented ranges before
-a MuJoCo world is built (MuJoCo takes 1e308 without complaint and then warns of an unstable
-simulation mid-run), and error messages quote at most a few dozen characters of a value.
-The named worlds (``sim/worlds/``) pass through the same checks as a user's file.
+Why: a scenario is user input. It is checked against the file's JSON Schema
+(:data:`~sim.scenarios.schema.SCENARIO_SCHEMA`: types, required fields, kinds, colours and the
+documented ranges) before a MuJoCo world is built (MuJoCo takes 1e308 without complaint and
+then warns of an unstable simulation mid-run), and then by small checks of what a schema cannot
+say: positions inside the arena, obstacles clear of the robot's start, unique names, a goal that
+names an object. Every error is one line naming the field, quoting at most a few dozen
+characters of a value. The named worlds (``sim/worlds/``) pass through the same checks as a
+user's file.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Optional, Union
+from typing import Any, Sequence, Union
+
+import jsonschema
 
 from sim.scenario_file import ScenarioFileError, quote, read_scenario_data
-from sim.scenarios.schema import (ARENA_RANGE_M, COLORS, MAX_ITEMS, MAX_TEXT_CHARS, MAX_YAW_DEG, NAME_PATTERN,
-                                  OBJECT_SCALE_MAX, OBSTACLE_HEIGHT_MAX_M, ROBOT_RADIUS_M, SCENE_KINDS,
-                                  SUCCESS_RADIUS_MAX_M, TELEOP_MAX_VX, TELEOP_MAX_WZ, TIME_LIMIT_MAX_S, EStopSpec,
-                                  ObjectSpec, ObstacleSpec, Scenario, ScenarioError, TeleopSpec)
+from sim.scenarios.schema import (COLORS, ROBOT_RADIUS_M, SCENARIO_SCHEMA, EStopSpec, ObjectSpec, ObstacleSpec,
+                                  Scenario, ScenarioError, ScenarioValidator, TeleopSpec)
+from sim.scenarios.schema_errors import field_path, first_error, one_line
+
+_VALIDATOR = ScenarioValidator(SCENARIO_SCHEMA)
+#: Top-level fields named by themselves in messages (``arena.width``); the others are ``scenario.<field>``.
+_SECTIONS = ("arena", "robot")
+#: Top-level lists whose items are named by themselves (``objects[0].x``).
+_LISTS = ("objects", "obstacles", "teleop", "estop")
+#: A schema type as a message says it.
+_TYPE_WORDS = {"object": "a mapping", "array": "a list", "string": "a string", "number": "a finite number",
+               "null": "null"}
+_BOUNDS = {"minimum": ">=", "maximum": "<=", "exclusiveMinimum": ">"}
 
 
-def _number(data: dict, key: str, where: str, default: Optional[float] = None, positive: bool = False,
-            low: Optional[float] = None, high: Optional[float] = None) -> float:
-    if key not in data:
-        if default is None:
-            raise ScenarioError(f"{where}.{key}: required field missing")
-        return default
-    return _finite(data[key], f"{where}.{key}", positive=positive, low=low, high=high)
+def _missing(error: jsonschema.ValidationError) -> str:
+    """The field a ``required`` error is about (the first one missing)."""
+    return next(key for key in error.validator_value if key not in error.instance)
 
 
-def _finite(value: Any, where: str, positive: bool = False, low: Optional[float] = None,
-            high: Optional[float] = None) -> float:
-    """A finite float within ``[low, high]`` (``> 0`` when ``positive``), or a ScenarioError."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        hint = " (a number in quotes is text)" if isinstance(value, str) and _parses_as_float(value) else ""
-        raise ScenarioError(f"{where}: expected a finite number, got {quote(value)}{hint}")
-    try:
-        number = float(value)  # an integer beyond float range overflows here
-    except OverflowError:
-        raise ScenarioError(f"{where}: number out of range, got {quote(value)}") from None
-    if not math.isfinite(number):
-        raise ScenarioError(f"{where}: expected a finite number, got {quote(value)}")
-    if positive and number <= 0:
-        raise ScenarioError(f"{where}: must be > 0, got {quote(value)}")
-    if low is not None and number < low:
-        raise ScenarioError(f"{where}: must be >= {low:g}, got {quote(value)}")
-    if high is not None and number > high:
-        raise ScenarioError(f"{where}: must be <= {high:g}, got {quote(value)}")
-    return number
+def _where(error: jsonschema.ValidationError) -> str:
+    """The field an error is about: ``scenario.time_limit_s``, ``arena.width``, ``objects[0].color``."""
+    parts = list(error.absolute_path) + ([_missing(error)] if error.validator == "required" else [])
+    if parts and (parts[0] in _SECTIONS or (parts[0] in _LISTS and len(parts) > 1)):
+        return field_path(parts, "scenario")
+    return field_path(["scenario", *parts], "scenario")
 
 
 def _parses_as_float(text: str) -> bool:
@@ -57,51 +55,44 @@ def _parses_as_float(text: str) -> bool:
     return True
 
 
-def _color(value: Any, where: str) -> tuple[float, float, float]:
-    if isinstance(value, str):
-        if value not in COLORS:
-            raise ScenarioError(f"{where}: unknown colour {quote(value)} (known: {', '.join(sorted(COLORS))})")
-        return COLORS[value]
-    if (isinstance(value, (list, tuple)) and len(value) == 3
-            and all(isinstance(c, (int, float)) and not isinstance(c, bool) and 0.0 <= c <= 1.0 for c in value)):
-        return (float(value[0]), float(value[1]), float(value[2]))
-    raise ScenarioError(f"{where}: expected a colour name or [r, g, b] in [0, 1], got {quote(value)}")
+def _body(error: jsonschema.ValidationError) -> str:
+    """What is wrong, in words that quote at most a few dozen characters of the value."""
+    schema, value, keyword = error.schema, error.instance, error.validator
+    if keyword == "required":
+        hint = " (use [] for an empty world)" if _missing(error) == "objects" and not error.absolute_path else ""
+        return f"required field missing{hint}"
+    if "description" in schema:  # a field whose schema says what it expects in words
+        return f"expected {schema['description']}, got {quote(value)}"
+    if keyword == "type":
+        types = [error.validator_value] if isinstance(error.validator_value, str) else error.validator_value
+        expected = " or ".join(_TYPE_WORDS[t] for t in types)
+        if types != ["number"]:
+            return f"expected {expected}, got {type(value).__name__}"
+        hint = " (a number in quotes is text)" if isinstance(value, str) and _parses_as_float(value) else ""
+        return f"expected {expected}, got {quote(value)}{hint}"
+    if keyword == "enum":
+        return f"unknown {schema.get('title', 'value')} {quote(value)} (known: {', '.join(schema['enum'])})"
+    if keyword in _BOUNDS:
+        return f"must be {_BOUNDS[keyword]} {error.validator_value:g}, got {quote(value)}"
+    if keyword == "maxItems":
+        return f"at most {error.validator_value} entries, got {len(value)}"
+    if keyword == "maxLength":
+        return f"at most {error.validator_value} characters, got {len(value)}"
+    return f"fails the schema's {keyword!r}, got {quote(value)}"
 
 
-def _mapping(value: Any, where: str) -> dict:
-    if not isinstance(value, dict):
-        raise ScenarioError(f"{where}: expected a mapping, got {type(value).__name__}")
-    return value
+def _check_schema(data: Any) -> None:
+    """Raises the scenario's first schema error, in one line.
 
-
-def _list(value: Any, where: str) -> list:
-    if not isinstance(value, list):
-        raise ScenarioError(f"{where}: expected a list, got {type(value).__name__}")
-    if len(value) > MAX_ITEMS:
-        raise ScenarioError(f"{where}: at most {MAX_ITEMS} entries, got {len(value)}")
-    return value
-
-
-def _check_keys(data: dict, allowed: set[str], where: str) -> None:
-    unknown = sorted(quote(k) for k in data if k not in allowed)  # quoted: a key may hold a newline
-    if unknown:
-        shown = ", ".join(unknown[:5]) + (", ..." if len(unknown) > 5 else "")
-        raise ScenarioError(f"{where}: unknown field(s) {shown} (allowed: {', '.join(sorted(allowed))})")
-
-
-def _name(value: Any, where: str) -> str:
-    if not isinstance(value, str) or not NAME_PATTERN.fullmatch(value):
-        raise ScenarioError(f"{where}: expected a name of 1-64 letters, digits, spaces, '_', '.' or '-' "
-                            f"(starting with a letter, digit or '_'), got {quote(value)}")
-    return value
-
-
-def _text(value: Any, where: str, max_chars: int = MAX_TEXT_CHARS) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"{where}: expected a string, got {type(value).__name__}")
-    if len(value) > max_chars:
-        raise ScenarioError(f"{where}: at most {max_chars} characters, got {len(value)}")
-    return value
+    Raises:
+        ScenarioError: naming the field.
+    """
+    try:
+        error = first_error(_VALIDATOR, data)
+    except ValueError as failure:  # jsonschema's own message could not repr an integer of > 4300 digits
+        raise ScenarioError(f"scenario: {str(failure).splitlines()[0][:200]}") from None
+    if error is not None:
+        raise ScenarioError(one_line(error, _where, _body, key_text=quote, shown=5))
 
 
 def _footprint_half_extents(sx: float, sy: float, yaw_deg: float) -> tuple[float, float]:
@@ -119,13 +110,73 @@ def _distance_to_box(px: float, py: float, spec: ObstacleSpec) -> float:
     return math.hypot(ex, ey)
 
 
+def _color(value: Union[str, Sequence[float]]) -> tuple[float, float, float]:
+    return COLORS[value] if isinstance(value, str) else (float(value[0]), float(value[1]), float(value[2]))
+
+
+def _object(item: dict) -> ObjectSpec:
+    return ObjectSpec(name=item["name"], cls=item["class"], color=_color(item.get("color", "grey")),
+                      x=float(item["x"]), y=float(item["y"]), size=float(item.get("size", 1.0)),
+                      yaw_deg=float(item.get("yaw_deg", 0.0)))
+
+
+def _obstacle(i: int, item: dict) -> ObstacleSpec:
+    return ObstacleSpec(name=item.get("name", f"obstacle{i}"), x=float(item["x"]), y=float(item["y"]),
+                        size=(float(item["size"][0]), float(item["size"][1]), float(item["size"][2])),
+                        yaw_deg=float(item.get("yaw_deg", 0.0)), color=_color(item.get("color", [0.55, 0.45, 0.35])))
+
+
+def _check_robot(robot: tuple[float, float, float], arena: tuple[float, float]) -> None:
+    """The robot starts at least 0.4 m inside the walls."""
+    if abs(robot[0]) > arena[0] / 2.0 - 0.4 or abs(robot[1]) > arena[1] / 2.0 - 0.4:
+        raise ScenarioError(f"robot: start ({robot[0]}, {robot[1]}) is outside the arena or touching a wall")
+
+
+def _check_names(named: Sequence[tuple[str, str]]) -> None:
+    """Every ``(where, name)`` of objects and obstacles names a different thing."""
+    seen: set[str] = set()
+    for where, name in named:
+        if name in seen:
+            raise ScenarioError(f"{where}.name: duplicate name {quote(name)}")
+        seen.add(name)
+
+
+def _check_object(where: str, spec: ObjectSpec, arena: tuple[float, float]) -> None:
+    """An object stands at least 0.1 m inside the walls."""
+    if abs(spec.x) > arena[0] / 2.0 - 0.1 or abs(spec.y) > arena[1] / 2.0 - 0.1:
+        raise ScenarioError(f"{where}: position ({spec.x}, {spec.y}) is outside the arena")
+
+
+def _check_obstacle(where: str, spec: ObstacleSpec, arena: tuple[float, float],
+                    robot: tuple[float, float, float]) -> None:
+    """An obstacle's sides are at most the arena's largest, its turned footprint is inside the
+    walls and at least :data:`ROBOT_RADIUS_M` from the robot's start."""
+    sx, sy = spec.size[:2]
+    for side in (sx, sy):
+        if side > max(arena):
+            raise ScenarioError(f"{where}.size: must be <= {max(arena):g}, got {quote(side)}")
+    ex, ey = _footprint_half_extents(sx, sy, spec.yaw_deg)
+    if abs(spec.x) + ex > arena[0] / 2.0 + 1e-9 or abs(spec.y) + ey > arena[1] / 2.0 + 1e-9:
+        raise ScenarioError(f"{where}: the box at ({spec.x}, {spec.y}) of size [{sx:g}, {sy:g}] reaches "
+                            f"outside the {arena[0]:g} x {arena[1]:g} m arena")
+    if _distance_to_box(robot[0], robot[1], spec) < ROBOT_RADIUS_M:
+        raise ScenarioError(f"{where}: the box covers the robot's start ({robot[0]}, {robot[1]})")
+
+
+def _check_windows(field: str, windows: Sequence[Union[TeleopSpec, EStopSpec]], time_limit_s: float) -> None:
+    """Scripted inputs start within the time limit."""
+    for i, window in enumerate(windows):
+        if window.t > time_limit_s:
+            raise ScenarioError(f"{field}[{i}].t: must be <= {time_limit_s:g}, got {quote(window.t)}")
+
+
 def scenario_from_dict(data: Any) -> Scenario:
     """Validates a scenario mapping (as read from YAML/JSON) and builds a :class:`Scenario`.
 
     Every number must be finite and within the documented ranges (``ARENA_RANGE_M``,
-    ``MAX_YAW_DEG``, ...), every position inside the arena, obstacles inside the walls and
-    clear of the robot's start. Error messages quote at most a few dozen characters of a
-    value, however large it is.
+    ``MAX_YAW_DEG``, ...: :data:`~sim.scenarios.schema.SCENARIO_SCHEMA`), every position
+    inside the arena, obstacles inside the walls and clear of the robot's start. Error
+    messages quote at most a few dozen characters of a value, however large it is.
 
     Args:
         data: the parsed file content.
@@ -134,115 +185,35 @@ def scenario_from_dict(data: Any) -> Scenario:
         The scenario.
 
     Raises:
-        ScenarioError: naming the first offending field.
+        ScenarioError: naming the offending field (of several schema errors, the one
+            ``jsonschema``'s ``best_match`` picks; the checks after the schema in field order).
     """
-    data = _mapping(data, "scenario")
-    _check_keys(data, {"name", "description", "arena", "robot", "objects", "obstacles", "goal", "query",
-                       "success_radius_m", "time_limit_s", "teleop", "estop"}, "scenario")
-    name = _name(data.get("name"), "scenario.name")
-    lo, hi = ARENA_RANGE_M
-    arena_data = _mapping(data.get("arena", {}), "arena")
-    _check_keys(arena_data, {"width", "depth"}, "arena")
-    arena = (_number(arena_data, "width", "arena", 10.0, low=lo, high=hi),
-             _number(arena_data, "depth", "arena", 10.0, low=lo, high=hi))
-    half_w, half_d = arena[0] / 2.0, arena[1] / 2.0
-    robot_data = _mapping(data.get("robot", {}), "robot")
-    _check_keys(robot_data, {"x", "y", "yaw_deg"}, "robot")
-    robot = (_number(robot_data, "x", "robot", 0.0, low=-hi, high=hi),
-             _number(robot_data, "y", "robot", 0.0, low=-hi, high=hi),
-             _number(robot_data, "yaw_deg", "robot", 0.0, low=-MAX_YAW_DEG, high=MAX_YAW_DEG))
-    if abs(robot[0]) > half_w - 0.4 or abs(robot[1]) > half_d - 0.4:
-        raise ScenarioError(f"robot: start ({robot[0]}, {robot[1]}) is outside the arena or touching a wall")
-
-    if "objects" not in data:
-        raise ScenarioError("scenario.objects: required field missing (use [] for an empty world)")
-    objects = []
-    names: set[str] = set()
-    for i, item in enumerate(_list(data["objects"], "scenario.objects")):
-        where = f"objects[{i}]"
-        item = _mapping(item, where)
-        _check_keys(item, {"name", "class", "color", "x", "y", "size", "yaw_deg"}, where)
-        obj_name = _name(item.get("name"), f"{where}.name")
-        if obj_name in names:
-            raise ScenarioError(f"{where}.name: duplicate name {quote(obj_name)}")
-        names.add(obj_name)
-        cls = item.get("class")
-        if not isinstance(cls, str) or cls not in SCENE_KINDS:
-            raise ScenarioError(f"{where}.class: unknown class {quote(cls)} (known: {', '.join(SCENE_KINDS)})")
-        x = _number(item, "x", where, low=-hi, high=hi)
-        y = _number(item, "y", where, low=-hi, high=hi)
-        if abs(x) > half_w - 0.1 or abs(y) > half_d - 0.1:
-            raise ScenarioError(f"{where}: position ({x}, {y}) is outside the arena")
-        objects.append(ObjectSpec(name=obj_name, cls=cls, color=_color(item.get("color", "grey"), f"{where}.color"),
-                                  x=x, y=y, size=_number(item, "size", where, 1.0, positive=True,
-                                                         high=OBJECT_SCALE_MAX),
-                                  yaw_deg=_number(item, "yaw_deg", where, 0.0, low=-MAX_YAW_DEG, high=MAX_YAW_DEG)))
-
-    obstacles = []
-    for i, item in enumerate(_list(data.get("obstacles", []), "scenario.obstacles")):
-        where = f"obstacles[{i}]"
-        item = _mapping(item, where)
-        _check_keys(item, {"name", "x", "y", "size", "yaw_deg", "color"}, where)
-        obs_name = _name(item.get("name", f"obstacle{i}"), f"{where}.name")
-        if obs_name in names:
-            raise ScenarioError(f"{where}.name: duplicate name {quote(obs_name)}")
-        names.add(obs_name)
-        size = item.get("size")
-        if not (isinstance(size, (list, tuple)) and len(size) == 3):
-            raise ScenarioError(f"{where}.size: expected [sx, sy, sz] full extents > 0, got {quote(size)}")
-        sx, sy = (_finite(s, f"{where}.size", positive=True, high=max(arena)) for s in size[:2])
-        sz = _finite(size[2], f"{where}.size", positive=True, high=OBSTACLE_HEIGHT_MAX_M)
-        spec = ObstacleSpec(name=obs_name, x=_number(item, "x", where, low=-hi, high=hi),
-                            y=_number(item, "y", where, low=-hi, high=hi), size=(sx, sy, sz),
-                            yaw_deg=_number(item, "yaw_deg", where, 0.0, low=-MAX_YAW_DEG, high=MAX_YAW_DEG),
-                            color=_color(item.get("color", [0.55, 0.45, 0.35]), f"{where}.color"))
-        ex, ey = _footprint_half_extents(sx, sy, spec.yaw_deg)
-        if abs(spec.x) + ex > half_w + 1e-9 or abs(spec.y) + ey > half_d + 1e-9:
-            raise ScenarioError(f"{where}: the box at ({spec.x}, {spec.y}) of size [{sx:g}, {sy:g}] reaches "
-                                f"outside the {arena[0]:g} x {arena[1]:g} m arena")
-        if _distance_to_box(robot[0], robot[1], spec) < ROBOT_RADIUS_M:
-            raise ScenarioError(f"{where}: the box covers the robot's start ({robot[0]}, {robot[1]})")
-        obstacles.append(spec)
-
+    _check_schema(data)
+    arena_data, robot_data = data.get("arena", {}), data.get("robot", {})
+    arena = (float(arena_data.get("width", 10.0)), float(arena_data.get("depth", 10.0)))
+    robot = (float(robot_data.get("x", 0.0)), float(robot_data.get("y", 0.0)), float(robot_data.get("yaw_deg", 0.0)))
+    _check_robot(robot, arena)
+    objects = tuple(_object(item) for item in data["objects"])
+    obstacles = tuple(_obstacle(i, item) for i, item in enumerate(data.get("obstacles", [])))
+    _check_names([(f"objects[{i}]", o.name) for i, o in enumerate(objects)]
+                 + [(f"obstacles[{i}]", o.name) for i, o in enumerate(obstacles)])
+    for i, spec in enumerate(objects):
+        _check_object(f"objects[{i}]", spec, arena)
+    for i, obstacle in enumerate(obstacles):
+        _check_obstacle(f"obstacles[{i}]", obstacle, arena, robot)
     goal = data.get("goal")
-    if goal is not None and (not isinstance(goal, str) or goal not in {o.name for o in objects}):
+    if goal is not None and goal not in {o.name for o in objects}:
         raise ScenarioError(f"scenario.goal: {quote(goal)} is not the name of an object")
-    query = data.get("query")
-    if query is not None and (not isinstance(query, str) or not query.strip() or len(query) > 200):
-        raise ScenarioError("scenario.query: expected a non-empty string of at most 200 characters")
-    time_limit_s = _number(data, "time_limit_s", "scenario", 180.0, positive=True, high=TIME_LIMIT_MAX_S)
-    teleop, estop = _scripted_inputs(data, time_limit_s)
-    return Scenario(name=name, description=_text(data.get("description", ""), "scenario.description"),
-                    arena=arena, robot=robot, objects=tuple(objects), obstacles=tuple(obstacles), goal=goal,
-                    query=query,
-                    success_radius_m=_number(data, "success_radius_m", "scenario", 1.0, positive=True,
-                                             high=SUCCESS_RADIUS_MAX_M),
-                    time_limit_s=time_limit_s, teleop=teleop, estop=estop)
-
-
-def _scripted_inputs(data: dict, time_limit_s: float) -> tuple[tuple[TeleopSpec, ...], tuple[EStopSpec, ...]]:
-    """The ``teleop`` and ``estop`` windows of a scenario mapping, validated.
-
-    Raises:
-        ScenarioError: naming the first offending field.
-    """
-    teleop = []
-    for i, item in enumerate(_list(data.get("teleop", []), "scenario.teleop")):
-        where = f"teleop[{i}]"
-        item = _mapping(item, where)
-        _check_keys(item, {"t", "duration_s", "vx", "wz"}, where)
-        teleop.append(TeleopSpec(t=_number(item, "t", where, low=0.0, high=time_limit_s),
-                                 duration_s=_number(item, "duration_s", where, positive=True, high=TIME_LIMIT_MAX_S),
-                                 vx=_number(item, "vx", where, 0.0, low=-TELEOP_MAX_VX, high=TELEOP_MAX_VX),
-                                 wz=_number(item, "wz", where, 0.0, low=-TELEOP_MAX_WZ, high=TELEOP_MAX_WZ)))
-    estop = []
-    for i, item in enumerate(_list(data.get("estop", []), "scenario.estop")):
-        where = f"estop[{i}]"
-        item = _mapping(item, where)
-        _check_keys(item, {"t", "duration_s"}, where)
-        estop.append(EStopSpec(t=_number(item, "t", where, low=0.0, high=time_limit_s),
-                               duration_s=_number(item, "duration_s", where, positive=True, high=TIME_LIMIT_MAX_S)))
-    return tuple(teleop), tuple(estop)
+    time_limit_s = float(data.get("time_limit_s", 180.0))
+    teleop = tuple(TeleopSpec(t=float(w["t"]), duration_s=float(w["duration_s"]), vx=float(w.get("vx", 0.0)),
+                              wz=float(w.get("wz", 0.0))) for w in data.get("teleop", []))
+    estop = tuple(EStopSpec(t=float(w["t"]), duration_s=float(w["duration_s"])) for w in data.get("estop", []))
+    _check_windows("teleop", teleop, time_limit_s)
+    _check_windows("estop", estop, time_limit_s)
+    return Scenario(name=data["name"], description=data.get("description", ""), arena=arena, robot=robot,
+                    objects=objects, obstacles=obstacles, goal=goal, query=data.get("query"),
+                    success_radius_m=float(data.get("success_radius_m", 1.0)), time_limit_s=time_limit_s,
+                    teleop=teleop, estop=estop)
 
 
 def load_scenario_file(path: Union[str, Path]) -> Scenario:
