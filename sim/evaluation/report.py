@@ -3,8 +3,8 @@
 Why: "sequential succeeded 17 times out of 20" says little until it says how sure that is.
 Each rate comes with its 95 % Wilson score interval (right at 0 and n, unlike the normal
 approximation), and a comparison of two runs says whether a difference in success rate
-is more than luck with Fisher's exact test (exact at the small counts suites have; written
-with ``math`` alone). Success rates are over the episodes whose world has a goal; false
+is more than luck with Fisher's exact test (exact at the small counts suites have). Both come
+from ``scipy.stats``. Success rates are over the episodes whose world has a goal; false
 successes (the mission declared success anywhere but at the goal, or where there is none)
 count over all episodes. Times to goal are the robot-clock seconds of successful episodes.
 """
@@ -16,59 +16,56 @@ from pathlib import Path
 from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
+import scipy.stats
 
 #: z of a two-sided 95 % interval.
 Z95 = 1.959963984540054
+#: A p-value under this marks a difference as significant. p-values exactly 1/20 (there are
+#: such tables: [[0, 2], [19, 4]]) come out of scipy's sum one rounding below it, hence the margin.
+SIGNIFICANT_BELOW = 0.05 * (1 - 1e-9)
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion.
+    """The Wilson score interval of a binomial proportion (``scipy.stats.binomtest``).
 
     Args:
         successes: successes, 0 <= successes <= n.
         n: trials (0 gives the uninformative ``(0, 1)``).
-        z: the normal quantile (1.96 for 95 %).
+        z: the normal quantile of the two-sided interval (1.96 for 95 %); it is the
+            confidence level ``erf(z / sqrt(2))`` that scipy is given, so z up to about 8.
 
     Returns:
-        ``(low, high)`` in [0, 1].
+        ``(low, high)`` in [0, 1], exactly 0 at 0/n and exactly 1 at n/n.
+
+    Raises:
+        ValueError: successes outside [0, n].
     """
     if not 0 <= successes <= n:
         raise ValueError(f"need 0 <= successes <= n, got {successes}/{n}")
     if n == 0:
         return 0.0, 1.0
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    # Exact ends at 0/n and n/n (the formula gives them only up to rounding).
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == n else min(1.0, centre + half)
-    return low, high
+    ci = scipy.stats.binomtest(successes, n).proportion_ci(confidence_level=math.erf(z / math.sqrt(2.0)),
+                                                           method="wilson")
+    return max(0.0, float(ci.low)), min(1.0, float(ci.high))
 
 
 def fisher_exact(a: int, n_a: int, b: int, n_b: int) -> float:
-    """Two-sided p-value of Fisher's exact test that two success rates are the same.
-
-    Sums the hypergeometric probabilities of every table with the observed margins that
-    is no more likely than the observed one.
+    """Two-sided p-value of Fisher's exact test that two success rates are the same
+    (``scipy.stats.fisher_exact`` on the table ``[[a, n_a - a], [b, n_b - b]]``).
 
     Args:
-        a, n_a: successes and trials of the first run.
-        b, n_b: successes and trials of the second.
+        a: successes of the first run.
+        n_a: trials of the first run.
+        b: successes of the second run.
+        n_b: trials of the second run.
 
     Returns:
         The p-value in [0, 1] (1.0 when either run has no trials).
     """
     if n_a == 0 or n_b == 0:
         return 1.0
-    total, successes = n_a + n_b, a + b
-    lo, hi = max(0, successes - n_b), min(successes, n_a)
-
-    def probability(k: int) -> float:
-        return math.comb(n_a, k) * math.comb(n_b, successes - k) / math.comb(total, successes)
-
-    observed = probability(a)
-    return min(1.0, sum(p for p in (probability(k) for k in range(lo, hi + 1)) if p <= observed * (1 + 1e-7)))
+    table = [[a, n_a - a], [b, n_b - b]]
+    return min(1.0, float(scipy.stats.fisher_exact(table, alternative="two-sided").pvalue))
 
 
 def percentile(values: Sequence[float], q: float) -> Optional[float]:
@@ -191,7 +188,7 @@ def compare(records_a: Sequence[dict[str, Any]], records_b: Sequence[dict[str, A
             diff = f"{100 * (sa['success_rate'] - sb['success_rate']):+.0f}"
             p = fisher_exact(sa["successes"], sa["with_goal"], sb["successes"], sb["with_goal"])
         lines.append(f"| {key[0]} | {_rate(sa)} | {_rate(sb)} | {diff} | {_num(p, 3)} | "
-                     f"{'–' if p is None else ('yes' if p < 0.05 else 'no')} | "
+                     f"{'–' if p is None else ('yes' if p < SIGNIFICANT_BELOW else 'no')} | "
                      f"{sa['false_successes']} / {sb['false_successes']} |")
     for key in ga:
         if key not in gb:
