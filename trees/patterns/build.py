@@ -45,7 +45,8 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
         name: the name of the pattern's node (default: the pattern's own).
         budget: wrap the pattern in a ``MissionBudget`` of ``settings.budget_s`` (a caller
             that wraps the pattern further adds its own).
-        **overrides: settings fields (``budget_s=60.0``) over ``settings``.
+        **overrides: settings fields (``budget_s=60.0``) over ``settings``, converted and
+            checked by :meth:`PatternSettings.from_mapping`.
 
     Returns:
         The :class:`Mission` (root: ``MissionBudget``, or the pattern's
@@ -53,14 +54,10 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
         that runs, after a fall-back to ``vlm_only``).
 
     Raises:
-        ValueError: bad settings, unknown pattern, a pattern that needs a VLM without one,
+        ValueError: bad or unknown settings, unknown pattern, a pattern that needs a VLM without one,
             or ``yolo_only`` without a detector class.
     """
-    unknown = sorted(set(overrides) - set(PatternSettings.names()))
-    if unknown:
-        raise TypeError(f"build_pattern got unknown settings {', '.join(unknown)} "
-                        f"(known: {', '.join(PatternSettings.names())})")
-    settings = PatternSettings.from_mapping({"pattern": pattern, **overrides}, base=settings)
+    settings = PatternSettings.from_mapping({"pattern": pattern, **overrides}, base=settings, strict=True)
     spec = resolve_pattern(settings.pattern, vlm, base_class, query)
     context = PatternContext(robot=robot, detector=detector, vlm=vlm, query=query, base_class=base_class,
                              vantage_points=vantage_points, settings=settings, explore=explore)

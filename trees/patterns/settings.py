@@ -2,15 +2,18 @@
 
 Why: the same knobs reach a mission three ways — ``treehound run --pattern ... --arg
 max_speed=0.3``, a suite file's ``patterns:`` and ``args:``, and a Python caller of
-``trees.missions.find_object``. Each used to be checked (or not) where it arrived; here they
-are one frozen dataclass whose construction is the check, so a bad value is refused with the
-same words everywhere, before anything is built or moves.
+``trees.missions.find_object`` (or the commander). Each used to be checked (or not) where it
+arrived; here they are one frozen dataclass that declares each setting's name, default and
+type once, whose construction is the check, and whose :meth:`PatternSettings.from_mapping`
+converts what arrives as text or loosely typed values (``"0.3"``) the same way for every
+caller, so a bad value is refused with the same words everywhere, before anything is built
+or moves. Nothing else restates a default: whoever needs one reads it here.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
-from typing import Any, Mapping
+from typing import Any, Mapping, get_type_hints
 
 from perception.control import ServoGains
 from perception.params import require_finite, require_non_negative, require_positive
@@ -39,6 +42,8 @@ class PatternSettings:
 
     Raises:
         ValueError: an unknown pattern or an impossible value (``"budget_s must be > 0, got -5"``).
+            Values from outside (text, YAML, keywords) go through :meth:`from_mapping`, which
+            converts them first.
     """
 
     pattern: str = "sequential"
@@ -73,15 +78,54 @@ class PatternSettings:
         return tuple(f.name for f in fields(cls))
 
     @classmethod
-    def from_mapping(cls, values: Mapping[str, Any], base: "PatternSettings | None" = None) -> "PatternSettings":
-        """The settings ``values`` names over ``base`` (default: the defaults); other keys are ignored.
+    def coerce(cls, name: str, value: Any) -> Any:
+        """``value`` converted to the type of the setting ``name``: ``"0.3"`` and ``3`` become floats.
+
+        A number may be given as a number or as its text (``"1e3"``); a boolean is refused for a
+        number (``True`` is 1 to Python, but ``budget_s=true`` is a mistake). The range checks,
+        and the pattern's name, are the constructor's.
 
         Raises:
-            ValueError: as the constructor.
+            ValueError: one line, ``"budget_s: expected a number, got True"``, or an unknown
+                name with the known names listed.
         """
-        own = {k: v for k, v in values.items() if k in cls.names()}
+        kind = _types(cls).get(name)
+        if kind is None:
+            raise ValueError(f"unknown setting {name!r} (known: {', '.join(cls.names())})")
+        if kind is str:  # the pattern: the constructor checks it is a registered name
+            return value
+        if isinstance(value, str):
+            try:
+                return float(value.strip())
+            except ValueError:
+                pass
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{name}: expected a number, got {value!r:.60}")
+        return float(value)
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], base: "PatternSettings | None" = None,
+                     strict: bool = False) -> "PatternSettings":
+        """The settings ``values`` names over ``base`` (default: the defaults), each converted by
+        :meth:`coerce`; other keys are ignored, or with ``strict`` refused.
+
+        Raises:
+            ValueError: as :meth:`coerce` and the constructor (an unknown key with ``strict``).
+        """
+        own = {k: cls.coerce(k, v) for k, v in values.items() if strict or k in cls.names()}
         return replace(base, **own) if base is not None else cls(**own)
 
     def gains(self) -> ServoGains:
         """The servo's clamps."""
         return ServoGains(max_vx=self.max_speed, max_wz=self.max_yaw_rate)
+
+
+def setting_default(name: str) -> Any:
+    """The default of the setting ``name``, for a building block called without it."""
+    return getattr(PatternSettings(), name)
+
+
+def _types(cls: type) -> dict[str, type]:
+    """Each setting's declared type (the annotations are strings under ``from __future__``)."""
+    hints = get_type_hints(cls)
+    return {f.name: hints[f.name] for f in fields(cls)}
