@@ -21,6 +21,9 @@ import py_trees
 from trees.mission import Mission, as_mission
 
 DEFAULT_TREE = "trees.missions:find_object"
+#: The attribute a factory taking ``**kwargs`` may set to the names it takes there: those are
+#: then its parameters (passed from the context, listed in errors) and no others are.
+KEYWORDS_ATTRIBUTE = "keyword_names"
 
 
 class TreeLoadError(ValueError):
@@ -86,7 +89,8 @@ def load_mission(spec: str, context: Optional[Mapping[str, Any]] = None,
         spec: see :func:`resolve`.
         context: values offered to the factory (``robot``, ``detector``, ``target_class``,
             ``vantage_points``, ...); each is passed only if the factory has that parameter.
-        args: the user's keyword arguments; each must be a parameter of the factory.
+        args: the user's keyword arguments; each must be a parameter of the factory (or one of
+            the names in its ``keyword_names``).
 
     Returns:
         The :class:`~trees.mission.Mission`: the factory's own, or a custom one around the
@@ -104,14 +108,17 @@ def load_mission(spec: str, context: Optional[Mapping[str, Any]] = None,
     except (TypeError, ValueError):
         raise TreeLoadError(f"cannot inspect the parameters of {spec}") from None
     params = signature.parameters
-    takes_kwargs = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    # A factory whose **kwargs take only certain names says which (find_object: its settings' names).
+    declared = tuple(getattr(func, KEYWORDS_ATTRIBUTE, ()))
+    takes_kwargs = not declared and any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
     names = [n for n, p in params.items() if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
                                                          inspect.Parameter.KEYWORD_ONLY)]
-    unknown = [k for k in args if k not in params and not takes_kwargs]
+    names += [n for n in declared if n not in names]
+    unknown = [k for k in args if k not in names and not takes_kwargs]
     if unknown:
         raise TreeLoadError(f"{spec} has no parameter {', '.join(repr(u) for u in unknown)} "
                             f"(parameters: {', '.join(names)})")
-    kwargs = {k: v for k, v in context.items() if k in params or takes_kwargs}
+    kwargs = {k: v for k, v in context.items() if k in names or takes_kwargs}
     kwargs.update(args)
     try:
         signature.bind(**kwargs)

@@ -10,7 +10,7 @@ and the camera read, when the tree is set up.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 import py_trees
 
@@ -31,22 +31,23 @@ if TYPE_CHECKING:  # a type only: importing the store loads the text embedder's 
     from perception.memory import SpatialMemory
 
 
-def perceive(robot: Robot, detector: Detector, target_class: str, detect_rate_hz: float = 10.0,
-             min_score: float = 0.35) -> py_trees.behaviour.Behaviour:
-    """Detect and track: the perception step every mission runs first, every tick."""
-    return continuous([Detect(robot, detector, rate_hz=detect_rate_hz), SelectTarget(target_class, min_score=min_score)])
+def perceive(robot: Robot, detector: Detector, target_class: str, detect_rate_hz: Optional[float] = None,
+             min_score: Optional[float] = None) -> py_trees.behaviour.Behaviour:
+    """Detect and track: the perception step every mission runs first, every tick.
+
+    ``detect_rate_hz`` and ``min_score`` default to :class:`trees.patterns.PatternSettings`'.
+    """
+    settings = PatternSettings.from_mapping({k: v for k, v in (("detect_rate_hz", detect_rate_hz),
+                                                                ("min_score", min_score)) if v is not None})
+    return continuous([Detect(robot, detector, rate_hz=settings.detect_rate_hz),
+                       SelectTarget(target_class, min_score=settings.min_score)])
 
 
 def find_object(robot: Robot, detector: Optional[Detector], target_class: str = "sports ball",
-                vantage_points: Optional[Sequence[tuple[float, float]]] = None,
-                budget_s: float = 150.0, detect_rate_hz: float = 10.0, stop_distance_m: float = 0.65,
-                min_score: float = 0.35, max_speed: float = 0.4, max_yaw_rate: float = 1.0,
-                scan_yaw_rate: float = 0.6, query: Optional[str] = None, base_class: Optional[str] = None,
-                vlm: Optional[Vlm] = None, pattern: str = "sequential",
-                vlm_rate_hz: float = 0.3, memory: "SpatialMemory | str | Path | None" = None,
-                memory_local_budget_s: float = 60.0,
-                memory_stop_short_m: float = 1.5,
-                memory_goal_radius_m: float = 0.8, settings: Optional[PatternSettings] = None) -> Mission:
+                vantage_points: Optional[Sequence[tuple[float, float]]] = None, query: Optional[str] = None,
+                base_class: Optional[str] = None, vlm: Optional[Vlm] = None,
+                memory: "SpatialMemory | str | Path | None" = None, settings: Optional[PatternSettings] = None,
+                **overrides: Any) -> Mission:
     """Find an object, drive to it and stop in front of it.
 
     Without a ``query`` the object is simply the first of ``target_class``: the ``yolo_only``
@@ -59,8 +60,8 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
               Search:   target selected? else scan, then the nearest unvisited vantage point
               Approach: servo until close and centred, then stop
 
-    With a ``query`` ("red ball") the VLM decides which object is meant, following
-    ``pattern`` (see ``trees.patterns``: sequential, parallel, adaptive, yolo_only,
+    With a ``query`` ("red ball") the VLM decides which object is meant, following the
+    ``pattern`` setting (see ``trees.patterns``: sequential, parallel, adaptive, yolo_only,
     vlm_only). ``base_class`` is the detector class to look for; when not given it is mapped
     from the query (``perception.vocabulary``), and a query outside the detector's classes
     falls back to VLM locate.
@@ -80,32 +81,25 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
         target_class: the detector class to find when there is no query.
         vantage_points: where to look from after the first scan; default a ring of six
             points 2.5 m around the start pose.
-        budget_s, detect_rate_hz, stop_distance_m, min_score, max_speed, max_yaw_rate,
-            scan_yaw_rate, pattern, vlm_rate_hz, memory_local_budget_s, memory_stop_short_m,
-            memory_goal_radius_m: the fields of :class:`trees.patterns.PatternSettings`
-            (the keyword form the CLI's ``--arg`` and a suite's ``args`` use).
         query: the user's description of the object, for the VLM.
         base_class: the detector class candidates must have (default: from the query).
         vlm: the VLM client (needed with a query, except for ``yolo_only``).
         memory: spatial memory, or the path of its file (opened at setup, created when missing).
-        settings: the settings as one object; the keyword settings given here replace its
-            fields only where they differ from their defaults.
+        settings: the settings as one object (default: the defaults).
+        **overrides: settings by name over ``settings`` (``budget_s=60``, ``pattern="parallel"``,
+            ``max_speed="0.3"``): the fields of :class:`trees.patterns.PatternSettings`, where
+            each is declared with its default, type and check; the keyword form the CLI's
+            ``--arg`` and a suite's ``args`` use, converted the same way.
 
     Returns:
         The :class:`~trees.mission.Mission`.
 
     Raises:
-        ValueError: a bad setting, an empty query, a base class the detector lacks, or a
-            combination that cannot run (memory without a query or with ``yolo_only``).
+        ValueError: a keyword that is neither a parameter nor a setting (the settings listed),
+            a bad setting, an empty query, a base class the detector lacks, or a combination
+            that cannot run (memory without a query or with ``yolo_only``).
     """
-    given = dict(pattern=pattern, budget_s=budget_s, stop_distance_m=stop_distance_m, max_speed=max_speed,
-                 max_yaw_rate=max_yaw_rate, detect_rate_hz=detect_rate_hz, vlm_rate_hz=vlm_rate_hz,
-                 scan_yaw_rate=scan_yaw_rate, min_score=min_score, memory_local_budget_s=memory_local_budget_s,
-                 memory_stop_short_m=memory_stop_short_m, memory_goal_radius_m=memory_goal_radius_m)
-    if settings is not None:
-        defaults = PatternSettings()
-        given = {k: v for k, v in given.items() if v != getattr(defaults, k)}
-    settings = PatternSettings.from_mapping(given, base=settings)
+    settings = PatternSettings.from_mapping(overrides, base=settings, strict=True)
     if vantage_points is None:
         start = robot.pose()
         vantage_points = vantage_ring((start.x, start.y), 2.5, 6, phase_rad=start.yaw)
@@ -136,3 +130,7 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
                         local_budget_s=settings.memory_local_budget_s, local_radius_m=settings.memory_goal_radius_m)
     return Mission(root=SimTimeout(plan, robot, settings.budget_s, name="MissionBudget"),
                    pattern=f"{search.pattern}+memory", phases=search.phases, stages=search.stages, memory=store)
+
+
+# The loader passes the context's ``budget_s`` and the user's settings to ``**overrides``, and no other names.
+find_object.keyword_names = PatternSettings.names()  # type: ignore[attr-defined]
