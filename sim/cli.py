@@ -83,32 +83,31 @@ def parse_args_kv(pairs: Sequence[str]) -> dict[str, Any]:
     return result
 
 
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def check_arg_types(factory: Any, args: dict[str, Any]) -> None:
-    """Refuses ``--arg`` values of the wrong kind for a numeric parameter of the tree factory.
+    """Converts, in place, the ``--arg`` values of settings (``trees.patterns.PatternSettings``).
 
-    YAML reads ``true`` as a boolean, and Python's ``True`` is the number 1, so without this
-    ``--arg budget_s=true`` would run a one-second mission. A parameter counts as numeric when
-    its default is a number or its annotation is ``float``/``int``.
+    The settings' names are converted for ``find_object`` (all of them) and for another tree
+    factory that has a parameter of that name: ``max_speed=0.3`` and ``budget_s=60`` become
+    floats, and since YAML reads ``true`` as a boolean and Python's ``True`` is the number 1,
+    ``--arg budget_s=true`` is refused rather than run as a one-second mission. Other
+    arguments are passed as parsed.
 
     Raises:
-        UsageError: a boolean, string or collection given for a numeric parameter.
+        UsageError: ``"--arg budget_s: expected a number, got True"`` (the settings' own words).
     """
+    from trees.loader import KEYWORDS_ATTRIBUTE
+    from trees.patterns import PatternSettings
+
+    takes = set(getattr(factory, KEYWORDS_ATTRIBUTE, ()))
     try:
-        params = inspect.signature(factory).parameters
+        takes.update(inspect.signature(factory).parameters)
     except (TypeError, ValueError):
-        return
-    for key, value in args.items():
-        param = params.get(key)
-        if param is None:
-            continue
-        annotation = param.annotation if isinstance(param.annotation, str) else getattr(param.annotation, "__name__", "")
-        numeric = _is_number(param.default) or annotation in ("float", "int")
-        if numeric and not _is_number(value):
-            raise UsageError(f"--arg {key}: expected a number, got {value!r:.60}")
+        pass
+    for key in [k for k in args if k in takes and k in PatternSettings.names()]:
+        try:
+            args[key] = PatternSettings.coerce(key, args[key])
+        except ValueError as error:
+            raise UsageError(f"--arg {error}") from None
 
 
 def check_output_dir(path: Path) -> None:
