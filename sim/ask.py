@@ -79,7 +79,7 @@ def motion_from_trace(trace: Sequence[str], start: tuple[float, float, float]) -
 def ask_episode(sentence: str, scenario: Any = DEFAULT_SCENARIO, seed: int = 0, detector: Optional[str] = None,
                 llm: str = "sim", llm_options: Optional[Mapping[str, Any]] = None,
                 commander: Optional[ToolCallClient] = None,
-                on_verdict: Optional[Callable[[ToolVerdict], None]] = None, pattern: str = "sequential",
+                on_verdict: Optional[Callable[[ToolVerdict], None]] = None, pattern: Optional[str] = None,
                 mission_args: Optional[Mapping[str, Any]] = None, **episode_options: Any):
     """Runs one sentence through the whole chain in a simulated world.
 
@@ -92,8 +92,8 @@ def ask_episode(sentence: str, scenario: Any = DEFAULT_SCENARIO, seed: int = 0, 
         llm_options: options for the LLM backend.
         commander: a ready client instead of ``llm``/``llm_options``.
         on_verdict: called with the verdict before the tree is built.
-        pattern: the hybrid pattern of ``find_object`` trees.
-        mission_args: further ``find_object`` parameters.
+        pattern: the hybrid pattern of ``find_object`` trees (default: the settings' default).
+        mission_args: further ``find_object`` parameters and settings (converted as it does).
         **episode_options: passed to :func:`sim.episode.run_episode` (``vlm``, ``memory``,
             ``on_tick``, ``robot_factory``, ``close``, ...).
 
@@ -204,7 +204,8 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
                      help="simulated LLM only: fraction of answers in a quirky server shape (seeded)")
     ask.add_argument("--detector", default=None, help="truth, yolo, or a model path (its classes are the "
                                                       "follow_object enum)")
-    ask.add_argument("--pattern", default="sequential", help="hybrid pattern of find_object missions")
+    ask.add_argument("--pattern", default=None, help="hybrid pattern of find_object missions (default: "
+                                                     "the settings' default, as for treehound run)")
     ask.add_argument("--vlm", default="sim", choices=["sim", "openai"])
     ask.add_argument("--vlm-url", default=None)
     ask.add_argument("--vlm-model", default=None)

@@ -96,23 +96,26 @@ def _stop_mission(robot: Robot) -> Mission:
 
 
 def dispatch(verdict: ToolVerdict, robot: Robot, detector: Optional[Detector], vlm: Optional[Vlm] = None,
-             vantage_points: Optional[Sequence[tuple[float, float]]] = None, budget_s: float = 150.0,
+             vantage_points: Optional[Sequence[tuple[float, float]]] = None, budget_s: Optional[float] = None,
              memory: "SpatialMemory | str | Path | None" = None, **mission_args: Any) -> Mission:
     """The mission a verdict builds. Only an accepted verdict builds anything that moves.
 
     Args:
         verdict: the validator's verdict.
-        robot, detector, vlm, vantage_points, budget_s: as for :func:`trees.missions.find_object`.
+        robot, detector, vlm, vantage_points: as for :func:`trees.missions.find_object`.
+        budget_s: the mission's budget (default: the settings' default).
         memory: the spatial memory for ``go_back_to``.
-        **mission_args: further ``find_object`` parameters (``pattern``, ``max_speed``, ...).
+        **mission_args: further ``find_object`` parameters and settings (``pattern``,
+            ``max_speed``, ...), converted and checked as ``find_object`` does.
 
     Returns:
         The :class:`~trees.mission.Mission`; its ``command`` names what was built (``"stop"``
         for the hold tree, whose pattern is ``"stop"`` too).
     """
     call = verdict.call
-    common = dict(robot=robot, detector=detector, vlm=vlm, vantage_points=vantage_points, budget_s=budget_s,
-                  **mission_args)
+    common = dict(robot=robot, detector=detector, vlm=vlm, vantage_points=vantage_points, **mission_args)
+    if budget_s is not None:
+        common["budget_s"] = budget_s
     if not verdict.accepted or call is None or call.name == "stop":
         return _stop_mission(robot)
     args = call.arguments
@@ -132,8 +135,8 @@ def dispatch(verdict: ToolVerdict, robot: Robot, detector: Optional[Detector], v
 
 def command_mission(robot: Robot, detector: Optional[Detector], commander: ToolCallClient, sentence: str,
                     vlm: Optional[Vlm] = None, vantage_points: Optional[Sequence[tuple[float, float]]] = None,
-                    budget_s: float = 150.0, memory: "SpatialMemory | str | Path | None" = None,
-                    pattern: str = "sequential", on_verdict: Optional[Callable[[ToolVerdict], None]] = None,
+                    budget_s: Optional[float] = None, memory: "SpatialMemory | str | Path | None" = None,
+                    pattern: Optional[str] = None, on_verdict: Optional[Callable[[ToolVerdict], None]] = None,
                     mission_args: Optional[Mapping[str, Any]] = None) -> Mission:
     """A mission from a sentence: ask the model, validate its call, build the tree.
 
@@ -144,7 +147,7 @@ def command_mission(robot: Robot, detector: Optional[Detector], commander: ToolC
         robot, detector, vlm, vantage_points, budget_s, memory: the runner's context.
         commander: the tool-call client (an HTTP server or the simulated LLM behind it).
         sentence: what the person said.
-        pattern: the hybrid pattern of the ``find_object`` trees.
+        pattern: the hybrid pattern of the ``find_object`` trees (default: the settings' default).
         on_verdict: called with the :class:`ToolVerdict` before the tree is built (to print it).
         mission_args: further ``find_object`` parameters (``max_speed``, ...).
 
@@ -156,7 +159,8 @@ def command_mission(robot: Robot, detector: Optional[Detector], commander: ToolC
     verdict = commander.ask(sentence, whitelist)
     if on_verdict is not None:
         on_verdict(verdict)
+    settings = dict(mission_args or {}, **({} if pattern is None else {"pattern": pattern}))
     mission = dispatch(verdict, robot, detector, vlm=vlm, vantage_points=vantage_points, budget_s=budget_s,
-                       memory=memory, pattern=pattern, **dict(mission_args or {}))
+                       memory=memory, **settings)
     mission.command_verdict = verdict
     return mission

@@ -32,7 +32,7 @@ Schema (every field but ``name`` and ``worlds`` has a default)::
                                      # (default: "scenario", "file", or "generated")
     seeds: [0]                       # episode seeds (robot, detector, VLM noise): list or {start, stop}
     trees: [trees.missions:find_object]
-    patterns: [sequential]           # null: pass no pattern (a tree without one)
+    patterns: [sequential]           # default: the settings' default; null: pass no pattern (a tree without one)
     detectors: [yolo]                # yolo, truth, or a model path
     vlm_profiles: [default]          # "default" passes no profile to the simulated VLM
     vlm_options: {}                  # further SimulatedVlm options, for every episode
@@ -324,11 +324,20 @@ def _check_settings(data: dict) -> None:
         return
     from trees.patterns import PatternSettings
 
-    for pattern in data.get("patterns", ["sequential"]):
+    for pattern in _patterns(data):
         try:
             PatternSettings.from_mapping({**data.get("args", {}), **({} if pattern is None else {"pattern": pattern})})
         except ValueError as error:
             raise SuiteError(f"patterns/args: {error}") from None
+
+
+def _patterns(data: dict) -> list[Optional[str]]:
+    """The suite's ``patterns``; when it names none, the settings' default pattern."""
+    if "patterns" in data:
+        return list(data["patterns"])
+    from trees.patterns import PatternSettings
+
+    return [PatternSettings().pattern]
 
 
 def suite_from_dict(data: Any, base: Path = Path("."), source: Optional[Path] = None) -> Suite:
@@ -354,7 +363,7 @@ def suite_from_dict(data: Any, base: Path = Path("."), source: Optional[Path] = 
         worlds=tuple(_worlds(data["worlds"], base)),
         seeds=_seed_list(data.get("seeds", [0])),
         trees=tuple(data.get("trees", [DEFAULT_TREE])),
-        patterns=tuple(data.get("patterns", ["sequential"])),
+        patterns=tuple(_patterns(data)),
         detectors=tuple(data.get("detectors", ["yolo"])),
         vlm_profiles=tuple(data.get("vlm_profiles", [DEFAULT_PROFILE])),
         vlm_options=dict(data.get("vlm_options", {})),
