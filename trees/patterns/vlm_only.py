@@ -36,7 +36,8 @@ def build(ctx: PatternContext) -> PatternTree:
     """See the module docstring."""
     s = ctx.settings
     look_step = py_trees.composites.Sequence(name="TurnAndLook", memory=True, children=[
-        Scan(ctx.robot, yaw_rate=0.6, sweep_rad=math.radians(60.0)), SimWait(ctx.robot, LOOK_WAIT_S, name="LookWait")])
+        Scan(ctx.robot, yaw_rate=s.scan_yaw_rate, sweep_rad=math.radians(60.0)),
+        SimWait(ctx.robot, LOOK_WAIT_S, name="LookWait")])
     look_then_move = py_trees.composites.Sequence(name="LookAroundThenMove", memory=True, children=[
         py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
         move_to_vantage(ctx.robot, ctx.vantage_points)])
