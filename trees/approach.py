@@ -19,7 +19,7 @@ from behaviours.stop import Stop
 from perception.control import ServoGains
 
 
-def approach(robot: Robot, stop_distance_m: float = 0.65, gains: Optional[ServoGains] = None,
+def approach(robot: Robot, stop_distance_m: Optional[float] = None, gains: Optional[ServoGains] = None,
              watchdog_s: float = 1.0, max_bearing_deg: float = 8.0, min_hits: int = 2,
              check: Optional[py_trees.behaviour.Behaviour] = None,
              name: str = "Approach") -> py_trees.behaviour.Behaviour:
@@ -30,8 +30,9 @@ def approach(robot: Robot, stop_distance_m: float = 0.65, gains: Optional[ServoG
 
     Args:
         robot: the robot.
-        stop_distance_m: planar distance from the base to the target's surface to stop at.
-        gains: servo gains and clamps (default 0.4 m/s, 1.0 rad/s).
+        stop_distance_m: planar distance from the base to the target's surface to stop at
+            (default: the setting's, ``trees.patterns.PatternSettings``).
+        gains: servo gains and clamps (default: the settings' ``max_speed`` and ``max_yaw_rate``).
         watchdog_s: robot seconds without a detection before the servo commands zero.
         max_bearing_deg: how centred the target must be to count as reached.
         min_hits: detections a track needs to count.
@@ -42,6 +43,12 @@ def approach(robot: Robot, stop_distance_m: float = 0.65, gains: Optional[ServoG
     Returns:
         The subtree's root.
     """
+    if stop_distance_m is None or gains is None:
+        from trees.patterns.settings import PatternSettings
+
+        defaults = PatternSettings()
+        stop_distance_m = defaults.stop_distance_m if stop_distance_m is None else stop_distance_m
+        gains = defaults.gains() if gains is None else gains
     reached = py_trees.composites.Selector(name="ServoUntilClose", memory=False, children=[
         TargetClose(robot, stop_distance_m=stop_distance_m, max_bearing_rad=math.radians(max_bearing_deg)),
         ServoToTarget(robot, gains=gains, stop_distance_m=stop_distance_m, watchdog_s=watchdog_s),

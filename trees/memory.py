@@ -121,8 +121,8 @@ class MemoryFirst(py_trees.composites.Sequence):
             self.store.open()
 
 
-def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float = 1.5, go_timeout_s: float = 40.0,
-             max_speed: float = 0.5, max_yaw_rate: float = 1.0, look_s: float = 2.0
+def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float, go_timeout_s: float = 40.0,
+             max_speed: float = 0.5, max_yaw_rate: Optional[float] = None, look_s: float = 2.0
              ) -> py_trees.behaviour.Behaviour:
     """The local explore step: drive to the recalled place, look at it, mark it stale, give up.
 
@@ -137,13 +137,17 @@ def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_
         stop_short_m: GoToPoint stops this far from the recalled point.
         go_timeout_s: robot seconds GoToPoint may take.
         max_speed: GoToPoint speed, m/s.
-        max_yaw_rate: GoToPoint yaw rate, rad/s.
+        max_yaw_rate: GoToPoint yaw rate, rad/s (default: the setting's, ``trees.patterns.PatternSettings``).
         look_s: robot seconds to look at the place.
 
     Returns:
         A sequence that never succeeds: it ends in FAILURE ("not here") unless something
         above pre-empts it because a target was selected.
     """
+    if max_yaw_rate is None:
+        from trees.patterns.settings import setting_default
+
+        max_yaw_rate = setting_default("max_yaw_rate")
     return py_trees.composites.Sequence(name="GoThere", memory=True, children=[
         DriveTo(robot, keys.GOAL_POINT, stop_distance_m=stop_short_m, facing_rad=math.radians(6),
                 max_speed=max_speed, max_yaw_rate=max_yaw_rate, goal_clear_radius_m=0.6, timeout_s=go_timeout_s,
@@ -154,8 +158,8 @@ def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_
     ])
 
 
-def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float = 1.5,
-                       max_yaw_rate: float = 1.0
+def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float,
+                       max_yaw_rate: Optional[float] = None
                        ) -> Callable[[py_trees.behaviour.Behaviour], py_trees.behaviour.Behaviour]:
     """The explore wrapper of a memory-first pattern (``PatternContext.explore``).
 
@@ -180,8 +184,8 @@ def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", s
 
 
 def memory_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", query: str, label: str,
-                 pattern: py_trees.behaviour.Behaviour, local_budget_s: float = 60.0,
-                 local_radius_m: float = 0.8) -> py_trees.behaviour.Behaviour:
+                 pattern: py_trees.behaviour.Behaviour, local_budget_s: float,
+                 local_radius_m: float) -> py_trees.behaviour.Behaviour:
     """Builds the memory-first plan around one pattern.
 
     Args:

@@ -59,17 +59,22 @@ def move_to_vantage(robot: Robot, vantage_points: Sequence[tuple[float, float]],
 
 
 def scan_and_move(robot: Robot, vantage_points: Sequence[tuple[float, float]],
-                  scan_yaw_rate: Union[float, Callable[[], float]] = 0.6) -> py_trees.behaviour.Behaviour:
+                  scan_yaw_rate: Union[float, Callable[[], float], None] = None) -> py_trees.behaviour.Behaviour:
     """The default explore step: scan a full turn, then go to the nearest unvisited vantage
     point, and again; FAILURE once every vantage point has been scanned from.
 
-    ``scan_yaw_rate`` may be a function the scan asks at setup (see ``behaviours.scan``)."""
+    ``scan_yaw_rate`` may be a function the scan asks at setup (see ``behaviours.scan``);
+    default the setting's (``trees.patterns.PatternSettings``)."""
+    if scan_yaw_rate is None:
+        from trees.patterns.settings import setting_default
+
+        scan_yaw_rate = setting_default("scan_yaw_rate")
     return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
         name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
                                                     move_to_vantage(robot, vantage_points)]))
 
 
-def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: float = 0.6,
+def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: Optional[float] = None,
            min_hits: int = 2, name: str = "Search",
            explore: Optional[py_trees.behaviour.Behaviour] = None) -> py_trees.behaviour.Behaviour:
     """Scan in place, then move to the nearest unvisited vantage point and scan again.
@@ -80,7 +85,7 @@ def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw
     Args:
         robot: the robot.
         vantage_points: where to look from after the first scan.
-        scan_yaw_rate: rad/s of the in-place scan.
+        scan_yaw_rate: rad/s of the in-place scan (default: the setting's).
         min_hits: detections a track needs to count as a selected target.
         name: the subtree's name.
         explore: what to do while no target is selected, instead of scanning and moving

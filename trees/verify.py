@@ -37,7 +37,7 @@ CONFIRM_VOTES = 2
 REJECT_VOTES = 2
 
 
-def check_candidate(robot: Robot, vlm: Vlm, description: str, ledger: OpinionLedger, stop_distance_m: float = 0.65,
+def check_candidate(robot: Robot, vlm: Vlm, description: str, ledger: OpinionLedger, stop_distance_m: float,
                     min_side_px: float = 20.0, min_confidence: float = 0.6, final_min_confidence: float = 0.7,
                     max_bearing_deg: float = 8.0, name: str = "CheckCandidate") -> py_trees.behaviour.Behaviour:
     """Lets the approach go on while the candidate leans "yes", is too small to judge, or was
