@@ -23,7 +23,8 @@ from behaviours.select_target import near_any
 from perception.geometry import box_grounding, box_to_world
 from perception.params import require_positive_finite
 from perception.types import Observation, VlmSighting
-from perception.vlm import PendingAnswer, Vlm
+from perception.vlm.client import Vlm
+from perception.vlm.pending import PendingAnswer
 
 
 class LocateWithVlm(py_trees.behaviour.Behaviour):

@@ -27,7 +27,8 @@ from behaviours.select_target import near_any
 from behaviours.subject import SOURCES, Absence, NoSubject, current_subject
 from perception.types import Box, Verdict
 from perception.verdict import Judgement, judge_verify_answer
-from perception.vlm import PendingAnswer, Vlm
+from perception.vlm.client import Vlm
+from perception.vlm.pending import PendingAnswer
 from perception.params import require_count, require_fraction
 
 

@@ -15,7 +15,7 @@ one bounded, never-raising step, kept apart from judging it (``perception.llm_wh
   parser, or a model that ignored its template): ``{"name": ..., "arguments": ...}``,
   Llama 3.1's ``{"name": ..., "parameters": ...}``, ``{"function": ..., "parameters": ...}``,
   Hermes/Qwen ``<tool_call>{...}</tool_call>``, fenced, or after a ``<think>`` block. It is
-  found with the bounded extractor of ``perception.vlm_extract``.
+  found with the bounded extractor of ``perception.vlm.extract``.
 * Several calls: the first is taken, and the verdict's notes say so.
 * No call at all: the text answer is returned to show; nothing moves.
 """
@@ -26,7 +26,7 @@ import json
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
-from perception.vlm_extract import bracket_structure, extract, no_json_reason, value_depth
+from perception.vlm.extract import bracket_structure, extract, no_json_reason, value_depth
 
 #: Bytes of a server reply read at most.
 MAX_REPLY_BYTES = 1024 * 1024

@@ -21,7 +21,7 @@ class Judgement(enum.Enum):
 
 
 class VerifyReply(Protocol):
-    """The fields of a parsed verify answer the judgement reads (``perception.vlm_parse.VerifyAnswer``)."""
+    """The fields of a parsed verify answer the judgement reads (``perception.vlm.answers.VerifyAnswer``)."""
 
     match: bool
     confidence: float

@@ -253,7 +253,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     if ns.vlm_profile:
         vlm_options["profile"] = ns.vlm_profile
     if ns.vlm_family:
-        from perception.vlm_families import FAMILIES
+        from perception.vlm.families import FAMILIES
 
         if ns.vlm_family not in FAMILIES:
             raise UsageError(f"unknown --vlm-family {ns.vlm_family!r} (known: {', '.join(FAMILIES)})")

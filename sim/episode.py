@@ -19,8 +19,8 @@ from behaviours.mux import VelocityMux
 from perception.latency import LatencyMonitor
 from perception.memory import SpatialMemory
 from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, load_detector
-from perception.vlm import Vlm
-from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
+from perception.vlm.client import Vlm
+from perception.vlm.openai_backend import OpenAIVlmBackend, OpenAIVlmSettings
 from sim.robot import SimRobot
 from sim.runner import RunResult, ScriptedInputs, run_tree, summarise
 from sim.sim_vlm import SimulatedVlm

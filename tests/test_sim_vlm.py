@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from perception.types import Box
-from perception.vlm import Vlm, locate_prompt, verify_prompt
-from perception.vlm_families import FAMILIES, smart_resize
-from perception.vlm_families import locate_prompt as family_locate_prompt
+from perception.vlm.client import Vlm
+from perception.vlm.families import FAMILIES, smart_resize
+from perception.vlm.prompts import locate_prompt, verify_prompt
 from sim.robot import SimRobot
 from sim.scenarios import get_scenario
 from sim.sim_vlm import SimulatedVlm, color_name, describe_terms, prompt_description
@@ -129,7 +129,7 @@ def _fingerprint(**kwargs) -> str:
             if i % 3 == 2:
                 request, _, _ = backend.submit("verify", verify_prompt("red ball"), image, Box(100, 60, 220, 180))
             else:
-                request, _, _ = backend.submit("locate", locate_prompt("red ball", "xyxy_norm"), image, None)
+                request, _, _ = backend.submit("locate", locate_prompt("red ball", "canonical"), image, None)
             out.append((request.text(), round(request.ready_at - robot.now(), 9)))
             robot.step(0.1)
     return hashlib.sha256(json.dumps(out).encode()).hexdigest()
@@ -173,12 +173,12 @@ def test_realistic_answers_the_same_view_and_question_the_same_way():
         image = robot.observe().rgb
         box = _truth_box(robot, "blue")
         first = backend.submit("verify", verify_prompt("red ball"), image, box)[0].text()
-        located = backend.submit("locate", locate_prompt("red ball", "xyxy_norm"), image, None)[0].text()
-        backend.submit("locate", locate_prompt("blue ball", "xyxy_norm"), image, None)  # another question between
+        located = backend.submit("locate", locate_prompt("red ball", "canonical"), image, None)[0].text()
+        backend.submit("locate", locate_prompt("blue ball", "canonical"), image, None)  # another question between
         robot.step(0.5)  # a later frame of the same view
         image = robot.observe().rgb
         assert backend.submit("verify", verify_prompt("red ball"), image, box)[0].text() == first
-        assert backend.submit("locate", locate_prompt("red ball", "xyxy_norm"), image, None)[0].text() == located
+        assert backend.submit("locate", locate_prompt("red ball", "canonical"), image, None)[0].text() == located
 
 
 def _verdicts(distance: float, side_deg: float, seeds: range, description: str = "red ball") -> list:
@@ -219,7 +219,7 @@ def test_latency_tail_is_heavier_than_the_ideal_profiles():
         with SimRobot(get_scenario("ball_in_view")) as robot:
             backend = SimulatedVlm(robot, seed=5, profile=profile)
             image = robot.observe().rgb
-            return np.array([backend.submit("locate", locate_prompt("red ball", "xyxy_norm"), image, None)[0].ready_at
+            return np.array([backend.submit("locate", locate_prompt("red ball", "canonical"), image, None)[0].ready_at
                              - robot.now() for _ in range(3000)])
     ideal, real = latencies("ideal"), latencies("realistic")
     ratio = lambda x: np.quantile(x, 0.99) / np.median(x)  # noqa: E731
@@ -229,7 +229,7 @@ def test_latency_tail_is_heavier_than_the_ideal_profiles():
 
 @pytest.mark.parametrize("family", FAMILIES)
 def test_the_description_is_read_back_from_every_familys_prompt(family):
-    assert prompt_description("locate", family_locate_prompt("the crimson sphere", family)) == "the crimson sphere"
+    assert prompt_description("locate", locate_prompt("the crimson sphere", family)) == "the crimson sphere"
     assert prompt_description("verify", verify_prompt("a blue bottle")) == "a blue bottle"
 
 
@@ -282,7 +282,7 @@ def test_realistic_locate_in_every_family_names_the_red_ball(family):
         backend = SimulatedVlm(robot, seed=1, profile="realistic", family=family, **PERFECT)
         assert backend.family == family and backend.box_format
         image = robot.observe().rgb
-        text = backend.submit("locate", family_locate_prompt("red ball", family, "xyxy_norm"), image, None)[0].text()
+        text = backend.submit("locate", locate_prompt("red ball", family, "xyxy_norm"), image, None)[0].text()
         assert "red ball" in text or family == "canonical"
         assert re.search(r"\d", text)  # a box, in whatever form
 
@@ -300,7 +300,8 @@ def test_bad_profile_or_family_is_a_clear_error():
 @pytest.mark.parametrize("family", FAMILIES)
 @pytest.mark.parametrize("style", [0.1, 0.6, 0.85, 0.95])
 def test_native_answers_are_parsed_back_to_the_right_box_by_the_real_parser(family, style):
-    from perception.vlm_parse import parse_locate, parse_verify
+    from perception.vlm.parse_locate import parse_locate
+    from perception.vlm.parse_verify import parse_verify
 
     writer = _writer(family)
     writer.box_format = SimulatedVlm.__init__.__globals__["NATIVE_BOX_FORMATS"].get(family, "xyxy_norm")

@@ -12,7 +12,7 @@ from behaviours.subject import Absence, NoSubject, Subject, current_subject
 from behaviours.verify import VerifyTarget
 from perception.types import Box, Observation, Pose3D, TargetTrack
 from perception.verdict import Judgement, judge_verify_answer
-from perception.vlm_parse import VerifyAnswer
+from perception.vlm.answers import VerifyAnswer
 
 S = py_trees.common.Status
 

@@ -7,10 +7,10 @@ import json
 import pytest
 
 from perception.types import Box
-from perception.vlm import parse_locate
-from perception.vlm_families import (FAMILIES, family_for_model, locate_prompt, smart_resize, verify_prompt)
-from perception.vlm_parse import (label_score, pixels_to_box_values, pixels_to_qwen_resized, qwen_resized_to_pixels,
-                                  says_not_there)
+from perception.vlm.boxes import pixels_to_box_values, pixels_to_qwen_resized, qwen_resized_to_pixels
+from perception.vlm.families import FAMILIES, family_for_model, smart_resize
+from perception.vlm.parse_locate import label_score, parse_locate, says_not_there
+from perception.vlm.prompts import locate_prompt, verify_prompt
 
 W, H = 320, 240
 TRUTH = Box(80, 120, 160, 180)  # the red ball, in pixels of the sent image

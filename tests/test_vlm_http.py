@@ -20,12 +20,12 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import numpy as np
 import pytest
 
-from perception.types import Box
-from perception.vlm import Vlm
-from perception.vlm_families import locate_prompt
-from perception.vlm_trust import TrustPolicy
 from perception.chat_server import error_fields, refuses_response_format, refuses_token_param
-from perception.vlm_openai import LOCATE_SCHEMA, VERIFY_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings
+from perception.types import Box
+from perception.vlm.client import Vlm
+from perception.vlm.openai_backend import LOCATE_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, VERIFY_SCHEMA
+from perception.vlm.prompts import locate_prompt
+from perception.vlm.trust import TrustPolicy
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 
@@ -98,7 +98,7 @@ def client(url: str, model: str = "gpt-4o", timeout_s: float = 5.0, retries: int
                                                  retries=retries, **settings))
     clock = [0.0]
     # One scripted answer per question: the control questions that some verify questions carry
-    # (perception.vlm_trust) would take answers meant for the wire; they are tested in test_vlm_trust.
+    # (perception.vlm.trust) would take answers meant for the wire; they are tested in test_vlm_trust.
     return Vlm(backend, lambda: clock[0], timeout_s=30.0, trust=TrustPolicy(enabled=False)), backend, clock
 
 
@@ -475,8 +475,8 @@ def test_the_process_exits_while_a_slow_server_still_holds_a_request(server):
     script = textwrap.dedent(f"""
         import sys
         import numpy as np
-        from perception.vlm import Vlm
-        from perception.vlm_openai import OpenAIVlmBackend, OpenAIVlmSettings
+        from perception.vlm.client import Vlm
+        from perception.vlm.openai_backend import OpenAIVlmBackend, OpenAIVlmSettings
         backend = OpenAIVlmBackend(OpenAIVlmSettings(base_url={server.url!r}, model="gpt-4o", timeout_s=60.0))
         Vlm(backend, lambda: 0.0).locate(np.zeros((48, 64, 3), np.uint8), "red ball")
         sys.stdin.readline()  # the parent says when the request is on the wire

@@ -9,10 +9,12 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from perception.types import Box
-from perception.vlm import (BOX_FORMATS, LocateAnswer, VerifyAnswer, box_format_for_model, box_to_pixels,
-                            extract_json_object, parse_locate, parse_verify, pixels_to_box_values)
-from perception.vlm_extract import bracket_structure, extract, strip_think, value_depth
-from perception.vlm_parse import DEFAULT_CONFIDENCE
+from perception.vlm.answers import LocateAnswer, VerifyAnswer
+from perception.vlm.boxes import box_to_pixels, pixels_to_box_values
+from perception.vlm.extract import bracket_structure, extract, strip_think, value_depth
+from perception.vlm.families import BOX_FORMATS, box_format_for_model
+from perception.vlm.parse_locate import parse_locate
+from perception.vlm.parse_verify import DEFAULT_CONFIDENCE, extract_json_object, parse_verify
 
 W, H = 320, 240
 

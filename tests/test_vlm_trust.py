@@ -13,8 +13,9 @@ import pytest
 
 import sim  # noqa: F401  (headless GL)
 from perception.types import Box
-from perception.vlm import ControlledAnswer, Vlm
-from perception.vlm_trust import CONTROL_DESCRIPTIONS, TrustPolicy, control_description
+from perception.vlm.client import Vlm
+from perception.vlm.pending import ControlledAnswer
+from perception.vlm.trust import CONTROL_DESCRIPTIONS, TrustPolicy, control_description
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 BOX = Box(100, 100, 140, 140)

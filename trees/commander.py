@@ -37,7 +37,7 @@ from behaviours.wait import SimWait
 from perception.detector import Detector
 from perception.llm_tools import ToolCallClient, ToolSpec, ToolVerdict, ToolWhitelist
 from perception.memory import SpatialMemory
-from perception.vlm import Vlm
+from perception.vlm.client import Vlm
 from trees.mission import Mission
 from trees.missions import find_object
 

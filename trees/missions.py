@@ -19,7 +19,7 @@ from behaviours.detect import Detect
 from behaviours.robot import Robot
 from behaviours.select_target import SelectTarget
 from perception.detector import Detector
-from perception.vlm import Vlm
+from perception.vlm.client import Vlm
 from perception.vocabulary import detector_class_for
 from trees.composition import continuous
 from trees.memory import explore_near_first, memory_first, open_later

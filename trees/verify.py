@@ -30,7 +30,7 @@ from behaviours.stop import Stop
 from behaviours.target_close import TargetClose
 from behaviours.target_large_enough import TargetLargeEnough
 from behaviours.verify import VerifyTarget
-from perception.vlm import Vlm
+from perception.vlm.client import Vlm
 
 #: Agreeing opinions from distinct viewpoints that confirm / reject a target.
 CONFIRM_VOTES = 2

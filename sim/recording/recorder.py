@@ -212,7 +212,7 @@ class Recorder:
         Args:
             robot: the :class:`sim.robot.SimRobot`.
             mux: the :class:`behaviours.mux.VelocityMux` in front of it.
-            vlm: the :class:`perception.vlm.Vlm` client (its ``observer`` is set here).
+            vlm: the :class:`perception.vlm.client.Vlm` client (its ``observer`` is set here).
             metadata: written as the file's ``treehound.run`` metadata record (values as text).
         """
         self.robot, self.mux, self.vlm = robot, mux, vlm

@@ -27,7 +27,7 @@ logic is tuned against an oracle. Two profiles:
   - **Latency is heavy-tailed:** lognormal, median 2.5 s, P99 / median 2.5, in SIM seconds,
     from a seeded per-request stream (a server's load varies even when its answers do not).
   - **It answers in its family's native format** (``family=``, see
-    ``perception.vlm_families``): canonical JSON, Qwen2.5-VL ``bbox_2d`` in pixels of the
+    ``perception.vlm.families``): canonical JSON, Qwen2.5-VL ``bbox_2d`` in pixels of the
     smart_resize'd image, Qwen2-VL ``bbox_2d`` on 0-1000 or ``<|box_start|>(x1,y1),(x2,y2)
     <|box_end|>`` tokens, Qwen3-VL ``bbox_2d`` on 0-1000 (sometimes after a ``<think>``
     block), Gemini ``box_2d`` ``[ymin, xmin, ymax, xmax]`` on 0-1000 (a list, or one object),

@@ -2,7 +2,7 @@
 
 Why: missions that use a VLM must be testable deterministically, including the VLM's
 failure modes (see :mod:`sim.sim_vlm` for the two profiles and the sources of their rates).
-:class:`SimulatedVlm` is what :class:`perception.vlm.Vlm` talks to: it looks at the frame
+:class:`SimulatedVlm` is what :class:`perception.vlm.client.Vlm` talks to: it looks at the frame
 (the segmentation render says which object each pixel belongs to), asks the error model
 (:mod:`sim.sim_vlm.errors`) what a model would make of it, writes the answer in the family's
 format (:mod:`sim.sim_vlm.formats`) and releases it after the latency
@@ -19,7 +19,7 @@ import numpy as np
 
 from perception.params import require_positive
 from perception.types import Box
-from perception.vlm_families import BOX_FORMATS, check_family
+from perception.vlm.families import BOX_FORMATS, check_family
 from sim.robot import SimRobot
 from sim.sim_vlm import formats
 from sim.sim_vlm.errors import (CLASS_LOOKALIKES, COLOUR_NEIGHBOURS, Seen, difficulty, loose_box, perceive, ramp,
@@ -39,14 +39,14 @@ IDEAL = dict(latency_s=3.0, latency_jitter_s=1.0, miss_rate=0.03, wrong_rate=0.0
 
 
 class SimulatedVlm:
-    """A VLM backend for :class:`perception.vlm.Vlm`, over a :class:`SimRobot` (SIMULATION).
+    """A VLM backend for :class:`perception.vlm.client.Vlm`, over a :class:`SimRobot` (SIMULATION).
 
     Args:
         robot: the robot whose current frame the questions are about.
         seed: seeds latency and every failure.
         profile: ``"ideal"`` (exact, independent errors per request, canonical JSON) or
             ``"realistic"`` (deterministic per view, correlated errors, native formats).
-        family: the answer family (``perception.vlm_families.FAMILIES``); the ideal profile
+        family: the answer family (``perception.vlm.families.FAMILIES``); the ideal profile
             answers canonical JSON only.
         latency_s: answer latency in robot seconds: the mean (ideal) or the median (realistic);
             ``math.inf`` never answers.
@@ -62,7 +62,7 @@ class SimulatedVlm:
         min_pixels: visible pixels an object needs to be "seen".
 
     Attributes:
-        family: the answer family (what :class:`perception.vlm.Vlm` prompts and parses for).
+        family: the answer family (what :class:`perception.vlm.client.Vlm` prompts and parses for).
         box_format: the box convention (for native families the one closest to theirs).
         requests: questions asked so far.
     """

@@ -1,7 +1,7 @@
 """Simulated answers written the way each model family writes them (SIMULATION).
 
 Why: the simulated VLM must exercise the same parser as a real one, so its answers come in
-each family's native format (``perception.vlm_families``): canonical JSON, Qwen's
+each family's native format (``perception.vlm.families``): canonical JSON, Qwen's
 ``bbox_2d`` and box tokens, Gemini's ``box_2d``, PaliGemma's ``<loc>`` tokens, and verify
 answers in the shapes real models use, at the rates of :data:`VERIFY_SHAPES`.
 """
@@ -11,8 +11,8 @@ from __future__ import annotations
 import json
 
 from perception.types import Box
-from perception.vlm_boxes import pixels_to_box_values
-from perception.vlm_families import smart_resize
+from perception.vlm.boxes import pixels_to_box_values
+from perception.vlm.families import smart_resize
 
 #: The box convention closest to each family's native answer (``box_format`` attribute; the
 #: family, not this, decides how an answer is parsed; PaliGemma's grid is really 0-1023).

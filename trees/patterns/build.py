@@ -16,7 +16,7 @@ from behaviours.decorators import SimTimeout
 from behaviours.opinions import OpinionLedger
 from behaviours.robot import Robot
 from perception.detector import Detector
-from perception.vlm import Vlm
+from perception.vlm.client import Vlm
 from trees.composition import PatternRun, beside_perception, continuous
 from trees.mission import Mission
 from trees.patterns.context import ExploreWrapper, PatternContext, PatternTree

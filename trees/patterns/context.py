@@ -17,7 +17,7 @@ from behaviours.phase import MissionPhases, Phase
 from behaviours.robot import Robot
 from perception.control import ServoGains
 from perception.detector import Detector
-from perception.vlm import Vlm
+from perception.vlm.client import Vlm
 from trees.patterns.settings import PatternSettings
 
 

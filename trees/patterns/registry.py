@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
-from perception.vlm import Vlm
+from perception.vlm.client import Vlm
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ import math
 import re
 from typing import Any, Optional
 
-from perception.vlm_answers import VerifyAnswer, verify_rejection
-from perception.vlm_extract import ExtractLimits, extract, no_json_reason
+from perception.vlm.answers import VerifyAnswer, verify_rejection
+from perception.vlm.extract import ExtractLimits, extract, no_json_reason
 
 
 #: Keys that may carry the verdict, in the order they are read.

@@ -7,20 +7,20 @@ things that are not there. So:
 * A request returns a :class:`PendingAnswer` that a leaf polls each tick; it can be cancelled
   and it times out. Nothing here blocks a tick.
 * The question is asked the way the backend's model family was trained to answer it
-  (``perception.vlm_families``), and the model's text is *input data*:
-  ``perception.vlm_parse`` reads the family's native answer, checks it against a schema and
-  turns anything else into a rejection with a reason, counted, never a crash and never a move.
+  (``perception.vlm.families``, ``perception.vlm.prompts``), and the model's text is *input
+  data*: ``perception.vlm.parse_locate`` and ``perception.vlm.parse_verify`` read the
+  family's native answer, check it against a schema and turn anything else into a rejection
+  with a reason, counted, never a crash and never a move.
 
 Backends produce the model's raw text: the OpenAI-compatible HTTP client
-(``perception.vlm_openai``) and the simulated VLM (``sim.sim_vlm``). A backend names its
+(``perception.vlm.openai_backend``) and the simulated VLM (``sim.sim_vlm``). A backend names its
 ``box_format`` (the convention the ``canonical`` family is asked for, :data:`BOX_FORMATS`)
 and may name a ``family`` (default ``canonical``), so the same parser runs in every test.
 
-The client is :class:`Vlm`; the names around it live in their own modules and are
-re-exported here: prompts (``perception.vlm_prompts``), the backend protocols
-(``perception.vlm_backend``), pending answers (``perception.vlm_pending``) and the parsing
-names (``parse_locate``, ``parse_verify``, ``LocateAnswer``, ``BOX_FORMATS``, ...,
-``perception.vlm_parse``).
+The client is :class:`Vlm`; the names around it live in their own modules of this package:
+the backend protocols (``perception.vlm.backend``), pending answers
+(``perception.vlm.pending``), answers and rejections (``perception.vlm.answers``), box
+conventions (``perception.vlm.boxes``) and control questions (``perception.vlm.trust``).
 """
 
 from __future__ import annotations
@@ -29,24 +29,17 @@ from typing import Optional
 
 import numpy as np
 
-from perception import vlm_families
 from perception.params import require_positive_finite
 from perception.types import Box
-from perception.vlm_backend import RawRequest, VlmBackend, VlmUnavailable
-from perception.vlm_parse import (BOX_FORMATS, MODEL_BOX_PRESETS, LocateAnswer, ValidationLimits, VerifyAnswer,
-                                  box_format_for_model, box_to_pixels, extract_json_object, locate_rejection,
-                                  parse_locate, parse_verify, pixels_to_box_values, validate_box,
-                                  verify_rejection)
-from perception.vlm_pending import ControlledAnswer, PendingAnswer, VlmStats
-from perception.vlm_prompts import locate_prompt, verify_prompt
-from perception.vlm_trust import TrustPolicy, TrustRecord, control_description
-
-__all__ = [
-    "BOX_FORMATS", "ControlledAnswer", "MODEL_BOX_PRESETS", "LocateAnswer", "PendingAnswer", "RawRequest", "ValidationLimits",
-    "VerifyAnswer", "Vlm", "VlmBackend", "VlmStats", "VlmUnavailable", "box_format_for_model", "box_to_pixels",
-    "extract_json_object", "locate_prompt", "locate_rejection", "parse_locate", "parse_verify",
-    "pixels_to_box_values", "validate_box", "verify_prompt", "verify_rejection",
-]
+from perception.vlm.answers import VerifyAnswer, locate_rejection, verify_rejection
+from perception.vlm.backend import VlmBackend
+from perception.vlm.boxes import ValidationLimits
+from perception.vlm.families import BOX_FORMATS, check_family
+from perception.vlm.parse_locate import parse_locate
+from perception.vlm.parse_verify import parse_verify
+from perception.vlm.pending import ControlledAnswer, PendingAnswer, VlmStats
+from perception.vlm.prompts import locate_prompt, verify_prompt
+from perception.vlm.trust import TrustPolicy, TrustRecord, control_description
 
 
 class Vlm:
@@ -62,7 +55,7 @@ class Vlm:
         limits: box sanity limits.
         verify_padding: fraction of the box added on each side of a verify crop.
         trust: when verify questions carry a control question and when the VLM is
-            distrusted (``perception.vlm_trust``); the record is :attr:`trust`.
+            distrusted (``perception.vlm.trust``); the record is :attr:`trust`.
         monitor: optional latency recorder (``perception.latency``): time to answer (robot
             clock) per question, and an HTTP backend's wall round trips.
 
@@ -81,7 +74,7 @@ class Vlm:
         require_positive_finite("timeout_s", timeout_s, "VLM")
         if backend.box_format not in BOX_FORMATS:
             raise ValueError(f"unknown box format {backend.box_format!r} (known: {', '.join(BOX_FORMATS)})")
-        self.family = vlm_families.check_family(getattr(backend, "family", "canonical") or "canonical")
+        self.family = check_family(getattr(backend, "family", "canonical") or "canonical")
         self.backend = backend
         self.clock = clock
         self.timeout_s = timeout_s
@@ -99,7 +92,7 @@ class Vlm:
         """Asks where ``description`` is in ``image``; the answer's box is in ``image``'s pixels."""
         self.stats.calls += 1
         box_format, family, limits = self.backend.box_format, self.family, self.limits
-        prompt = vlm_families.locate_prompt(description, family, box_format)
+        prompt = locate_prompt(description, family, box_format)
         # The size as sent matters beyond scaling: Qwen2.5-VL answers in pixels of its own resize of it.
         request, (w, h), scale = self.backend.submit("locate", prompt, image, None)
         return PendingAnswer(request,
@@ -112,7 +105,7 @@ class Vlm:
         """Asks whether the (padded) crop of ``box`` in ``image`` is ``description``.
 
         Some verify questions carry a control question on the same crop (see
-        ``perception.vlm_trust``); once the VLM is distrusted, its "yes" answers are rejections.
+        ``perception.vlm.trust``); once the VLM is distrusted, its "yes" answers are rejections.
         """
         height, width = image.shape[:2]
         region = box.padded(self.verify_padding).clipped(width, height)

@@ -1,4 +1,4 @@
-"""VLM model families: how each family is asked to locate, and in which image size it answers.
+"""VLM model families: which family a served model is, its box conventions, the image size it answers in.
 
 Why: open VLMs answer grounding questions in their own trained format whatever the prompt
 asks for (Qwen2.5-VL a fenced JSON list of ``bbox_2d`` in pixels of its *resized* image,
@@ -6,13 +6,9 @@ Qwen2/3-VL the same key on a 0-1000 grid or ``<|box_start|>`` tokens, Gemini/Gem
 ``box_2d`` as ``[y_min, x_min, y_max, x_max]`` on 0-1000, PaliGemma ``<locNNNN>`` tokens).
 A robot client that only understands the format it asked for never locates anything with a
 real server. So the family is a setting (auto-selected from the model name, like the box
-presets), the locate question is asked the way the family was trained to answer it, and the
-parser (``perception.vlm_parse``) reads that family's native answer.
-
-Every locate prompt here starts ``"<Verb> <description> in the image"`` (Verb: Find, Locate
-or Detect), except PaliGemma's, which is its task prefix ``"detect <description>"``; every
-verify prompt contains ``"in this image <description>?"``. The simulated VLM reads the
-description back the way a model would, from the words.
+presets), the locate question is asked the way the family was trained to answer it
+(``perception.vlm.prompts``), and the parser (``perception.vlm.parse_locate``) reads that
+family's native answer.
 
 Sources (``../shared/VLM_FIGURES.md`` section 6): Qwen2.5-VL tech report (arXiv 2502.13923),
 qwen-vl-utils ``smart_resize``, Qwen3-VL grounding cookbook, Vertex AI bounding-box docs,
@@ -134,39 +130,3 @@ def smart_resize(height: int, width: int, factor: int = QWEN_VL_FACTOR, min_pixe
         h_bar = _ceil_by(height * beta, factor)
         w_bar = _ceil_by(width * beta, factor)
     return h_bar, w_bar
-
-
-def locate_prompt(description: str, family: str, box_format: str = "xyxy_norm") -> str:
-    """The locate question for ``family``, asked the way that family was trained to answer.
-
-    Args:
-        description: what to find ("red ball").
-        family: one of :data:`FAMILIES`.
-        box_format: the box convention asked for by the ``canonical`` family
-            (:data:`BOX_FORMATS`); native families answer in their own.
-    """
-    check_family(family)
-    if family == "canonical":
-        return (f"Find {description} in the image. Reply with one JSON object and nothing else: "
-                f'{{"found": true, "box": [a, b, c, d]}} where the box is {BOX_FORMATS[box_format]}, '
-                f'or {{"found": false, "box": null}} if it is not visible.')
-    if family in ("qwen2.5-vl", "qwen2-vl", "qwen3-vl"):
-        return (f"Locate {description} in the image and output its bbox coordinates in JSON format: "
-                f'[{{"bbox_2d": [x1, y1, x2, y2], "label": "..."}}]. If it is not in the image, output [].')
-    if family == "gemini":
-        return (f"Detect {description} in the image. Output a JSON list where each entry has \"box_2d\" "
-                f"[ymin, xmin, ymax, xmax] normalised to 0-1000 and \"label\". Output [] if there is none.")
-    return f"detect {description}"
-
-
-def verify_prompt(description: str, family: str = "canonical") -> str:
-    """The verify question on a crop: the canonical verify JSON for chat models.
-
-    PaliGemma is not a chat model: it answers short text to its ``answer en`` task prefix
-    (the parser reads a leading yes/no), so it gets the bare question.
-    """
-    check_family(family)
-    if family == "paligemma":
-        return f"answer en Is the main object in this image {description}?"
-    return (f"Is the main object in this image {description}? Reply with one JSON object and nothing else: "
-            f'{{"match": true or false, "confidence": a number from 0 to 1, "reason": "a few words"}}.')

@@ -1,7 +1,7 @@
 """Reading a VLM's answer to "find <description>": each family's native box format.
 
 Why: the model's text is *input data*. Real VLMs answer grounding questions in the format
-they were trained on, whatever the prompt asked (``perception.vlm_families``), they drift
+they were trained on, whatever the prompt asked (``perception.vlm.families``), they drift
 between formats, they wrap answers in fences, prose and ``<think>`` blocks, and they
 sometimes break. Everything here turns a reply into a :class:`LocateAnswer`; anything unusable becomes a rejection with a reason, counted by the
 client, never an exception and never a move.
@@ -12,7 +12,7 @@ Locate, per family (``family`` argument), in pixels of the image *as sent*:
   (:data:`BOX_FORMATS`); ``{"found": false}`` is a not-found.
 * ``qwen2.5-vl``: ``[{"bbox_2d": [x1, y1, x2, y2], "label": ...}]`` (often fenced) or one
   such object, in absolute pixels of the *processor-resized* image
-  (:func:`perception.vlm_families.smart_resize`, factor 28), mapped back by
+  (:func:`perception.vlm.families.smart_resize`, factor 28), mapped back by
   ``x * sent_w / resized_w``, ``y * sent_h / resized_h``.
 * ``qwen2-vl`` / ``qwen3-vl``: the same ``bbox_2d`` JSON on a 0-1000 grid.
 * ``gemini`` (Gemini, Gemma): ``{"box_2d": [ymin, xmin, ymax, xmax], "label": ...}`` on
@@ -42,7 +42,7 @@ verifies it before it is trusted. Box-bearing candidates take precedence over no
 shapes, because prompts contain ``[]`` and ``{"found": false, ...}`` examples that weak
 models echo before answering.
 
-Verify answers are read by :mod:`perception.vlm_parse_verify`.
+Verify answers are read by :mod:`perception.vlm.parse_verify`.
 """
 
 from __future__ import annotations
@@ -52,10 +52,10 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Union
 
 from perception.types import Box
-from perception.vlm_answers import LocateAnswer, locate_rejection
-from perception.vlm_boxes import ValidationLimits, convert_to_pixels, finite_numbers, validate_box
-from perception.vlm_extract import ExtractLimits, Extraction, extract, no_json_reason
-from perception.vlm_families import BOX_FORMATS, FAMILIES
+from perception.vlm.answers import LocateAnswer, locate_rejection
+from perception.vlm.boxes import ValidationLimits, convert_to_pixels, finite_numbers, validate_box
+from perception.vlm.extract import ExtractLimits, Extraction, extract, no_json_reason
+from perception.vlm.families import BOX_FORMATS, FAMILIES
 
 #: Family -> how its JSON boxes are read (``canonical`` uses the configured box format).
 FAMILY_JSON_CONVENTION = {
@@ -245,7 +245,7 @@ def parse_locate(text: str, box_format: str, width: int, height: int,
         height: its height.
         limits: box sanity limits.
         scale: factor from the sent image to the original frame (pixels); 1 when not resized.
-        family: the model family (``perception.vlm_families.FAMILIES``).
+        family: the model family (``perception.vlm.families.FAMILIES``).
         description: what was asked for; ranks several labelled boxes.
         extract_limits: hard bounds on the reply.
 

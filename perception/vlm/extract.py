@@ -14,7 +14,8 @@ whether the reply ends inside an open value; then every
 and each balanced value it decodes is a *candidate* (objects and lists, fenced or bare).
 An echoed example such as ``{"found": true, "box": [a, b, c, d]}`` is not JSON and is
 skipped; prose braces before the answer only cost a failed attempt. The schema decides
-later which candidate is the answer (``perception.vlm_parse``).
+later which candidate is the answer (``perception.vlm.parse_locate``,
+``perception.vlm.parse_verify``).
 """
 
 from __future__ import annotations

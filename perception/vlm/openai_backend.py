@@ -6,7 +6,7 @@ downscaled JPEG in a base64 data URL and ``temperature: 0``. It runs on a few da
 threads: a tick only submits and polls, never waits on the network, and ``close()`` neither
 waits for a slow server nor keeps the process alive after a mission. The wall-clock timeout
 here is the HTTP client's network timeout (the one wall-clock exception of the house
-rules); the mission's own timeout is in robot seconds (``perception.vlm.Vlm``).
+rules); the mission's own timeout is in robot seconds (``perception.vlm.client.Vlm``).
 
 "Compatible" servers differ in what they refuse, so the wire adapts, once per backend,
 and keeps what it learned for the session:
@@ -22,7 +22,7 @@ and keeps what it learned for the session:
   names the field, or a 5xx that says it is unsupported (llama.cpp answers 500 "response_format
   type must be one of ..."). Structured fields (``param``, pydantic ``loc``) are preferred
   over the message, and echoed request bodies are never searched.
-* Native families (``perception.vlm_families``) are not constrained on *locate*: Qwen and
+* Native families (``perception.vlm.families``) are not constrained on *locate*: Qwen and
   Gemini answer a JSON list, which ``json_object`` forbids outright, and a grammar of their
   native list only restates what their training already produces while it rewrites their
   special tokens (Qwen2-VL's ``<|box_start|>``, PaliGemma's ``<locNNNN>`` are not JSON).
@@ -32,8 +32,8 @@ and keeps what it learned for the session:
 Settings come from the environment, never from code: ``TREEHOUND_VLM_URL`` (or
 ``OPENAI_BASE_URL``), ``TREEHOUND_VLM_MODEL`` (or ``OPENAI_MODEL``), ``OPENAI_API_KEY``
 (optional), ``TREEHOUND_VLM_BOX_FORMAT`` (default: by model name, see
-``perception.vlm_parse.box_format_for_model``), ``TREEHOUND_VLM_FAMILY`` (default: by model
-name, see ``perception.vlm_families.family_for_model``).
+``perception.vlm.families.box_format_for_model``), ``TREEHOUND_VLM_FAMILY`` (default: by model
+name, see ``perception.vlm.families.family_for_model``).
 """
 
 from __future__ import annotations
@@ -52,13 +52,12 @@ from typing import Any, Optional
 
 import numpy as np
 
-from perception.chat_server import (TOKEN_PARAMS, check_chat_server, error_fields,  # noqa: F401 (handed on)
-                                    post_chat_completion, refuses_response_format, refuses_token_param)
+from perception.chat_server import (TOKEN_PARAMS, check_chat_server, post_chat_completion, refuses_response_format,
+                                    refuses_token_param)
 from perception.daemon_workers import DaemonWorkers
 from perception.types import Box
-from perception.vlm_backend import VlmUnavailable
-from perception.vlm_families import check_family, family_for_model
-from perception.vlm_parse import BOX_FORMATS, box_format_for_model
+from perception.vlm.backend import VlmUnavailable
+from perception.vlm.families import BOX_FORMATS, box_format_for_model, check_family, family_for_model
 
 #: ``response_format`` rungs, tried in this order.
 RESPONSE_FORMATS = ("json_schema", "json_object", "none")
@@ -165,7 +164,7 @@ def encode_image(image: np.ndarray, max_side: int, quality: int) -> tuple[str, t
 
 
 class _HttpRequest:
-    """A worker future for one chat completion, as a :class:`perception.vlm.RawRequest`."""
+    """A worker future for one chat completion, as a :class:`perception.vlm.backend.RawRequest`."""
 
     def __init__(self, future: Future) -> None:
         self._future = future
@@ -197,7 +196,7 @@ class OpenAIVlmBackend:
 
     Attributes:
         box_format: convention the ``canonical`` family is asked for.
-        family: the model family (``perception.vlm_families``) the client reads answers in.
+        family: the model family (``perception.vlm.families``) the client reads answers in.
         http_calls: HTTP requests made (adaptations included).
         adaptations: what the wire learned about the server, in order (e.g.
             ``"max_tokens -> max_completion_tokens"``).

@@ -2,16 +2,16 @@
 
 Why: a VLM takes seconds and a tick must not wait. A pending answer is polled, cancelled
 from ``terminate()``, and times out on the robot's clock; a controlled answer pairs a
-verify question with a control question on the same crop (``perception.vlm_trust``).
+verify question with a control question on the same crop (``perception.vlm.trust``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from perception.vlm_answers import verify_rejection
-from perception.vlm_backend import RawRequest, VlmUnavailable
-from perception.vlm_trust import TrustRecord
+from perception.vlm.answers import verify_rejection
+from perception.vlm.backend import RawRequest, VlmUnavailable
+from perception.vlm.trust import TrustRecord
 
 
 @dataclass
@@ -98,7 +98,7 @@ class PendingAnswer:
 
 
 class ControlledAnswer:
-    """A verify answer paired with a control question about the same crop (``perception.vlm_trust``).
+    """A verify answer paired with a control question about the same crop (``perception.vlm.trust``).
 
     ``poll()`` is ``None`` until both answers are in (they run concurrently, so this costs no
     extra latency). A "yes" to the control question turns a "yes" to the real question into a

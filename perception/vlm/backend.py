@@ -1,6 +1,6 @@
 """What the VLM client needs from a backend: raw text for a question, asynchronously.
 
-Why: the OpenAI-compatible HTTP client (``perception.vlm_openai``) and the simulated VLM
+Why: the OpenAI-compatible HTTP client (``perception.vlm.openai_backend``) and the simulated VLM
 (``sim.sim_vlm``) produce the model's raw text behind the same two protocols, so the client,
 its parser and every leaf run unchanged on both.
 """
@@ -38,7 +38,7 @@ class VlmBackend(Protocol):
     """Where the raw text comes from (an HTTP server, the simulated VLM).
 
     ``box_format`` is the convention the ``canonical`` family is asked for. A backend may
-    also have a ``family`` attribute (``perception.vlm_families.FAMILIES``); without one it
+    also have a ``family`` attribute (``perception.vlm.families.FAMILIES``); without one it
     is ``canonical``, the JSON the client asks for.
     """
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 from perception.types import Box
-from perception.vlm_families import BOX_FORMATS, smart_resize
+from perception.vlm.families import BOX_FORMATS, smart_resize
 
 
 @dataclass(frozen=True)
