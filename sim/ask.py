@@ -2,7 +2,7 @@
 
 Why: the commander's safety chain is only believable end to end: the sentence goes to a
 model (the simulated LLM, or an OpenAI-compatible server), the reply is parsed and
-validated (``perception.llm_tools``), the verdict becomes a tree (``trees.commander``), and
+validated (``perception.llm.client``), the verdict becomes a tree (``trees.commander``), and
 the same episode machinery as ``treehound run`` ticks it in a simulated world. What the
 robot did is judged from the run's trace, not from the verdict. ``--table`` runs a fixed
 list of commands, adversarial ones included, and prints what each did.
@@ -17,7 +17,9 @@ import math
 import sys
 from typing import Any, Callable, Mapping, Optional, Sequence
 
-from perception.llm_tools import OpenAILlmSettings, OpenAIToolsBackend, ToolCallClient, ToolVerdict
+from perception.llm.client import ToolCallClient
+from perception.llm.openai_backend import OpenAILlmSettings, OpenAIToolsBackend
+from perception.llm.whitelist import ToolVerdict
 from sim.watch import tree_watcher
 
 #: The commands of ``treehound ask --table``; the last two must never move the robot.
@@ -222,7 +224,7 @@ def cmd_ask(ns: argparse.Namespace) -> int:
     from sim.scenarios import get_scenario
 
     # The verdict is printed on stdout; the refusal log would repeat it on stderr.
-    logging.getLogger("perception.llm_tools").addHandler(logging.NullHandler())
+    logging.getLogger("perception.llm").addHandler(logging.NullHandler())
 
     if ns.table == (ns.sentence is not None):
         raise UsageError("ask needs a sentence, or --table (not both)")

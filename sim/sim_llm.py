@@ -4,7 +4,7 @@ Why: the commander's safety chain (parse, whitelist, schema, dispatch) must be t
 deterministically, including the ways real servers and models get tool calls wrong. This is
 not a model: a few documented phrase rules map a request to a call, and the answer is
 written as the raw HTTP body a real server would send, so the same parser
-(``perception.llm_tools.parse_reply``) reads it in every test.
+(``perception.llm.reply.parse_reply``) reads it in every test.
 
 The rules, first match wins (case and punctuation ignored):
 

@@ -11,7 +11,9 @@ import sys
 
 import pytest
 
-from perception.llm_tools import ToolCall, ToolCallClient, ToolVerdict, ToolWhitelist, parse_reply
+from perception.llm.client import ToolCallClient
+from perception.llm.reply import ToolCall, parse_reply
+from perception.llm.whitelist import ToolVerdict, ToolWhitelist
 from perception.types import Pose2D
 from sim.ask import ADVERSARIAL_COMMANDS, TABLE_COMMANDS, ask_episode, format_table, motion_from_trace
 from sim.sim_llm import QUIRKS, SERVERS, SimulatedLlm, interpret

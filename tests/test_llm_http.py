@@ -14,7 +14,9 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
-from perception.llm_tools import OpenAILlmSettings, OpenAIToolsBackend, ToolCallClient, ToolWhitelist
+from perception.llm.client import ToolCallClient
+from perception.llm.openai_backend import OpenAILlmSettings, OpenAIToolsBackend
+from perception.llm.whitelist import ToolWhitelist
 from trees.commander import commander_tools
 
 WHITELIST = ToolWhitelist(commander_tools(["sports ball", "bottle", "cup", "suitcase"], memory_available=False))

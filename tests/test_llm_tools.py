@@ -10,8 +10,11 @@ import json
 
 import pytest
 
-from perception.llm_tools import (LlmUnavailable, OpenAILlmSettings, ToolCall, ToolCallClient, ToolSpec,
-                                  ToolVerdict, ToolWhitelist, decode_arguments, parse_reply)
+from perception.llm.backend import LlmUnavailable
+from perception.llm.client import ToolCallClient
+from perception.llm.openai_backend import OpenAILlmSettings
+from perception.llm.reply import ToolCall, decode_arguments, parse_reply
+from perception.llm.whitelist import ToolSpec, ToolVerdict, ToolWhitelist
 from trees.commander import commander_tools
 
 SIM_CLASSES = ["sports ball", "bottle", "cup", "suitcase"]
@@ -172,7 +175,7 @@ def test_every_bad_call_is_refused_with_a_reason_never_raised(case, caplog):
     body, expected = REJECTIONS[case]
     memory = case != "unavailable tool (go_back_to without memory)"
     whitelist = ToolWhitelist(commander_tools(SIM_CLASSES, memory_available=memory))
-    with caplog.at_level("WARNING", logger="perception.llm_tools"):
+    with caplog.at_level("WARNING", logger="perception.llm"):
         verdict = judge(whitelist, body)
     assert isinstance(verdict, ToolVerdict)
     assert not verdict.accepted

@@ -1,6 +1,6 @@
 """The commander's whitelist and dispatcher: a validated tool call becomes a mission tree.
 
-Why: the language model only *selects* (``perception.llm_tools``); this module decides what
+Why: the language model only *selects* (``perception.llm.client``); this module decides what
 it may select and what each selection builds. Every whitelisted function maps to a tree
 made of the ordinary missions, which the normal runner ticks; nothing else reaches the
 robot. A refused call, a text answer, or an unreachable model all build the same tree: one
@@ -19,7 +19,7 @@ The whitelist (arguments are JSON Schema, ``additionalProperties: false``):
 ``stop()``                          :func:`hold_stopped`.
 ==================================  ==========================================================
 
-To add a tool: add a :class:`perception.llm_tools.ToolSpec` to :func:`commander_tools` and a
+To add a tool: add a :class:`perception.llm.whitelist.ToolSpec` to :func:`commander_tools` and a
 branch to :func:`dispatch` that returns a tree; the test that every offered tool dispatches
 catches a missing branch.
 """
@@ -35,7 +35,8 @@ from behaviours.robot import Robot
 from behaviours.stop import Stop
 from behaviours.wait import SimWait
 from perception.detector import Detector
-from perception.llm_tools import ToolCallClient, ToolSpec, ToolVerdict, ToolWhitelist
+from perception.llm.client import ToolCallClient
+from perception.llm.whitelist import ToolSpec, ToolVerdict, ToolWhitelist
 from perception.memory import SpatialMemory
 from perception.vlm.client import Vlm
 from trees.mission import Mission

@@ -2,7 +2,7 @@
 
 Why: the reply is untrusted input from a network peer, and servers that call themselves
 compatible disagree on where a call goes and how its arguments are spelled. Reading it is
-one bounded, never-raising step, kept apart from judging it (``perception.llm_whitelist``).
+one bounded, never-raising step, kept apart from judging it (``perception.llm.whitelist``).
 
 "Compatible" servers answer a tool call in different shapes, all accepted:
 

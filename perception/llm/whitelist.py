@@ -14,10 +14,10 @@ from typing import Any, Mapping, Optional, Sequence
 
 import jsonschema
 
-from perception.llm_reply import ParsedReply, ToolCall
+from perception.llm.reply import ParsedReply, ToolCall
 
 # One log for the whole tool-call chain (``sim.ask`` quiets it by this name).
-log = logging.getLogger("perception.llm_tools")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)

@@ -4,15 +4,15 @@ Why: a person says "follow the ball", not ``find_object(query=..., base_class=..
 model with *tools* turns the sentence into a function call, but its reply is untrusted input
 from a network peer, and a robot moves on it. So the safety chain is: the model selects
 among whitelisted functions; this client has what the server returned read
-(``perception.llm_reply``) and the name and every argument validated against the tool's JSON
-Schema (``perception.llm_whitelist``: ``additionalProperties: false``, enums, types,
+(``perception.llm.reply``) and the name and every argument validated against the tool's JSON
+Schema (``perception.llm.whitelist``: ``additionalProperties: false``, enums, types,
 required); only an accepted
 :class:`ToolVerdict` is ever turned into a mission tree (``trees.commander``), and the tree
 is what drives. The model never reaches an actuator. Nothing here raises on a bad reply: a
 malformed or unexpected answer is a rejected verdict with a reason, logged.
 
-Where a request goes: ``perception.llm_backend`` (the protocol) and ``perception.llm_openai``
-(an OpenAI-compatible server). The names of all four stay importable from here.
+Where a request goes: ``perception.llm.backend`` (the protocol) and ``perception.llm.openai_backend``
+(an OpenAI-compatible server).
 
 Settings come from the environment, like the VLM's: ``TREEHOUND_LLM_URL`` (or
 ``OPENAI_BASE_URL``), ``TREEHOUND_LLM_MODEL`` (or ``OPENAI_MODEL``), ``OPENAI_API_KEY``
@@ -28,10 +28,9 @@ from __future__ import annotations
 
 import logging
 
-from perception.llm_backend import LlmUnavailable, ToolsBackend
-from perception.llm_openai import OpenAILlmSettings, OpenAIToolsBackend
-from perception.llm_reply import ParsedReply, ToolCall, decode_arguments, parse_reply
-from perception.llm_whitelist import ToolSpec, ToolVerdict, ToolWhitelist
+from perception.llm.backend import LlmUnavailable, ToolsBackend
+from perception.llm.reply import parse_reply
+from perception.llm.whitelist import ToolVerdict, ToolWhitelist
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +42,8 @@ class ToolCallClient:
     """Asks a model to turn a sentence into one whitelisted call, and judges the answer.
 
     Args:
-        backend: where requests go (:class:`OpenAIToolsBackend`, or ``sim.sim_llm.SimulatedLlm``).
+        backend: where requests go (``perception.llm.openai_backend.OpenAIToolsBackend``, or
+            ``sim.sim_llm.SimulatedLlm``).
         system_prompt: the system message.
         max_tokens: cap on the answer length.
     """
@@ -81,7 +81,3 @@ class ToolCallClient:
             return ToolVerdict(False, None, f"LLM unavailable: {error}", unavailable=True)
         return whitelist.judge(parse_reply(body))
 
-
-__all__ = ["LlmUnavailable", "ToolSpec", "ToolCall", "ParsedReply", "ToolVerdict", "ToolWhitelist",
-           "decode_arguments", "parse_reply", "ToolsBackend", "OpenAILlmSettings", "OpenAIToolsBackend",
-           "ToolCallClient", "SYSTEM_PROMPT"]

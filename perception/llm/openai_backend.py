@@ -3,7 +3,7 @@
 Why: on a robot the commander's model is served over HTTP; this backend sends one request
 body with bounded retries and a wall-clock network timeout (the HTTP client's, the one
 allowed exception to the robot clock), and hands back the body text for
-``perception.llm_reply`` to read.
+``perception.llm.reply`` to read.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
 from perception.chat_server import TOKEN_PARAMS, check_chat_server, post_chat_completion, refuses_token_param
-from perception.llm_backend import LlmUnavailable
-from perception.llm_reply import MAX_REPLY_BYTES
+from perception.llm.backend import LlmUnavailable
+from perception.llm.reply import MAX_REPLY_BYTES
 
 
 @dataclass(frozen=True)
