@@ -66,7 +66,7 @@ def test_count_takes_integers_only_and_says_the_minimum():
 def test_leaves_and_clients_use_the_shared_wording():
     from behaviours.have_target import HaveTarget
     from behaviours.verify import VerifyTarget
-    from perception.chat_server import check_chat_server
+    from perception.chat.settings import check_chat_server
 
     with pytest.raises(ValueError, match="HaveTarget min_hits must be an integer >= 1, got 0"):
         HaveTarget(min_hits=0)

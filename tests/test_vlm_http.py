@@ -20,7 +20,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import numpy as np
 import pytest
 
-from perception.chat_server import error_fields, refuses_response_format, refuses_token_param
+from perception.chat.refusals import error_fields, refuses_response_format, refuses_token_param
 from perception.types import Box
 from perception.vlm.client import Vlm
 from perception.vlm.openai_backend import LOCATE_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, VERIFY_SCHEMA

@@ -39,22 +39,21 @@ name, see ``perception.vlm.families.family_for_model``).
 from __future__ import annotations
 
 import base64
-import http.client
 import json
 import math
 import os
 import threading
 import time
-import urllib.error
 from concurrent.futures import Future
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any, ClassVar, Optional
 
 import numpy as np
 
-from perception.chat_server import (TOKEN_PARAMS, check_chat_server, post_chat_completion, refuses_response_format,
-                                    refuses_token_param)
-from perception.daemon_workers import DaemonWorkers
+from perception.chat.refusals import refuses_response_format, refuses_token_param
+from perception.chat.settings import TOKEN_PARAMS, ChatServerSettings, other_token_param
+from perception.chat.wire import post_chat_completion, send_with_retries
+from perception.chat.workers import DaemonWorkers
 from perception.types import Box
 from perception.vlm.backend import VlmUnavailable
 from perception.vlm.families import BOX_FORMATS, box_format_for_model, check_family, family_for_model
@@ -89,34 +88,26 @@ SYSTEM_PROMPT = "You are a vision system on a robot. Answer only with JSON."
 
 
 @dataclass(frozen=True)
-class OpenAIVlmSettings:
-    """Where and how to reach the server.
+class OpenAIVlmSettings(ChatServerSettings):
+    """Where and how to reach the VLM's server: the fields of :class:`ChatServerSettings` and these.
 
     Args:
-        base_url: e.g. ``http://localhost:8000/v1`` (``/chat/completions`` is appended).
-        model: the served model's name.
-        api_key: bearer token, if the server wants one.
         box_format: the box convention the ``canonical`` family is asked for (default: by model name).
         family: the model family whose native answers are expected (default: by model name;
             ``canonical`` for unknown models).
-        timeout_s: wall-clock network timeout of one HTTP attempt.
-        retries: extra attempts after a connection error or a 5xx answer.
         max_image_side: frames are downscaled so their longer side is at most this.
         jpeg_quality: JPEG quality of the sent image.
         json_mode: ask for structured output (``response_format``, see the module docstring);
             rungs the server refuses are dropped for the session.
-        max_tokens: cap on the answer length.
+        max_tokens: cap on the answer length (200 here).
         token_param: the name the cap is first sent under (``max_tokens`` or
             ``max_completion_tokens``); switched once if the server refuses it.
     """
 
-    base_url: str
-    model: str
-    api_key: str = ""
+    client: ClassVar[str] = "VLM"
+
     box_format: str = ""
     family: str = ""
-    timeout_s: float = 30.0
-    retries: int = 1
     max_image_side: int = 512
     jpeg_quality: int = 85
     json_mode: bool = True
@@ -124,7 +115,7 @@ class OpenAIVlmSettings:
     token_param: str = "max_tokens"
 
     def __post_init__(self) -> None:
-        check_chat_server("VLM", self.base_url, self.model, self.timeout_s, self.retries, self.max_tokens)
+        super().__post_init__()
         if self.box_format and self.box_format not in BOX_FORMATS:
             raise ValueError(f"unknown box format {self.box_format!r} (known: {', '.join(BOX_FORMATS)})")
         if self.family:
@@ -132,18 +123,12 @@ class OpenAIVlmSettings:
         if self.token_param not in TOKEN_PARAMS:
             raise ValueError(f"token_param must be one of {', '.join(TOKEN_PARAMS)}, got {self.token_param!r}")
 
-    @staticmethod
-    def from_env(base_url: Optional[str] = None, model: Optional[str] = None, **overrides) -> "OpenAIVlmSettings":
-        """Settings from arguments, else the environment."""
-        env = os.environ
-        url = base_url or env.get("TREEHOUND_VLM_URL") or env.get("OPENAI_BASE_URL") or ""
-        name = model or env.get("TREEHOUND_VLM_MODEL") or env.get("OPENAI_MODEL") or ""
-        if not url:
-            raise ValueError("no VLM URL: set TREEHOUND_VLM_URL (or OPENAI_BASE_URL) or pass --vlm-url")
-        return OpenAIVlmSettings(base_url=url, model=name, api_key=env.get("OPENAI_API_KEY", ""),
-                                 box_format=overrides.pop("box_format", env.get("TREEHOUND_VLM_BOX_FORMAT", "")),
-                                 family=overrides.pop("family", env.get("TREEHOUND_VLM_FAMILY", "")),
-                                 **overrides)
+    @classmethod
+    def from_env(cls, base_url: Optional[str] = None, model: Optional[str] = None, **overrides) -> "OpenAIVlmSettings":
+        """Settings from arguments, else the environment (and ``TREEHOUND_VLM_BOX_FORMAT``, ``TREEHOUND_VLM_FAMILY``)."""
+        overrides.setdefault("box_format", os.environ.get("TREEHOUND_VLM_BOX_FORMAT", ""))
+        overrides.setdefault("family", os.environ.get("TREEHOUND_VLM_FAMILY", ""))
+        return super().from_env(base_url, model, **overrides)
 
 
 def encode_image(image: np.ndarray, max_side: int, quality: int) -> tuple[str, tuple[int, int], float]:
@@ -261,8 +246,7 @@ class OpenAIVlmBackend:
     def _post(self, payload: bytes) -> tuple[int, str]:
         with self._lock:
             self.http_calls += 1
-        return post_chat_completion(self.settings.base_url, self.settings.api_key, self.settings.timeout_s, payload,
-                                    MAX_REPLY_BYTES, VlmUnavailable)
+        return post_chat_completion(self.settings, payload, MAX_REPLY_BYTES, VlmUnavailable)
 
     def _adapt(self, status: int, body: str, token_param: str, rung: str) -> bool:
         """Learns from a refusal; ``True`` when the request should be sent again as the wire is now."""
@@ -271,7 +255,7 @@ class OpenAIVlmBackend:
                 if self._token_param != token_param:
                     return True  # another request already switched
                 if not self._token_switched:
-                    other = TOKEN_PARAMS[1 - TOKEN_PARAMS.index(token_param)]
+                    other = other_token_param(token_param)
                     self._token_param, self._token_switched = other, True
                     self.adaptations.append(f"{token_param} -> {other}")
                     return True
@@ -296,37 +280,31 @@ class OpenAIVlmBackend:
                 self.monitor.record("vlm_round_trip", (time.perf_counter() - start) * 1e3)
 
     def _complete(self, kind: str, prompt: str, data_url: str) -> str:
-        transport_tries = 1 + self.settings.retries
         resends = len(TOKEN_PARAMS) + len(RESPONSE_FORMATS)  # each lesson is learnt once per backend
-        last_error = "no attempt made"
-        while transport_tries > 0:
+        sent = ("", "")  # (token_param, rung) of the request on the wire
+
+        def send() -> tuple[int, str]:
+            nonlocal sent
             with self._lock:
-                token_param, rung = self._token_param, self._format_for(kind, RESPONSE_FORMATS[self._format_rung])
-            try:
-                status, body = self._post(self._payload(kind, prompt, data_url, token_param, rung))
-            except (urllib.error.URLError, OSError, TimeoutError, http.client.HTTPException) as error:
-                reason = getattr(error, "reason", error)
-                last_error = f"cannot reach {self.settings.base_url}: {reason}"
-                transport_tries -= 1
-                continue
-            if status != 200 and resends > 0 and self._adapt(status, body, token_param, rung):
+                sent = self._token_param, self._format_for(kind, RESPONSE_FORMATS[self._format_rung])
+            return self._post(self._payload(kind, prompt, data_url, *sent))
+
+        def resend(status: int, body: str) -> bool:
+            nonlocal resends
+            if resends > 0 and self._adapt(status, body, *sent):
                 resends -= 1
-                continue
-            if status >= 500:
-                last_error = f"HTTP {status} from the VLM server"
-                transport_tries -= 1
-                continue
-            if status != 200:
-                raise VlmUnavailable(f"HTTP {status} from the VLM server: {body[:200]}")
-            try:
-                content = json.loads(body)["choices"][0]["message"]["content"]
-            except (ValueError, KeyError, IndexError, TypeError):
-                raise VlmUnavailable("the server's reply is not a chat completion") from None
-            if isinstance(content, list):  # some servers return content parts
-                content = "".join(part.get("text", "") for part in content
-                                  if isinstance(part, dict) and isinstance(part.get("text"), str))
-            return content if isinstance(content, str) else ""
-        raise VlmUnavailable(last_error)
+                return True
+            return False
+
+        body = send_with_retries(self.settings, send, resend, VlmUnavailable)
+        try:
+            content = json.loads(body)["choices"][0]["message"]["content"]
+        except (ValueError, KeyError, IndexError, TypeError):
+            raise VlmUnavailable("the server's reply is not a chat completion") from None
+        if isinstance(content, list):  # some servers return content parts
+            content = "".join(part.get("text", "") for part in content
+                              if isinstance(part, dict) and isinstance(part.get("text"), str))
+        return content if isinstance(content, str) else ""
 
     def submit(self, kind: str, prompt: str, image: np.ndarray, region: Optional[Box]):
         """Queues a question; returns ``(request, sent size, scale)`` at once."""

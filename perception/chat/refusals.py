@@ -1,39 +1,15 @@
-"""What the two OpenAI-compatible clients (the VLM's and the commander's LLM) share about a server.
+"""How a chat server refuses a field: reading an error body, and whether it refuses what was sent.
 
-Why: both reach a chat-completions server with the same base URL, model name, network
-timeout, retries and token cap, and both meet servers that refuse a field the other servers
-take (the token cap's name, ``response_format``). One settings check, one request and one
-reading of an error body keep their behaviour alike and in one place.
+Why: servers that call themselves OpenAI-compatible refuse fields the others take (the token
+cap's name, ``response_format``), and each says so in its own error shape. Both chat clients
+learn from a refusal by sending the request again without the field (or under its other
+name); one reading of an error body keeps what counts as a refusal alike for both.
 """
 
 from __future__ import annotations
 
 import json
 import re
-import urllib.error
-import urllib.request
-from typing import Callable
-
-from perception.params import require_count, require_positive_finite
-
-#: The two names of the token cap.
-TOKEN_PARAMS = ("max_tokens", "max_completion_tokens")
-
-
-def check_chat_server(what: str, base_url: str, model: str, timeout_s: float, retries: int,
-                      max_tokens: int) -> None:
-    """Raises ``ValueError`` for settings no server can be reached with.
-
-    Args:
-        what: ``"VLM"`` or ``"LLM"``: names the client, its env variable and its CLI flag.
-    """
-    if not base_url.startswith(("http://", "https://")):
-        raise ValueError(f"{what} base URL must start with http:// or https://, got {base_url!r}")
-    if not model:
-        raise ValueError(f"{what} model name is empty (set TREEHOUND_{what}_MODEL or pass --{what.lower()}-model)")
-    require_positive_finite("timeout_s", timeout_s)
-    require_count("retries", retries, 0)
-    require_count("max_tokens", max_tokens, 1)
 
 
 _REFUSAL_WORDS = re.compile(
@@ -118,37 +94,3 @@ def refuses_response_format(status: int, body: str, sent: str) -> bool:
     if not any(_names(text, params, n) for n in ("response_format", sent)):
         return False
     return status in (400, 422) or _REFUSAL_WORDS.search(text) is not None
-
-
-def post_chat_completion(base_url: str, api_key: str, timeout_s: float, payload: bytes, max_reply_bytes: int,
-                         too_large: Callable[[str], Exception]) -> tuple[int, str]:
-    """``POST {base_url}/chat/completions`` once: ``(HTTP status, body text)``.
-
-    An HTTP error status is an answer like any other (its body says why); a reply longer
-    than ``max_reply_bytes`` is never read whole.
-
-    Args:
-        base_url: e.g. ``http://localhost:8000/v1``.
-        api_key: bearer token ("" for none).
-        timeout_s: the wall-clock network timeout.
-        payload: the JSON request body.
-        max_reply_bytes: bytes of the reply read at most.
-        too_large: the exception to raise for a longer reply, from its message.
-
-    Raises:
-        urllib.error.URLError, OSError, TimeoutError, http.client.HTTPException: the server
-            could not be reached or broke off (the caller retries or gives up).
-    """
-    url = base_url.rstrip("/") + "/chat/completions"
-    headers = {"Content-Type": "application/json"}
-    if api_key:
-        headers["Authorization"] = f"Bearer {api_key}"
-    request = urllib.request.Request(url, data=payload, headers=headers, method="POST")
-    try:
-        with urllib.request.urlopen(request, timeout=timeout_s) as response:
-            data = response.read(max_reply_bytes + 1)
-            if len(data) > max_reply_bytes:
-                raise too_large(f"the server's reply is larger than {max_reply_bytes} bytes")
-            return response.status, data.decode("utf-8", errors="replace")
-    except urllib.error.HTTPError as error:
-        return error.code, error.read(65536).decode("utf-8", errors="replace")
