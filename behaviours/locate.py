@@ -22,7 +22,8 @@ from robot_api.robot import Robot
 from perception.geometry import box_grounding, box_to_world, near_any
 from perception.params import require_positive_finite
 from perception.types import Observation, VlmSighting
-from perception.vlm import PendingAnswer, Vlm
+from perception.vlm.client import Vlm
+from perception.vlm.pending import PendingAnswer
 
 
 class LocateWithVlm(py_trees.behaviour.Behaviour):
