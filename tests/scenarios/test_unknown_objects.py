@@ -15,7 +15,7 @@ import pytest
 
 from sim.ask import ask_episode
 from sim.robot import SimRobot
-from sim.scenarios import OBJECT_CLASSES, UNKNOWN_KINDS, ScenarioError, get_scenario, scenario_definition, \
+from sim.scenarios import OBJECT_CLASSES, UNKNOWN_KINDS, ScenarioError, scenario_definition, \
     scenario_from_dict
 from sim.sim_vlm import SimulatedVlm, describe_terms
 from sim.truth_detector import GroundTruthDetector
