@@ -22,8 +22,8 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from sim.evaluation.backends import RESULTS_FILE, read_records, run_suite  # noqa: E402
-from sim.evaluation.suite import load_suite  # noqa: E402
+from treehound.evaluation.backends import RESULTS_FILE, read_records, run_suite  # noqa: E402
+from treehound.evaluation.suite import load_suite  # noqa: E402
 
 
 def one_config(suite, backend: str, workers: int, root: Path) -> dict:

@@ -45,7 +45,7 @@ def main() -> int:
     parser.add_argument("--out", default="runs", help="parent folder of the per-profile run folders")
     ns = parser.parse_args()
 
-    from sim.cli import main as treehound
+    from treehound.cli import main as treehound
 
     status = 0
     for profile in PROFILES if ns.profile == "both" else (ns.profile,):

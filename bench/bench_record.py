@@ -23,7 +23,7 @@ from pathlib import Path
 
 import sim  # noqa: F401  (headless GL)
 from sim.episode import run_episode
-from sim.recording.recorder import Recorder
+from treehound.recording.recorder import Recorder
 
 
 def one_run(scenario: str, detector: str, query: str, record: Path | None) -> tuple[float, float, int, str]:

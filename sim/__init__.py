@@ -1,8 +1,10 @@
 """sim: the MuJoCo world treehound missions are tested in.
 
 Everything in this package is SIMULATION: the scene builder, ``SimRobot`` (a velocity-
-controlled base with a forward RGB-D camera), the ground-truth detector, the scenarios, the
-tick runner and the ``treehound`` command line. Rendering is headless (EGL by default).
+controlled base with a forward RGB-D camera), the scenarios and generated worlds, the sim
+sensors (ground-truth detector, simulated VLM and LLM), one episode in the MuJoCo world, and
+the detector's dataset generator and trainer. The application that runs it (the ``treehound``
+command line, eval, recording) lives in ``treehound``. Rendering is headless (EGL by default).
 """
 
 import os

@@ -159,7 +159,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         clock_start_s: the robot clock at the start. Default 0, or with ``memory``
             :data:`MEMORY_GAP_S` after its latest stamp: the robot comes back later, so
             stamps keep increasing across episodes as they would on a real robot.
-        recorder: a :class:`sim.recording.recorder.Recorder`: started here, it records every
+        recorder: a :class:`treehound.recording.recorder.Recorder`: started here, it records every
             tick (it observes and changes nothing); the caller finishes it with the summary.
 
     Returns:

@@ -30,7 +30,7 @@ class RecordedRun:
 
 def cli(args: list[str]) -> tuple[int, str]:
     """``treehound ARGS`` in this process: (exit status, stdout)."""
-    from sim.cli import main
+    from treehound.cli import main
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):

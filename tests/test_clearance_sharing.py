@@ -59,7 +59,7 @@ def test_one_frame_one_back_projection_and_no_render_without_a_new_frame():
 
 
 def test_quantize_detector_rejects_bad_counts():
-    proc = subprocess.run([sys.executable, "-m", "sim", "quantize-detector", "--calibration", "0"],
+    proc = subprocess.run([sys.executable, "-m", "treehound", "quantize-detector", "--calibration", "0"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()

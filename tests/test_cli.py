@@ -10,7 +10,7 @@ import pytest
 
 
 def treehound(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "sim", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "treehound", *args], capture_output=True, text=True, timeout=300)
 
 
 def test_run_json_summary():
@@ -155,7 +155,7 @@ def test_save_and_record_a_successful_mission_in_the_default_world(tmp_path):
     import cv2
     import numpy as np
 
-    from sim.recording.reader import Recording
+    from treehound.recording.reader import Recording
 
     out, record = tmp_path / "out", tmp_path / "run.mcap"
     proc = treehound("run", "--save", str(out), "--record", str(record), "--quiet", "--json")

@@ -15,7 +15,7 @@ from perception.llm.client import ToolCallClient
 from perception.llm.reply import ToolCall, parse_reply
 from perception.llm.whitelist import ToolVerdict, ToolWhitelist
 from perception.types import Pose2D
-from sim.ask import ADVERSARIAL_COMMANDS, TABLE_COMMANDS, ask_episode, format_table, motion_from_trace
+from treehound.ask import ADVERSARIAL_COMMANDS, TABLE_COMMANDS, ask_episode, format_table, motion_from_trace
 from sim.sim_llm import QUIRKS, SERVERS, SimulatedLlm, interpret
 from trees.commander import commander_tools, dispatch
 
@@ -222,7 +222,7 @@ def test_format_table_marks_refusals():
 # --------------------------------------------------------------------------- the CLI
 
 def treehound(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "sim", *args], capture_output=True, text=True, timeout=600)
+    return subprocess.run([sys.executable, "-m", "treehound", *args], capture_output=True, text=True, timeout=600)
 
 
 def test_cli_command_table_with_the_simulated_llm():

@@ -8,9 +8,9 @@ import textwrap
 
 import pytest
 
-from sim.cli import main
-from sim.evaluation.backends import RESULTS_FILE, read_records, run_pool, run_suite
-from sim.evaluation.suite import load_suite, suite_from_dict
+from treehound.cli import main
+from treehound.evaluation.backends import RESULTS_FILE, read_records, run_pool, run_suite
+from treehound.evaluation.suite import load_suite, suite_from_dict
 
 BAD_TREES = textwrap.dedent("""
     import os, signal, time
@@ -133,12 +133,12 @@ def test_ctrl_c_keeps_what_is_done_and_the_same_command_resumes(tmp_path):
     suite_file = tmp_path / "s.yaml"
     suite_file.write_text(json.dumps(tiny(seeds=[0, 1, 2, 3])))
     out = tmp_path / "run"
-    argv = [sys.executable, "-m", "sim", "eval", str(suite_file), "--out", str(out), "--workers", "1", "--no-plots"]
+    argv = [sys.executable, "-m", "treehound", "eval", str(suite_file), "--out", str(out), "--workers", "1", "--no-plots"]
     # A shell without job control starts background jobs with SIGINT ignored, and Python keeps an
     # ignored SIGINT: this test would then pass or fail by how the suite was launched. A terminal's
     # foreground job has the default handler, so the driver is started with that one.
     as_in_a_terminal = [sys.executable, "-c", "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
-                        "from sim.cli import main; sys.exit(main())", *argv[3:]]
+                        "from treehound.cli import main; sys.exit(main())", *argv[3:]]
     proc = subprocess.Popen(as_in_a_terminal, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     deadline = time.monotonic() + 240

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from sim.evaluation.backends import ProgressBar
-from sim.evaluation.report import compare, fisher_exact, markdown_report, plot, stats, table, wilson_interval
+from treehound.evaluation.backends import ProgressBar
+from treehound.evaluation.report import compare, fisher_exact, markdown_report, plot, stats, table, wilson_interval
 
 
 @pytest.mark.parametrize("k, n, low, high", [

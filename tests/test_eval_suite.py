@@ -7,8 +7,8 @@ import textwrap
 import pytest
 import yaml
 
-from sim.cli import main
-from sim.evaluation.suite import DEFAULT_PROFILE, SuiteError, load_suite, shipped_suites, suite_from_dict
+from treehound.cli import main
+from treehound.evaluation.suite import DEFAULT_PROFILE, SuiteError, load_suite, shipped_suites, suite_from_dict
 
 MINIMAL = {"name": "tiny", "worlds": [{"scenario": "ball_in_view"}]}
 

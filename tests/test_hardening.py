@@ -39,7 +39,7 @@ ALIAS_BOMB = textwrap.dedent("""\
 
 
 def treehound(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "sim", *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", "treehound", *args], capture_output=True, text=True, timeout=300)
 
 
 def assert_one_line_error(proc: subprocess.CompletedProcess, message: str = "") -> None:
@@ -197,7 +197,7 @@ def test_bad_input_at_the_cli_is_one_line_and_exit_2(tmp_path, case):
 
 
 def test_yaml_12_floats_in_args(tmp_path):
-    from sim.cli import parse_args_kv
+    from treehound.cli import parse_args_kv
 
     assert parse_args_kv(["budget_s=1e3", "speed=0.5", "flag=true"]) == {"budget_s": 1000.0, "speed": 0.5,
                                                                           "flag": True}

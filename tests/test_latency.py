@@ -73,7 +73,7 @@ def test_latency_text_view_on_request():
     import sys
 
     def run(*extra: str) -> str:
-        proc = subprocess.run([sys.executable, "-m", "sim", "run", "--scenario", "ball_in_view", "--detector", "truth",
+        proc = subprocess.run([sys.executable, "-m", "treehound", "run", "--scenario", "ball_in_view", "--detector", "truth",
                                "--quiet", *extra], capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, proc.stderr
         return proc.stdout

@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from sim.recording import topics
-from sim.recording.movie import CAMERA_SCALE, PANEL_WIDTH, frame_times, running_branch, write_movie
-from sim.recording.reader import Recording
+from treehound.recording import topics
+from treehound.recording.movie import CAMERA_SCALE, PANEL_WIDTH, frame_times, running_branch, write_movie
+from treehound.recording.reader import Recording
 from tests.recorded_run import cli, recorded_run
 
 

@@ -177,7 +177,7 @@ def test_find_object_takes_the_settings_object():
 
 
 def test_the_suite_file_refuses_what_the_mission_would(tmp_path):
-    from sim.evaluation.suite import SuiteError, suite_from_dict
+    from treehound.evaluation.suite import SuiteError, suite_from_dict
 
     world = {"scenario": "ball_in_view"}
     with pytest.raises(SuiteError, match="unknown pattern 'telepathy'"):

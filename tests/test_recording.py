@@ -15,10 +15,10 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from sim.recording import topics
-from sim.recording.command import episode_filename
-from sim.recording.reader import Recording, trace_from
-from sim.recording.replay import recorded_trace_sha256
+from treehound.recording import topics
+from treehound.recording.command import episode_filename
+from treehound.recording.reader import Recording, trace_from
+from treehound.recording.replay import recorded_trace_sha256
 from tests.recorded_run import cli, recorded_run
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -146,7 +146,7 @@ def test_a_killed_run_is_readable_up_to_its_last_chunk(tmp_path):
     path = tmp_path / "killed.mcap"
     script = ("import os, signal, sys\n"
               "from sim.episode import run_episode\n"
-              "from sim.recording.recorder import Recorder\n"
+              "from treehound.recording.recorder import Recorder\n"
               "def on_tick(tick, root):\n"
               "    if tick == 50:\n"
               "        os.kill(os.getpid(), signal.SIGKILL)\n"
@@ -186,7 +186,7 @@ def test_ask_records_the_llm_request_raw_answer_and_verdict(tmp_path):
     (["ask", "--table", "--record", "x.mcap"], "--record records one run"),
 ])
 def test_bad_input_is_one_line(args, message, capsys):
-    from sim.cli import main
+    from treehound.cli import main
 
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -194,7 +194,7 @@ def test_bad_input_is_one_line(args, message, capsys):
 
 
 def test_a_file_that_is_not_mcap_is_refused(tmp_path, capsys):
-    from sim.cli import main
+    from treehound.cli import main
 
     bogus = tmp_path / "bogus.mcap"
     bogus.write_text("not a recording")

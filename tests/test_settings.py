@@ -7,7 +7,7 @@ import inspect
 
 import pytest
 
-from sim.cli import check_arg_types, main, parse_args_kv
+from treehound.cli import check_arg_types, main, parse_args_kv
 from tests.test_patterns import BlindRobot, Detector
 from trees.missions import find_object
 from trees.patterns import PatternSettings
@@ -20,7 +20,7 @@ def _budget(**args) -> float:
 
 
 def _suite(tmp_path, args: dict):
-    from sim.evaluation.suite import suite_from_dict
+    from treehound.evaluation.suite import suite_from_dict
 
     return suite_from_dict({"name": "s", "worlds": [{"scenario": "ball_in_view"}], "args": args}, base=tmp_path)
 
@@ -37,7 +37,7 @@ def test_text_from_the_cli_a_suite_and_a_keyword_gives_the_same_value(tmp_path):
 
 @pytest.mark.parametrize("value, shown", [("true", "True"), ("[1, 2]", "[1, 2]"), ("fast", "'fast'")])
 def test_a_bad_value_has_one_wording_everywhere(tmp_path, capsys, value, shown):
-    from sim.evaluation.suite import SuiteError
+    from treehound.evaluation.suite import SuiteError
 
     words = f"budget_s: expected a number, got {shown}"
     assert main(["run", "--arg", f"budget_s={value}"]) == 2
@@ -74,7 +74,7 @@ def test_a_user_tree_gets_its_other_arguments_as_parsed():
 
 
 def test_no_caller_restates_a_default():
-    from sim.ask import ask_episode
+    from treehound.ask import ask_episode
     from trees.approach import approach
     from trees.commander import command_mission, dispatch
     from trees.memory import explore_near_first, go_there, memory_first

@@ -75,7 +75,7 @@ def test_fp16_model_finds_the_same_boxes(tmp_path):
 def test_model_without_the_missions_class_is_refused(tmp_path):
     model = renamed_model(tmp_path / "animals.onnx", ["cat", "dog", "horse", "sheep"])
     assert YoloOnnxDetector(model).class_names == ["cat", "dog", "horse", "sheep"]
-    proc = subprocess.run([sys.executable, "-m", "sim", "run", "--scenario", "ball_in_view", "--detector", str(model),
+    proc = subprocess.run([sys.executable, "-m", "treehound", "run", "--scenario", "ball_in_view", "--detector", str(model),
                            "--quiet", "--json"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
@@ -84,7 +84,7 @@ def test_model_without_the_missions_class_is_refused(tmp_path):
 
 
 def test_detector_failing_every_frame_ends_the_run_with_an_error():
-    proc = subprocess.run([sys.executable, "-m", "sim", "run", "tests.detector_trees:always_raising",
+    proc = subprocess.run([sys.executable, "-m", "treehound", "run", "tests.detector_trees:always_raising",
                            "--scenario", "ball_in_view", "--quiet", "--json"], capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 2

@@ -16,7 +16,7 @@ import jsonschema
 
 from perception.llm.reply import ParsedReply, ToolCall
 
-# One log for the whole tool-call chain (``sim.ask`` quiets it by this name).
+# One log for the whole tool-call chain (``treehound.ask`` quiets it by this name).
 log = logging.getLogger(__name__)
 
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import pytest
 
-from sim.evaluation.backends import run_pool
-from sim.evaluation.report import stats
-from sim.evaluation.suite import suite_from_dict
+from treehound.evaluation.backends import run_pool
+from treehound.evaluation.report import stats
+from treehound.evaluation.suite import suite_from_dict
 
 SUITE = {
     "name": "generalisation_test",

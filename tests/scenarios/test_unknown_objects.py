@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.ask import ask_episode
+from treehound.ask import ask_episode
 from sim.robot import SimRobot
 from sim.scenarios import OBJECT_CLASSES, UNKNOWN_KINDS, ScenarioError, scenario_definition, \
     scenario_from_dict

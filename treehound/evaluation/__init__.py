@@ -1,4 +1,4 @@
-"""sim.evaluation: judge a mission on many worlds (``treehound eval``).
+"""treehound.evaluation: judge a mission on many worlds (``treehound eval``).
 
 Why: one episode says what the robot did once; a decision between two mission trees, or
 the check that a change did not make the robot worse, needs success rates over many

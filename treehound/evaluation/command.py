@@ -73,8 +73,8 @@ def run(ns: argparse.Namespace) -> int:
     Raises:
         SuiteError: bad suite, options or comparison folder (the CLI prints it, exit 2).
     """
-    from sim.evaluation import backends, report
-    from sim.evaluation.suite import SuiteError, load_suite
+    from treehound.evaluation import backends, report
+    from treehound.evaluation.suite import SuiteError, load_suite
 
     workers = ns.workers if ns.workers is not None else (os.cpu_count() or 1)
     if workers < 1:

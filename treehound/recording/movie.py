@@ -18,8 +18,8 @@ from typing import Any, Optional, Sequence
 import cv2
 import numpy as np
 
-from sim.recording import topics
-from sim.recording.reader import Recording, RecordingFileError
+from treehound.recording import topics
+from treehound.recording.reader import Recording, RecordingFileError
 
 #: The default: the whole run at 4x.
 DEFAULT_SPEED = 4.0

@@ -2,7 +2,7 @@
 
 Why: a suite is embarrassingly parallel (one episode needs nothing from another), so the
 only questions are how many run at once and on which machines. Both backends run every
-episode through :mod:`sim.evaluation.jobs` (a spawned child with a wall and a memory
+episode through :mod:`treehound.evaluation.jobs` (a spawned child with a wall and a memory
 limit), one task per episode, so a record never depends on the backend: the trace hashes
 of a suite are the same from the pool and from Ray. The driver writes each record to
 ``episodes.jsonl`` the moment it arrives (one line, flushed), which is what makes a run
@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Iterable, Optional, TextIO
 
-from sim.evaluation.jobs import Child, finish_child, run_isolated, start_child
-from sim.evaluation.suite import EpisodeSpec, Suite, canonical_json
+from treehound.evaluation.jobs import Child, finish_child, run_isolated, start_child
+from treehound.evaluation.suite import EpisodeSpec, Suite, canonical_json
 
 RESULTS_FILE = "episodes.jsonl"
 
@@ -159,7 +159,7 @@ def run_ray(specs: list[EpisodeSpec], address: Optional[str], workers: int, wall
         shutdown: shut Ray down at the end (tests keep one instance for a module).
         record_dir: record each episode as an MCAP file in this folder, on the machine that runs it.
     """
-    from sim.evaluation.jobs import make_record
+    from treehound.evaluation.jobs import make_record
 
     ray = ray_init(address, workers)
     remote = ray.remote(num_cpus=1, max_retries=0)(_ray_episode)

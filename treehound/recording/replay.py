@@ -13,8 +13,8 @@ import hashlib
 from typing import Any, Iterator, Optional
 
 from behaviours import keys
-from sim.recording.reader import Recording, Record, trace_from
-from sim.recording.tree_state import apply_tick, rebuild
+from treehound.recording.reader import Recording, Record, trace_from
+from treehound.recording.tree_state import apply_tick, rebuild
 
 
 class _RecordedMux:
@@ -44,7 +44,7 @@ def select_ticks(ticks: list[Record], every: int = 0, at: Optional[float] = None
 
 def render_ticks(recording: Recording, every: int = 0, at: Optional[float] = None) -> Iterator[str]:
     """The text views of the selected ticks, one string per tick."""
-    from sim.watch import tick_header
+    from treehound.watch import tick_header
     from trees.render import render_status
 
     shape, ticks = recording.require_tree()

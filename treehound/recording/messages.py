@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 from foxglove import messages as fxm
 
-from sim.recording import topics
+from treehound.recording import topics
 
 #: Geoms of the world (not of the robot) that the scene shows.
 WORLD_PREFIXES = ("wall:", "obstacle:", "obj:")

@@ -21,7 +21,7 @@ from perception.llm.client import ToolCallClient
 from perception.llm.openai_backend import OpenAILlmSettings, OpenAIToolsBackend
 from perception.llm.whitelist import ToolVerdict
 from trees.driver import trace_poses
-from sim.watch import tree_watcher
+from treehound.watch import tree_watcher
 
 #: The commands of ``treehound ask --table``; the last two must never move the robot.
 TABLE_COMMANDS = ("Follow the ball.", "Can you chase the dog?", "Follow my backpack.", "Stop right there.",
@@ -102,7 +102,7 @@ def ask_episode(sentence: str, scenario: Any = DEFAULT_SCENARIO, seed: int = 0, 
     client = commander if commander is not None else make_commander(llm, seed, llm_options)
     recorder = episode_options.get("recorder")
     if recorder is not None:  # the LLM's request, raw answer and verdict go into the recording too
-        from sim.recording.recorder import ObservedToolsBackend
+        from treehound.recording.recorder import ObservedToolsBackend
 
         client.backend = ObservedToolsBackend(client.backend, recorder)
         shown = on_verdict
@@ -210,8 +210,8 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
 
 
 def cmd_ask(ns: argparse.Namespace) -> int:
-    """Runs ``treehound ask``. Bad input raises ``sim.usage.UsageError`` (one line, exit 2)."""
-    from sim.usage import UsageError
+    """Runs ``treehound ask``. Bad input raises ``treehound.usage.UsageError`` (one line, exit 2)."""
+    from treehound.usage import UsageError
     from sim.scenarios import get_scenario
 
     # The verdict is printed on stdout; the refusal log would repeat it on stderr.
@@ -273,7 +273,7 @@ def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict) -> int:
 
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
     if ns.record is not None:
-        from sim.recording.command import open_recorder
+        from treehound.recording.command import open_recorder
 
         options = {**options, "recorder": open_recorder(ns.record)}
     try:
@@ -285,7 +285,7 @@ def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict) -> int:
         raise
     summary = episode.summary
     if "recorder" in options:
-        from sim.recording.command import finish_recorder
+        from treehound.recording.command import finish_recorder
 
         finish_recorder(options["recorder"], summary)
     verdict = summary["verdict"]

@@ -13,7 +13,7 @@ Schema (every field but ``name`` and ``worlds`` has a default)::
     worlds:                          # required, non-empty; each item is ONE of:
       - scenario: ball_in_view       #   a registered scenario
       - file: my_world.yaml          #   a scenario file (relative to the suite file)
-      - generate:                    #   generated worlds (sim/evaluation/worlds.py)
+      - generate:                    #   generated worlds (sim/scenarios/generated.py)
           seeds: {start: 0, stop: 20}  # or a list of ints; stop is exclusive
           arena: [8, 10]             # metres, a number or [lo, hi]
           distractors: [1, 4]        # count, inclusive
@@ -54,7 +54,7 @@ from typing import Any, Optional, Sequence
 import jsonschema
 import yaml
 
-from sim.evaluation.worlds import WorldError, WorldKnobs, generate_world
+from sim.scenarios.generated import WorldError, WorldKnobs, generate_world
 from sim.scenarios import Scenario, ScenarioError, get_scenario, load_scenario_file, scenario_from_dict
 from sim.scenarios.schema_errors import field_path, first_error, one_line
 

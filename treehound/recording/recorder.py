@@ -29,9 +29,9 @@ from foxglove import channels as fxc
 from foxglove import messages as fxm
 
 from behaviours import keys
-from sim.recording import topics
-from sim.recording.messages import answer_record, box_points, json_schema_channel, quaternion, stamp, world_scene, yaw_matrix
-from sim.recording.tree_state import feedback, statuses, structure
+from treehound.recording import topics
+from treehound.recording.messages import answer_record, box_points, json_schema_channel, quaternion, stamp, world_scene, yaw_matrix
+from treehound.recording.tree_state import feedback, statuses, structure
 
 #: JPEG quality of the camera channel: boxes and colours stay readable at a few MB per minute.
 JPEG_QUALITY = 80
@@ -243,7 +243,7 @@ class Recorder:
 
     def _record_tick(self, tick: int, root: py_trees.behaviour.Behaviour) -> None:
         from trees.driver import trace_line
-        from sim.watch import robot_lines
+        from treehound.watch import robot_lines
         from trees.render import blackboard_values, mission_phase
 
         robot, mux = self.robot, self.mux

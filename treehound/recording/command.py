@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
-from sim.usage import UsageError
+from treehound.usage import UsageError
 
 
 def check_record_path(path: "str | Path") -> Path:
@@ -37,12 +37,12 @@ def check_record_path(path: "str | Path") -> Path:
 
 
 def open_recorder(path: "str | Path") -> Any:
-    """A :class:`sim.recording.recorder.Recorder` for ``path`` (checked first).
+    """A :class:`treehound.recording.recorder.Recorder` for ``path`` (checked first).
 
     Raises:
         UsageError: the path cannot take a recording.
     """
-    from sim.recording.recorder import Recorder, RecordingError
+    from treehound.recording.recorder import Recorder, RecordingError
 
     try:
         return Recorder(check_record_path(path))
@@ -81,7 +81,7 @@ def add_parsers(sub: "argparse._SubParsersAction") -> None:
 
 
 def _open(path: str) -> Any:
-    from sim.recording.reader import Recording, RecordingFileError
+    from treehound.recording.reader import Recording, RecordingFileError
 
     try:
         recording = Recording.open(path)
@@ -95,9 +95,9 @@ def _open(path: str) -> Any:
 
 def cmd_replay(ns: argparse.Namespace) -> int:
     """Runs ``treehound replay``."""
-    from sim.recording import topics
-    from sim.recording.reader import RecordingFileError
-    from sim.recording.replay import render_ticks
+    from treehound.recording import topics
+    from treehound.recording.reader import RecordingFileError
+    from treehound.recording.replay import render_ticks
 
     if ns.every < 0:
         raise UsageError(f"--every must be >= 0, got {ns.every}")
@@ -118,8 +118,8 @@ def cmd_replay(ns: argparse.Namespace) -> int:
 
 def cmd_movie(ns: argparse.Namespace) -> int:
     """Runs ``treehound movie``."""
-    from sim.recording.movie import DEFAULT_FPS, DEFAULT_SPEED, write_movie
-    from sim.recording.reader import RecordingFileError
+    from treehound.recording.movie import DEFAULT_FPS, DEFAULT_SPEED, write_movie
+    from treehound.recording.reader import RecordingFileError
 
     recording = _open(ns.recording)
     out = Path(ns.out) if ns.out else Path(ns.recording).with_suffix(".mp4")

@@ -14,13 +14,13 @@ Commands:
                   [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap]
     treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
                   [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
-    treehound replay RUN.mcap [--at SECONDS | --every N | --summary]   (sim/recording)
+    treehound replay RUN.mcap [--at SECONDS | --every N | --summary]   (treehound/recording)
     treehound movie RUN.mcap [-o RUN.mp4] [--speed 4] [--fps 10]
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
     treehound quantize-detector [--model FP32_ONNX] [--out INT8_ONNX] [--calibration N] [--eval N]
-    treehound eval SUITE [--out DIR] [--workers N] [--ray [ADDRESS]] [--compare OTHER_DIR]  (sim/evaluation)
+    treehound eval SUITE [--out DIR] [--workers N] [--ray [ADDRESS]] [--compare OTHER_DIR]  (treehound/evaluation)
 
 A detector that raises on a frame is reported on stderr and counted in the summary
 (``detector_errors``, ``detector_error``); one that raises on 5 frames in a row ends the run
@@ -37,7 +37,7 @@ import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-from sim.usage import UsageError
+from treehound.usage import UsageError
 
 DEFAULT_SCENARIO = "ball_behind_robot"
 
@@ -162,9 +162,9 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="print only the summary")
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     run.add_argument("--save", default=None, metavar="DIR", help="save the top-down path and the last frame as PNGs")
-    from sim.ask import add_ask_parser
+    from treehound.ask import add_ask_parser
 
-    add_ask_parser(sub)  # treehound ask "follow the ball" | --table (sim/ask.py)
+    add_ask_parser(sub)  # treehound ask "follow the ball" | --table (treehound/ask.py)
     run.add_argument("--latency", action="store_true",
                      help="print per-stage latency (median and p95 wall ms) after the summary")
     sub.add_parser("scenarios", help="list the registered scenarios")
@@ -192,14 +192,14 @@ def _build_parser() -> argparse.ArgumentParser:
                        help="frames to calibrate on (rendered from training-range seeds)")
     quant.add_argument("--eval", type=int, default=1000, metavar="N",
                        help="held-out frames to compare fp32 and int8 on (0: skip)")
-    from sim.evaluation.command import add_parser as add_eval_parser
+    from treehound.evaluation.command import add_parser as add_eval_parser
 
     add_eval_parser(sub)
     run.add_argument("--record", default=None, metavar="FILE.mcap",
                      help="record the run as MCAP for Foxglove (camera, boxes, poses, tree, models, log)")
-    from sim.recording.command import add_parsers as add_recording_parsers
+    from treehound.recording.command import add_parsers as add_recording_parsers
 
-    add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (sim/recording)
+    add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
     return parser
 
 
@@ -215,7 +215,7 @@ def _cmd_scenarios() -> int:
 def _cmd_run(ns: argparse.Namespace) -> int:
     from sim.episode import DEFAULT_DETECTOR, run_episode
     from sim.scenarios import get_scenario
-    from sim.watch import tree_watcher
+    from treehound.watch import tree_watcher
     from trees.loader import DEFAULT_TREE, resolve
 
     tree = ns.tree or DEFAULT_TREE
@@ -263,7 +263,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
     recorder = None
     if ns.record is not None:
-        from sim.recording.command import open_recorder
+        from treehound.recording.command import open_recorder
 
         recorder = open_recorder(ns.record)  # checked before the world is built
 
@@ -304,13 +304,13 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         print(f"treehound: warning: the detector raised on {summary['detector_errors']} frame(s); first: "
               f"{summary['detector_error']}", file=sys.stderr)
     if ns.save:
-        from sim.pictures import save_pictures
+        from treehound.pictures import save_pictures
 
         saved = save_pictures(episode, Path(ns.save))
         episode.robot.close()
         summary["pictures"] = [str(p) for p in saved]
     if recorder is not None:
-        from sim.recording.command import finish_recorder
+        from treehound.recording.command import finish_recorder
 
         finish_recorder(recorder, summary)
     if not ns.json or not ns.quiet:
@@ -406,7 +406,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if ns.command == "run":
             return _cmd_run(ns)
         if ns.command == "ask":
-            from sim.ask import cmd_ask
+            from treehound.ask import cmd_ask
 
             return cmd_ask(ns)
         if ns.command == "scenarios":
@@ -418,11 +418,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if ns.command == "quantize-detector":
             return _cmd_quantize(ns)
         if ns.command in ("replay", "movie"):
-            from sim.recording.command import cmd_movie, cmd_replay
+            from treehound.recording.command import cmd_movie, cmd_replay
 
             return (cmd_replay if ns.command == "replay" else cmd_movie)(ns)
         if ns.command == "eval":
-            from sim.evaluation.command import run as run_eval
+            from treehound.evaluation.command import run as run_eval
 
             return run_eval(ns)
         parser.print_help()

@@ -18,7 +18,7 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from sim.recording import topics
+from treehound.recording import topics
 
 
 class RecordingFileError(ValueError):

@@ -25,7 +25,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from sim.evaluation.suite import EpisodeSpec
+from treehound.evaluation.suite import EpisodeSpec
 
 #: Summary fields kept in the record (the rest of the summary too; these are the ones the report reads).
 REPORT_FIELDS = ("outcome", "sim_time_s", "ticks", "trace_sha256", "vlm_calls", "detector_calls")
@@ -55,8 +55,8 @@ def run_spec(spec: EpisodeSpec, record_dir: Optional[str] = None) -> dict[str, A
 
     recorder = None
     if record_dir is not None:
-        from sim.recording.command import episode_filename
-        from sim.recording.recorder import Recorder
+        from treehound.recording.command import episode_filename
+        from treehound.recording.recorder import Recorder
 
         recorder = Recorder(os.path.join(record_dir, episode_filename(spec.key)))
 
