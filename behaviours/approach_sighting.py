@@ -16,10 +16,10 @@ import py_trees
 
 from behaviours import keys
 from behaviours.drive_to import PointDrive, PointDriving
-from robot_api.robot import Robot
 from perception.geometry import near_any
 from perception.params import require_non_negative, require_positive_finite
 from perception.types import Twist, VlmSighting
+from robot_api.robot import Robot
 
 
 class ApproachSighting(PointDriving):

@@ -11,10 +11,10 @@ from typing import Optional
 
 import py_trees
 
-from robot_api.mux import command_out
-from robot_api.robot import Robot
 from perception.params import require_non_negative, require_positive_finite
 from perception.types import Twist
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 
 
 class BackOff(py_trees.behaviour.Behaviour):

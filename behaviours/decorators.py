@@ -11,8 +11,8 @@ import math
 
 import py_trees
 
-from robot_api.robot import Robot
 from perception.params import require_positive_finite
+from robot_api.robot import Robot
 
 
 class SimTimeout(py_trees.decorators.Decorator):

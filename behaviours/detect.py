@@ -19,9 +19,9 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from robot_api.robot import Robot
 from perception.detector import Detector
 from perception.params import require_count, require_positive
+from robot_api.robot import Robot
 
 
 @dataclass(frozen=True)

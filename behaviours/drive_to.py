@@ -19,12 +19,12 @@ from typing import Any, Optional
 import py_trees
 
 from behaviours import keys
-from perception.obstacles import Detour
-from robot_api.mux import command_out
-from robot_api.robot import Robot
 from perception.control import drive_to_point
+from perception.obstacles import Detour
 from perception.params import require_non_negative, require_positive, require_positive_finite
 from perception.types import Pose2D, Twist
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 
 
 def goal_point(value: Any) -> Optional[tuple[float, float]]:

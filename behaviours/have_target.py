@@ -12,8 +12,8 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from perception.types import TargetTrack
 from perception.params import require_count
+from perception.types import TargetTrack
 
 
 class HaveTarget(py_trees.behaviour.Behaviour):

@@ -19,8 +19,8 @@ from typing import Iterator, Optional
 import py_trees
 
 from behaviours import keys
-from robot_api.robot import Robot
 from perception.params import require_positive_finite
+from robot_api.robot import Robot
 
 
 @dataclass(frozen=True)

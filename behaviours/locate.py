@@ -18,12 +18,12 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from robot_api.robot import Robot
 from perception.geometry import box_grounding, box_to_world, near_any
 from perception.params import require_positive_finite
 from perception.types import Observation, VlmSighting
 from perception.vlm.client import Vlm
 from perception.vlm.pending import PendingAnswer
+from robot_api.robot import Robot
 
 
 class LocateWithVlm(py_trees.behaviour.Behaviour):

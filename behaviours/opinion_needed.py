@@ -1,7 +1,7 @@
 """OpinionNeeded: is the target still undecided, and would a question from here help?
 
 Why a condition: asking the VLM again from a viewpoint it already judged buys nothing (see
-``behaviours.opinions``), so the tree asks this first and either verifies now or goes
+``perception.vlm.opinions``), so the tree asks this first and either verifies now or goes
 elsewhere first.
 """
 
@@ -10,9 +10,9 @@ from __future__ import annotations
 import py_trees
 
 from behaviours import keys
-from behaviours.opinions import OpinionLedger, decide
+from perception.vlm.opinions import OpinionLedger, decide
+from perception.vlm.subject import NoSubject, current_subject
 from robot_api.robot import Robot
-from behaviours.subject import NoSubject, current_subject
 
 
 class OpinionNeeded(py_trees.behaviour.Behaviour):
@@ -48,7 +48,8 @@ class OpinionNeeded(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.VLM_SIGHTING)
 
     def update(self) -> py_trees.common.Status:
-        subject = current_subject(self.blackboard, self.robot.observe(), self.source)
+        track, sighting = keys.read(self.blackboard, keys.TARGET_TRACK), keys.read(self.blackboard, keys.VLM_SIGHTING)
+        subject = current_subject(track, sighting, self.robot.observe(), self.source)
         if isinstance(subject, NoSubject):
             self.feedback_message = subject.note
             return py_trees.common.Status.FAILURE

@@ -18,8 +18,8 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from robot_api.robot import Robot
 from perception.memory import MemoryFileError, MemoryHit, MemoryWriteError, SpatialMemory
+from robot_api.robot import Robot
 
 
 class Recall(py_trees.behaviour.Behaviour):

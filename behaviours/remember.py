@@ -12,9 +12,9 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from robot_api.robot import Robot
 from perception.memory import MemoryRecord, MemoryWriteError, SpatialMemory
 from perception.types import Verdict
+from robot_api.robot import Robot
 
 
 class Remember(py_trees.behaviour.Behaviour):

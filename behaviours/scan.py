@@ -12,10 +12,10 @@ from typing import Callable, Union
 
 import py_trees
 
-from robot_api.mux import command_out
-from robot_api.robot import Robot
 from perception.params import require_positive_finite
 from perception.types import Twist, wrap_angle
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 
 
 class Scan(py_trees.behaviour.Behaviour):

@@ -21,13 +21,13 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from perception.obstacles import Detour
-from robot_api.mux import command_out
-from robot_api.robot import Robot
 from perception.control import ServoError, ServoGains, pd_law, servo_error
 from perception.latency import timed
+from perception.obstacles import Detour
 from perception.params import require_positive_finite
 from perception.types import Observation, TargetTrack, Twist
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 
 
 class ServoToTarget(py_trees.behaviour.Behaviour):

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import py_trees
 
+from perception.types import Twist
 from robot_api.mux import command_out
 from robot_api.robot import Robot
-from perception.types import Twist
 
 
 class Stop(py_trees.behaviour.Behaviour):

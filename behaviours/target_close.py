@@ -12,9 +12,9 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from robot_api.robot import Robot
 from perception.params import require_positive_finite
 from perception.types import TargetTrack
+from robot_api.robot import Robot
 
 
 class TargetClose(py_trees.behaviour.Behaviour):

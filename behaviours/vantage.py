@@ -22,8 +22,8 @@ from typing import Optional, Sequence
 import py_trees
 
 from behaviours import keys
-from robot_api.robot import Robot
 from perception.types import Pose2D
+from robot_api.robot import Robot
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Why: YOLO says "a sports ball"; the user asked for "the red ball". The VLM is slow and not
 always right, and consistently so about one view, so each answer becomes one opinion in the
-mission's :class:`behaviours.opinions.OpinionLedger`, filed with the viewpoint it came from;
+mission's :class:`perception.vlm.opinions.OpinionLedger`, filed with the viewpoint it came from;
 a decision needs agreeing opinions from distinct viewpoints. What an answer counts as (yes,
 no, unusable) is ``perception.verdict``'s typed judgement.
 
@@ -21,15 +21,15 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from behaviours.opinions import Opinion, OpinionLedger, Viewpoint, decide
-from robot_api.robot import Robot
-from behaviours.subject import SOURCES, Absence, NoSubject, current_subject
 from perception.geometry import near_any
+from perception.params import require_count, require_fraction
 from perception.types import Box, Verdict
 from perception.verdict import Judgement, judge_verify_answer
 from perception.vlm.client import Vlm
+from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint, decide
 from perception.vlm.pending import PendingAnswer
-from perception.params import require_count, require_fraction
+from perception.vlm.subject import SOURCES, Absence, NoSubject, current_subject
+from robot_api.robot import Robot
 
 
 class VerifyTarget(py_trees.behaviour.Behaviour):
@@ -149,7 +149,8 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
             self.feedback_message = f"VLM answer unusable; asking again at t={self._retry_at:.1f}s"
             return py_trees.common.Status.RUNNING
         observation = self.robot.observe()
-        subject = current_subject(self.blackboard, observation, self.source)
+        track, sighting = keys.read(self.blackboard, keys.TARGET_TRACK), keys.read(self.blackboard, keys.VLM_SIGHTING)
+        subject = current_subject(track, sighting, observation, self.source)
         if isinstance(subject, NoSubject):
             self.feedback_message = subject.note
             return (py_trees.common.Status.FAILURE if subject.absence is Absence.NONE

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import py_trees
 
-from robot_api.mux import command_out
-from robot_api.robot import Robot
 from perception.params import require_finite, require_non_negative
 from perception.types import Twist
+from robot_api.mux import command_out
+from robot_api.robot import Robot
 
 
 class SimWait(py_trees.behaviour.Behaviour):

@@ -39,9 +39,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
 
-from robot_api.robot import Robot
 from perception.params import require_finite, require_non_negative
 from perception.types import Observation, Pose2D, Twist
+from robot_api.robot import Robot
 
 #: Robot seconds of silence after which a source is no longer active.
 DEFAULT_TIMEOUT_S = 0.5

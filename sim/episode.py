@@ -15,16 +15,16 @@ from typing import Any, Callable, Mapping, Optional
 import numpy as np
 import py_trees
 
-from robot_api.mux import VelocityMux
 from perception.latency import LatencyMonitor
 from perception.memory import SpatialMemory
-from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, load_detector
 from perception.vlm.client import Vlm
 from perception.vlm.openai_backend import OpenAIVlmBackend, OpenAIVlmSettings
+from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, load_detector
+from robot_api.mux import VelocityMux
 from sim.robot import SimRobot
 from sim.runner import ScriptedInputs, summarise
-from sim.sim_vlm import SimulatedVlm
 from sim.scenarios import Scenario, get_scenario
+from sim.sim_vlm import SimulatedVlm
 from sim.truth_detector import GroundTruthDetector
 from trees.driver import RunResult, run_tree
 from trees.loader import DEFAULT_TREE, load_mission

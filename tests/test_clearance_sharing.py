@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from perception.obstacles import Detour, frame_obstacles
 from perception.geometry import corridor_clearance, depth_to_points
+from perception.obstacles import Detour, frame_obstacles
 from perception.types import Twist
 from sim.robot import SimRobot
 from sim.scenarios import get_scenario

@@ -15,8 +15,8 @@ from perception.llm.client import ToolCallClient
 from perception.llm.reply import ToolCall, parse_reply
 from perception.llm.whitelist import ToolVerdict, ToolWhitelist
 from perception.types import Pose2D
-from treehound.ask import ADVERSARIAL_COMMANDS, TABLE_COMMANDS, ask_episode, format_table, motion_from_trace
 from sim.sim_llm import QUIRKS, SERVERS, SimulatedLlm, interpret
+from treehound.ask import ADVERSARIAL_COMMANDS, TABLE_COMMANDS, ask_episode, format_table, motion_from_trace
 from trees.commander import commander_tools, dispatch
 
 SIM_CLASSES = ["sports ball", "bottle", "cup", "suitcase"]

@@ -14,8 +14,8 @@ from behaviours.vantage import NextVantage, VantageBook, VantageGoal, VantageVis
 from perception.control import DetourState, drive_to_point
 from perception.types import Pose2D, Twist, VlmSighting
 from sim.robot import SimRobot
-from trees.driver import run_tree
 from sim.scenarios import get_scenario
+from trees.driver import run_tree
 
 S = py_trees.common.Status
 

@@ -12,9 +12,9 @@ import pytest
 from perception.latency import STAGES, LatencyMonitor, describe, format_table, fps
 from sim.episode import arena_vantage_points, run_episode
 from sim.robot import SimRobot
-from trees.driver import run_tree
 from sim.scenarios import get_scenario
 from sim.truth_detector import GroundTruthDetector
+from trees.driver import run_tree
 from trees.missions import find_object
 
 

@@ -16,14 +16,14 @@ import pytest
 
 from behaviours import keys
 from behaviours.local_search_first import LocalArea, LocalSearchFirst
-from behaviours.opinions import Opinion, OpinionLedger, Viewpoint
 from behaviours.phase import MissionPhases, Phase, Trigger
-from trees.run_state import RunScoped, start_run
 from behaviours.select_target import SelectTarget
 from perception.types import Box, CameraIntrinsics, Detection, Observation, Pose3D
+from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint
+from tests.test_patterns import BlindRobot, Detector
 from trees.composition import PatternRun, beside_perception, continuous
 from trees.missions import find_object
-from tests.test_patterns import BlindRobot, Detector
+from trees.run_state import RunScoped, start_run
 
 S = py_trees.common.Status
 

@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
+from tests.recorded_run import cli, recorded_run
 from treehound.recording import topics
 from treehound.recording.movie import CAMERA_SCALE, PANEL_WIDTH, frame_times, running_branch, write_movie
 from treehound.recording.reader import Recording
-from tests.recorded_run import cli, recorded_run
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 
+from perception.types import Pose2D, Twist
 from robot_api.mux import DEFAULT_TIMEOUT_S, MuxLock, MuxSource, VelocityMux
 from robot_api.robot import Robot
-from perception.types import Pose2D, Twist
 
 
 class FakeRobot:

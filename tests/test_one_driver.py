@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from robot_api.mux import CommandSource, VelocityMux, command_out
 from perception.types import Observation, Pose2D, Twist
+from robot_api.mux import CommandSource, VelocityMux, command_out
 from trees.mission import Mission
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -15,11 +15,11 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from tests.recorded_run import cli, recorded_run
 from treehound.recording import topics
 from treehound.recording.command import episode_filename
 from treehound.recording.reader import Recording, trace_from
 from treehound.recording.replay import recorded_trace_sha256
-from tests.recorded_run import cli, recorded_run
 
 ROOT = Path(__file__).resolve().parent.parent
 

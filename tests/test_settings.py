@@ -7,8 +7,8 @@ import inspect
 
 import pytest
 
-from treehound.cli import check_arg_types, main, parse_args_kv
 from tests.test_patterns import BlindRobot, Detector
+from treehound.cli import check_arg_types, main, parse_args_kv
 from trees.missions import find_object
 from trees.patterns import PatternSettings
 

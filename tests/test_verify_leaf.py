@@ -8,11 +8,11 @@ import pytest
 
 import behaviours.verify as verify_module
 from behaviours import keys
-from behaviours.subject import Absence, NoSubject, Subject, current_subject
 from behaviours.verify import VerifyTarget
 from perception.types import Box, Observation, Pose3D, TargetTrack
 from perception.verdict import Judgement, judge_verify_answer
 from perception.vlm.answers import VerifyAnswer
+from perception.vlm.subject import Absence, NoSubject, Subject, current_subject
 
 S = py_trees.common.Status
 
@@ -106,20 +106,24 @@ def test_the_leaf_decides_on_the_kind_of_absence_not_its_wording(monkeypatch):
     assert _tick(leaf) == S.FAILURE
 
 
+def _track_and_sighting(client):
+    return keys.read(client, keys.TARGET_TRACK), keys.read(client, keys.VLM_SIGHTING)
+
+
 def test_current_subject_is_typed():
     robot = Robot()
     client = py_trees.blackboard.Client(name="test-reader")
     for key in (keys.TARGET_TRACK, keys.VLM_SIGHTING):
         client.register_key(key=key.name, access=py_trees.common.Access.READ)
     py_trees.blackboard.Blackboard.clear()
-    none = current_subject(client, robot.observe(), "track")
+    none = current_subject(*_track_and_sighting(client), robot.observe(), "track")
     assert isinstance(none, NoSubject) and none.absence is Absence.NONE
     _track(robot)
     robot.t += 0.1  # a newer frame than the track's
-    stale = current_subject(client, robot.observe(), "track")
+    stale = current_subject(*_track_and_sighting(client), robot.observe(), "track")
     assert isinstance(stale, NoSubject) and stale.absence is Absence.WAITING
     robot.t -= 0.1
-    subject = current_subject(client, robot.observe(), "track")
+    subject = current_subject(*_track_and_sighting(client), robot.observe(), "track")
     assert isinstance(subject, Subject) and subject.track_id == 7
     assert subject.viewpoint.range_m == pytest.approx(2.0) and subject.viewpoint.side_px == 40.0
-    assert current_subject(client, robot.observe(), "sighting").absence is Absence.NONE
+    assert current_subject(*_track_and_sighting(client), robot.observe(), "sighting").absence is Absence.NONE

@@ -20,8 +20,8 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 from perception.llm.client import ToolCallClient
 from perception.llm.openai_backend import OpenAILlmSettings, OpenAIToolsBackend
 from perception.llm.whitelist import ToolVerdict
-from trees.driver import trace_poses
 from treehound.watch import tree_watcher
+from trees.driver import trace_poses
 
 #: The commands of ``treehound ask --table``; the last two must never move the robot.
 TABLE_COMMANDS = ("Follow the ball.", "Can you chase the dog?", "Follow my backpack.", "Stop right there.",
@@ -211,8 +211,8 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
 
 def cmd_ask(ns: argparse.Namespace) -> int:
     """Runs ``treehound ask``. Bad input raises ``treehound.usage.UsageError`` (one line, exit 2)."""
-    from treehound.usage import UsageError
     from sim.scenarios import get_scenario
+    from treehound.usage import UsageError
 
     # The verdict is printed on stdout; the refusal log would repeat it on stderr.
     logging.getLogger("perception.llm").addHandler(logging.NullHandler())

@@ -12,11 +12,11 @@ from typing import Optional
 import py_trees
 
 from behaviours.have_target import HaveTarget
-from behaviours.target_close import TargetClose
-from robot_api.robot import Robot
 from behaviours.servo import ServoToTarget
 from behaviours.stop import Stop
+from behaviours.target_close import TargetClose
 from perception.control import ServoGains
+from robot_api.robot import Robot
 
 
 def approach(robot: Robot, stop_distance_m: Optional[float] = None, gains: Optional[ServoGains] = None,

@@ -31,7 +31,6 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 
 import py_trees
 
-from robot_api.robot import Robot
 from behaviours.stop import Stop
 from behaviours.wait import SimWait
 from perception.detector import Detector
@@ -39,6 +38,7 @@ from perception.llm.client import ToolCallClient
 from perception.llm.whitelist import ToolSpec, ToolVerdict, ToolWhitelist
 from perception.memory import SpatialMemory
 from perception.vlm.client import Vlm
+from robot_api.robot import Robot
 from trees.mission import Mission
 from trees.missions import find_object
 

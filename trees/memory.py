@@ -43,9 +43,9 @@ from behaviours.drive_to import DriveTo
 from behaviours.local_search_first import LocalSearchFirst
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
-from robot_api.robot import Robot
 from behaviours.searching_locally import SearchingLocally
 from behaviours.wait import SimWait
+from robot_api.robot import Robot
 
 if TYPE_CHECKING:  # a type only: importing the store loads the text embedder's dependencies
     from perception.memory import SpatialMemory

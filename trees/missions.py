@@ -16,11 +16,11 @@ import py_trees
 
 from behaviours.decorators import SimTimeout
 from behaviours.detect import Detect
-from robot_api.robot import Robot
 from behaviours.select_target import SelectTarget
 from perception.detector import Detector
 from perception.vlm.client import Vlm
 from perception.vocabulary import detector_class_for
+from robot_api.robot import Robot
 from trees.composition import continuous
 from trees.memory import explore_near_first, memory_first, open_later
 from trees.mission import Mission

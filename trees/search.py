@@ -12,12 +12,12 @@ from typing import Callable, Optional, Sequence, Union
 
 import py_trees
 
-from behaviours.have_target import HaveTarget
-from robot_api.robot import Robot
-from behaviours.scan import Scan
 from behaviours import keys
 from behaviours.drive_to import DriveTo
+from behaviours.have_target import HaveTarget
+from behaviours.scan import Scan
 from behaviours.vantage import NextVantage, VantageBook, VantageVisited
+from robot_api.robot import Robot
 
 
 def vantage_ring(center: tuple[float, float], radius: float, count: int = 6,

@@ -24,13 +24,13 @@ import py_trees
 
 from behaviours.back_off import BackOff
 from behaviours.opinion_needed import OpinionNeeded
-from behaviours.opinions import OpinionLedger
-from robot_api.robot import Robot
 from behaviours.stop import Stop
 from behaviours.target_close import TargetClose
 from behaviours.target_large_enough import TargetLargeEnough
 from behaviours.verify import VerifyTarget
 from perception.vlm.client import Vlm
+from perception.vlm.opinions import OpinionLedger
+from robot_api.robot import Robot
 
 #: Agreeing opinions from distinct viewpoints that confirm / reject a target.
 CONFIRM_VOTES = 2

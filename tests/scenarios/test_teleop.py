@@ -14,8 +14,8 @@ import math
 import pytest
 
 from sim.episode import run_episode
-from trees.driver import trace_sources
 from sim.scenarios import ScenarioError, scenario_definition, scenario_from_dict
+from trees.driver import trace_sources
 from trees.mission import as_mission
 
 BURST_T, BURST_S = 4.0, 2.0

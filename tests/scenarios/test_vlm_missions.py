@@ -13,13 +13,13 @@ import py_trees
 import pytest
 
 from behaviours.approach_sighting import ApproachSighting
-from behaviours.opinions import Opinion, OpinionLedger, Viewpoint, decide, distinct_viewpoints
 from behaviours.verify import VerifyTarget
+from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint, decide, distinct_viewpoints
 from sim.episode import arena_vantage_points, make_vlm, run_episode
 from sim.robot import SimRobot
-from trees.driver import run_tree
 from sim.scenarios import get_scenario
 from tests.scenarios.test_find_ball import assert_stopped_where_the_servo_stops
+from trees.driver import run_tree
 from trees.patterns import build_pattern
 
 PATTERNS = ["sequential", "parallel", "adaptive"]

@@ -54,8 +54,8 @@ from typing import Any, Optional, Sequence
 import jsonschema
 import yaml
 
-from sim.scenarios.generated import WorldError, WorldKnobs, generate_world
 from sim.scenarios import Scenario, ScenarioError, get_scenario, load_scenario_file, scenario_from_dict
+from sim.scenarios.generated import WorldError, WorldKnobs, generate_world
 from sim.scenarios.schema_errors import field_path, first_error, one_line
 
 SUITES_DIR = Path(__file__).resolve().parent / "suites"

@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import py_trees
 
-from behaviours.have_target import HaveTarget
-from behaviours.detect import Detect
 from behaviours.approach_sighting import ApproachSighting
+from behaviours.detect import Detect
 from behaviours.have_sighting import HaveSighting
+from behaviours.have_target import HaveTarget
 from behaviours.locate import LocateWithVlm
 from behaviours.phase import InPhase, MissionPhases, Phase, PhaseTransition, Trigger
 from behaviours.select_target import SelectTarget

@@ -13,10 +13,10 @@ from typing import Any, Optional, Sequence
 import py_trees
 
 from behaviours.decorators import SimTimeout
-from behaviours.opinions import OpinionLedger
-from robot_api.robot import Robot
 from perception.detector import Detector
 from perception.vlm.client import Vlm
+from perception.vlm.opinions import OpinionLedger
+from robot_api.robot import Robot
 from trees.composition import PatternRun, beside_perception, continuous
 from trees.mission import Mission
 from trees.patterns.context import ExploreWrapper, PatternContext, PatternTree

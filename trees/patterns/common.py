@@ -11,9 +11,9 @@ from typing import Callable, Optional, Sequence, Union
 
 import py_trees
 
-from behaviours.have_target import HaveTarget
 from behaviours.approach_sighting import ApproachSighting
 from behaviours.have_sighting import HaveSighting
+from behaviours.have_target import HaveTarget
 from behaviours.phase import Phase
 from robot_api.robot import Robot
 from trees.approach import approach

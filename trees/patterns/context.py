@@ -12,14 +12,13 @@ from typing import Callable, Optional, Sequence
 
 import py_trees
 
-from behaviours.opinions import OpinionLedger
 from behaviours.phase import MissionPhases, Phase
-from robot_api.robot import Robot
 from perception.control import ServoGains
 from perception.detector import Detector
 from perception.vlm.client import Vlm
+from perception.vlm.opinions import OpinionLedger
+from robot_api.robot import Robot
 from trees.patterns.settings import PatternSettings
-
 
 #: Turns a pattern's own explore step into the one the mission uses (see ``PatternContext.explore``).
 ExploreWrapper = Callable[[py_trees.behaviour.Behaviour], py_trees.behaviour.Behaviour]

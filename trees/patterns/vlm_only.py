@@ -21,9 +21,9 @@ from behaviours.phase import Phase
 from behaviours.scan import Scan
 from behaviours.stop import Stop
 from behaviours.wait import SimWait
-from trees.search import move_to_vantage
 from trees.patterns.context import PatternContext, PatternTree
 from trees.patterns.registry import PatternSpec, register
+from trees.search import move_to_vantage
 from trees.verify import verify
 
 #: Its own VLM rate: it stands still while asking, so it can ask more often than a moving search.

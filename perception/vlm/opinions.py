@@ -19,7 +19,6 @@ from typing import Optional
 from perception.geometry import near_any
 
 
-
 @dataclass(frozen=True)
 class Viewpoint:
     """Where an opinion was formed: the camera's planar position, the box's shorter side and

@@ -1,7 +1,8 @@
 """What is to be verified in the current frame: the tracked target, or the VLM's sighting.
 
 Why a module: the verify leaf and the "is an opinion needed?" condition ask the same
-question of the same frame, and the answer is typed (:class:`Subject`, or :class:`NoSubject`
+question of the same frame (each reads the track and the sighting off the blackboard and
+hands them here, so the question is a pure function of values), and the answer is typed (:class:`Subject`, or :class:`NoSubject`
 with an :class:`Absence`) so they decide on a value, not on the wording of a message.
 """
 
@@ -14,9 +15,8 @@ from typing import Optional, Union
 
 import numpy as np
 
-from behaviours import keys
-from behaviours.opinions import Viewpoint
-from perception.types import Box, Observation, TargetTrack
+from perception.types import Box, Observation, TargetTrack, VlmSighting
+from perception.vlm.opinions import Viewpoint
 
 #: Where the subject comes from: the detector's track, or the VLM's locate sighting.
 SOURCES = ("track", "sighting")
@@ -61,11 +61,13 @@ class Subject:
         return self.track_id, self.stamp, self.world_point
 
 
-def current_subject(blackboard, observation: Observation, source: str) -> Union[Subject, NoSubject]:
+def current_subject(track: Optional[TargetTrack], sighting: Optional[VlmSighting], observation: Observation,
+                    source: str) -> Union[Subject, NoSubject]:
     """What is to be verified in ``observation``.
 
     Args:
-        blackboard: a client that reads ``/target_track`` and ``/vlm_sighting``.
+        track: the target track (``/target_track``), or None.
+        sighting: the VLM's latest sighting (``/vlm_sighting``), or None.
         observation: the current frame.
         source: ``"track"``: the tracked target, in a frame it was tracked on; ``"sighting"``:
             the VLM sighting, only once the camera stands where that frame was taken.
@@ -75,14 +77,12 @@ def current_subject(blackboard, observation: Observation, source: str) -> Union[
         it is not in this frame yet.
     """
     if source == "track":
-        track: Optional[TargetTrack] = keys.read(blackboard, keys.TARGET_TRACK)
         if track is None:
             return NoSubject(Absence.NONE, "no target to verify")
         if track.stamp != observation.stamp:
             return NoSubject(Absence.WAITING, "waiting for a fresh frame of the target")
         box, track_id, stamp, point = track.box, track.track_id, track.stamp, track.world_point
     else:
-        sighting = keys.read(blackboard, keys.VLM_SIGHTING)
         if sighting is None:
             return NoSubject(Absence.NONE, "no sighting to verify")
         moved = sighting.camera_pose is None or (
