@@ -28,6 +28,7 @@ from transitions import Machine, MachineError
 from behaviours import keys
 
 
+
 class Phase(str, Enum):
     """A mission phase. A ``str`` enum: it compares equal to its name, so the state machine,
     the blackboard and a log read the same word, while code decides on the member."""

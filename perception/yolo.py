@@ -25,17 +25,9 @@ import numpy as np
 from perception.latency import LatencyMonitor
 from perception.params import require_fraction
 from perception.types import Box, Detection
-
 # The format's functions stay importable from here (nms is not used here, only handed on).
-from perception.yolo_format import (  # noqa: F401
-    ModelError,
-    decode_output,
-    letterbox,
-    load_names_file,
-    nms,
-    parse_names,
-    unletterbox_boxes,
-)
+from perception.yolo_format import (ModelError, decode_output, letterbox, load_names_file, nms,  # noqa: F401
+                                     parse_names, unletterbox_boxes)
 
 #: The detector shipped with treehound (trained on rendered frames; see the README).
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "sim_yolo11n.onnx"

@@ -13,6 +13,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import py_trees  # noqa: E402
 import pytest  # noqa: E402
 
+
 #: A worker's peak memory is about 0.7 GB (torch and the sentence model, MuJoCo, onnxruntime);
 #: this leaves room for the episodes' child processes.
 WORKER_MEMORY_BYTES = 2 * 1024 ** 3

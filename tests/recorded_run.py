@@ -6,13 +6,13 @@ what ``run`` printed, and once more without ``--record`` to compare fingerprints
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import functools
 import io
 import json
 import shutil
 import tempfile
+import atexit
 from dataclasses import dataclass
 from pathlib import Path
 

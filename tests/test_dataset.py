@@ -7,16 +7,8 @@ import pytest
 import yaml
 
 from perception.geometry import camera_to_pixel, world_to_camera
-from sim.dataset import (
-    CLASS_NAMES,
-    FAR_BALL_SIDE_PX,
-    SPLIT_SEEDS,
-    far_ball_frames,
-    holds_far_ball,
-    random_world,
-    render_labelled,
-    write_dataset,
-)
+from sim.dataset import (CLASS_NAMES, FAR_BALL_SIDE_PX, SPLIT_SEEDS, far_ball_frames, holds_far_ball, random_world,
+                         render_labelled, write_dataset)
 from sim.robot import SimRobot
 from sim.scene import build_mjcf
 from sim.truth_detector import object_geoms

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+
 import pytest
 
 from treehound.evaluation.backends import ProgressBar

@@ -9,16 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sim.scenarios import scenario_from_dict
-from sim.scenarios.generated import (
-    NEAR_WALL_M,
-    WorldError,
-    WorldKnobs,
-    check_world,
-    crate_distance,
-    generate_world,
-    object_radius,
-    reachable,
-)
+from sim.scenarios.generated import (NEAR_WALL_M, WorldError, WorldKnobs, check_world, crate_distance, generate_world,
+                                   object_radius, reachable)
 
 
 @st.composite

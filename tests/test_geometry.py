@@ -7,16 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from perception.geometry import (
-    box_bearing,
-    box_depth,
-    box_to_world,
-    camera_to_pixel,
-    corridor_clearance,
-    depth_to_points,
-    pixel_to_camera,
-    world_to_camera,
-)
+from perception.geometry import (box_bearing, box_depth, box_to_world, camera_to_pixel, corridor_clearance,
+                                 depth_to_points, pixel_to_camera, world_to_camera)
 from perception.types import Box, CameraIntrinsics
 from sim.robot import SimRobot
 from sim.scenarios import get_scenario

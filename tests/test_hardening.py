@@ -12,16 +12,8 @@ import tracemalloc
 
 import pytest
 
-from perception.control import (
-    ServoError,
-    ServoGains,
-    check_limits,
-    clamp_twist,
-    drive_to_point,
-    pd_law,
-    range_error_from_box,
-    servo_error,
-)
+from perception.control import (ServoError, ServoGains, check_limits, clamp_twist, drive_to_point, pd_law,
+                                range_error_from_box, servo_error)
 from perception.types import Box, CameraIntrinsics, Twist
 from sim.scenario_file import MAX_FILE_BYTES, quote
 from sim.scenarios import ScenarioError, load_scenario_file, scenario_from_dict

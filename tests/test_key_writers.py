@@ -15,9 +15,10 @@ import py_trees
 import pytest
 
 from behaviours import keys
-from tests.test_patterns import BlindRobot, Detector
 from trees.missions import find_object
 from trees.patterns import PATTERNS, build_pattern
+
+from tests.test_patterns import BlindRobot, Detector
 
 
 def _writers(*roots: py_trees.behaviour.Behaviour) -> dict[str, set[str]]:

@@ -9,7 +9,8 @@ import sqlite3
 import pytest
 
 from perception import memory as memory_module
-from perception.memory import APPLICATION_ID, SCHEMA_VERSION, MemoryFileError, SpatialMemory, migrate, recency_weight
+from perception.memory import (APPLICATION_ID, SCHEMA_VERSION, MemoryFileError, SpatialMemory, migrate,
+                               recency_weight)
 from perception.text_similarity import LexicalEmbedder
 
 

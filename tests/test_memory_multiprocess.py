@@ -120,7 +120,7 @@ def test_a_refused_write_is_recorded_and_raised(tmp_path):
 def test_a_refused_write_in_a_mission_is_reported_on_stderr_and_in_the_summary(tmp_path, monkeypatch, capsys):
     import json
 
-    from sim import cli
+    from treehound import cli
 
     original = SpatialMemory.__init__
 

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from perception.metrics import average_precision, evaluate, mean_ap
 from perception.types import Box, Detection
+
+import numpy as np
 
 
 def det(x: float, score: float, label: str = "cup") -> Detection:

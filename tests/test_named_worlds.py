@@ -13,17 +13,9 @@ from pathlib import Path
 import pytest
 
 from sim.scenario_file import read_scenario_data
-from sim.scenarios import (
-    NAMED_WORLDS,
-    WORLDS_DIR,
-    ScenarioError,
-    get_scenario,
-    load_scenario_file,
-    registry,
-    scenario_definition,
-    scenario_from_dict,
-    scenario_names,
-)
+from sim.scenarios import (NAMED_WORLDS, WORLDS_DIR, ScenarioError, get_scenario, load_scenario_file,
+                           scenario_definition, scenario_from_dict, scenario_names)
+from sim.scenarios import registry
 
 SNAPSHOT = json.loads((Path(__file__).parent / "data" / "named_worlds_before_yaml.json").read_text())
 

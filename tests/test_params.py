@@ -7,14 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from perception.params import (
-    require_count,
-    require_finite,
-    require_fraction,
-    require_non_negative,
-    require_positive,
-    require_positive_finite,
-)
+from perception.params import (require_count, require_finite, require_fraction, require_non_negative, require_positive,
+                               require_positive_finite)
 
 
 def test_positive_accepts_numbers_and_returns_floats():

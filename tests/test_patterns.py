@@ -17,16 +17,9 @@ from perception.types import Pose2D
 from trees.memory import DeferredMemory, MemoryFirst
 from trees.mission import Mission, as_mission
 from trees.missions import find_object
-from trees.patterns import (
-    PATTERNS,
-    PatternSettings,
-    PatternSpec,
-    PatternTree,
-    build_pattern,
-    pattern_names,
-    register,
-    registry,
-)
+from trees.patterns import (PATTERNS, PatternSettings, PatternSpec, PatternTree, build_pattern, pattern_names,
+                            register)
+from trees.patterns import registry
 from trees.render import mission_phase
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -6,8 +6,8 @@ import numpy as np
 import py_trees
 import pytest
 
-import behaviours.verify as verify_module
 from behaviours import keys
+import behaviours.verify as verify_module
 from behaviours.verify import VerifyTarget
 from perception.types import Box, Observation, Pose3D, TargetTrack
 from perception.verdict import Judgement, judge_verify_answer

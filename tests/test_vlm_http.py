@@ -14,8 +14,8 @@ import sys
 import textwrap
 import threading
 import time
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 import pytest
@@ -23,7 +23,7 @@ import pytest
 from perception.chat.refusals import error_fields, refuses_response_format, refuses_token_param
 from perception.types import Box
 from perception.vlm.client import Vlm
-from perception.vlm.openai_backend import LOCATE_SCHEMA, VERIFY_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings
+from perception.vlm.openai_backend import LOCATE_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, VERIFY_SCHEMA
 from perception.vlm.prompts import locate_prompt
 from perception.vlm.trust import TrustPolicy
 

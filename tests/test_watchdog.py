@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import numpy as np
 import py_trees
 
 from behaviours import keys
 from behaviours.servo import ServoToTarget
 from perception.types import Box, CameraIntrinsics, Observation, Pose2D, Pose3D, TargetTrack, Twist
+
+import numpy as np
 
 
 class ClockRobot:

@@ -5,16 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception.yolo import (
-    ModelError,
-    YoloOnnxDetector,
-    check_image,
-    decode_output,
-    letterbox,
-    nms,
-    parse_names,
-    unletterbox_boxes,
-)
+from perception.yolo import (ModelError, YoloOnnxDetector, check_image, decode_output, letterbox, nms, parse_names,
+                             unletterbox_boxes)
 
 
 def head(anchors: list[tuple[float, float, float, float, int, float]], nc: int = 3, n: int = 50) -> np.ndarray:

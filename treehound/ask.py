@@ -211,8 +211,8 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
 
 def cmd_ask(ns: argparse.Namespace) -> int:
     """Runs ``treehound ask``. Bad input raises ``treehound.usage.UsageError`` (one line, exit 2)."""
-    from sim.scenarios import get_scenario
     from treehound.usage import UsageError
+    from sim.scenarios import get_scenario
 
     # The verdict is printed on stdout; the refusal log would repeat it on stderr.
     logging.getLogger("perception.llm").addHandler(logging.NullHandler())

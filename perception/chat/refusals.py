@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import re
 
+
 _REFUSAL_WORDS = re.compile(
     r"unsupported|not supported|unrecogni[sz]ed|unknown (?:field|param|arg)|not (?:permitted|allowed)|"
     r"extra (?:inputs|fields)|must be one of|does not support|doesn't support|use '?max_|instead")

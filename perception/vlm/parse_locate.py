@@ -54,7 +54,7 @@ from typing import Any, Iterable, Union
 from perception.types import Box
 from perception.vlm.answers import LocateAnswer, locate_rejection
 from perception.vlm.boxes import ValidationLimits, convert_to_pixels, finite_numbers, validate_box
-from perception.vlm.extract import Extraction, ExtractLimits, extract, no_json_reason
+from perception.vlm.extract import ExtractLimits, Extraction, extract, no_json_reason
 from perception.vlm.families import BOX_FORMATS, FAMILIES
 
 #: Family -> how its JSON boxes are read (``canonical`` uses the configured box format).

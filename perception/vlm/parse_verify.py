@@ -15,6 +15,7 @@ from typing import Any, Optional
 from perception.vlm.answers import VerifyAnswer, verify_rejection
 from perception.vlm.extract import ExtractLimits, extract, no_json_reason
 
+
 #: Keys that may carry the verdict, in the order they are read.
 VERDICT_KEYS = ("match", "answer", "verdict", "is_match", "result")
 #: Confidence words and the values they stand for.

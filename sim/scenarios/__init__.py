@@ -53,38 +53,12 @@ mapping or a file to a checked :class:`Scenario`), :mod:`~sim.scenarios.registry
 from __future__ import annotations
 
 from sim.scenarios.generators import goal_moved, revisit, seeded_colour_scenario
-from sim.scenarios.registry import (
-                                    NAMED_WORLDS,
-                                    WORLDS_DIR,
-                                    get_scenario,
-                                    register_scenario,
-                                    scenario_definition,
-                                    scenario_names,
-)
-from sim.scenarios.schema import (
-                                    ARENA_RANGE_M,
-                                    COLORS,
-                                    MAX_ITEMS,
-                                    MAX_TEXT_CHARS,
-                                    MAX_YAW_DEG,
-                                    NAME_PATTERN,
-                                    OBJECT_CLASSES,
-                                    OBJECT_SCALE_MAX,
-                                    OBSTACLE_HEIGHT_MAX_M,
-                                    ROBOT_RADIUS_M,
-                                    SCENE_KINDS,
-                                    SUCCESS_RADIUS_MAX_M,
-                                    TELEOP_MAX_VX,
-                                    TELEOP_MAX_WZ,
-                                    TIME_LIMIT_MAX_S,
-                                    UNKNOWN_KINDS,
-                                    EStopSpec,
-                                    ObjectSpec,
-                                    ObstacleSpec,
-                                    Scenario,
-                                    ScenarioError,
-                                    TeleopSpec,
-)
+from sim.scenarios.registry import (NAMED_WORLDS, WORLDS_DIR, get_scenario, register_scenario, scenario_definition,
+                                    scenario_names)
+from sim.scenarios.schema import (ARENA_RANGE_M, COLORS, MAX_ITEMS, MAX_TEXT_CHARS, MAX_YAW_DEG, NAME_PATTERN,
+                                  OBJECT_CLASSES, OBJECT_SCALE_MAX, OBSTACLE_HEIGHT_MAX_M, ROBOT_RADIUS_M, SCENE_KINDS,
+                                  SUCCESS_RADIUS_MAX_M, TELEOP_MAX_VX, TELEOP_MAX_WZ, TIME_LIMIT_MAX_S, UNKNOWN_KINDS,
+                                  EStopSpec, ObjectSpec, ObstacleSpec, Scenario, ScenarioError, TeleopSpec)
 from sim.scenarios.validate import load_scenario_file, scenario_from_dict
 
 __all__ = [

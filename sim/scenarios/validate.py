@@ -19,18 +19,8 @@ from typing import Any, Sequence, Union
 import jsonschema
 
 from sim.scenario_file import ScenarioFileError, quote, read_scenario_data
-from sim.scenarios.schema import (
-    COLORS,
-    ROBOT_RADIUS_M,
-    SCENARIO_SCHEMA,
-    EStopSpec,
-    ObjectSpec,
-    ObstacleSpec,
-    Scenario,
-    ScenarioError,
-    ScenarioValidator,
-    TeleopSpec,
-)
+from sim.scenarios.schema import (COLORS, ROBOT_RADIUS_M, SCENARIO_SCHEMA, EStopSpec, ObjectSpec, ObstacleSpec,
+                                  Scenario, ScenarioError, ScenarioValidator, TeleopSpec)
 from sim.scenarios.schema_errors import field_path, first_error, one_line
 
 _VALIDATOR = ScenarioValidator(SCENARIO_SCHEMA)

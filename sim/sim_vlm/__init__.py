@@ -75,14 +75,7 @@ from __future__ import annotations
 from sim.sim_vlm.backend import IDEAL, PROFILES, REALISTIC, SimulatedVlm
 from sim.sim_vlm.errors import CLASS_LOOKALIKES, COLOUR_NEIGHBOURS, difficulty, stable_seed
 from sim.sim_vlm.formats import NATIVE_BOX_FORMATS, VERIFY_SHAPES, grid_1000, paligemma_tokens
-from sim.sim_vlm.vocabulary import (
-    COLOR_WORDS,
-    NOUN_WORDS,
-    color_name,
-    describe_terms,
-    prompt_description,
-    surface_color,
-)
+from sim.sim_vlm.vocabulary import COLOR_WORDS, NOUN_WORDS, color_name, describe_terms, prompt_description, surface_color
 
 __all__ = [
     "CLASS_LOOKALIKES", "COLOR_WORDS", "COLOUR_NEIGHBOURS", "IDEAL", "NATIVE_BOX_FORMATS", "NOUN_WORDS", "PROFILES",

@@ -22,20 +22,11 @@ from perception.types import Box
 from perception.vlm.families import BOX_FORMATS, check_family
 from sim.robot import SimRobot
 from sim.sim_vlm import formats
-from sim.sim_vlm.errors import (
-    CLASS_LOOKALIKES,
-    COLOUR_NEIGHBOURS,
-    Seen,
-    difficulty,
-    loose_box,
-    perceive,
-    ramp,
-    stable_seed,
-    wants,
-)
+from sim.sim_vlm.errors import (CLASS_LOOKALIKES, COLOUR_NEIGHBOURS, Seen, difficulty, loose_box, perceive, ramp,
+                                stable_seed, wants)
 from sim.sim_vlm.formats import NATIVE_BOX_FORMATS, box_text
 from sim.sim_vlm.latency import SimRequest, sample_latency
-from sim.sim_vlm.vocabulary import color_name, describe_terms, prompt_description, surface_color
+from sim.sim_vlm.vocabulary import color_name, describe_terms, surface_color, prompt_description
 from sim.truth_detector import object_geoms
 
 PROFILES = ("ideal", "realistic")

@@ -30,15 +30,7 @@ from foxglove import messages as fxm
 
 from behaviours import keys
 from treehound.recording import topics
-from treehound.recording.messages import (
-    answer_record,
-    box_points,
-    json_schema_channel,
-    quaternion,
-    stamp,
-    world_scene,
-    yaw_matrix,
-)
+from treehound.recording.messages import answer_record, box_points, json_schema_channel, quaternion, stamp, world_scene, yaw_matrix
 from treehound.recording.tree_state import feedback, statuses, structure
 
 #: JPEG quality of the camera channel: boxes and colours stay readable at a few MB per minute.
@@ -250,8 +242,8 @@ class Recorder:
         self._guard(lambda: self._record_tick(tick, root))
 
     def _record_tick(self, tick: int, root: py_trees.behaviour.Behaviour) -> None:
-        from treehound.watch import robot_lines
         from trees.driver import trace_line
+        from treehound.watch import robot_lines
         from trees.render import blackboard_values, mission_phase
 
         robot, mux = self.robot, self.mux

@@ -13,7 +13,7 @@ import hashlib
 from typing import Any, Iterator, Optional
 
 from behaviours import keys
-from treehound.recording.reader import Record, Recording, trace_from
+from treehound.recording.reader import Recording, Record, trace_from
 from treehound.recording.tree_state import apply_tick, rebuild
 
 

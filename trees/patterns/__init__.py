@@ -21,12 +21,12 @@ a module with a ``build(context) -> PatternTree`` registered with
 
 from __future__ import annotations
 
-from trees.patterns import adaptive, parallel, sequential, vlm_only, yolo_only  # noqa: E402,F401  (register, in order)
-from trees.patterns.build import build_pattern
-from trees.patterns.common import vlm_scan_rate
-from trees.patterns.context import PatternContext, PatternTree
 from trees.patterns.registry import PatternSpec, get_pattern, pattern_names, register, resolve_pattern
 from trees.patterns.settings import PatternSettings
+from trees.patterns.context import PatternContext, PatternTree
+from trees.patterns.build import build_pattern
+from trees.patterns import sequential, parallel, adaptive, yolo_only, vlm_only  # noqa: E402,F401  (register, in order)
+from trees.patterns.common import vlm_scan_rate
 
 #: The built-in patterns' names (the registry may hold more: :func:`pattern_names`).
 PATTERNS = pattern_names()
