@@ -15,10 +15,10 @@ import pytest
 
 from sim.robot import SimRobot
 from sim.scenarios import OBJECT_CLASSES, UNKNOWN_KINDS, ScenarioError, scenario_definition, \
-from treehound.ask import ask_episode
     scenario_from_dict
 from sim.sim_vlm import SimulatedVlm, describe_terms
 from sim.truth_detector import GroundTruthDetector
+from treehound.ask import ask_episode
 
 SCENARIO = "extinguisher_in_room"
 
