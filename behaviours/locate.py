@@ -36,7 +36,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
     Parameters:
         robot: the robot (clock and camera).
         vlm: the VLM client.
-        description: what to find ("red ball").
+        query: what to find ("red ball").
         rate_hz: at most this many requests per robot second.
         pause_while_tracking: ask nothing while a target is tracked (saves VLM calls during
             an approach that YOLO already serves).
@@ -47,16 +47,16 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         SUCCESS every tick (it never blocks the tree); rejections are counted by the client.
     """
 
-    def __init__(self, robot: Robot, vlm: Vlm, description: str, rate_hz: float = 0.3,
+    def __init__(self, robot: Robot, vlm: Vlm, query: str, rate_hz: float = 0.3,
                  pause_while_tracking: bool = True, sighting_ttl_s: float = 30.0, rejected_radius_m: float = 0.5,
                  name: str = "LocateWithVlm") -> None:
         super().__init__(name=name)
-        if not description.strip():
-            raise ValueError("LocateWithVlm needs a non-empty description")
+        if not query.strip():
+            raise ValueError("LocateWithVlm needs a non-empty query")
         require_positive_finite("rate_hz", rate_hz, "LocateWithVlm")
         self.robot = robot
         self.vlm = vlm
-        self.description = description
+        self.query = query
         self.period = 1.0 / rate_hz
         self.pause_while_tracking = pause_while_tracking
         self.sighting_ttl_s = sighting_ttl_s
@@ -84,7 +84,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
             self.feedback_message = f"rejected: {answer.rejected}"
             return
         if not answer.found:
-            self.feedback_message = f"VLM: no {self.description} in view"
+            self.feedback_message = f"VLM: no {self.query} in view"
             return
         depth = frame.depth
         grounded, why = box_grounding(depth, answer.box, frame.intrinsics, frame.camera_pose)
@@ -98,10 +98,10 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         if near_any(world, keys.read_judged_places(self.blackboard), self.rejected_radius_m):
             self.feedback_message = "VLM sees it at a place already rejected"
             return
-        self.blackboard.set(keys.VLM_SIGHTING.name, VlmSighting(self.description, answer.box, frame.stamp, world,
+        self.blackboard.set(keys.VLM_SIGHTING.name, VlmSighting(self.query, answer.box, frame.stamp, world,
                                                                      frame.camera_pose),
                             overwrite=True)
-        self.feedback_message = f"VLM sees {self.description} at t={frame.stamp:.1f}s"
+        self.feedback_message = f"VLM sees {self.query} at t={frame.stamp:.1f}s"
 
     def update(self) -> py_trees.common.Status:
         now = self.robot.now()
@@ -121,10 +121,10 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.SUCCESS
         frame = self.robot.observe()
         frame.depth  # keep this frame's depth: the answer will refer to it
-        self._pending = self.vlm.locate(frame.rgb, self.description)
+        self._pending = self.vlm.locate(frame.rgb, self.query)
         self._frame = frame
         self._last_submit = now
-        self.feedback_message = f"asked: where is {self.description}?"
+        self.feedback_message = f"asked: where is {self.query}?"
         return py_trees.common.Status.SUCCESS
 
     def terminate(self, new_status: py_trees.common.Status) -> None:

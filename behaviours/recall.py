@@ -23,29 +23,29 @@ from robot_api.robot import Robot
 
 
 class Recall(py_trees.behaviour.Behaviour):
-    """Looks up the latest verified, not-stale sighting of ``description``.
+    """Looks up the latest verified, not-stale sighting of ``query``.
 
     Blackboard:
         writes ``/memory_hit`` and ``/goal_point``.
 
     Parameters:
         memory: the spatial memory.
-        description: the user's words ("red ball").
+        query: the user's words ("red ball").
         label: only sightings of this detector class (None: any).
         min_similarity: the least text similarity that counts (default: the embedder's).
 
     Returns:
         SUCCESS with a hit (its position becomes the goal point); FAILURE when memory holds
-        nothing for the description, or cannot be read (the mission searches instead).
+        nothing for the query, or cannot be read (the mission searches instead).
     """
 
-    def __init__(self, memory: SpatialMemory, description: str, label: Optional[str] = None,
+    def __init__(self, memory: SpatialMemory, query: str, label: Optional[str] = None,
                  min_similarity: Optional[float] = None, name: str = "Recall") -> None:
         super().__init__(name=name)
-        if not description.strip():
-            raise ValueError("Recall needs a non-empty description")
+        if not query.strip():
+            raise ValueError("Recall needs a non-empty query")
         self.memory = memory
-        self.description = description
+        self.query = query
         self.label = label
         self.min_similarity = min_similarity
         self.blackboard = self.attach_blackboard_client(name=name)
@@ -57,9 +57,9 @@ class Recall(py_trees.behaviour.Behaviour):
         self.blackboard.set(keys.GOAL_POINT.name, None, overwrite=True)
 
     def update(self) -> py_trees.common.Status:
-        why_not = f"nothing remembered for {self.description!r}"
+        why_not = f"nothing remembered for {self.query!r}"
         try:
-            hit = self.memory.latest_verified(self.description, min_similarity=self.min_similarity,
+            hit = self.memory.latest_verified(self.query, min_similarity=self.min_similarity,
                                               label=self.label)
         except MemoryFileError as error:
             hit, why_not = None, f"memory unreadable ({error}); searching instead"

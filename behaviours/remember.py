@@ -26,7 +26,7 @@ class Remember(py_trees.behaviour.Behaviour):
     Parameters:
         memory: the spatial memory.
         robot: the robot (its clock stamps the observation).
-        description: the words the object was found by.
+        query: the words the object was found by.
         label: its detector class.
         frame: the frame of the world points (``"world"`` in simulation).
 
@@ -36,12 +36,12 @@ class Remember(py_trees.behaviour.Behaviour):
         (nothing is written: an unverified place is never remembered as verified).
     """
 
-    def __init__(self, memory: SpatialMemory, robot: Robot, description: str, label: str, frame: str = "world",
+    def __init__(self, memory: SpatialMemory, robot: Robot, query: str, label: str, frame: str = "world",
                  name: str = "Remember") -> None:
         super().__init__(name=name)
         self.memory = memory
         self.robot = robot
-        self.description = description
+        self.query = query
         self.label = label
         self.frame = frame
         self.stored: list[MemoryRecord] = []
@@ -64,12 +64,12 @@ class Remember(py_trees.behaviour.Behaviour):
                 return py_trees.common.Status.FAILURE
             point, confidence = verified[-1], 0.5
         try:
-            observation = self.memory.remember(self.label, self.description, point, self.robot.now(),
+            observation = self.memory.remember(self.label, self.query, point, self.robot.now(),
                                                "vlm_verified", max(0.0, min(1.0, confidence)), frame=self.frame)
         except MemoryWriteError as error:
             self.feedback_message = f"found, but not remembered: {error}"
             return py_trees.common.Status.SUCCESS
         self.stored.append(observation)
         self.blackboard.set(keys.MEMORY_REMEMBERED.name, tuple(self.stored), overwrite=True)
-        self.feedback_message = f"remembered {self.description!r} at ({point[0]:+.2f}, {point[1]:+.2f})"
+        self.feedback_message = f"remembered {self.query!r} at ({point[0]:+.2f}, {point[1]:+.2f})"
         return py_trees.common.Status.SUCCESS

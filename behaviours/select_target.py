@@ -47,14 +47,14 @@ Candidate = tuple[Optional[Detection], Optional[tuple[float, float, float]]]
 
 
 class SelectTarget(py_trees.behaviour.Behaviour):
-    """Tracks the best detection of ``target_label`` through the frames.
+    """Tracks the best detection of ``target_class`` through the frames.
 
     Blackboard:
         reads ``/observation``, ``/detections``, ``/rejected_points``, ``/empty_sightings``, ``/vlm_sighting``,
         ``/local_search``; writes ``/target_track``.
 
     Parameters:
-        target_label: the detector class of the target (e.g. ``"sports ball"``).
+        target_class: the detector class of the target (e.g. ``"sports ball"``).
         min_score: detections scoring below this are ignored.
         max_coast_s: robot seconds the track survives without a matching detection.
         exclusion_radius_m: candidates this close to a rejected point are ignored.
@@ -73,14 +73,14 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         SUCCESS every tick; whether a target exists is ``/target_track`` (see ``HaveTarget``).
     """
 
-    def __init__(self, target_label: str, min_score: float = 0.35, max_coast_s: float = 2.0,
+    def __init__(self, target_class: str, min_score: float = 0.35, max_coast_s: float = 2.0,
                  exclusion_radius_m: float = 0.5, require_sighting: bool = False, sighting_radius_m: float = 0.8,
                  same_object_m: float = 0.5, max_target_speed_mps: float = 1.0, name: str = "SelectTarget") -> None:
         super().__init__(name=name)
-        if not target_label:
-            raise ValueError("SelectTarget needs a non-empty target_label")
+        if not target_class:
+            raise ValueError("SelectTarget needs a non-empty target_class")
         require_fraction("min_score", min_score, "SelectTarget")
-        self.target_label = target_label
+        self.target_class = target_class
         self.min_score = min_score
         self.tracker = BoxTracker(max_coast_s=max_coast_s)
         self.exclusion_radius_m = exclusion_radius_m
@@ -124,7 +124,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         need_sighting = self.require_sighting and local is None
         if need_sighting and (sighting is None or sighting.world_point is None):
             return None, None
-        candidates = [d for d in detections if d.label == self.target_label and d.score >= self.min_score]
+        candidates = [d for d in detections if d.label == self.target_class and d.score >= self.min_score]
         allowed, points = [], {}
         for det in candidates:
             point = self._point_of(det, observation)
@@ -136,7 +136,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
                 continue
             allowed.append(det)
             points[id(det)] = point
-        best = best_candidate(allowed, self.target_label, self.min_score)
+        best = best_candidate(allowed, self.target_class, self.min_score)
         return (None, None) if best is None else (best, points[id(best)])
 
     def _measurement(self, detections: Sequence[Detection], observation: Observation) -> Candidate:
@@ -146,7 +146,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             return self._new_candidate(detections, observation)
         predicted = self.tracker.predicted_box(stamp)
         assert predicted is not None
-        matching = [d for d in detections if d.label == self.target_label and d.score >= self.min_score
+        matching = [d for d in detections if d.label == self.target_class and d.score >= self.min_score
                     and self.tracker.matches(d.box, stamp, predicted)]
         pu, pv = predicted.center
         matching.sort(key=lambda d: (d.box.center[0] - pu) ** 2 + (d.box.center[1] - pv) ** 2)
@@ -185,10 +185,10 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             self._object_id = measurement.object_id
             if point is not None:
                 self._world_point = point
-        track = TargetTrack(label=self.target_label, box=box, stamp=observation.stamp,
+        track = TargetTrack(label=self.target_class, box=box, stamp=observation.stamp,
                             last_seen=self.tracker.last_update, hits=self.tracker.hits,
                             image_size=(observation.intrinsics.width, observation.intrinsics.height),
                             world_point=self._world_point, object_id=self._object_id, track_id=self._track_id)
         self.blackboard.set(keys.TARGET_TRACK.name, track, overwrite=True)
-        self.feedback_message = f"tracking {self.target_label} ({track.hits} hits)"
+        self.feedback_message = f"tracking {self.target_class} ({track.hits} hits)"
         return py_trees.common.Status.SUCCESS

@@ -42,7 +42,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
     Parameters:
         robot: the robot (its current frame is cropped).
         vlm: the VLM client.
-        description: what the target must be ("red ball").
+        query: what the target must be ("red ball").
         min_confidence: a "yes" below this counts as unusable and is asked again (re-framed).
         votes: "yes" opinions from distinct viewpoints that decide for the target (with more
             yes than no). ``votes=1`` is a candidate check that lets an approach go on.
@@ -66,13 +66,13 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         already came from here: another viewpoint is needed (nothing is recorded then).
     """
 
-    def __init__(self, robot: Robot, vlm: Vlm, description: str, min_confidence: float = 0.6, votes: int = 1,
+    def __init__(self, robot: Robot, vlm: Vlm, query: str, min_confidence: float = 0.6, votes: int = 1,
                  max_attempts: int = 3, source: str = "track", retry_delay_s: float = 2.0,
                  votes_to_reject: int = 2, ledger: Optional[OpinionLedger] = None,
                  confirms: Optional[bool] = None, name: str = "VerifyTarget") -> None:
         super().__init__(name=name)
-        if not description.strip():
-            raise ValueError("VerifyTarget needs a non-empty description")
+        if not query.strip():
+            raise ValueError("VerifyTarget needs a non-empty query")
         require_fraction("min_confidence", min_confidence, name)
         for label, count in (("votes", votes), ("votes_to_reject", votes_to_reject), ("max_attempts", max_attempts)):
             require_count(label, count, 1, name)
@@ -85,7 +85,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         self._retry_at = -math.inf
         self.robot = robot
         self.vlm = vlm
-        self.description = description
+        self.query = query
         self.min_confidence = min_confidence
         self.votes = votes
         self.max_attempts = max_attempts
@@ -166,8 +166,8 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.FAILURE
         self._asked_about, self._viewpoint = about, viewpoint
         height, width = observation.rgb.shape[:2]
-        self._pending = self.vlm.verify(observation.rgb, self._crop(box, width, height), self.description)
-        self.feedback_message = f"asked: is it {self.description}?"
+        self._pending = self.vlm.verify(observation.rgb, self._crop(box, width, height), self.query)
+        self.feedback_message = f"asked: is it {self.query}?"
         return py_trees.common.Status.RUNNING
 
     def _count(self, answer) -> Optional[py_trees.common.Status]:

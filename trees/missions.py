@@ -116,17 +116,17 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
     classes = list(getattr(detector, "class_names", []) or [])
     if base_class is not None and classes and base_class not in classes:
         raise ValueError(f"base_class {base_class!r} is not a detector class ({', '.join(classes)})")
-    resolved = base_class or detector_class_for(query, classes)
+    detector_class = base_class or detector_class_for(query, classes)
     if memory is None:
-        return build_pattern(settings.pattern, robot, detector, vlm, query, resolved, vantage_points, settings)
+        return build_pattern(settings.pattern, robot, detector, vlm, query, detector_class, vantage_points, settings)
     if not get_pattern(settings.pattern).verifies:
         raise ValueError(f"memory needs a verifying pattern: {settings.pattern} never verifies, so it cannot remember")
     store = open_later(memory)
     explore = explore_near_first(robot, store, stop_short_m=settings.memory_stop_short_m,
                                  max_yaw_rate=settings.max_yaw_rate)
-    search = build_pattern(settings.pattern, robot, detector, vlm, query, resolved, vantage_points, settings,
+    search = build_pattern(settings.pattern, robot, detector, vlm, query, detector_class, vantage_points, settings,
                            explore=explore, budget=False)
-    plan = memory_first(robot, store, query, resolved or "object", search.root,
+    plan = memory_first(robot, store, query, detector_class or "object", search.root,
                         local_budget_s=settings.memory_local_budget_s, local_radius_m=settings.memory_goal_radius_m)
     return Mission(root=SimTimeout(plan, robot, settings.budget_s, name="MissionBudget"),
                    pattern=f"{search.pattern}+memory", phases=search.phases, stages=search.stages, memory=store)

@@ -37,7 +37,7 @@ CONFIRM_VOTES = 2
 REJECT_VOTES = 2
 
 
-def check_candidate(robot: Robot, vlm: Vlm, description: str, ledger: OpinionLedger, stop_distance_m: float,
+def check_candidate(robot: Robot, vlm: Vlm, query: str, ledger: OpinionLedger, stop_distance_m: float,
                     min_side_px: float = 20.0, min_confidence: float = 0.6, final_min_confidence: float = 0.7,
                     max_bearing_deg: float = 8.0, name: str = "CheckCandidate") -> py_trees.behaviour.Behaviour:
     """Lets the approach go on while the candidate leans "yes", is too small to judge, or was
@@ -52,12 +52,12 @@ def check_candidate(robot: Robot, vlm: Vlm, description: str, ledger: OpinionLed
         OpinionNeeded(robot, ledger, votes=CONFIRM_VOTES, votes_to_reject=REJECT_VOTES, here=False),
         BackOff(robot),
         Stop(robot),
-        VerifyTarget(robot, vlm, description, min_confidence=final_min_confidence, votes=CONFIRM_VOTES,
+        VerifyTarget(robot, vlm, query, min_confidence=final_min_confidence, votes=CONFIRM_VOTES,
                      votes_to_reject=REJECT_VOTES, ledger=ledger, name="VerifyFromFarther"),
     ])
     ask = py_trees.composites.Sequence(name="StopAndAsk", memory=True, children=[
         Stop(robot),
-        VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=1,
+        VerifyTarget(robot, vlm, query, min_confidence=min_confidence, votes=1,
                      votes_to_reject=REJECT_VOTES, ledger=ledger, name="VerifyCandidate"),
     ])
     return py_trees.composites.Selector(name=name, memory=False, children=[
@@ -69,7 +69,7 @@ def check_candidate(robot: Robot, vlm: Vlm, description: str, ledger: OpinionLed
     ])
 
 
-def verify_steps(robot: Robot, vlm: Vlm, description: str, votes: int = CONFIRM_VOTES, min_confidence: float = 0.7,
+def verify_steps(robot: Robot, vlm: Vlm, query: str, votes: int = CONFIRM_VOTES, min_confidence: float = 0.7,
                  source: str = "track", ledger: OpinionLedger | None = None, votes_to_reject: int = REJECT_VOTES,
                  name: str = "Verify") -> py_trees.behaviour.Behaviour:
     """Stop, then one close-up opinion: SUCCESS once ``votes`` opinions from distinct
@@ -77,12 +77,12 @@ def verify_steps(robot: Robot, vlm: Vlm, description: str, votes: int = CONFIRM_
     what a failure means: :func:`verify` re-plans, the adaptive pattern changes phase)."""
     return py_trees.composites.Sequence(name=name, memory=True, children=[
         Stop(robot),
-        VerifyTarget(robot, vlm, description, min_confidence=min_confidence, votes=votes, source=source,
+        VerifyTarget(robot, vlm, query, min_confidence=min_confidence, votes=votes, source=source,
                      votes_to_reject=votes_to_reject, ledger=ledger, confirms=True, name="FinalVerify"),
     ])
 
 
-def verify(robot: Robot, vlm: Vlm, description: str, votes: int = CONFIRM_VOTES, min_confidence: float = 0.7,
+def verify(robot: Robot, vlm: Vlm, query: str, votes: int = CONFIRM_VOTES, min_confidence: float = 0.7,
            source: str = "track", ledger: OpinionLedger | None = None, votes_to_reject: int = REJECT_VOTES,
            name: str = "Verify") -> py_trees.behaviour.Behaviour:
     """Stop, then one close-up opinion; SUCCESS once ``votes`` opinions from distinct
@@ -93,6 +93,6 @@ def verify(robot: Robot, vlm: Vlm, description: str, votes: int = CONFIRM_VOTES,
     re-plans from the top (the candidate check then steps back for that viewpoint).
     The steps (:func:`verify_steps`) are the decorator's ``decorated`` child.
     """
-    steps = verify_steps(robot, vlm, description, votes=votes, min_confidence=min_confidence, source=source,
+    steps = verify_steps(robot, vlm, query, votes=votes, min_confidence=min_confidence, source=source,
                          ledger=ledger, votes_to_reject=votes_to_reject, name=name)
     return py_trees.decorators.FailureIsRunning(name=f"{name}OrReplan", child=steps)
