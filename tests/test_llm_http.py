@@ -8,68 +8,39 @@ cap it refuses, silence), and records what it was sent.
 from __future__ import annotations
 
 import json
-import threading
 import time
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
 
 from perception.llm.client import ToolCallClient
 from perception.llm.openai_backend import OpenAILlmSettings, OpenAIToolsBackend
 from perception.llm.whitelist import ToolWhitelist
+from tests.loopback_chat import LoopbackChatServer
 from trees.commander import commander_tools
 
 WHITELIST = ToolWhitelist(commander_tools(["sports ball", "bottle", "cup", "suitcase"], memory_available=False))
 
 
-class ToolsServer:
+class ToolsServer(LoopbackChatServer):
     """POST /v1/chat/completions answered from a script of steps: ``{"status", "body"}`` or
     ``{"call": (name, arguments)}`` (a tool call whose arguments go as given: str or dict),
     ``{"sleep": s}`` first when the server should be slow."""
 
     def __init__(self) -> None:
-        self.script: list[dict] = []
-        self.requests: list[dict] = []
-        outer = self
+        super().__init__(self._answer)
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *args) -> None:
-                pass
-
-            def do_POST(self) -> None:
-                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-                outer.requests.append({"path": self.path, "body": body, "auth": self.headers.get("Authorization")})
-                step = outer.script.pop(0) if outer.script else {"status": 500, "body": "script exhausted"}
-                if "sleep" in step:
-                    time.sleep(step["sleep"])
-                if "call" in step:
-                    name, arguments = step["call"]
-                    payload = json.dumps({"id": "chatcmpl-1", "object": "chat.completion", "model": body["model"],
-                                          "choices": [{"index": 0, "finish_reason": "tool_calls", "message": {
-                                              "role": "assistant", "content": None, "tool_calls": [{
-                                                  "id": "call_1", "type": "function",
-                                                  "function": {"name": name, "arguments": arguments}}]}}]})
-                    status = 200
-                else:
-                    payload, status = step["body"], step["status"]
-                data = payload.encode()
-                try:
-                    self.send_response(status)
-                    self.send_header("Content-Type", "application/json")
-                    self.send_header("Content-Length", str(len(data)))
-                    self.end_headers()
-                    self.wfile.write(data)
-                except (BrokenPipeError, ConnectionResetError):
-                    pass
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        self.httpd.shutdown()
-        self.httpd.server_close()
+    def _answer(self, body: dict) -> tuple[int, str]:
+        step = self.next_step({"status": 500, "body": "script exhausted"})
+        if "sleep" in step:
+            time.sleep(step["sleep"])
+        if "call" not in step:
+            return step["status"], step["body"]
+        name, arguments = step["call"]
+        return 200, json.dumps({"id": "chatcmpl-1", "object": "chat.completion", "model": body["model"],
+                                "choices": [{"index": 0, "finish_reason": "tool_calls", "message": {
+                                    "role": "assistant", "content": None, "tool_calls": [{
+                                        "id": "call_1", "type": "function",
+                                        "function": {"name": name, "arguments": arguments}}]}}]})
 
 
 @pytest.fixture

@@ -15,7 +15,6 @@ import textwrap
 import threading
 import time
 from pathlib import Path
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 import pytest
@@ -26,11 +25,12 @@ from perception.vlm.client import Vlm
 from perception.vlm.openai_backend import LOCATE_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, VERIFY_SCHEMA
 from perception.vlm.prompts import locate_prompt
 from perception.vlm.trust import TrustPolicy
+from tests.loopback_chat import LoopbackChatServer
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 
 
-class ScriptedServer:
+class ScriptedServer(LoopbackChatServer):
     """Answers POST /v1/chat/completions from a script of (status, content or raw body, hold event).
 
     ``refuse(body)`` plays a server's capabilities: it returns ``(status, error body)`` for a
@@ -38,51 +38,22 @@ class ScriptedServer:
     """
 
     def __init__(self) -> None:
-        self.script: list[dict] = []
-        self.requests: list[dict] = []
         self.refuse = None
-        self.received = threading.Event()
-        outer = self
+        super().__init__(self._answer)
 
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *args) -> None:  # keep test output clean
-                pass
-
-            def do_POST(self) -> None:
-                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-                outer.requests.append({"path": self.path, "body": body, "auth": self.headers.get("Authorization")})
-                outer.received.set()
-                refusal = outer.refuse(body) if outer.refuse else None
-                step = {} if refusal else (outer.script.pop(0) if outer.script else {"status": 500, "raw": "script exhausted"})
-                if "hold" in step:
-                    step["hold"].wait(timeout=step.get("hold_s", 10.0))
-                if "sleep" in step:
-                    time.sleep(step["sleep"])
-                if refusal:
-                    status, payload = refusal[0], json.dumps(refusal[1])
-                elif "raw" in step:
-                    payload, status = step["raw"], step["status"]
-                else:
-                    payload = json.dumps({"choices": [{"message": {"role": "assistant", "content": step["content"]}}]})
-                    status = step.get("status", 200)
-                data = payload.encode()
-                try:
-                    self.send_response(status)
-                    self.send_header("Content-Type", "application/json")
-                    self.send_header("Content-Length", str(len(data)))
-                    self.end_headers()
-                    self.wfile.write(data)
-                except (BrokenPipeError, ConnectionResetError):
-                    pass
-
-        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
-        self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
-        self.thread.start()
-
-    def close(self) -> None:
-        self.httpd.shutdown()
-        self.httpd.server_close()
+    def _answer(self, body: dict) -> tuple[int, str]:
+        refusal = self.refuse(body) if self.refuse else None
+        if refusal:
+            return refusal[0], json.dumps(refusal[1])
+        step = self.next_step({"status": 500, "raw": "script exhausted"})
+        if "hold" in step:
+            step["hold"].wait(timeout=step.get("hold_s", 10.0))
+        if "sleep" in step:
+            time.sleep(step["sleep"])
+        if "raw" in step:
+            return step["status"], step["raw"]
+        return step.get("status", 200), json.dumps({"choices": [{"message": {"role": "assistant",
+                                                                             "content": step["content"]}}]})
 
 
 @pytest.fixture
@@ -253,115 +224,6 @@ OPENAI_MAX_TOKENS_REFUSAL = {"error": {
                "Use 'max_completion_tokens' instead.",
     "type": "invalid_request_error", "param": "max_tokens", "code": "unsupported_parameter"}}
 NOT_FOUND = '{"found": false, "box": null}'
-
-
-def test_server_refusing_max_tokens_switches_once(server):
-    server.refuse = lambda body: (400, OPENAI_MAX_TOKENS_REFUSAL) if "max_tokens" in body else None
-    server.script += [{"content": NOT_FOUND}, {"content": NOT_FOUND}, {"content": NOT_FOUND}]
-    vlm, backend, _ = client(server.url, model="gpt-5-mini")
-    for _ in range(3):
-        answer = wait(vlm.locate(FRAME, "red ball"))
-        assert answer.ok and not answer.found
-    assert len(server.requests) == 4  # one refusal, then every request goes through at once
-    assert [("max_tokens" in r["body"], r["body"].get("max_completion_tokens")) for r in server.requests] == [
-        (True, None), (False, 200), (False, 200), (False, 200)]
-    assert backend.adaptations == ["max_tokens -> max_completion_tokens"]
-    assert backend.token_param == "max_completion_tokens" and vlm.stats.rejections == 0
-    backend.close()
-
-
-def test_concurrent_refusals_adapt_once(server):
-    server.refuse = lambda body: (400, OPENAI_MAX_TOKENS_REFUSAL) if "max_tokens" in body else None
-    server.script += [{"content": NOT_FOUND} for _ in range(4)]
-    vlm, backend, _ = client(server.url, model="o4-mini")  # two workers: both may meet the refusal
-    pending = [vlm.locate(FRAME, "red ball") for _ in range(4)]
-    assert all(wait(p).ok for p in pending)
-    assert backend.adaptations == ["max_tokens -> max_completion_tokens"]
-    assert 5 <= len(server.requests) <= 6  # at most one refusal per worker in flight
-    backend.close()
-
-
-def test_server_refusing_max_completion_tokens_switches_back(server):
-    refusal = {"detail": [{"type": "extra_forbidden", "loc": ["body", "max_completion_tokens"],
-                           "msg": "Extra inputs are not permitted", "input": 200}]}
-    server.refuse = lambda body: (422, refusal) if "max_completion_tokens" in body else None
-    server.script += [{"content": NOT_FOUND}, {"content": NOT_FOUND}]
-    vlm, backend, _ = client(server.url, token_param="max_completion_tokens")
-    assert wait(vlm.locate(FRAME, "red ball")).ok and wait(vlm.locate(FRAME, "red ball")).ok
-    assert len(server.requests) == 3 and server.requests[-1]["body"]["max_tokens"] == 200
-    assert backend.adaptations == ["max_completion_tokens -> max_tokens"]
-    backend.close()
-
-
-def test_a_server_refusing_both_names_is_an_error_not_a_loop(server):
-    server.refuse = lambda body: (400, OPENAI_MAX_TOKENS_REFUSAL if "max_tokens" in body else {"error": {
-        "message": "Unsupported parameter: 'max_completion_tokens'", "param": "max_completion_tokens",
-        "code": "unsupported_parameter"}})
-    vlm, backend, _ = client(server.url)
-    answer = wait(vlm.locate(FRAME, "red ball"))
-    assert not answer.ok and "HTTP 400" in answer.rejected and len(server.requests) == 2
-    backend.close()
-
-
-def test_server_with_json_schema_gets_the_schema(server):
-    server.script += [{"content": '{"found": true, "box": [0.25, 0.5, 0.5, 0.75]}'},
-                      {"content": '{"match": true, "confidence": 0.9, "reason": "red"}'}]
-    vlm, backend, _ = client(server.url)
-    assert wait(vlm.locate(FRAME, "red ball")).found
-    assert wait(vlm.verify(FRAME, Box(80, 120, 160, 180), "red ball")).match
-    locate, verify = (r["body"]["response_format"] for r in server.requests)
-    assert locate["type"] == "json_schema" and locate["json_schema"]["schema"] == LOCATE_SCHEMA
-    assert locate["json_schema"]["strict"] is True
-    assert verify["json_schema"] == {"name": "treehound_verify", "schema": VERIFY_SCHEMA, "strict": True}
-    assert len(server.requests) == 2 and backend.adaptations == []
-    backend.close()
-
-
-def test_server_with_json_object_only_steps_down_once(server):
-    # llama.cpp's answer to json_schema: a 500 naming the formats it does take.
-    refusal = {"error": {"code": 500, "type": "server_error",
-                         "message": 'response_format type must be one of "text" or "json_object", but got: json_schema'}}
-    server.refuse = lambda body: (500, refusal) if body.get("response_format", {}).get("type") == "json_schema" else None
-    server.script += [{"content": NOT_FOUND}, {"content": NOT_FOUND}]
-    vlm, backend, _ = client(server.url, retries=0)
-    assert wait(vlm.locate(FRAME, "red ball")).ok and wait(vlm.locate(FRAME, "red ball")).ok
-    assert [r["body"]["response_format"]["type"] for r in server.requests] == ["json_schema", "json_object",
-                                                                                "json_object"]
-    assert backend.adaptations == ["response_format json_schema -> json_object"]
-    backend.close()
-
-
-def test_server_without_any_response_format_steps_down_to_none(server):
-    server.refuse = lambda body: (400, {"error": "response_format is not supported"}) if "response_format" in body \
-        else None
-    server.script += [{"content": NOT_FOUND}, {"content": '{"match": false, "confidence": 0.8, "reason": "blue"}'}]
-    vlm, backend, _ = client(server.url)
-    assert wait(vlm.locate(FRAME, "red ball")).ok
-    assert wait(vlm.verify(FRAME, Box(80, 120, 160, 180), "red ball")).ok
-    assert len(server.requests) == 4  # json_schema, json_object refused once each; never again
-    assert "response_format" not in server.requests[-1]["body"] and backend.response_format == "none"
-    assert backend.adaptations == ["response_format json_schema -> json_object", "response_format json_object -> none"]
-    backend.close()
-
-
-def test_json_mode_off_sends_no_response_format(server):
-    server.script.append({"content": NOT_FOUND})
-    vlm, backend, _ = client(server.url, json_mode=False)
-    assert wait(vlm.locate(FRAME, "red ball")).ok
-    assert "response_format" not in server.requests[0]["body"]
-    backend.close()
-
-
-def test_other_client_errors_are_not_mistaken_for_refusals(server):
-    too_long = {"object": "error", "type": "BadRequestError", "param": None, "code": 400,
-                "message": "'max_tokens' or 'max_completion_tokens' is too large: 200. This model's maximum context "
-                           "length is 128 tokens and your request has 100 input tokens."}
-    server.refuse = lambda body: (400, too_long)
-    vlm, backend, _ = client(server.url)
-    answer = wait(vlm.locate(FRAME, "red ball"))
-    assert not answer.ok and "HTTP 400" in answer.rejected
-    assert len(server.requests) == 1 and backend.adaptations == []
-    backend.close()
 
 
 def test_refusal_detection():

@@ -1,0 +1,63 @@
+"""A chat-completions server on loopback for the HTTP client tests (VLM and LLM).
+
+Why one: both clients speak the same OpenAI-compatible protocol over the same transport, so
+their tests need the same server: it records every request, answers from a script, and can
+be slow. Each test module says how a script step becomes a reply (``answer``); the HTTP
+plumbing, the recording and the shutdown are here once.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Callable
+
+
+class LoopbackChatServer:
+    """POST /v1/chat/completions on 127.0.0.1, answered by ``answer(body) -> (status, payload)``.
+
+    Attributes:
+        script: steps the subclass's ``answer`` takes from, in order.
+        requests: what was sent: ``{"path", "body", "auth"}`` per request.
+        received: set when the first request arrived.
+        url: the base URL (``http://127.0.0.1:<port>/v1``).
+    """
+
+    def __init__(self, answer: Callable[[dict], tuple[int, str]]) -> None:
+        self.script: list[dict] = []
+        self.requests: list[dict] = []
+        self.received = threading.Event()
+        outer = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args) -> None:  # keep test output clean
+                pass
+
+            def do_POST(self) -> None:
+                body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+                outer.requests.append({"path": self.path, "body": body, "auth": self.headers.get("Authorization")})
+                outer.received.set()
+                status, payload = answer(body)
+                data = payload.encode()
+                try:
+                    self.send_response(status)
+                    self.send_header("Content-Type", "application/json")
+                    self.send_header("Content-Length", str(len(data)))
+                    self.end_headers()
+                    self.wfile.write(data)
+                except (BrokenPipeError, ConnectionResetError):
+                    pass  # the client gave up (a timeout test): nothing to answer
+
+        self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.httpd.server_address[1]}/v1"
+        self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
+        self.thread.start()
+
+    def next_step(self, exhausted: dict) -> dict:
+        """The script's next step, or ``exhausted`` once it has none left."""
+        return self.script.pop(0) if self.script else exhausted
+
+    def close(self) -> None:
+        self.httpd.shutdown()
+        self.httpd.server_close()
