@@ -111,8 +111,8 @@ def test_no_module_import_cycle():
 def test_perception_stays_small_at_its_top_level_and_no_module_is_long():
     top = sorted(p.name for p in (ROOT / "perception").glob("*.py"))
     assert len(top) < 20, top
-    long = sorted(f"{_module_name(p)}: {n}" for p in _modules().values()
-                  if (n := len(p.read_text().splitlines())) > 450)
+    every = [*_modules().values(), *(ROOT / "tests").rglob("*.py"), *(ROOT / "bench").rglob("*.py")]
+    long = sorted(f"{p.relative_to(ROOT)}: {n}" for p in every if (n := len(p.read_text().splitlines())) > 450)
     assert not long, long
 
 
