@@ -103,24 +103,17 @@ def read_judged_places(client) -> tuple[tuple[float, float, float], ...]:
     return tuple(read(client, REJECTED_POINTS, ())) + tuple(read(client, EMPTY_SIGHTINGS, ()))
 
 
-_OUTSIDE_READER = None
-
-
 def peek(key: Key, default=None):
     """Reads ``key`` from outside the tree (a report, the text view, a recorder, a picture).
 
-    Through one py_trees client with read access to every declared key, never py_trees'
-    global storage: what outside code may see is exactly what :data:`ALL_KEYS` declares.
+    Only a declared :class:`Key` can be read, so outside code sees what :data:`ALL_KEYS`
+    declares. It is one dictionary look-up: the driver reads the detector's health every tick
+    and the text view and the recorder read every key every tick, and a py_trees client's
+    per-call access checks would add nothing to a reader that may read them all.
     """
-    global _OUTSIDE_READER
-    if _OUTSIDE_READER is None:
-        import py_trees
+    import py_trees
 
-        reader = py_trees.blackboard.Client(name="outside the tree")
-        for declared in ALL_KEYS:
-            register(reader, declared)
-        _OUTSIDE_READER = reader
-    return read(_OUTSIDE_READER, key, default)
+    return py_trees.blackboard.Blackboard.storage.get(key.name, default)
 
 
 def clear() -> None:
