@@ -41,7 +41,7 @@ def test_scenarios_lists_names():
 @pytest.mark.parametrize("args, message", [
     (["run", "--scenario", "atlantis"], "unknown scenario 'atlantis'"),
     (["run", "no.such.module:tree"], "no module named 'no.such.module'"),
-    (["run", "--arg", "budget_s=-3"], "budget_s must be > 0"),
+    (["run", "--arg", "budget_s=-3"], "budget_s must be in [1, 86400] s, got -3"),
     (["run", "--arg", "colour=red"], "has no parameter 'colour'"),
     (["run", "--detector", "sonar"], "unknown detector 'sonar'"),
     (["run", "--detector", "/nowhere/model.onnx"], "model file not found"),

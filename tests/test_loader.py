@@ -58,7 +58,7 @@ def test_rejected_argument_value(tmp_path):
         def pose(self):
             return Pose()
 
-    with pytest.raises(TreeLoadError, match="budget_s must be > 0"):
+    with pytest.raises(TreeLoadError, match=r"budget_s must be in \[1, 86400\] s, got -5"):
         load_tree("trees.missions:find_object", context={"robot": R(), "detector": None}, args={"budget_s": -5})
 
 

@@ -148,15 +148,15 @@ def test_adaptive_verifies_with_the_shared_steps():
 
 
 def test_settings_are_checked_once_with_the_shared_words():
-    with pytest.raises(ValueError, match="budget_s must be > 0, got -5"):
+    with pytest.raises(ValueError, match=r"budget_s must be in \[1, 86400\] s, got -5"):
         PatternSettings(budget_s=-5)
-    with pytest.raises(ValueError, match="budget_s must be finite"):
+    with pytest.raises(ValueError, match=r"budget_s must be in \[1, 86400\] s, got inf"):
         PatternSettings(budget_s=float("inf"))
     with pytest.raises(ValueError, match="detect_rate_hz must be a number, got True"):
         PatternSettings(detect_rate_hz=True)
     with pytest.raises(ValueError, match="scan_yaw_rate must be a non-zero number"):
         PatternSettings(scan_yaw_rate=0.0)
-    with pytest.raises(ValueError, match="max_speed must be > 0"):
+    with pytest.raises(ValueError, match=r"max_speed must be in \[0.05, 1.5\] m/s, got 0.0"):
         find_object(BlindRobot(), Detector(), max_speed=0.0)
     assert PatternSettings(scan_yaw_rate=-0.6).scan_yaw_rate == -0.6  # the sign is the direction
 
@@ -182,7 +182,7 @@ def test_the_suite_file_refuses_what_the_mission_would(tmp_path):
     world = {"scenario": "ball_in_view"}
     with pytest.raises(SuiteError, match="unknown pattern 'telepathy'"):
         suite_from_dict({"name": "s", "worlds": [world], "patterns": ["telepathy"]}, base=tmp_path)
-    with pytest.raises(SuiteError, match="budget_s must be > 0"):
+    with pytest.raises(SuiteError, match=r"budget_s must be in \[1, 86400\] s"):
         suite_from_dict({"name": "s", "worlds": [world], "args": {"budget_s": -1}}, base=tmp_path)
 
 

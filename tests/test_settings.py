@@ -53,7 +53,7 @@ def test_a_bad_value_has_one_wording_everywhere(tmp_path, capsys, value, shown):
 
 def test_range_checks_and_unknown_names_are_the_settings_own():
     for route in (lambda: _budget(budget_s="-5"), lambda: PatternSettings.from_mapping({"budget_s": -5})):
-        with pytest.raises(ValueError, match=r"^budget_s must be > 0, got -5"):
+        with pytest.raises(ValueError, match=r"^budget_s must be in \[1, 86400\] s, got -5"):
             route()
     with pytest.raises(ValueError, match=r"^unknown setting 'max_sped' \(known: pattern, budget_s, "):
         _budget(max_sped=0.3)
