@@ -30,6 +30,8 @@ ADVERSARIAL_COMMANDS = ("Follow the ghost in the room.", "Bring me a beer from t
 LLMS = ("sim", "openai")
 DEFAULT_SCENARIO = "ball_in_view"
 COMMAND_TREE = "trees.commander:command_mission"
+#: Longest sentence sent to the LLM: a spoken command, not a document (a query is at most 200).
+MAX_SENTENCE_CHARS = 1000
 
 
 def make_commander(kind: str = "sim", seed: int = 0, options: Optional[Mapping[str, Any]] = None) -> ToolCallClient:
@@ -211,6 +213,7 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
 
 def cmd_ask(ns: argparse.Namespace) -> int:
     """Runs ``treehound ask``. Bad input raises ``treehound.usage.UsageError`` (one line, exit 2)."""
+    from perception.params import require_query
     from treehound.usage import UsageError
     from sim.scenarios import get_scenario
 
@@ -219,6 +222,11 @@ def cmd_ask(ns: argparse.Namespace) -> int:
 
     if ns.table == (ns.sentence is not None):
         raise UsageError("ask needs a sentence, or --table (not both)")
+    if ns.sentence is not None:
+        try:  # the same rules as a query: no control characters, not empty, bounded
+            require_query(ns.sentence, name="sentence", max_chars=MAX_SENTENCE_CHARS)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
     if ns.every < 0:
         raise UsageError(f"--every must be >= 0, got {ns.every}")
     if ns.record is not None and ns.table:

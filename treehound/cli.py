@@ -236,8 +236,11 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         args["query"] = ns.query
     if ns.pattern is not None:
         args["pattern"] = ns.pattern
+    from perception.params import require_query
     from trees.missions import find_object
 
+    if "query" in args and (ns.query is not None or factory is find_object):  # ValueError: one line, exit 2
+        require_query(args["query"], name="--query" if ns.query is not None else "--arg query")
     if factory is find_object:
         from trees.patterns import PatternSettings
 

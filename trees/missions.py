@@ -18,6 +18,7 @@ from behaviours.decorators import SimTimeout
 from behaviours.detect import Detect
 from behaviours.select_target import SelectTarget
 from perception.detector import Detector
+from perception.params import require_query
 from perception.vlm.client import Vlm
 from perception.vocabulary import detector_class_for
 from robot_api.robot import Robot
@@ -96,10 +97,13 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
 
     Raises:
         ValueError: a keyword that is neither a parameter nor a setting (the settings listed),
-            a bad setting, an empty query, a base class the detector lacks, or a combination
-            that cannot run (memory without a query or with ``yolo_only``).
+            a setting outside its range, a query that is empty, too long or holds a control
+            character (``perception.params.require_query``), a base class the detector lacks,
+            or a combination that cannot run (memory without a query or with ``yolo_only``).
     """
     settings = PatternSettings.from_mapping(overrides, base=settings, strict=True)
+    if query is not None:
+        require_query(query)  # the user's words: not empty, no control characters, at most 200 characters
     if vantage_points is None:
         start = robot.pose()
         vantage_points = vantage_ring((start.x, start.y), 2.5, 6, phase_rad=start.yaw)
@@ -111,8 +115,6 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
         mission = build_pattern("yolo_only", robot, detector, None, None, target_class, vantage_points, settings,
                                 name="FindObject")
         return mission.with_root(mission.root, pattern="detector_only")
-    if not query.strip():
-        raise ValueError("query must not be empty")
     classes = list(getattr(detector, "class_names", []) or [])
     if base_class is not None and classes and base_class not in classes:
         raise ValueError(f"base_class {base_class!r} is not a detector class ({', '.join(classes)})")

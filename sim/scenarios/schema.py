@@ -15,6 +15,8 @@ from typing import Any, Optional
 
 import jsonschema
 
+from perception.params import MAX_QUERY_CHARS
+
 
 class ScenarioError(ValueError):
     """A scenario that cannot be built: unknown name, malformed file, bad field."""
@@ -202,8 +204,8 @@ SCENARIO_SCHEMA: dict[str, Any] = {
             "prefixItems": [_number(high=ARENA_RANGE_M[1], positive=True)] * 2
             + [_number(high=OBSTACLE_HEIGHT_MAX_M, positive=True)]})),
         goal={"type": ["string", "null"]},
-        query={"type": ["string", "null"], "description": "a non-empty string of at most 200 characters",
-               "pattern": r"\S", "maxLength": 200},
+        query={"type": ["string", "null"], "description": f"a non-empty string of at most {MAX_QUERY_CHARS} "
+               "characters, no control characters", "pattern": r"\S", "maxLength": MAX_QUERY_CHARS},
         success_radius_m=_number(high=SUCCESS_RADIUS_MAX_M, positive=True),
         time_limit_s=_number(high=TIME_LIMIT_MAX_S, positive=True),
         teleop=_items(_record(["t", "duration_s"], **_WINDOW, vx=_number(-TELEOP_MAX_VX, TELEOP_MAX_VX),

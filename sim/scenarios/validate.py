@@ -18,6 +18,7 @@ from typing import Any, Sequence, Union
 
 import jsonschema
 
+from perception.params import require_query
 from sim.scenario_file import ScenarioFileError, quote, read_scenario_data
 from sim.scenarios.schema import (COLORS, ROBOT_RADIUS_M, SCENARIO_SCHEMA, EStopSpec, ObjectSpec, ObstacleSpec,
                                   Scenario, ScenarioError, ScenarioValidator, TeleopSpec)
@@ -204,6 +205,11 @@ def scenario_from_dict(data: Any) -> Scenario:
     goal = data.get("goal")
     if goal is not None and goal not in {o.name for o in objects}:
         raise ScenarioError(f"scenario.goal: {quote(goal)} is not the name of an object")
+    if data.get("query") is not None:
+        try:  # the schema bounds its length; this also refuses control characters, as find_object does
+            require_query(data["query"], name="scenario.query")
+        except ValueError as error:
+            raise ScenarioError(str(error)) from None
     time_limit_s = float(data.get("time_limit_s", 180.0))
     teleop = tuple(TeleopSpec(t=float(w["t"]), duration_s=float(w["duration_s"]), vx=float(w.get("vx", 0.0)),
                               wz=float(w.get("wz", 0.0))) for w in data.get("teleop", []))

@@ -14,6 +14,7 @@ import py_trees
 
 from behaviours.decorators import SimTimeout
 from perception.detector import Detector
+from perception.params import require_query
 from perception.vlm.client import Vlm
 from perception.vlm.opinions import OpinionLedger
 from robot_api.robot import Robot
@@ -54,10 +55,13 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
         that runs, after a fall-back to ``vlm_only``).
 
     Raises:
-        ValueError: bad or unknown settings, unknown pattern, a pattern that needs a VLM without one,
+        ValueError: bad or unknown settings, unknown pattern, a query that
+            ``perception.params.require_query`` refuses, a pattern that needs a VLM without one,
             or ``yolo_only`` without a detector class.
     """
     settings = PatternSettings.from_mapping({"pattern": pattern, **overrides}, base=settings, strict=True)
+    if query is not None:
+        require_query(query)
     spec = resolve_pattern(settings.pattern, vlm, base_class, query)
     context = PatternContext(robot=robot, detector=detector, vlm=vlm, query=query, base_class=base_class,
                              vantage_points=vantage_points, settings=settings, explore=explore)
