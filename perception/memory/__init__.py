@@ -15,7 +15,9 @@ descriptions, not against every observation.
 Queries:
 
 * :meth:`SpatialMemory.query_text` — best matches for words, recency-weighted:
-  ``score = similarity * 0.5 ** (age / half_life_s)``.
+  ``score = similarity * 0.5 ** (age / half_life_s)``, over the descriptions whose kind,
+  colour and size agree with the words (:mod:`~perception.memory.attributes`: a stored
+  "red ball" never answers "blue ball", whatever the embedding says).
 * :meth:`SpatialMemory.query_near` — what is within ``r`` metres of a point (a grid index
   of 1 m cells; no SQLite extension needed).
 * :meth:`SpatialMemory.latest_verified` — the latest VLM-verified, not-stale sighting of a
@@ -42,12 +44,14 @@ Times are the robot's clock (sim seconds in simulation); this package never read
 The package, one concept per module: :mod:`~perception.memory.schema` (SQL, versions,
 migrations), :mod:`~perception.memory.files` (the checks before a file is opened, and the
 errors), :mod:`~perception.memory.records` (:class:`MemoryRecord`, :class:`MemoryHit`),
+:mod:`~perception.memory.attributes` (kind, colour and size must agree),
 :mod:`~perception.memory.ranking` (recency weighting) and :mod:`~perception.memory.store`
 (:class:`SpatialMemory`). Import from ``perception.memory``.
 """
 
 from __future__ import annotations
 
+from perception.memory.attributes import agreeing, attribute_conflict
 from perception.memory.files import SQLITE_MAGIC, MemoryFileError, MemoryWriteError, check_memory_file
 from perception.memory.ranking import check_query, recency_weight
 from perception.memory.records import SOURCES, MemoryHit, MemoryRecord, validated
@@ -56,6 +60,6 @@ from perception.memory.store import BUSY_TIMEOUT_S, CELL_M, SpatialMemory
 
 __all__ = [
     "APPLICATION_ID", "BUSY_TIMEOUT_S", "CELL_M", "MIGRATIONS", "SCHEMA_VERSION", "SOURCES", "SQLITE_MAGIC",
-    "MemoryFileError", "MemoryHit", "MemoryRecord", "MemoryWriteError", "SpatialMemory", "check_memory_file",
-    "check_query", "migrate", "recency_weight", "validated",
+    "MemoryFileError", "MemoryHit", "MemoryRecord", "MemoryWriteError", "SpatialMemory", "agreeing",
+    "attribute_conflict", "check_memory_file", "check_query", "migrate", "recency_weight", "validated",
 ]

@@ -1,8 +1,9 @@
 """How text recall ranks what it finds: which descriptions count, recency weighting, hit order.
 
 Why: ``score = similarity * 0.5 ** (age / half_life_s)`` over the descriptions that match
-well enough is the memory's one judgement; it is pure arithmetic, testable without a
-database or an embedding model.
+well enough (and whose attributes agree with the query, :mod:`perception.memory.attributes`)
+is the memory's one judgement; it is pure arithmetic, testable without a database or an
+embedding model.
 """
 
 from __future__ import annotations
@@ -21,19 +22,25 @@ def recency_weight(age_s: float, half_life_s: float) -> float:
 
 
 def best_descriptions(similarities: np.ndarray, min_similarity: float, margin: Optional[float],
-                      max_descriptions: int) -> list[int]:
+                      max_descriptions: int, allowed: Optional[np.ndarray] = None) -> list[int]:
     """Indices of the descriptions a query looks at, most similar first (ties: the older first).
 
     Args:
         similarities: the query's similarity to each stored description (not empty).
         min_similarity: descriptions less similar are ignored.
-        margin: when given, so are those more than this below the best match.
+        margin: when given, so are those more than this below the best allowed match.
         max_descriptions: how many at most.
+        allowed: one bool per description; the others are never looked at, and the best
+            match the margin counts from is the best allowed one
+            (:func:`perception.memory.attributes.agreeing`). Default: all.
     """
+    candidates = np.arange(similarities.size) if allowed is None else np.flatnonzero(allowed)
+    if candidates.size == 0:
+        return []
     threshold = min_similarity
     if margin is not None:
-        threshold = max(threshold, float(similarities.max()) - margin)
-    order = np.argsort(-similarities, kind="stable")[:max_descriptions]
+        threshold = max(threshold, float(similarities[candidates].max()) - margin)
+    order = candidates[np.argsort(-similarities[candidates], kind="stable")][:max_descriptions]
     return [int(i) for i in order if similarities[i] >= threshold]
 
 

@@ -16,6 +16,7 @@ from typing import Iterable, Optional, Sequence, Union
 
 import numpy as np
 
+from perception.memory.attributes import agreeing
 from perception.memory.files import MemoryFileError, MemoryWriteError, check_memory_file
 from perception.memory.ranking import best_descriptions, best_hits, check_query, recency_weight
 from perception.memory.records import MemoryHit, MemoryRecord, validated
@@ -308,7 +309,8 @@ class SpatialMemory:
 
     @_reads
     def similarities(self, text: str) -> dict[str, float]:
-        """Similarity of ``text`` to every stored description."""
+        """The embedder's similarity of ``text`` to every stored description (recall also needs their
+        kind, colour and size to agree: :mod:`perception.memory.attributes`)."""
         sims = self._similarity_vector(text)
         return {t: float(s) for t, s in zip(self._texts, sims)}
 
@@ -325,8 +327,9 @@ class SpatialMemory:
         if sims.size == 0:
             return []
         threshold = self.embedder.default_min_similarity if min_similarity is None else min_similarity
+        allowed = agreeing(text, self._texts)  # kind, colour and size first: "blue ball" never gets "red ball"
         return [(self._description_ids[i], float(sims[i]))
-                for i in best_descriptions(sims, threshold, margin, max_descriptions)]
+                for i in best_descriptions(sims, threshold, margin, max_descriptions, allowed)]
 
     def _latest_of(self, description_id: int, limit: int, source: Optional[str], label: Optional[str],
                    include_stale: bool) -> list[MemoryRecord]:
@@ -342,7 +345,8 @@ class SpatialMemory:
     def query_text(self, text: str, now: float, k: int = 5, min_similarity: Optional[float] = None,
                    half_life_s: float = 3600.0, source: Optional[str] = None, label: Optional[str] = None,
                    include_stale: bool = False, max_descriptions: int = 32) -> list[MemoryHit]:
-        """The ``k`` best observations for ``text``, by similarity times recency.
+        """The ``k`` best observations for ``text``, by similarity times recency, among the
+        descriptions whose kind, colour and size agree with it (:mod:`perception.memory.attributes`).
 
         Args:
             text: the words to look for.
@@ -371,8 +375,9 @@ class SpatialMemory:
                         label: Optional[str] = None) -> Optional[MemoryHit]:
         """The latest VLM-verified, not-stale sighting of a description, or None.
 
-        Only the descriptions within ``margin`` of the best match count, so "red ball" does
-        not return a newer "blue ball" (embeddings put the two close together).
+        Only descriptions whose kind, colour and size agree with the words count, and of those
+        only the ones within ``margin`` of the best of them, so "red ball" returns no "blue ball"
+        however close the embeddings put the two, and no newer sighting of a looser match.
 
         Args:
             description: the words.
