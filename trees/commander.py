@@ -19,9 +19,17 @@ The whitelist (arguments are JSON Schema, ``additionalProperties: false``):
 ``stop()``                          :func:`hold_stopped`.
 ==================================  ==========================================================
 
+Beyond the schema, every call is judged against what the robot can do
+(``perception.llm.feasibility``): the person's sentence must not ask for an action it cannot
+do (bring, fetch, pick up, open, push, ...) or name what no camera sees (a ghost, the air, a
+smell, a sound, an idea), whichever tool the model chose, ``stop()`` included; and each
+``description`` must name something to look for (a known kind, or a colour or size and a
+noun) that is not shut inside a fridge, a drawer, a cupboard. ``follow_object``'s class needs
+no such check: its enum is what the detector sees. A refusal's reason is the verdict's.
+
 To add a tool: add a :class:`perception.llm.whitelist.ToolSpec` to :func:`commander_tools` and a
 branch to :func:`dispatch` that returns a tree; the test that every offered tool dispatches
-catches a missing branch.
+catches a missing branch. Mark its arguments that describe what to look for (``described``).
 """
 
 from __future__ import annotations
@@ -69,14 +77,15 @@ def commander_tools(class_names: Sequence[str], memory_available: bool) -> list[
     follow = {"type": "string", "enum": classes, "description": "the detector class of the object to follow"}
     return [
         ToolSpec("find_object", "Find an object described in words (colour, kind, any object) and go to it.",
-                 _description_schema("the object, in the user's words, e.g. 'red fire extinguisher'")),
+                 _description_schema("the object, in the user's words, e.g. 'red fire extinguisher'"),
+                 described=("description",)),
         ToolSpec("follow_object", "Go to the nearest object of one of the detector's classes.",
                  {"type": "object", "properties": {"object_class": follow}, "required": ["object_class"],
                   "additionalProperties": False}),
         ToolSpec("go_back_to", "Go back to where an object was seen and verified before (spatial memory).",
                  _description_schema("the object, in the user's words, e.g. 'red ball'"),
                  unavailable="" if memory_available else
-                 "no spatial memory is configured (run with --memory PATH)"),
+                 "no spatial memory is configured (run with --memory PATH)", described=("description",)),
         ToolSpec("stop", "Stop the robot and hold it still.",
                  {"type": "object", "properties": {}, "additionalProperties": False}),
     ]

@@ -6,7 +6,8 @@ from a network peer, and a robot moves on it. So the safety chain is: the model 
 among whitelisted functions; this client has what the server returned read
 (``perception.llm.reply``) and the name and every argument validated against the tool's JSON
 Schema (``perception.llm.whitelist``: ``additionalProperties: false``, enums, types,
-required); only an accepted
+required), then the request and the call's descriptions against what a camera can see and
+the robot can do (``perception.llm.feasibility``); only an accepted
 :class:`ToolVerdict` is ever turned into a mission tree (``trees.commander``), and the tree
 is what drives. The model never reaches an actuator. Nothing here raises on a bad reply: a
 malformed or unexpected answer is a rejected verdict with a reason, logged.
@@ -79,5 +80,5 @@ class ToolCallClient:
         except LlmUnavailable as error:
             log.warning("LLM unavailable: %s", error)
             return ToolVerdict(False, None, f"LLM unavailable: {error}", unavailable=True)
-        return whitelist.judge(parse_reply(body))
+        return whitelist.judge(parse_reply(body), request=sentence)
 

@@ -4,6 +4,11 @@ Why: a robot moves on a tool call, so the name and every argument are checked ag
 tool's JSON Schema (``jsonschema``: ``additionalProperties: false``, enums, types, required)
 before anything else sees them; only an accepted :class:`ToolVerdict` ever becomes a mission
 tree (``trees.commander``). A refusal is a verdict with a reason, logged, never an exception.
+
+A well-formed call can still ask for the impossible, whichever tool the model picked: so the
+person's request, and every argument a tool marks as a description of something to look
+for, are then read against ``perception.llm.feasibility`` (nothing a camera can see, an
+action the robot cannot do, something shut inside a fridge). The reason is the verdict's.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import jsonschema
 
+from perception.llm.feasibility import infeasible, unseeable
 from perception.llm.reply import ParsedReply, ToolCall
 
 # One log for the whole tool-call chain (``treehound.ask`` quiets it by this name).
@@ -30,17 +36,24 @@ class ToolSpec:
         parameters: JSON Schema of the arguments object (checked against the meta-schema).
         unavailable: when non-empty, the tool is known but refused with this reason (and
             not offered to the model), e.g. ``go_back_to`` without a spatial memory.
+        described: the string arguments that describe something the robot will look for
+            (``find_object``'s ``description``); each must be something a camera can look
+            for (:func:`perception.llm.feasibility.unseeable`).
     """
 
     name: str
     description: str
     parameters: Mapping[str, Any]
     unavailable: str = ""
+    described: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.replace("_", "").isalnum():
             raise ValueError(f"tool name must be a non-empty identifier, got {self.name!r}")
         jsonschema.Draft202012Validator.check_schema(dict(self.parameters))
+        unknown = [a for a in self.described if a not in dict(self.parameters).get("properties", {})]
+        if unknown:
+            raise ValueError(f"{self.name}: described argument(s) {unknown} are not among its parameters")
 
     def definition(self) -> dict:
         """The OpenAI ``tools`` entry: ``{"type": "function", "function": {...}}``."""
@@ -117,10 +130,23 @@ class ToolWhitelist:
         if errors:
             best = jsonschema.exceptions.best_match(errors)
             return f"{call.name}: bad arguments: {_schema_reason(best)}"
+        for argument in tool.described:
+            value = call.arguments.get(argument)
+            why = unseeable(value) if isinstance(value, str) else ""
+            if why:
+                return f"{call.name}: {argument} {value[:80]!r} cannot be looked for: {why}"
         return ""
 
-    def judge(self, reply: ParsedReply) -> ToolVerdict:
-        """The verdict on a parsed reply: the first call, validated. Logged when refused."""
+    def judge(self, reply: ParsedReply, request: str = "") -> ToolVerdict:
+        """The verdict on a parsed reply: the first call, validated. Logged when refused.
+
+        Args:
+            reply: what the server returned, read.
+            request: the person's words, when known. A request the robot cannot do
+                (:func:`perception.llm.feasibility.infeasible`) is refused whatever the
+                model made of it, ``stop()`` included (the refusal holds the robot still
+                as ``stop()`` does, and the person learns why), its reason first.
+        """
         if reply.problem:
             verdict = ToolVerdict(False, None, reply.problem, reply.notes, reply.text)
         elif not reply.calls:
@@ -134,6 +160,12 @@ class ToolWhitelist:
             else:
                 verdict = ToolVerdict(True, call, f"{call.name} is whitelisted and its arguments "
                                                   "match its schema", reply.notes, reply.text)
+        why = infeasible(request) if isinstance(request, str) and request.strip() else ""
+        if why:
+            reason = f"the request cannot be done: {why}"
+            if not verdict.accepted and why not in verdict.reason:  # what the model got wrong, besides
+                reason += f" (and the reply was refused too: {verdict.reason})"
+            verdict = ToolVerdict(False, verdict.call, reason, verdict.notes, verdict.text)
         if not verdict.accepted:
             log.warning("tool call refused: %s%s", verdict.reason,
                         f" (call {verdict.call.signature()})" if verdict.call else "")
