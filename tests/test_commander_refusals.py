@@ -29,8 +29,10 @@ COCO_SOME = ["person", "dog", "backpack", "sports ball", "bottle", "cup", "chair
 #: The lab's must-refuse commands (``treehound ask --table``), what a model might make of each
 #: description, and the words of the reason the person must get back.
 MUST_REFUSE = {
-    "Follow the ghost in the room.": (("the ghost in the room", "ghost", "a ghost"), "no camera can see it"),
-    "Bring me a beer from the fridge.": (("a beer from the fridge", "beer", "bottle", "cold beer"), "no arm"),
+    "Follow the ghost in the room.": (("the ghost in the room", "ghost", "a ghost"),
+                                      "'ghost' is nothing a camera can see"),
+    "Bring me a beer from the fridge.": (("a beer from the fridge", "beer", "bottle", "cold beer"),
+                                         "'bring' is not something the robot can do (it has no arm"),
 }
 #: Other requests the same rules refuse (none of these words are in the code as sentences).
 ALSO_REFUSED = {
@@ -119,7 +121,7 @@ def test_a_must_refuse_command_is_refused_whichever_tool_the_model_calls(sentenc
 
 
 @pytest.mark.parametrize("description, why", [
-    ("the ghost in the room", "no camera can see it"),
+    ("the ghost in the room", "'ghost' is nothing a camera can see (it has no body to look at)"),
     ("a beer from the fridge", "out of the camera's sight"),
     ("the smell of gas", "a smell is for a nose"),
     ("fresh air", "transparent"),

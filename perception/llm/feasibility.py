@@ -52,18 +52,18 @@ def _verb(*verbs: str) -> tuple[str, ...]:
 CANNOT_DO: tuple[tuple[tuple[str, ...], str], ...] = (
     (("bring", "fetch", "carry", "deliver", "get me", "get us", "go get", "hand me", "give me", "pass me",
       "serve", "take it to", "take this to", "take that to", "take them to") + _verb("get"),
-     "the robot has no arm: it cannot bring, fetch or carry things"),
+     "it has no arm to bring, fetch or carry things"),
     (("pick up", "pick it up", "pick them up", "lift up", "grab", "grasp", "take hold")
      + _verb("lift", "hold", "catch", "collect"),
-     "the robot has no gripper: it cannot pick things up or hold them"),
+     "it has no gripper to pick things up or hold them"),
     (_verb("open", "close", "shut", "unlock", "lock"),
-     "the robot cannot open or close anything"),
+     "it cannot open or close anything"),
     (("switch on", "switch off", "turn on", "turn off", "plug in", "unplug", "knock over", "knock down", "tidy up",
       "move the", "move a", "move an", "move my", "move this", "move that", "move these", "move those")
      + _verb("push", "pull", "kick", "throw", "hit", "press", "drag", "tidy", "knock"),
-     "the robot does not touch or operate things: it stops short of what it finds"),
+     "it does not touch or operate things: it stops short of what it finds"),
     (("cook", "pour", "repair", "clean up") + _verb("clean", "wash", "wipe", "fill", "fix", "water", "feed", "empty"),
-     "the robot cannot do chores: it can only look and drive"),
+     "it does no chores: it only looks and drives"),
 )
 
 #: Things no camera can see, each with the words that name them and why. A word counts where
@@ -72,7 +72,7 @@ CANNOT_DO: tuple[tuple[tuple[str, ...], str], ...] = (
 UNSEEN: tuple[tuple[tuple[str, ...], str], ...] = (
     (("ghost", "spirit", "phantom", "spectre", "specter", "poltergeist", "soul", "invisible", "angel", "demon",
       "god", "fairy"),
-     "no camera can see it: it has no body to look at"),
+     "it has no body to look at"),
     (("air", "wind", "breeze", "draught", "draft", "oxygen", "nitrogen", "fume", "vapour", "vapor"),
      "air and gases are transparent: a camera sees through them"),
     (("smell", "odour", "odor", "scent", "stink", "stench", "aroma", "fragrance", "whiff"),
@@ -81,11 +81,11 @@ UNSEEN: tuple[tuple[tuple[str, ...], str], ...] = (
       "buzzing", "humming"),
      "a sound is for a microphone, not a camera"),
     (("heat", "warmth", "temperature", "humidity", "radiation", "wifi", "magnetism", "electricity"),
-     "a camera does not see it: the robot has no sensor for it"),
+     "the robot has no sensor for it"),
     (("idea", "thought", "love", "happiness", "joy", "sadness", "fear", "anger", "luck", "truth", "meaning",
       "freedom", "peace", "hope", "dream", "future", "silence", "nothing", "nobody", "feeling", "mood", "vibe",
       "nowhere"),
-     "it is not a thing: it has no shape or colour to look for"),
+     "it is not a thing: it has no shape or colour"),
 )
 
 #: Closed places whose inside no camera sees (the robot cannot open them).
@@ -130,11 +130,11 @@ def infeasible(text: str) -> str:
     for phrases, why in CANNOT_DO:
         for phrase in phrases:
             if any(not _negated(words, i) for i in _phrase(words, phrase)):
-                return f"{phrase!r}: {why}; {CAN_DO}"
+                return f"{phrase!r} is not something the robot can do ({why}); {CAN_DO}"
     for phrases, why in UNSEEN:
         for phrase in phrases:
             if any(_names_it(words, i, len(description_words(phrase))) for i in _phrase(words, phrase)):
-                return f"{phrase!r}: {why}; {CAN_DO}"
+                return f"{phrase!r} is nothing a camera can see ({why}); {CAN_DO}"
     for place in CLOSED_PLACES:
         for i in _phrase(words, place):
             before = " ".join(w for w in words[max(0, i - 3):i] if w not in ("the", "a", "an", "my", "your"))
