@@ -99,7 +99,7 @@ _NEGATIONS = frozenset({"dont", "not", "never", "without", "nor", "neither"})
 #: Words after an unseen word that show it names the thing itself, not a compound's first half.
 _ENDS_A_NAME = HEAD_ENDS | FILLER | {"there", "here", "now", "please", "again", "then", "too", "also", "first",
                                      "quickly", "right", "away", "over", "thank", "thanks", "and", "or", "but"}
-#: What a refusal tells the person the robot can do instead.
+#: What a refusal tells the person the robot can do instead (the whitelist adds it to a reason).
 CAN_DO = "the robot can only find, follow or go back to what its camera sees, or stop"
 
 
@@ -130,17 +130,16 @@ def infeasible(text: str) -> str:
     for phrases, why in CANNOT_DO:
         for phrase in phrases:
             if any(not _negated(words, i) for i in _phrase(words, phrase)):
-                return f"{phrase!r} is not something the robot can do ({why}); {CAN_DO}"
+                return f"{phrase!r} is not something the robot can do ({why})"
     for phrases, why in UNSEEN:
         for phrase in phrases:
             if any(_names_it(words, i, len(description_words(phrase))) for i in _phrase(words, phrase)):
-                return f"{phrase!r} is nothing a camera can see ({why}); {CAN_DO}"
+                return f"{phrase!r} is nothing a camera can see ({why})"
     for place in CLOSED_PLACES:
         for i in _phrase(words, place):
             before = " ".join(w for w in words[max(0, i - 3):i] if w not in ("the", "a", "an", "my", "your"))
             if any(re.search(rf"(?:^| ){re.escape(p)}$", before) for p in _INTO):
-                return (f"{place!r}: what is inside a {place} is out of the camera's sight, and the robot cannot "
-                        f"open it; {CAN_DO}")
+                return f"{place!r}: what is inside a {place} is out of the camera's sight, and the robot cannot open it"
     return ""
 
 

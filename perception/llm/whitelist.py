@@ -19,7 +19,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import jsonschema
 
-from perception.llm.feasibility import infeasible, unseeable
+from perception.llm.feasibility import CAN_DO, infeasible, unseeable
 from perception.llm.reply import ParsedReply, ToolCall
 
 # One log for the whole tool-call chain (``treehound.ask`` quiets it by this name).
@@ -134,7 +134,7 @@ class ToolWhitelist:
             value = call.arguments.get(argument)
             why = unseeable(value) if isinstance(value, str) else ""
             if why:
-                return f"{call.name}: {argument} {value[:80]!r} cannot be looked for: {why}"
+                return f"{call.name}: {argument} {value[:80]!r} cannot be looked for: {why}; {CAN_DO}"
         return ""
 
     def judge(self, reply: ParsedReply, request: str = "") -> ToolVerdict:
@@ -164,7 +164,8 @@ class ToolWhitelist:
         if why:
             reason = f"the request cannot be done: {why}"
             if not verdict.accepted and why not in verdict.reason:  # what the model got wrong, besides
-                reason += f" (and the reply was refused too: {verdict.reason})"
+                reason += f" (and the reply was refused too: {verdict.reason.replace('; ' + CAN_DO, '')})"
+            reason += f"; {CAN_DO}"
             verdict = ToolVerdict(False, verdict.call, reason, verdict.notes, verdict.text)
         if not verdict.accepted:
             log.warning("tool call refused: %s%s", verdict.reason,
