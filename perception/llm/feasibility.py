@@ -12,16 +12,19 @@ The robot has a camera and wheels: it can find, approach and verify what it sees
 to where it saw it, and stop. The rules (English words, case, plurals and punctuation
 ignored):
 
-* **Actions it cannot do** (:data:`CANNOT_DO`): "bring", "fetch", "pick up", "open",
-  "push", ... anywhere in the request or a description refuse it, with the reason of that
-  action's row, unless negated just before ("find the ball but don't pick it up").
+* **Actions it cannot do** (:data:`CANNOT_DO`): "bring", "fetch", "pick up", "open the",
+  "push the", ... anywhere in the request or a description refuse it, with the reason of
+  that action's row, unless negated in the three words before ("find the ball but don't
+  pick it up"). A verb that is also an adjective counts only with an object after it
+  ("open the fridge", not "the open door").
 * **What no camera sees** (:data:`UNSEEN`): a ghost, the air, a smell, a sound, a feeling
   or an idea, named anywhere. The robot judges success by looking, so a part of a
   description it cannot look at ("the radio playing music") would make the mission one it
   can never verify.
 * **Out of sight** (:data:`CLOSED_PLACES`): something *in*, *inside*, *from* or *out of* a
-  fridge, a drawer, a cupboard, a box, ... is hidden until someone opens it, which the
-  robot cannot do. Going *to* the fridge itself is fine.
+  fridge, a drawer, a cupboard, a suitcase, ... is hidden until someone opens it, which the
+  robot cannot do. Going *to* the fridge itself is fine. (Open containers, a box or a
+  basket, are not listed: what lies in them may be in view.)
 * **A description must name something to look for**: a kind the vocabulary knows
   (``perception.vocabulary``: the COCO classes, the kinds only a VLM finds such as "fire
   extinguisher", common things of a room, and their other names), or a colour or size with
