@@ -202,3 +202,12 @@ def test_the_word_lists_carry_a_reason_for_every_row():
     for phrases, why in CANNOT_DO + UNSEEN:
         assert phrases and why and all(p == p.lower().strip() for p in phrases)
     assert "fridge" in CLOSED_PLACES
+
+
+@pytest.mark.parametrize("description", ["red\tball", "red ball\x1b[2J", "red\u202eball"])
+@pytest.mark.parametrize("tool", ["find_object", "go_back_to"])
+def test_a_description_with_control_characters_is_refused_as_a_verdict_not_an_error(tool, description):
+    body = json.dumps(SimulatedLlm(seed=0).render(tool, {"description": description}, "", "m"))
+    verdict = whitelist().judge(parse_reply(body))
+    assert not verdict.accepted
+    assert verdict.reason.startswith(f"{tool}: bad arguments: description must not contain control characters")

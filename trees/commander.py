@@ -45,13 +45,14 @@ from perception.detector import Detector
 from perception.llm.client import ToolCallClient
 from perception.llm.whitelist import ToolSpec, ToolVerdict, ToolWhitelist
 from perception.memory import SpatialMemory
+from perception.params import MAX_QUERY_CHARS
 from perception.vlm.client import Vlm
 from robot_api.robot import Robot
 from trees.mission import Mission
 from trees.missions import find_object
 
 #: Longest description a model may pass (a sentence, not a paragraph).
-MAX_DESCRIPTION_CHARS = 200
+MAX_DESCRIPTION_CHARS = MAX_QUERY_CHARS
 #: Robot seconds the stop tree holds the robot still before it succeeds.
 HOLD_S = 1.0
 

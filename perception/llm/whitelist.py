@@ -21,6 +21,7 @@ import jsonschema
 
 from perception.llm.feasibility import CAN_DO, infeasible, unseeable
 from perception.llm.reply import ParsedReply, ToolCall
+from perception.params import require_query
 
 # One log for the whole tool-call chain (``treehound.ask`` quiets it by this name).
 log = logging.getLogger(__name__)
@@ -132,6 +133,12 @@ class ToolWhitelist:
             return f"{call.name}: bad arguments: {_schema_reason(best)}"
         for argument in tool.described:
             value = call.arguments.get(argument)
+            try:
+                # The same shape rules as a query typed at the command line: a description
+                # becomes the mission's query, pasted into every VLM prompt and log line.
+                require_query(value, argument)
+            except ValueError as error:
+                return f"{call.name}: bad arguments: {error}"
             why = unseeable(value) if isinstance(value, str) else ""
             if why:
                 return f"{call.name}: {argument} {value[:80]!r} cannot be looked for: {why}; {CAN_DO}"
