@@ -10,10 +10,13 @@ well-known schemas are protobuf; their classes are built from the file's own Sch
 from __future__ import annotations
 
 import json
+import math
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator, Optional
 
+from google.protobuf.message import DecodeError
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -23,6 +26,44 @@ from treehound.recording import topics
 
 class RecordingFileError(ValueError):
     """The file is not a readable recording (missing, not MCAP, no tree channel)."""
+
+
+def _decoding_errors() -> tuple[type[BaseException], ...]:
+    """What ``mcap``'s stream reader and the decoders raise on a cut or corrupt file.
+
+    A record header cut short is a ``struct.error`` (a 10-byte file), a length field read from
+    garbage an ``OverflowError``, a damaged chunk a zstd or lz4 (``RuntimeError``) error, a
+    damaged message a protobuf ``DecodeError`` or a JSON ``ValueError``.
+    """
+    errors: list[type[BaseException]] = [McapError, EOFError, ValueError, KeyError, IndexError, struct.error,
+                                         OverflowError, RuntimeError, DecodeError]
+    try:
+        import zstandard
+    except ImportError:  # pragma: no cover - mcap reads uncompressed files without it
+        pass
+    else:
+        errors.append(zstandard.ZstdError)
+    return tuple(errors)
+
+
+_DECODING_ERRORS = _decoding_errors()
+#: The fields of a tree tick that replay and movie read, and their JSON types.
+_TICK_FIELDS: dict[str, tuple[type, ...]] = {"tick": (int,), "t": (int, float), "statuses": (str,),
+                                             "feedback": (list,), "phase": (str,), "blackboard": (dict,),
+                                             "extra": (dict,), "line": (str,)}
+
+
+def _tick_problem(data: Any) -> Optional[str]:
+    """What is wrong with one recorded tick (None when it has every field replay reads)."""
+    if not isinstance(data, dict):
+        return f"is a {type(data).__name__}, not a mapping"
+    for name, types in _TICK_FIELDS.items():
+        value = data.get(name)
+        if not isinstance(value, types) or isinstance(value, bool):
+            return f"has no valid {name!r}"
+    if not math.isfinite(data["t"]):
+        return "has a time that is not finite"
+    return None
 
 
 @dataclass(frozen=True)
@@ -111,9 +152,10 @@ class Recording:
                             continue
                         rec.messages[channel.topic].append(
                             Record(channel.topic, record.log_time, rec._decode(channel, schemas, decoders, record)))
-            except (McapError, EOFError, ValueError, KeyError) as error:
+            except _DECODING_ERRORS as error:
                 if not channels:
-                    raise RecordingFileError(f"{path} is not a readable MCAP recording ({error})") from None
+                    raise RecordingFileError(f"{path} is not a readable MCAP recording "
+                                             f"({str(error) or type(error).__name__})") from None
                 rec.truncated = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
         return rec
 
@@ -143,13 +185,29 @@ class Recording:
         """The tree's shape and its per-tick records.
 
         Raises:
-            RecordingFileError: the file has no tree channel (not a treehound run, or killed at once).
+            RecordingFileError: the file has no tree channel (not a treehound run, or killed at once),
+                or a tick lacks a field replay reads (a file treehound did not write).
         """
         shape, ticks = self.first(topics.TREE_STRUCTURE), self.topic(topics.TREE)
         if shape is None or not ticks:
             raise RecordingFileError(f"{self.path} holds no tree ticks"
                                      + (f" (the file ends early: {self.truncated})" if self.truncated else ""))
+        if not isinstance(shape.data, dict) or not isinstance(shape.data.get("root"), dict):
+            raise RecordingFileError(f"{self.path}: the tree's shape is not a mapping with a root")
+        for i, record in enumerate(ticks):
+            problem = _tick_problem(record.data)
+            if problem is not None:
+                raise RecordingFileError(f"{self.path}: tree tick record {i} {problem}")
         return shape.data, ticks
+
+    def time_span(self) -> tuple[float, float]:
+        """Robot times of the first and the last tree tick, in seconds.
+
+        Raises:
+            RecordingFileError: as :meth:`require_tree`.
+        """
+        _, ticks = self.require_tree()
+        return float(ticks[0].data["t"]), float(ticks[-1].data["t"])
 
 
 def trace_from(recording: Recording) -> list[str]:
