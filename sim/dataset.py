@@ -200,6 +200,10 @@ def write_dataset(out: Path, train: int = 600, val: int = 100, test: int = 150,
 
     Returns:
         The path of ``data.yaml``.
+
+    Raises:
+        ValueError: a negative count.
+        OSError: a folder or file cannot be written (``out`` under a file, a full disk).
     """
     import cv2
 
@@ -208,10 +212,16 @@ def write_dataset(out: Path, train: int = 600, val: int = 100, test: int = 150,
     out = Path(out)
 
     def save(split: str, frame: LabelledFrame) -> None:
-        cv2.imwrite(str(out / "images" / split / f"{frame.seed}.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+        image = out / "images" / split / f"{frame.seed}.png"
+        # Encoded in memory and written by Python: a failed write raises with its reason
+        # (cv2.imwrite only returns False).
+        ok, data = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise OSError(f"could not encode {image}")
+        _write(image, data.tobytes())
         h, w = frame.rgb.shape[:2]
-        (out / "labels" / split / f"{frame.seed}.txt").write_text(
-            "\n".join(yolo_label_lines(frame.boxes, w, h)) + ("\n" if frame.boxes else ""))
+        _write(out / "labels" / split / f"{frame.seed}.txt",
+               ("\n".join(yolo_label_lines(frame.boxes, w, h)) + ("\n" if frame.boxes else "")).encode())
 
     for split, count in (("train", train), ("val", val), ("test", test)):
         (out / "images" / split).mkdir(parents=True, exist_ok=True)
@@ -226,6 +236,16 @@ def write_dataset(out: Path, train: int = 600, val: int = 100, test: int = 150,
             progress("train (far balls)", done, far_balls)
     names = "\n".join(f"  {i}: {name}" for i, name in enumerate(CLASS_NAMES))
     data_yaml = out / "data.yaml"
-    data_yaml.write_text(f"path: {out.resolve()}\ntrain: images/train\nval: images/val\ntest: images/test\n"
-                         f"names:\n{names}\n")
+    _write(data_yaml, f"path: {out.resolve()}\ntrain: images/train\nval: images/val\ntest: images/test\n"
+                      f"names:\n{names}\n".encode())
     return data_yaml
+
+
+def _write(path: Path, data: bytes) -> None:
+    """Writes a file whole or not at all: a failed write (a full disk) removes the part written
+    and raises naming the file."""
+    try:
+        path.write_bytes(data)
+    except OSError as error:
+        path.unlink(missing_ok=True)
+        raise OSError(f"{path}: {error.strerror or error}") from None

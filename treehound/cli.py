@@ -4,8 +4,8 @@ Why: the first thing a newcomer does is run a mission and see what the tree does
 prints the tree (py_trees' unicode tree with statuses), the mission phase and the key
 blackboard values whenever the statuses change (or every N ticks), then a summary; ``--json``
 puts the summary on the last line as one JSON object for scripts. Bad input (unknown
-scenario or tree, malformed scenario file, impossible parameter) is one clear line on stderr
-and exit status 2.
+scenario or tree, malformed scenario file, impossible parameter, no command at all, an
+output path no file can be written in) is one clear line on stderr and exit status 2.
 
 Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
@@ -15,7 +15,7 @@ Commands:
     treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
                   [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
     treehound replay RUN.mcap [--at SECONDS | --every N | --summary]   (treehound/recording)
-    treehound movie RUN.mcap [-o RUN.mp4] [--speed 4] [--fps 10]
+    treehound movie RUN.mcap [-o RUN.mp4|RUN.gif] [--speed 4] [--fps 10]
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
@@ -110,26 +109,6 @@ def check_arg_types(factory: Any, args: dict[str, Any]) -> None:
             raise UsageError(f"--arg {error}") from None
 
 
-def check_output_dir(path: Path) -> None:
-    """Checks, before anything runs, that ``path`` is or can become a writable directory.
-
-    Raises:
-        UsageError: ``path`` (or a folder above it) is a file, or the nearest existing folder
-            is not writable.
-    """
-    if path.exists() and not path.is_dir():
-        raise UsageError(f"--save {path}: exists and is not a directory")
-    existing = path
-    while not existing.exists():
-        if existing.parent == existing:
-            break
-        existing = existing.parent
-    if existing.exists() and not existing.is_dir():
-        raise UsageError(f"--save {path}: {existing} is a file, not a directory")
-    if existing.exists() and not os.access(existing, os.W_OK | os.X_OK):
-        raise UsageError(f"--save {path}: {existing} is not writable")
-
-
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="treehound", description="Behaviour-tree missions in MuJoCo.")
     sub = parser.add_subparsers(dest="command")
@@ -200,6 +179,7 @@ def _build_parser() -> argparse.ArgumentParser:
     from treehound.recording.command import add_parsers as add_recording_parsers
 
     add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
+    parser.commands = list(sub.choices)  # type: ignore[attr-defined]
     return parser
 
 
@@ -224,7 +204,9 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     if ns.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {ns.seed}")
     if ns.save is not None:
-        check_output_dir(Path(ns.save))  # before the mission runs, not after
+        from treehound.cli_checks import check_output_dir
+
+        check_output_dir(Path(ns.save), "--save")  # before the mission runs, not after
     scenario = get_scenario(ns.scenario)
     try:
         factory = resolve(tree)  # fail fast on a bad spec, before the world is built
@@ -304,11 +286,9 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         print(f"treehound: warning: the detector raised on {summary['detector_errors']} frame(s); first: "
               f"{summary['detector_error']}", file=sys.stderr)
     if ns.save:
-        from treehound.pictures import save_pictures
+        from treehound.pictures import save_pictures_or_warn
 
-        saved = save_pictures(episode, Path(ns.save))
-        episode.robot.close()
-        summary["pictures"] = [str(p) for p in saved]
+        save_pictures_or_warn(episode, Path(ns.save))  # a failed write is a warning: the summary is kept
     if recorder is not None:
         from treehound.recording.command import finish_recorder
 
@@ -345,16 +325,21 @@ def _cmd_run(ns: argparse.Namespace) -> int:
 
 def _cmd_make_dataset(ns: argparse.Namespace) -> int:
     from sim.dataset import write_dataset
+    from treehound.cli_checks import check_output_dir
 
     for name in ("train", "val", "test", "far_balls"):
         if getattr(ns, name) < 0:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
+    check_output_dir(Path(ns.out), "make-dataset")
 
     def progress(split: str, done: int, total: int) -> None:
         if done % 50 == 0 or done == total:
             print(f"{split}: {done}/{total}", flush=True)
 
-    print(write_dataset(Path(ns.out), ns.train, ns.val, ns.test, progress=progress, far_balls=ns.far_balls))
+    try:
+        print(write_dataset(Path(ns.out), ns.train, ns.val, ns.test, progress=progress, far_balls=ns.far_balls))
+    except OSError as error:  # a disk that filled up, a folder removed while writing
+        raise UsageError(f"make-dataset {ns.out}: writing failed ({one_line(error)})") from None
     return 0
 
 
@@ -425,8 +410,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from treehound.evaluation.command import run as run_eval
 
             return run_eval(ns)
-        parser.print_help()
-        return 2
+        parser.error("no command given (one of: " + ", ".join(parser.commands) + "; 'treehound --help' explains them)")
     except (UsageError, ScenarioError, TreeLoadError, MemoryFileError, MissionError) as error:
         print(f"treehound: error: {one_line(error)}", file=sys.stderr)
         return 2

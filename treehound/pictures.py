@@ -3,10 +3,16 @@
 Why: a path is easier to judge looked at than read as numbers. ``treehound run --save DIR``
 writes ``path.png`` (arena, obstacles, objects, the robot's path from the trace, the goal)
 and ``last_frame.png`` (the final camera image with the latest detections drawn).
+
+The folder is checked before the mission runs (``treehound.cli_checks``); a write that still
+fails afterwards (a full disk) is reported as one warning line and in the summary
+(``pictures_error``), and the run's summary is printed as always: the mission is not lost
+for its pictures.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import cv2
@@ -26,6 +32,9 @@ def save_pictures(episode, out: Path, scale: int = 60) -> list[Path]:
 
     Returns:
         The files written.
+
+    Raises:
+        OSError: the folder cannot be made, or a picture cannot be written.
     """
     out.mkdir(parents=True, exist_ok=True)
     scenario = episode.scenario
@@ -58,7 +67,7 @@ def save_pictures(episode, out: Path, scale: int = 60) -> list[Path]:
     cv2.putText(img, f"{scenario.name}: {episode.summary['outcome']}", (14, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
                 (0, 0, 0), 1)
     files = [out / "path.png"]
-    cv2.imwrite(str(files[0]), img)
+    _write_png(files[0], img)
 
     frame = cv2.cvtColor(episode.robot.observe().rgb, cv2.COLOR_RGB2BGR).copy()
     for det in keys.peek(keys.DETECTIONS, ()):
@@ -67,5 +76,35 @@ def save_pictures(episode, out: Path, scale: int = 60) -> list[Path]:
         cv2.putText(frame, f"{det.label} {det.score:.2f}", (int(b.x1), max(10, int(b.y1) - 3)),
                     cv2.FONT_HERSHEY_PLAIN, 0.8, (0, 220, 220), 1)
     files.append(out / "last_frame.png")
-    cv2.imwrite(str(files[1]), frame)
+    _write_png(files[1], frame)
     return files
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    """Encodes in memory and writes with Python, so a failed write raises with its reason
+    (``cv2.imwrite`` returns False, and libpng prints a line of its own)."""
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise OSError(f"could not encode {path.name}")
+    try:
+        path.write_bytes(data.tobytes())
+    except OSError as error:
+        path.unlink(missing_ok=True)  # no half picture left behind
+        raise OSError(f"{path}: {error.strerror or error}") from None
+
+
+def save_pictures_or_warn(episode, out: Path) -> None:
+    """Saves the pictures, closes the episode's robot, and records the result in ``episode.summary``.
+
+    ``summary["pictures"]`` lists the files written; when writing fails it is empty,
+    ``summary["pictures_error"]`` says why and one warning line goes to stderr.
+    """
+    summary = episode.summary
+    try:
+        summary["pictures"] = [str(p) for p in save_pictures(episode, out)]
+    except OSError as error:
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        summary["pictures"], summary["pictures_error"] = [], reason
+        print(f"treehound: warning: --save {out}: pictures not written ({reason})", file=sys.stderr)
+    finally:
+        episode.robot.close()
