@@ -2,15 +2,18 @@
 
 Why: ``run``, ``ask`` and ``eval`` share one check of the ``--record`` path (before anything
 runs) and one way of finishing a recording; ``replay`` and ``movie`` read a file and print
-or write. Bad input (a missing file, a folder where a file should be, a bad speed) is a
-``UsageError``: one line on stderr, exit status 2.
+or write. Bad input (a missing, cut or corrupt file, a folder where a file should be, a
+video format other than .mp4 or .gif, a speed, frame rate or ``--at`` out of range) is a
+``UsageError``: one line on stderr, exit status 2, checked before the recording is read
+where it can be. ``--at`` is a robot time within the run: finite, >= 0 and at most the last
+tick's time (a time before the first tick shows the first tick).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
+import math
 import re
 import sys
 from pathlib import Path
@@ -28,11 +31,14 @@ def check_record_path(path: "str | Path") -> Path:
     path = Path(path)
     if path.is_dir():
         raise UsageError(f"--record {path}: is a directory, expected a .mcap file")
+    from treehound.cli_checks import creation_problem
+
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise UsageError(f"--record {path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise UsageError(f"--record {path}: folder {folder} is not writable")
+    problem = creation_problem(folder)  # tried for real: os.access says yes to root in /proc
+    if problem is not None:
+        raise UsageError(f"--record {path}: folder {folder} is not writable ({problem})")
     return path
 
 
@@ -69,15 +75,17 @@ def add_parsers(sub: "argparse._SubParsersAction") -> None:
     replay.add_argument("recording", help="a .mcap file written by --record")
     when = replay.add_mutually_exclusive_group()
     when.add_argument("--at", type=float, default=None, metavar="SECONDS",
-                      help="print the tree at this robot time only")
+                      help="print the tree at this robot time only (from 0 to the run's last tick)")
     when.add_argument("--every", type=int, default=0, metavar="N",
                       help="print the tree every N ticks (default: whenever the statuses change)")
     when.add_argument("--summary", action="store_true", help="print the run's JSON summary")
     movie = sub.add_parser("movie", help="make a video of a recorded run: camera with boxes, top-down path, tree")
     movie.add_argument("recording", help="a .mcap file written by --record")
-    movie.add_argument("-o", "--out", default=None, help="the video (.mp4; .gif also works); default beside the file")
-    movie.add_argument("--speed", type=float, default=None, help="robot seconds per video second (default 4)")
-    movie.add_argument("--fps", type=float, default=None, help="video frames per second (default 10)")
+    movie.add_argument("-o", "--out", default=None,
+                       help="the video, .mp4 or .gif by its extension (default: the recording's name, .mp4)")
+    movie.add_argument("--speed", type=float, default=None,
+                       help="robot seconds per video second, 0.01 to 10000 (default 4)")
+    movie.add_argument("--fps", type=float, default=None, help="video frames per second, 1 to 60 (default 10)")
 
 
 def _open(path: str) -> Any:
@@ -101,7 +109,17 @@ def cmd_replay(ns: argparse.Namespace) -> int:
 
     if ns.every < 0:
         raise UsageError(f"--every must be >= 0, got {ns.every}")
+    if ns.at is not None and not (math.isfinite(ns.at) and ns.at >= 0):
+        raise UsageError(f"--at must be a finite robot time >= 0 s, got {ns.at:g}")
     recording = _open(ns.recording)
+    if ns.at is not None:
+        try:
+            first, last = recording.time_span()
+        except RecordingFileError as error:
+            raise UsageError(str(error)) from None
+        if ns.at > last + 1e-6:
+            raise UsageError(f"--at {ns.at:g}: after the run's last tick (the recording spans "
+                             f"{first:.1f} to {last:.1f} s of robot time)")
     if ns.summary:
         summary = recording.first(topics.SUMMARY)
         if summary is None:
@@ -117,19 +135,28 @@ def cmd_replay(ns: argparse.Namespace) -> int:
 
 
 def cmd_movie(ns: argparse.Namespace) -> int:
-    """Runs ``treehound movie``."""
-    from treehound.recording.movie import DEFAULT_FPS, DEFAULT_SPEED, write_movie
+    """Runs ``treehound movie``: options and the output file checked before the recording is read."""
+    from treehound.cli_checks import check_output_file
+    from treehound.recording.movie import DEFAULT_FPS, DEFAULT_SPEED, FORMATS, MovieError, check_rate, write_movie
     from treehound.recording.reader import RecordingFileError
 
-    recording = _open(ns.recording)
-    out = Path(ns.out) if ns.out else Path(ns.recording).with_suffix(".mp4")
-    if out.is_dir() or not (out.parent if str(out.parent) else Path(".")).is_dir():
-        raise UsageError(f"-o {out}: not a file in an existing folder")
+    speed = DEFAULT_SPEED if ns.speed is None else ns.speed
+    fps = DEFAULT_FPS if ns.fps is None else ns.fps
     try:
-        report = write_movie(recording, out, speed=DEFAULT_SPEED if ns.speed is None else ns.speed,
-                             fps=DEFAULT_FPS if ns.fps is None else ns.fps)
-    except RecordingFileError as error:
+        check_rate(speed, fps, "--speed", "--fps")
+    except MovieError as error:
         raise UsageError(str(error)) from None
+    if not Path(ns.recording).is_file():  # the input first: its name is the default output's
+        raise UsageError(f"recording not found: {ns.recording}")
+    out = Path(ns.out) if ns.out else Path(ns.recording).with_suffix(".mp4")
+    check_output_file(out, "-o", FORMATS)
+    recording = _open(ns.recording)
+    try:
+        report = write_movie(recording, out, speed=speed, fps=fps)
+    except (RecordingFileError, MovieError) as error:
+        raise UsageError(str(error)) from None
+    except OSError as error:
+        raise UsageError(f"-o {out}: writing failed: {error.strerror or error}") from None
     print(f"wrote {report['path']}: {report['frames']} frames, {report['width']}x{report['height']} "
           f"at {report['fps']:g} fps ({report['speed']:g}x)")
     return 0

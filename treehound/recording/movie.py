@@ -4,16 +4,25 @@ Why: a failure is often clearest as motion: the camera with the detector's (gree
 VLM's (magenta) boxes, a top-down inset with the walls, crates, objects and the path so far,
 the tree's running branch as text, and the robot time. Frames are taken on a fixed grid of
 robot time (``speed`` robot seconds per video second), each showing the latest recorded state
-at that instant. OpenCV's ``mp4v`` writer makes the file; where it cannot open (an OpenCV
-built without a video backend) a GIF is written with Pillow instead, if installed.
+at that instant. The file's extension picks the writer: ``.mp4`` is OpenCV's ``mp4v``, ``.gif``
+Pillow's; any other is refused, and nothing falls back to another file.
+
+The file written is exactly the one named: the video goes to a temporary file beside it,
+is checked (an mp4's frame count read back, since OpenCV's writer reports no write error)
+and then renamed over it, so a full disk leaves an error and no half-written file. The
+options are bounded (:data:`FPS_RANGE`, :data:`SPEED_RANGE`, :data:`MAX_FRAMES`,
+:data:`MAX_GIF_FRAMES`): a frame count is refused before any frame is drawn, not found out
+by running out of memory.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+import os
+import tempfile
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Iterator, Optional, Sequence
 
 import cv2
 import numpy as np
@@ -26,6 +35,51 @@ DEFAULT_SPEED = 4.0
 DEFAULT_FPS = 10.0
 CAMERA_SCALE = 2
 PANEL_WIDTH = 320
+#: The formats written, by file extension.
+FORMATS = (".mp4", ".gif")
+#: Video frames per second a movie may have (players show no more than 60).
+FPS_RANGE = (1.0, 60.0)
+#: Robot seconds per video second: from 100x slow motion to a day in under 9 s.
+SPEED_RANGE = (0.01, 10_000.0)
+#: Most frames in an mp4 (streamed to the file: bounded for time, about 2 minutes here).
+MAX_FRAMES = 20_000
+#: Most frames in a GIF (Pillow holds every frame, about 0.5 MB each, until it writes).
+MAX_GIF_FRAMES = 600
+
+
+class MovieError(ValueError):
+    """Options no movie is made with: an unknown format, a rate out of range, too many frames, no writer."""
+
+
+def check_rate(speed: float, fps: float, speed_name: str = "speed", fps_name: str = "fps") -> None:
+    """Checks the speed and frame rate against :data:`SPEED_RANGE` and :data:`FPS_RANGE`.
+
+    Args:
+        speed: robot seconds per video second.
+        fps: video frames per second.
+        speed_name: how the message names the speed (the CLI says ``--speed``).
+        fps_name: how the message names the frame rate.
+
+    Raises:
+        MovieError: either is out of its range, or not a finite number.
+    """
+    for name, value, (low, high), unit in ((speed_name, speed, SPEED_RANGE, "robot seconds per video second"),
+                                           (fps_name, fps, FPS_RANGE, "video frames per second")):
+        if not low <= value <= high:  # NaN fails too
+            raise MovieError(f"{name} must be in [{low:g}, {high:g}] ({unit}), got {value:g}")
+
+
+def video_format(out: "str | Path") -> str:
+    """The format of ``out`` by its extension: ``.mp4`` or ``.gif``.
+
+    Raises:
+        MovieError: any other extension.
+    """
+    suffix = Path(out).suffix.lower()
+    if suffix not in FORMATS:
+        found = f"unsupported format '{suffix}'" if suffix else "no file extension"
+        raise MovieError(f"{out}: {found} (use {' or '.join(FORMATS)})")
+    return suffix
 
 
 def frame_times(start: float, end: float, speed: float, fps: float) -> list[float]:
@@ -39,8 +93,12 @@ def frame_times(start: float, end: float, speed: float, fps: float) -> list[floa
     if not (math.isfinite(fps) and fps > 0):
         raise ValueError(f"movie fps must be > 0, got {fps!r}")
     step = speed / fps
-    count = int(math.floor((end - start) / step + 1e-9)) + 1
-    return [start + i * step for i in range(max(count, 1))]
+    return [start + i * step for i in range(frame_count(start, end, speed, fps))]
+
+
+def frame_count(start: float, end: float, speed: float, fps: float) -> int:
+    """How many frames :func:`frame_times` gives (at least one), computed without listing them."""
+    return max(int(math.floor((end - start) / (speed / fps) + 1e-9)) + 1, 1)
 
 
 def running_branch(shape: dict, status_chars: str) -> list[str]:
@@ -158,13 +216,13 @@ def compose(camera: Optional[np.ndarray], annotations: Any, inset: np.ndarray, b
 
 def write_movie(recording: Recording, out: "str | Path", speed: float = DEFAULT_SPEED, fps: float = DEFAULT_FPS,
                 start: Optional[float] = None, end: Optional[float] = None) -> dict:
-    """Writes the movie of ``recording`` to ``out``.
+    """Writes the movie of ``recording`` to exactly ``out`` (replaced if it exists).
 
     Args:
         recording: the run.
-        out: ``.mp4`` (mp4v) or ``.gif``; an mp4 whose writer cannot open becomes a ``.gif`` beside it.
-        speed: robot seconds per video second.
-        fps: video frames per second.
+        out: ``.mp4`` (mp4v) or ``.gif``.
+        speed: robot seconds per video second (:data:`SPEED_RANGE`).
+        fps: video frames per second (:data:`FPS_RANGE`).
         start: robot time of the first frame (default: the first tick).
         end: robot time of the last frame (default: the last tick).
 
@@ -173,8 +231,13 @@ def write_movie(recording: Recording, out: "str | Path", speed: float = DEFAULT_
 
     Raises:
         RecordingFileError: no tree ticks or no camera frames in the file.
-        ValueError: bad speed or frame rate, or no writer for the file.
+        MovieError: another extension, a rate out of range, more frames than the format's
+            limit, no writer for the format here.
+        OSError: the file could not be written (its folder, a full disk); ``out`` is left as it was.
     """
+    out = Path(out)
+    kind = video_format(out)
+    check_rate(speed, fps)
     shape, ticks = recording.require_tree()
     frames = recording.topic(topics.CAMERA)
     if not frames:
@@ -182,7 +245,39 @@ def write_movie(recording: Recording, out: "str | Path", speed: float = DEFAULT_
     tick_t = [r.t for r in ticks]
     start = tick_t[0] if start is None else start
     end = tick_t[-1] if end is None else end
-    times = frame_times(start, end, speed, fps)
+    count, limit = frame_count(start, end, speed, fps), MAX_GIF_FRAMES if kind == ".gif" else MAX_FRAMES
+    if count > limit:
+        raise MovieError(f"{count} frames for {end - start:.1f} s of robot time at speed {speed:g} and {fps:g} fps; "
+                         f"a {kind} holds at most {limit}: raise the speed or lower the frame rate")
+    if kind == ".gif":
+        _pillow()  # before any frame is drawn
+    first = cv2.imdecode(np.frombuffer(frames[0].data.data, dtype=np.uint8), cv2.IMREAD_COLOR)
+    if first is None:
+        raise RecordingFileError(f"{recording.path}: the first camera frame is not an image")
+    cam_h, cam_w = first.shape[:2]
+    size = (cam_w * CAMERA_SCALE + PANEL_WIDTH, max(cam_h * CAMERA_SCALE, PANEL_WIDTH + 120))
+    handle, name = tempfile.mkstemp(prefix=f".{out.stem[:100]}.", suffix=kind, dir=out.parent)
+    os.close(handle)
+    part = Path(name)
+    try:
+        images = _frames(recording, shape, ticks, frames, frame_times(start, end, speed, fps), size)
+        if kind == ".gif":
+            _write_gif(part, images, fps)
+        else:
+            _write_mp4(part, images, fps, size, count)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(part, 0o666 & ~umask)  # as a file opened for writing would be (mkstemp makes 0600)
+        os.replace(part, out)
+    finally:
+        part.unlink(missing_ok=True)
+    return {"path": str(out), "frames": count, "width": size[0], "height": size[1], "fps": fps, "speed": speed}
+
+
+def _frames(recording: Recording, shape: dict, ticks: Sequence[Any], frames: Sequence[Any], times: Sequence[float],
+            size: tuple[int, int]) -> Iterator[np.ndarray]:
+    """The video's frames, one per time in ``times``, drawn as they are asked for."""
+    tick_t = [r.t for r in ticks]
     frame_t = [r.t for r in frames]
     notes = recording.topic(topics.ANNOTATIONS)
     note_t = [r.t for r in notes]
@@ -193,16 +288,8 @@ def write_movie(recording: Recording, out: "str | Path", speed: float = DEFAULT_
         base = record.data.transforms[0]
         poses.append((base.translation.x, base.translation.y, _yaw(base.rotation)))
     scene = recording.first(topics.SCENE)
-    first = cv2.imdecode(np.frombuffer(frames[0].data.data, dtype=np.uint8), cv2.IMREAD_COLOR)
-    cam_h, cam_w = first.shape[:2]
-    size = (cam_w * CAMERA_SCALE + PANEL_WIDTH, max(cam_h * CAMERA_SCALE, PANEL_WIDTH + 120))
     inset = _TopDown(None if scene is None else scene.data, PANEL_WIDTH)
-    out = Path(out)
-    writer = _open_writer(out, fps, size)
-    if writer is None:
-        out = out.with_suffix(".gif")
-    gif: list[np.ndarray] = []
-    decoded: dict[int, np.ndarray] = {}
+    decoded: dict[int, Optional[np.ndarray]] = {}
     for t in times:
         i = _latest(frame_t, t)
         camera = None
@@ -216,34 +303,83 @@ def write_movie(recording: Recording, out: "str | Path", speed: float = DEFAULT_
         k = max(_latest(tick_t, t), 0)
         data = ticks[k].data
         path = poses[:_latest(tf_t, t) + 1]
-        image = compose(camera, annotations, inset.draw(path), running_branch(shape["root"], data["statuses"]),
-                        t, data["phase"], size)
-        if writer is not None:
-            writer.write(image)
-        else:
-            gif.append(image)
-    if writer is not None:
-        writer.release()
-    else:
-        _write_gif(out, gif, fps)
-    return {"path": str(out), "frames": len(times), "width": size[0], "height": size[1], "fps": fps, "speed": speed}
+        yield compose(camera, annotations, inset.draw(path), running_branch(shape["root"], data["statuses"]),
+                      t, data["phase"], size)
 
 
-def _open_writer(out: Path, fps: float, size: tuple[int, int]) -> Optional[cv2.VideoWriter]:
-    if out.suffix.lower() == ".gif":
-        return None
-    writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+def _write_mp4(part: Path, images: Iterator[np.ndarray], fps: float, size: tuple[int, int], count: int) -> None:
+    """Streams ``images`` into an mp4v file and reads its frame count back.
+
+    Raises:
+        MovieError: OpenCV here has no mp4 writer.
+        OSError: the file holds fewer frames than were written (OpenCV's writer reports no error).
+    """
+    writer = cv2.VideoWriter(str(part), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
     if not writer.isOpened():
         writer.release()
-        return None
-    return writer
+        raise MovieError("this OpenCV cannot write .mp4 files (built without a video backend); ask for a .gif")
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)  # a failed write is our one line, not 38
+    try:
+        for image in images:
+            writer.write(image)
+    finally:
+        writer.release()
+        cv2.utils.logging.setLogLevel(level)
+    if not mp4_boxes_complete(part):
+        raise OSError("the file was cut short (is the disk full?)")
+    capture = cv2.VideoCapture(str(part))
+    written = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if capture.isOpened() else 0
+    capture.release()
+    if written != count:
+        raise OSError(f"the file holds {written} of {count} frames (is the disk full?)")
 
 
-def _write_gif(out: Path, images: list[np.ndarray], fps: float) -> None:
+def mp4_boxes_complete(path: Path) -> bool:
+    """Whether an MP4 file's top-level boxes fill it exactly and include ``moov`` and ``mdat``.
+
+    A file whose writer ran out of space ends inside a box or lacks its index (``moov``);
+    checking this first keeps FFmpeg's own complaints about such a file off stderr.
+    """
+    seen, size = set(), path.stat().st_size
+    with path.open("rb") as stream:
+        offset = 0
+        while offset < size:
+            stream.seek(offset)
+            header = stream.read(16)
+            if len(header) < 8:
+                return False
+            length, kind = int.from_bytes(header[:4], "big"), header[4:8]
+            if length == 1:
+                if len(header) < 16:
+                    return False
+                length = int.from_bytes(header[8:16], "big")
+            elif length == 0:
+                length = size - offset  # the last box runs to the end of the file
+            if length < 8:
+                return False
+            seen.add(kind)
+            offset += length
+    return offset == size and {b"moov", b"mdat"} <= seen
+
+
+def _pillow() -> Any:
     try:
         from PIL import Image
     except ImportError:
-        raise ValueError(f"OpenCV cannot write {out.with_suffix('.mp4').name} here and Pillow is not installed "
-                         f"for the GIF fallback") from None
-    pictures = [Image.fromarray(cv2.cvtColor(im, cv2.COLOR_BGR2RGB)) for im in images]
-    pictures[0].save(out, save_all=True, append_images=pictures[1:], duration=int(round(1000 / fps)), loop=0)
+        raise MovieError("a .gif needs Pillow, which is not installed; ask for a .mp4") from None
+    return Image
+
+
+def _write_gif(part: Path, images: Iterator[np.ndarray], fps: float) -> None:
+    """Writes ``images`` as an animated GIF (each frame reduced to its own palette as it comes).
+
+    Raises:
+        OSError: the file could not be written.
+    """
+    image_class = _pillow()
+    adaptive = image_class.Palette.ADAPTIVE
+    pictures = [image_class.fromarray(cv2.cvtColor(im, cv2.COLOR_BGR2RGB)).convert("P", palette=adaptive)
+                for im in images]
+    pictures[0].save(part, format="GIF", save_all=True, append_images=pictures[1:],
+                     duration=int(round(1000 / fps)), loop=0)
