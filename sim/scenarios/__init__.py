@@ -33,7 +33,8 @@ File schema (YAML or JSON; every field but ``name`` and ``objects`` has a defaul
 
 Ranges (checked before any world is built; see the README's "Limits and guarantees"):
 arena sides in [1, 200] m; the robot at least 0.4 m inside the walls; objects at least
-0.1 m inside; obstacles' footprints (turned by their yaw) inside the walls and at least
+0.1 m inside, and their footprints at least 0.3 m from the robot's start (the disc it sweeps
+turning on the spot); the goal outside every obstacle's footprint; obstacles' footprints (turned by their yaw) inside the walls and at least
 0.3 m from the robot's start; yaw within +/-3600 degrees; object size factor in (0, 20];
 obstacle sides in (0, largest arena side], height in (0, 10] m; success radius in
 (0, 1000] m; time limit in (0, 86400] s; teleop and e-stop ``t`` in [0, time limit],

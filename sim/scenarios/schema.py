@@ -137,11 +137,36 @@ MAX_ITEMS = 200
 MAX_TEXT_CHARS = 1000
 #: Names become MJCF names (``obj:<name>:0``): word characters, spaces, dots and dashes.
 NAME_PATTERN = re.compile(r"\w[\w .\-]{0,63}")
-#: Half the diagonal of the robot's footprint: an obstacle nearer the start than this covers it.
+#: Half the diagonal of the robot's footprint: an obstacle nearer the start than this covers it,
+#: and an object within this (plus its own radius) stands where the robot turns on the spot.
 ROBOT_RADIUS_M = 0.3
 #: Scripted joystick limits (m/s, rad/s): wide enough for any base, finite so nothing odd reaches one.
 TELEOP_MAX_VX = 2.0
 TELEOP_MAX_WZ = 4.0
+
+
+#: How far each shape reaches beyond its first size (radius or half-extent), as ``sim.scene`` builds it:
+#: a cup's handle (1.4 r), an extinguisher's handle and hose (1.3 r), a cone's square foot (1.15 r
+#: a side, 1.63 r at a corner).
+_REACH = {"sphere": 1.0, "cylinder": 1.0, "extinguisher": 1.3, "cone": 1.63}
+
+
+def footprint_radius(cls: str, size: float = 1.0) -> float:
+    """The planar radius of everything an object of kind ``cls`` at scale ``size`` stands on (metres).
+
+    Args:
+        cls: a kind in :data:`SCENE_KINDS`.
+        size: the scale factor of the kind's default size.
+
+    Returns:
+        The radius of the circle about the object's centre that holds its footprint.
+    """
+    kind = SCENE_KINDS[cls]
+    dims = kind["size"]
+    if kind["shape"] == "box":
+        return size * math.hypot(dims[0], dims[1])
+    reach = 1.4 if cls == "cup" else _REACH[kind["shape"]]
+    return size * reach * dims[0]
 
 
 # --------------------------------------------------------------------------- the file's JSON Schema

@@ -4,8 +4,9 @@ Why: a scenario is user input. It is checked against the file's JSON Schema
 (:data:`~sim.scenarios.schema.SCENARIO_SCHEMA`: types, required fields, kinds, colours and the
 documented ranges) before a MuJoCo world is built (MuJoCo takes 1e308 without complaint and
 then warns of an unstable simulation mid-run), and then by small checks of what a schema cannot
-say: positions inside the arena, obstacles clear of the robot's start, unique names, a goal that
-names an object. Every error is one line naming the field, quoting at most a few dozen
+say: positions inside the arena, obstacles and objects clear of the robot's start, unique names,
+a goal that names an object and stands outside every obstacle (a world the robot could only
+search until its time ran out is refused before it is built). Every error is one line naming the field, quoting at most a few dozen
 characters of a value. The named worlds (``sim/worlds/``) pass through the same checks as a
 user's file.
 """
@@ -20,7 +21,7 @@ import jsonschema
 
 from sim.scenario_file import ScenarioFileError, quote, read_scenario_data
 from sim.scenarios.schema import (COLORS, ROBOT_RADIUS_M, SCENARIO_SCHEMA, EStopSpec, ObjectSpec, ObstacleSpec,
-                                  Scenario, ScenarioError, ScenarioValidator, TeleopSpec)
+                                  Scenario, ScenarioError, ScenarioValidator, TeleopSpec, footprint_radius)
 from sim.scenarios.schema_errors import field_path, first_error, one_line
 
 _VALIDATOR = ScenarioValidator(SCENARIO_SCHEMA)
@@ -141,10 +142,27 @@ def _check_names(named: Sequence[tuple[str, str]]) -> None:
         seen.add(name)
 
 
-def _check_object(where: str, spec: ObjectSpec, arena: tuple[float, float]) -> None:
-    """An object stands at least 0.1 m inside the walls."""
+def _check_object(where: str, spec: ObjectSpec, arena: tuple[float, float],
+                  robot: tuple[float, float, float]) -> None:
+    """An object stands at least 0.1 m inside the walls and clear of the disc the robot sweeps
+    turning on the spot at its start (:data:`ROBOT_RADIUS_M` plus the object's own radius)."""
     if abs(spec.x) > arena[0] / 2.0 - 0.1 or abs(spec.y) > arena[1] / 2.0 - 0.1:
         raise ScenarioError(f"{where}: position ({spec.x}, {spec.y}) is outside the arena")
+    clear = ROBOT_RADIUS_M + footprint_radius(spec.cls, spec.size)
+    if math.hypot(spec.x - robot[0], spec.y - robot[1]) < clear:
+        raise ScenarioError(f"{where}: {quote(spec.name)} at ({spec.x}, {spec.y}) stands on the robot's start "
+                            f"({robot[0]}, {robot[1]}); its centre must be at least {clear:.2f} m from it")
+
+
+def _check_goal(goal: ObjectSpec, obstacles: Sequence[ObstacleSpec]) -> None:
+    """The goal stands outside every obstacle's footprint: inside a crate it could never be seen
+    or reached, and the mission would search until its time ran out."""
+    radius = footprint_radius(goal.cls, goal.size)
+    for i, obstacle in enumerate(obstacles):
+        if _distance_to_box(goal.x, goal.y, obstacle) < radius:
+            raise ScenarioError(f"scenario.goal: {quote(goal.name)} at ({goal.x}, {goal.y}) is inside "
+                                f"obstacles[{i}] {quote(obstacle.name)} (the box's footprint), where it can "
+                                "never be seen or reached")
 
 
 def _check_obstacle(where: str, spec: ObstacleSpec, arena: tuple[float, float],
@@ -198,12 +216,14 @@ def scenario_from_dict(data: Any) -> Scenario:
     _check_names([(f"objects[{i}]", o.name) for i, o in enumerate(objects)]
                  + [(f"obstacles[{i}]", o.name) for i, o in enumerate(obstacles)])
     for i, spec in enumerate(objects):
-        _check_object(f"objects[{i}]", spec, arena)
+        _check_object(f"objects[{i}]", spec, arena, robot)
     for i, obstacle in enumerate(obstacles):
         _check_obstacle(f"obstacles[{i}]", obstacle, arena, robot)
     goal = data.get("goal")
     if goal is not None and goal not in {o.name for o in objects}:
         raise ScenarioError(f"scenario.goal: {quote(goal)} is not the name of an object")
+    if goal is not None:
+        _check_goal(next(o for o in objects if o.name == goal), obstacles)
     time_limit_s = float(data.get("time_limit_s", 180.0))
     teleop = tuple(TeleopSpec(t=float(w["t"]), duration_s=float(w["duration_s"]), vx=float(w.get("vx", 0.0)),
                               wz=float(w.get("wz", 0.0))) for w in data.get("teleop", []))
