@@ -16,6 +16,9 @@ loader, so a scenario means the same in either format.
 
 Nothing parsed from the file is ever written into an error message whole: :func:`quote`
 gives at most :data:`QUOTE_CHARS` characters of any value, however large or recursive.
+
+Suite files (``treehound eval``) are read by the same functions within the same limits;
+``what`` names the kind of document in their messages ("suite file too large: ...").
 """
 
 from __future__ import annotations
@@ -83,8 +86,9 @@ class BoundedSafeLoader(yaml.SafeLoader):
     max_aliases = MAX_ALIASES
     max_depth = MAX_DEPTH
 
-    def __init__(self, stream: Any) -> None:
+    def __init__(self, stream: Any, what: str = "scenario file") -> None:
         super().__init__(stream)
+        self.what = what  # the document's kind, for the messages
         self._expanded_nodes = 0
         self._aliases = 0
         self._depth = 0
@@ -93,21 +97,21 @@ class BoundedSafeLoader(yaml.SafeLoader):
     def _count(self, nodes: int) -> None:
         self._expanded_nodes += nodes
         if self._expanded_nodes > self.max_nodes:
-            raise InputLimitError(f"scenario file too large: more than {self.max_nodes} YAML nodes "
+            raise InputLimitError(f"{self.what} too large: more than {self.max_nodes} YAML nodes "
                                     "(aliases expanded)")
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         if self.check_event(yaml.AliasEvent):
             self._aliases += 1
             if self._aliases > self.max_aliases:
-                raise InputLimitError(f"scenario file has more than {self.max_aliases} YAML aliases")
+                raise InputLimitError(f"{self.what} has more than {self.max_aliases} YAML aliases")
             anchored = self.anchors.get(self.peek_event().anchor)
             # An alias to a collection still being composed (recursive) counts as one node.
             self._count(1 if anchored is None else self._subtree_size.get(id(anchored), 1))
             return super().compose_node(parent, index)
         self._depth += 1
         if self._depth > self.max_depth:
-            raise InputLimitError(f"scenario file nested deeper than {self.max_depth} levels")
+            raise InputLimitError(f"{self.what} nested deeper than {self.max_depth} levels")
         before = self._expanded_nodes
         self._count(1)
         try:
@@ -126,44 +130,48 @@ BoundedSafeLoader.add_implicit_resolver(
     list("-+0123456789."))
 
 
-def load_yaml_text(text: str) -> Any:
+def load_yaml_text(text: str, what: str = "scenario file") -> Any:
     """Parses one YAML document within the limits (YAML 1.2 floats).
+
+    Args:
+        text: the document.
+        what: its kind, for the messages.
 
     Raises:
         ScenarioFileError: a limit crossed, or malformed YAML (first line of the parser's message).
     """
     if len(text) > MAX_FILE_BYTES:
-        raise InputLimitError(f"scenario file too large: more than {MAX_FILE_BYTES} characters")
+        raise InputLimitError(f"{what} too large: more than {MAX_FILE_BYTES} characters")
     try:
-        loader = BoundedSafeLoader(text)  # the reader already rejects control characters here
+        loader = BoundedSafeLoader(text, what)  # the reader already rejects control characters here
     except yaml.YAMLError as error:
-        raise ScenarioFileError(f"malformed scenario file: not valid YAML: {_first_line(error)}") from None
+        raise ScenarioFileError(f"malformed {what}: not valid YAML: {_first_line(error)}") from None
     try:
         return loader.get_single_data()
     except ScenarioFileError:
         raise
     except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as error:
         # ValueError: e.g. an integer too long to convert; TypeError: an unhashable key.
-        raise ScenarioFileError(f"malformed scenario file: not valid YAML: {_first_line(error)}") from None
+        raise ScenarioFileError(f"malformed {what}: not valid YAML: {_first_line(error)}") from None
     finally:
         loader.dispose()
 
 
-def load_json_text(text: str) -> Any:
+def load_json_text(text: str, what: str = "scenario file") -> Any:
     """Parses JSON within the size limit.
 
     Raises:
         ScenarioFileError: too large, or malformed JSON.
     """
     if len(text) > MAX_FILE_BYTES:
-        raise InputLimitError(f"scenario file too large: more than {MAX_FILE_BYTES} characters")
+        raise InputLimitError(f"{what} too large: more than {MAX_FILE_BYTES} characters")
     try:
         return json.loads(text)
     except (ValueError, RecursionError) as error:  # JSONDecodeError, an integer too long, deep nesting
-        raise ScenarioFileError(f"malformed scenario file: not valid JSON: {_first_line(error)}") from None
+        raise ScenarioFileError(f"malformed {what}: not valid JSON: {_first_line(error)}") from None
 
 
-def read_scenario_data(path: Union[str, Path]) -> Any:
+def read_scenario_data(path: Union[str, Path], what: str = "scenario file") -> Any:
     """Reads and parses a ``.json`` (JSON) or any other (YAML) scenario file, within the limits.
 
     The size is checked before reading, and at most one byte past the limit is read, so a
@@ -171,6 +179,7 @@ def read_scenario_data(path: Union[str, Path]) -> Any:
 
     Args:
         path: the file.
+        what: the document's kind, for the messages (``"suite file"`` for a suite).
 
     Returns:
         The parsed document (not yet validated as a scenario).
@@ -180,25 +189,25 @@ def read_scenario_data(path: Union[str, Path]) -> Any:
     """
     path = Path(path)
     if not path.is_file():
-        raise ScenarioFileError(f"scenario file not found: {path}")
+        raise ScenarioFileError(f"{what} not found: {path}")
     try:
         size = path.stat().st_size
         if size > MAX_FILE_BYTES:
-            raise InputLimitError(f"scenario file {path} is {size} bytes, more than the limit of "
+            raise InputLimitError(f"{what} {path} is {size} bytes, more than the limit of "
                                     f"{MAX_FILE_BYTES} bytes")
         with open(path, "rb") as handle:
             raw = handle.read(MAX_FILE_BYTES + 1)
     except OSError as error:
-        raise ScenarioFileError(f"cannot read scenario file {path}: {error.strerror or error}") from None
+        raise ScenarioFileError(f"cannot read {what} {path}: {error.strerror or error}") from None
     if len(raw) > MAX_FILE_BYTES:
-        raise InputLimitError(f"scenario file {path} is more than the limit of {MAX_FILE_BYTES} bytes")
+        raise InputLimitError(f"{what} {path} is more than the limit of {MAX_FILE_BYTES} bytes")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as error:
-        raise ScenarioFileError(f"cannot read scenario file {path}: not UTF-8 text ({error.reason} "
+        raise ScenarioFileError(f"cannot read {what} {path}: not UTF-8 text ({error.reason} "
                                 f"at byte {error.start})") from None
     try:
-        return load_json_text(text) if path.suffix.lower() == ".json" else load_yaml_text(text)
+        return load_json_text(text, what) if path.suffix.lower() == ".json" else load_yaml_text(text, what)
     except ScenarioFileError as error:
         raise type(error)(f"{path}: {error}") from None
 
