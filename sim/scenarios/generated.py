@@ -18,12 +18,15 @@ and VLM seeds of an episode, so no generated world repeats a layout a constant w
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from sim.scenarios import COLORS, OBJECT_CLASSES, ScenarioError
+from sim.scenario_file import quote
+from sim.scenarios import (COLORS, OBJECT_CLASSES, OBJECT_SCALE_MAX, SUCCESS_RADIUS_MAX_M, TIME_LIMIT_MAX_S,
+                           ScenarioError)
 
 #: Entropy word of the generator's seed stream (keeps it apart from every other seeded stream).
 GENERATOR_STREAM = 0x7EE_4D
@@ -43,7 +46,42 @@ NEAR_WALL_M = (0.3, 0.5)
 #: Draws tried before the knobs are declared impossible.
 MAX_ATTEMPTS = 60
 
+#: Closed ranges of the knobs (``goal_size`` excludes 0). They keep a world's cost bounded: the
+#: reachability grid of a 40 m arena is 800 x 800 cells, and each object and crate is a pass
+#: over it, so the largest knobs cost seconds per world, where ``arena: [1e9, 1e9]`` asked for
+#: a grid of 149 GiB and ``distractors: [1e9, 1e9]`` for a billion objects.
+KNOB_RANGES: dict[str, tuple[float, float]] = {
+    "arena": (3.0, 40.0),
+    "distractors": (0, 40),
+    "obstacles": (0, 20),
+    "goal_distance": (0.0, 60.0),  # beyond the diagonal of the largest arena
+    "goal_size": (0.0, OBJECT_SCALE_MAX),
+    "success_radius_m": (0.0, SUCCESS_RADIUS_MAX_M),
+    "time_limit_s": (0.0, TIME_LIMIT_MAX_S),
+}
+#: Most names in ``distractor_kinds`` (repeats weigh the draw) and in ``colours``.
+MAX_LISTED = 50
+
 Range = tuple[float, float]
+
+
+def _is_number(value: Any) -> bool:
+    """A real number (numpy's too), not a boolean (``True`` is 1 to Python, never a size)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _finite(value: Any) -> bool:
+    """A finite number (an integer too large for a float is not: 10**400 is no size)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def _is_pair(value: Any, whole: bool = False) -> bool:
+    """A ``(lo, hi)`` of numbers (whole numbers with ``whole``)."""
+    return (isinstance(value, (tuple, list)) and len(value) == 2 and all(_is_number(v) for v in value)
+            and (not whole or all(float(v).is_integer() for v in value if _finite(v))))
 
 
 class WorldError(ScenarioError):
@@ -86,31 +124,45 @@ class WorldKnobs:
     time_limit_s: float = 180.0
 
     def problems(self) -> list[str]:
-        """What is wrong with the knobs themselves (empty when they are usable)."""
+        """What is wrong with the knobs themselves (empty when they are usable): every knob
+        within :data:`KNOB_RANGES` (finite; counts whole numbers), probabilities in [0, 1],
+        known kinds, colours and goal class."""
         out = []
         for name in ("arena", "goal_distance", "goal_size", "distractors", "obstacles"):
-            lo, hi = getattr(self, name)
-            if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi or lo < 0:
-                out.append(f"{name}: expected 0 <= lo <= hi, got [{lo}, {hi}]")
-        if self.arena[0] < 3.0:
-            out.append(f"arena: sides must be >= 3 m, got {self.arena[0]}")
-        if self.goal_size[0] <= 0:
-            out.append("goal_size: must be > 0")
+            value = getattr(self, name)
+            if not _is_pair(value, whole=name in ("distractors", "obstacles")):
+                out.append(f"{name}: expected [lo, hi] of {'whole ' if name in ('distractors', 'obstacles') else ''}"
+                           f"numbers, got {quote(value)}")
+                continue
+            lo, hi = value
+            low, high = KNOB_RANGES[name]
+            if not (_finite(lo) and _finite(hi)) or lo > hi:
+                out.append(f"{name}: expected finite lo <= hi, got {quote([lo, hi])}")
+            elif lo < low or hi > high or (name == "goal_size" and lo <= 0):
+                bracket = "(" if name == "goal_size" else "["
+                out.append(f"{name}: expected values in {bracket}{low:g}, {high:g}], got {quote([lo, hi])}")
         for name in ("goal", "occluded", "near_wall"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                out.append(f"{name}: a probability in [0, 1], got {getattr(self, name)}")
-        unknown = [k for k in self.distractor_kinds if k not in KINDS]
-        if unknown:
-            out.append(f"distractor_kinds: unknown {', '.join(unknown)} (known: {', '.join(KINDS)})")
-        unknown = [c for c in self.colours if c not in COLORS]
-        if unknown:
-            out.append(f"colours: unknown {', '.join(unknown)} (known: {', '.join(sorted(COLORS))})")
-        if len(set(self.colours)) < 2:
-            out.append("colours: at least two (the goal's and one a distractor ball may take)")
-        if self.goal_class not in OBJECT_CLASSES:
-            out.append(f"goal_class: unknown {self.goal_class!r} (known: {', '.join(OBJECT_CLASSES)})")
-        if self.success_radius_m <= 0 or self.time_limit_s <= 0:
-            out.append("success_radius_m and time_limit_s must be > 0")
+            value = getattr(self, name)
+            # A boolean is a probability here (true = always), as in a suite file.
+            if not (_is_number(value) or isinstance(value, bool)) or not _finite(value) or not 0.0 <= value <= 1.0:
+                out.append(f"{name}: a probability in [0, 1], got {quote(value)}")
+        for name in ("success_radius_m", "time_limit_s"):
+            value, high = getattr(self, name), KNOB_RANGES[name][1]
+            if not _is_number(value) or not _finite(value) or not 0.0 < value <= high:
+                out.append(f"{name}: expected a number in (0, {high:g}], got {quote(value)}")
+        for name, known in (("distractor_kinds", KINDS), ("colours", COLORS)):
+            value = getattr(self, name)
+            if not isinstance(value, (tuple, list)) or not 1 <= len(value) <= MAX_LISTED:
+                out.append(f"{name}: expected 1-{MAX_LISTED} names, got {quote(value)}")
+                continue
+            unknown = [k if isinstance(k, str) else quote(k) for k in value if not isinstance(k, str) or k not in known]
+            if unknown:
+                names = sorted(known) if name == "colours" else list(known)
+                out.append(f"{name}: unknown {', '.join(unknown[:5])} (known: {', '.join(names)})")
+            elif name == "colours" and len(set(value)) < 2:
+                out.append("colours: at least two (the goal's and one a distractor ball may take)")
+        if not isinstance(self.goal_class, str) or self.goal_class not in OBJECT_CLASSES:
+            out.append(f"goal_class: unknown {quote(self.goal_class)} (known: {', '.join(OBJECT_CLASSES)})")
         return out
 
     def as_dict(self) -> dict[str, Any]:
