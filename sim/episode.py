@@ -36,6 +36,9 @@ VLMS = ("sim", "openai")
 #: The simulated VLM the CLI, the benchmarks and the scenario tests use unless told otherwise.
 DEFAULT_VLM_PROFILE = "realistic"
 DEFAULT_VLM_FAMILY = "qwen2.5-vl"  # pixel boxes in its own resize: the family easiest to get wrong
+#: The names :func:`run_episode` offers a tree factory, each passed when the factory takes it
+#: (``query`` when the scenario has one).
+EPISODE_CONTEXT = ("robot", "detector", "target_class", "vantage_points", "budget_s", "vlm", "query")
 #: The README's main job sees through the shipped YOLO model.
 DEFAULT_DETECTOR = "yolo"
 #: Robot seconds between the latest memory stamp and the start of a later episode.
@@ -89,6 +92,23 @@ def make_detector(kind: str, robot: SimRobot, seed: int, monitor: Optional[Laten
     raise ValueError(f"unknown detector {kind!r} (known: {', '.join(DETECTORS)}, or a .onnx/.pt path)")
 
 
+def check_detector(kind: str) -> None:
+    """Refuses, without a robot, a detector :func:`make_detector` would refuse by its name: an
+    unknown name, or a model path that is not a file (a suite checks its detectors so before
+    its first episode).
+
+    Raises:
+        ValueError: the words :func:`make_detector` uses, or ``"detector model not found: PATH"``.
+    """
+    if isinstance(kind, str) and kind in DETECTORS:
+        return
+    if isinstance(kind, str) and kind.lower().endswith((".onnx", ".pt")):
+        if not Path(kind).is_file():
+            raise ValueError(f"detector model not found: {kind}")
+        return
+    raise ValueError(f"unknown detector {kind!r} (known: {', '.join(DETECTORS)}, or a .onnx/.pt path)")
+
+
 def check_detector_class(detector: Any, target_class: Optional[str]) -> None:
     """Refuses a detector that cannot report the class the mission looks for.
 
@@ -99,6 +119,17 @@ def check_detector_class(detector: Any, target_class: Optional[str]) -> None:
     if target_class is not None and names and target_class not in names:
         raise ValueError(f"the detector has no class {target_class!r}, which this mission looks for "
                          f"(it knows: {', '.join(names)})")
+
+
+def sim_vlm_options(options: Optional[Mapping[str, Any]] = None) -> dict[str, Any]:
+    """The simulated VLM's keyword arguments for ``options``: the profile defaults to
+    :data:`DEFAULT_VLM_PROFILE` and, but for the ideal profile, the family to
+    :data:`DEFAULT_VLM_FAMILY` (what :func:`make_vlm` builds, and a suite checks before it runs)."""
+    options = dict(options or {})
+    options.setdefault("profile", DEFAULT_VLM_PROFILE)
+    if options["profile"] != "ideal":
+        options.setdefault("family", DEFAULT_VLM_FAMILY)
+    return options
 
 
 def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[str, Any]] = None,
@@ -121,10 +152,7 @@ def make_vlm(kind: str, robot: SimRobot, seed: int, options: Optional[Mapping[st
     """
     options = dict(options or {})
     if kind == "sim":
-        options.setdefault("profile", DEFAULT_VLM_PROFILE)
-        if options["profile"] != "ideal":
-            options.setdefault("family", DEFAULT_VLM_FAMILY)
-        backend = SimulatedVlm(robot, seed=seed, **options)
+        backend = SimulatedVlm(robot, seed=seed, **sim_vlm_options(options))
     elif kind == "openai":
         backend = OpenAIVlmBackend(OpenAIVlmSettings.from_env(**options))
     else:

@@ -11,8 +11,10 @@ format (:mod:`sim.sim_vlm.formats`) and releases it after the latency
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
+import numbers
 from typing import Optional
 
 import numpy as np
@@ -21,6 +23,7 @@ from perception.params import require_positive
 from perception.types import Box
 from perception.vlm.families import BOX_FORMATS, check_family
 from sim.robot import SimRobot
+from sim.scenario_file import quote
 from sim.sim_vlm import formats
 from sim.sim_vlm.errors import (CLASS_LOOKALIKES, COLOUR_NEIGHBOURS, Seen, difficulty, loose_box, perceive, ramp,
                                 stable_seed, wants)
@@ -36,6 +39,30 @@ REALISTIC = dict(latency_s=2.5, latency_p99_ratio=2.5, miss_rate=0.05, wrong_rat
                  hallucination_rate=0.03, malformed_rate=0.02)
 IDEAL = dict(latency_s=3.0, latency_jitter_s=1.0, miss_rate=0.03, wrong_rate=0.03, hallucination_rate=0.03,
              malformed_rate=0.03)
+
+
+def _checked_settings(profile: str, family: str, box_format: str, given: dict) -> dict:
+    """The profile's rates and latency with ``given`` (None: the profile's default) over them.
+
+    Raises:
+        ValueError: an unknown profile, family or box format, or a rate or latency out of range.
+    """
+    if profile not in PROFILES:
+        raise ValueError(f"unknown simulated VLM profile {profile!r} (known: {', '.join(PROFILES)})")
+    check_family(family)
+    if profile == "ideal" and family != "canonical":
+        raise ValueError("the ideal simulated VLM answers in the canonical format only")
+    if box_format not in BOX_FORMATS:
+        raise ValueError(f"unknown box format {box_format!r} (known: {', '.join(BOX_FORMATS)})")
+    defaults = IDEAL if profile == "ideal" else REALISTIC
+    settings = {k: (v if v is not None else defaults.get(k, 0.0)) for k, v in given.items()}
+    for name in ("miss_rate", "wrong_rate", "hallucination_rate", "malformed_rate"):
+        if not 0.0 <= settings[name] <= 1.0:
+            raise ValueError(f"SimulatedVlm {name} must be in [0, 1], got {settings[name]!r}")
+    require_positive("latency_s", settings["latency_s"], "SimulatedVlm")  # math.inf: never answers
+    if profile == "realistic" and not settings["latency_p99_ratio"] >= 1.0:
+        raise ValueError(f"SimulatedVlm latency_p99_ratio must be >= 1, got {settings['latency_p99_ratio']!r}")
+    return settings
 
 
 class SimulatedVlm:
@@ -72,24 +99,10 @@ class SimulatedVlm:
                  latency_p99_ratio: Optional[float] = None, miss_rate: Optional[float] = None,
                  wrong_rate: Optional[float] = None, hallucination_rate: Optional[float] = None,
                  malformed_rate: Optional[float] = None, box_format: str = "xyxy_norm", min_pixels: int = 25) -> None:
-        if profile not in PROFILES:
-            raise ValueError(f"unknown simulated VLM profile {profile!r} (known: {', '.join(PROFILES)})")
-        check_family(family)
-        if profile == "ideal" and family != "canonical":
-            raise ValueError("the ideal simulated VLM answers in the canonical format only")
-        if box_format not in BOX_FORMATS:
-            raise ValueError(f"unknown box format {box_format!r} (known: {', '.join(BOX_FORMATS)})")
-        defaults = IDEAL if profile == "ideal" else REALISTIC
         given = dict(latency_s=latency_s, latency_jitter_s=latency_jitter_s, latency_p99_ratio=latency_p99_ratio,
                      miss_rate=miss_rate, wrong_rate=wrong_rate, hallucination_rate=hallucination_rate,
                      malformed_rate=malformed_rate)
-        settings = {k: (v if v is not None else defaults.get(k, 0.0)) for k, v in given.items()}
-        for name in ("miss_rate", "wrong_rate", "hallucination_rate", "malformed_rate"):
-            if not 0.0 <= settings[name] <= 1.0:
-                raise ValueError(f"SimulatedVlm {name} must be in [0, 1], got {settings[name]!r}")
-        require_positive("latency_s", settings["latency_s"], "SimulatedVlm")  # math.inf: never answers
-        if profile == "realistic" and not settings["latency_p99_ratio"] >= 1.0:
-            raise ValueError(f"SimulatedVlm latency_p99_ratio must be >= 1, got {settings['latency_p99_ratio']!r}")
+        settings = _checked_settings(profile, family, box_format, given)
         self.robot = robot
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
@@ -105,6 +118,31 @@ class SimulatedVlm:
         self._geom_to_object = object_geoms(robot.geom_names)
         self._class_of = {o.name: o.cls for o in robot.scenario.objects}
         self.requests = 0
+
+    @classmethod
+    def check_options(cls, **options: object) -> None:
+        """Refuses, without a robot, the options the constructor would refuse: a suite names
+        them once for hundreds of episodes, and a mistake must stop it before the first.
+
+        Raises:
+            ValueError: an unknown option (the known ones listed) or a value out of range.
+        """
+        known = [n for n in inspect.signature(cls.__init__).parameters if n not in ("self", "robot", "seed")]
+        unknown = [n for n in options if n not in known]
+        if unknown:
+            raise ValueError(f"unknown simulated VLM option {unknown[0]!r} (known: {', '.join(known)})")
+        values = {n: p.default for n, p in inspect.signature(cls.__init__).parameters.items() if n in known}
+        values.update(options)
+        rates = ("latency_s", "latency_jitter_s", "latency_p99_ratio", "miss_rate", "wrong_rate",
+                 "hallucination_rate", "malformed_rate")
+        for name in rates:  # the constructor compares them: a text or a list would raise TypeError there
+            value = values[name]
+            if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
+                raise ValueError(f"SimulatedVlm {name} must be a number, got {quote(value)}")
+        if isinstance(values["min_pixels"], bool) or not isinstance(values["min_pixels"], int) \
+                or values["min_pixels"] < 0:
+            raise ValueError(f"SimulatedVlm min_pixels must be a whole number >= 0, got {quote(values['min_pixels'])}")
+        _checked_settings(values["profile"], values["family"], values["box_format"], {n: values[n] for n in rates})
 
     # ------------------------------------------------------------------ what is in view
 
