@@ -14,7 +14,7 @@ import importlib.util
 import inspect
 import sys
 from pathlib import Path
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Iterable, Mapping, Optional
 
 import py_trees
 
@@ -81,28 +81,26 @@ def resolve(spec: str) -> Callable[..., Any]:
     return func
 
 
-def load_mission(spec: str, context: Optional[Mapping[str, Any]] = None,
-                 args: Optional[Mapping[str, Any]] = None) -> Mission:
-    """Builds a mission by calling the factory named by ``spec``.
+def _check_kind(spec: str, func: Callable[..., Any]) -> None:
+    """Refuses a callable that cannot build a tree whatever it is given: a function of the
+    interpreter or of a C extension (``os:getcwd``), or a class that is not a behaviour."""
+    if inspect.isclass(func):
+        if not issubclass(func, (py_trees.behaviour.Behaviour, Mission)):
+            raise TreeLoadError(f"{spec} is the class {func.__name__}, not a mission factory (a function returning "
+                                "a Mission or a py_trees behaviour, or a behaviour class)")
+    elif inspect.isbuiltin(func) or (inspect.isroutine(func) and not (inspect.isfunction(func)
+                                                                      or inspect.ismethod(func))):
+        raise TreeLoadError(f"{spec} is a built-in function, not a mission factory (a Python function returning "
+                            "a Mission or a py_trees behaviour)")
 
-    Args:
-        spec: see :func:`resolve`.
-        context: values offered to the factory (``robot``, ``detector``, ``target_class``,
-            ``vantage_points``, ...); each is passed only if the factory has that parameter.
-        args: the user's keyword arguments; each must be a parameter of the factory (or one of
-            the names in its ``keyword_names``).
 
-    Returns:
-        The :class:`~trees.mission.Mission`: the factory's own, or a custom one around the
-        root it returned.
+def _keywords(spec: str, func: Callable[..., Any], context: Mapping[str, Any],
+              args: Mapping[str, Any]) -> dict[str, Any]:
+    """The keywords the factory is called with: the context values it takes, then the user's arguments.
 
     Raises:
-        TreeLoadError: unresolvable spec, an unknown or missing argument, an argument the
-            factory rejects (its ``ValueError``/``TypeError``), or a result that is neither a
-            Mission nor a behaviour.
+        TreeLoadError: an argument it does not take, or a required parameter nobody gives.
     """
-    func = resolve(spec)
-    context, args = dict(context or {}), dict(args or {})
     try:
         signature = inspect.signature(func)
     except (TypeError, ValueError):
@@ -124,6 +122,54 @@ def load_mission(spec: str, context: Optional[Mapping[str, Any]] = None,
         signature.bind(**kwargs)
     except TypeError as error:
         raise TreeLoadError(f"cannot call {spec}: {error}") from None
+    return kwargs
+
+
+def check_factory(spec: str, func: Callable[..., Any], context_names: Iterable[str] = (),
+                  args: Optional[Mapping[str, Any]] = None) -> None:
+    """Checks, without calling it, what :func:`load_mission` would refuse before calling the
+    factory ``func`` that ``spec`` resolved to (:func:`resolve`): a callable that cannot be a
+    mission factory, an argument it does not take, or a parameter that neither the context
+    nor the arguments give. For callers that must refuse a bad tree before any work (a
+    suite of hundreds of episodes).
+
+    Args:
+        spec: the spec, for the messages.
+        func: what :func:`resolve` returned for it.
+        context_names: the names the caller's context will offer (their values do not matter).
+        args: the user's keyword arguments.
+
+    Raises:
+        TreeLoadError: as :func:`load_mission` would before calling the factory.
+    """
+    _check_kind(spec, func)
+    _keywords(spec, func, dict.fromkeys(context_names), dict(args or {}))
+
+
+def load_mission(spec: str, context: Optional[Mapping[str, Any]] = None,
+                 args: Optional[Mapping[str, Any]] = None) -> Mission:
+    """Builds a mission by calling the factory named by ``spec``.
+
+    Args:
+        spec: see :func:`resolve`.
+        context: values offered to the factory (``robot``, ``detector``, ``target_class``,
+            ``vantage_points``, ...); each is passed only if the factory has that parameter.
+        args: the user's keyword arguments; each must be a parameter of the factory (or one of
+            the names in its ``keyword_names``).
+
+    Returns:
+        The :class:`~trees.mission.Mission`: the factory's own, or a custom one around the
+        root it returned.
+
+    Raises:
+        TreeLoadError: unresolvable spec, a callable that cannot be a factory (a built-in
+            function, a class that is not a behaviour), an unknown or missing argument, an
+            argument the factory rejects (its ``ValueError``/``TypeError``), or a result that
+            is neither a Mission nor a behaviour.
+    """
+    func = resolve(spec)
+    _check_kind(spec, func)
+    kwargs = _keywords(spec, func, dict(context or {}), dict(args or {}))
     try:
         root = func(**kwargs)
     except (ValueError, TypeError) as error:
