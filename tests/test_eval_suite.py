@@ -104,7 +104,7 @@ def test_cli_reports_a_bad_suite_in_one_line_exit_2(tmp_path, capsys, content, m
 
 @pytest.mark.parametrize("argv, message", [
     (["--workers", "0"], "--workers must be >= 1"),
-    (["--wall-limit", "-1"], "--wall-limit must be > 0"),
+    (["--wall-limit", "-1"], "--wall-limit must be in (0, 86400] seconds"),
     (["--compare", "/nonexistent/run"], "--compare: no records"),
 ])
 def test_cli_rejects_bad_options(tmp_path, capsys, argv, message):

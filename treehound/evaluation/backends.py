@@ -239,7 +239,18 @@ def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] 
 
     Returns:
         ``(ran, skipped)``: episodes run now, and episodes skipped as already done.
+
+    Raises:
+        SuiteError: workers or limits out of bounds, or a memory limit above this host's
+            hard address-space limit, before any episode runs.
     """
+    from treehound.evaluation import suite_checks as checks
+
+    checks.check_workers(workers, "workers")
+    wall = suite.wall_s if wall_s is None else wall_s
+    memory = suite.memory_mb if memory_mb is None else memory_mb
+    checks.check_limits(wall, memory, names=("wall_s", "memory_mb"))
+    checks.check_host_memory(memory, "memory_mb")  # a worker may lower its limit, never raise it
     path = out / RESULTS_FILE
     done = latest_records(read_records(path))
     specs = pending_episodes(suite, done, retry_errors)
@@ -248,8 +259,6 @@ def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] 
         return 0, skipped
     bar = ProgressBar(len(specs), enabled=progress)
     writer = ResultsWriter(path)
-    wall = suite.wall_s if wall_s is None else wall_s
-    memory = suite.memory_mb if memory_mb is None else memory_mb
 
     def on_record(record: dict[str, Any]) -> None:
         if extra:

@@ -9,7 +9,11 @@ into one line (``SuiteError`` and friends; the CLI maps them to exit status 2).
                          [--compare OTHER_DIR] [--no-plots] [--quiet] [--record DIR]
 
 Exit status: 0 when every episode has a record and none is an error, 1 when some are
-errors, 2 on bad input, 130 when interrupted (what is done is kept; rerun to resume).
+errors, 2 on bad input, 130 when interrupted (what is done is kept; rerun to resume). Bad
+input is found before any episode runs: the options first (``--workers`` in [1, 4 per CPU],
+``--wall-limit`` in (0, 86400] s, ``--memory-mb`` 0 or in [256, 1048576] and within the host's
+hard address-space limit, ``--vlm-profile`` and ``--detector`` known, ``--out`` a folder that
+can be written), then the suite (:mod:`treehound.evaluation.suite_checks`).
 """
 
 from __future__ import annotations
@@ -30,7 +34,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     ev.add_argument("--out", default=None, metavar="DIR",
                     help="the run's folder: episodes.jsonl, report.md, PNGs (default: eval-<suite name>)")
     ev.add_argument("--workers", type=int, default=None, metavar="N",
-                    help="episodes at once (pool) or CPUs of a local Ray instance (default: the cores)")
+                    help="episodes at once (pool) or CPUs of a local Ray instance (default: the cores; at most 4 "
+                         "per core)")
     ev.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
                     help="run on Ray: alone, a local instance; with an address (ray://host:10001, auto), a cluster")
     ev.add_argument("--vlm-profile", default=None, metavar="NAME",
@@ -42,9 +47,10 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                          "(a quick look; a later full run resumes from it)")
     ev.add_argument("--retry-errors", action="store_true", help="run again the episodes whose record is an error")
     ev.add_argument("--wall-limit", type=float, default=None, metavar="S",
-                    help="wall seconds per episode before its worker is killed (default: the suite's)")
+                    help="wall seconds per episode before its worker is killed, at most 86400 (default: the suite's)")
     ev.add_argument("--memory-mb", type=int, default=None, metavar="MB",
-                    help="address-space limit per episode worker, 0 for none (default: the suite's)")
+                    help="address-space limit per episode worker, 0 for none, else 256 or more and within "
+                         "the host's hard limit (default: the suite's)")
     ev.add_argument("--compare", default=None, metavar="OTHER_DIR",
                     help="print the difference from another run's episodes.jsonl (Fisher's exact test)")
     ev.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -74,15 +80,23 @@ def run(ns: argparse.Namespace) -> int:
         SuiteError: bad suite, options or comparison folder (the CLI prints it, exit 2).
     """
     from treehound.evaluation import backends, report
+    from treehound.evaluation import suite_checks as checks
     from treehound.evaluation.suite import SuiteError, load_suite
 
+    # Every option is checked before the suite is read (its worlds may take a while to generate).
     workers = ns.workers if ns.workers is not None else (os.cpu_count() or 1)
-    if workers < 1:
-        raise SuiteError(f"--workers must be >= 1, got {workers}")
-    if ns.wall_limit is not None and not ns.wall_limit > 0:
-        raise SuiteError(f"--wall-limit must be > 0, got {ns.wall_limit}")
-    if ns.memory_mb is not None and ns.memory_mb < 0:
-        raise SuiteError(f"--memory-mb must be >= 0, got {ns.memory_mb}")
+    checks.check_workers(workers)
+    checks.check_limits(ns.wall_limit, ns.memory_mb, names=("--wall-limit", "--memory-mb"))
+    if ns.memory_mb is not None:
+        checks.check_host_memory(ns.memory_mb, "--memory-mb")
+    if ns.vlm_profile is not None:
+        checks.check_vlm([ns.vlm_profile], {}, where="--vlm-profile", indexed=False)
+    if ns.detector is not None:
+        checks.check_detectors([ns.detector], where="--detector", indexed=False)
+    if ns.max_worlds is not None and ns.max_worlds < 1:
+        raise SuiteError(f"--max-worlds must be >= 1, got {ns.max_worlds}")
+    if ns.out is not None:
+        checks.check_out_dir(Path(ns.out), "--out", files=(backends.RESULTS_FILE, "report.md"))
     other = None
     if ns.compare is not None:
         other = backends.read_records(Path(ns.compare) / backends.RESULTS_FILE)
@@ -91,6 +105,9 @@ def run(ns: argparse.Namespace) -> int:
     suite = load_suite(ns.suite).with_overrides(vlm_profile=ns.vlm_profile, detector=ns.detector,
                                                 max_worlds=ns.max_worlds)
     out = Path(ns.out or f"eval-{suite.name}")
+    checks.check_out_dir(out, "--out", files=(backends.RESULTS_FILE, "report.md"))
+    if ns.memory_mb is None:
+        checks.check_host_memory(suite.memory_mb)
     record_dir = None
     if ns.record is not None:
         record_dir = Path(ns.record)

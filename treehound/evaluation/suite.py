@@ -39,6 +39,17 @@ Schema (every field but ``name`` and ``worlds`` has a default)::
     args: {}                         # further tree arguments, for every episode
     limits: {wall_s: 600, memory_mb: 6144}   # per episode: wall clock, address space (0: none)
 
+Bounds (:mod:`treehound.evaluation.suite_checks`; every one refused in one line before any
+episode runs): the file is read by the scenario files' bounded loader
+(:mod:`sim.scenario_file`: 256 KiB, 20,000 YAML nodes with aliases expanded, 100 aliases,
+32 levels, YAML 1.2 floats, so ``1e3`` is a number); no NaN anywhere; at most 10,000 seeds in
+a ``seeds`` list or range, each in [0, 2**63 - 1]; at most 10,000 worlds and 100,000 episodes;
+at most 100 trees, patterns, detectors and VLM profiles; generated-world knobs within
+``sim.scenarios.generated.KNOB_RANGES`` (arena sides [3, 40] m, distractors [0, 40], crates
+[0, 20], goal distance [0, 60] m, goal size (0, 20]); ``wall_s`` in (0, 86400]; ``memory_mb``
+0 or in [256, 1048576] and not above the host's hard address-space limit; every detector,
+VLM profile and option, tree and argument one the episodes accept.
+
 The shipped suites (``smoke``, ``generalise``, ``hard``) live beside this module and are
 named without a path: ``treehound eval smoke``.
 """
@@ -52,35 +63,33 @@ from pathlib import Path
 from typing import Any, Optional, Sequence
 
 import jsonschema
-import yaml
 
+from sim.scenario_file import ScenarioFileError, read_scenario_data
 from sim.scenarios import Scenario, ScenarioError, get_scenario, load_scenario_file, scenario_from_dict
 from sim.scenarios.generated import WorldError, WorldKnobs, generate_world
 from sim.scenarios.schema_errors import field_path, first_error, one_line
+from treehound.evaluation import suite_checks as checks
+from treehound.evaluation.suite_checks import DEFAULT_PROFILE, MAX_LISTED, MAX_SEED, MAX_SEEDS, SuiteError
 
 SUITES_DIR = Path(__file__).resolve().parent / "suites"
-#: The profile name that means "pass no profile option to the simulated VLM".
-DEFAULT_PROFILE = "default"
 DEFAULT_TREE = "trees.missions:find_object"
-
-
-class SuiteError(ValueError):
-    """A suite file that cannot be read, fails its schema, or names worlds that cannot be built."""
-
 
 _range = {"oneOf": [{"type": "number", "minimum": 0},
                     {"type": "array", "items": {"type": "number", "minimum": 0}, "minItems": 2, "maxItems": 2}]}
 _int_range = {"oneOf": [{"type": "integer", "minimum": 0},
                         {"type": "array", "items": {"type": "integer", "minimum": 0}, "minItems": 2, "maxItems": 2}]}
 _probability = {"oneOf": [{"type": "boolean"}, {"type": "number", "minimum": 0, "maximum": 1}]}
+_seed = {"type": "integer", "minimum": 0, "maximum": MAX_SEED}
 _seeds = {"oneOf": [
-    {"type": "array", "items": {"type": "integer", "minimum": 0}, "minItems": 1, "uniqueItems": True},
+    {"type": "array", "items": _seed, "minItems": 1, "maxItems": MAX_SEEDS, "uniqueItems": True},
     {"type": "object", "additionalProperties": False, "required": ["start", "stop"],
-     "properties": {"start": {"type": "integer", "minimum": 0}, "stop": {"type": "integer", "minimum": 1}}},
+     "properties": {"start": _seed, "stop": {**_seed, "minimum": 1}}},
 ]}
-_strings = {"type": "array", "items": {"type": "string", "minLength": 1}, "minItems": 1, "uniqueItems": True}
+_text = {"type": "string", "minLength": 1, "maxLength": 1000}
+_strings = {"type": "array", "items": _text, "minItems": 1, "maxItems": MAX_LISTED, "uniqueItems": True}
 #: Distractor kinds may repeat: a kind listed twice is drawn twice as often.
-_kinds = {"type": "array", "items": {"type": "string", "minLength": 1}, "minItems": 1}
+_kinds = {"type": "array", "items": _text, "minItems": 1}
+_label = {"type": "string", "pattern": "^[A-Za-z0-9_.-]+$", "maxLength": 64}
 
 #: The suite file's JSON Schema (draft 2020-12).
 SUITE_SCHEMA: dict[str, Any] = {
@@ -89,21 +98,21 @@ SUITE_SCHEMA: dict[str, Any] = {
     "additionalProperties": False,
     "required": ["name", "worlds"],
     "properties": {
-        "name": {"type": "string", "pattern": "^[A-Za-z0-9_.-]+$"},
-        "description": {"type": "string"},
+        "name": _label,
+        "description": {"type": "string", "maxLength": 1000},
         "worlds": {"type": "array", "minItems": 1, "items": {
             "type": "object",
             "additionalProperties": False,
             "properties": {
-                "scenario": {"type": "string", "minLength": 1},
-                "file": {"type": "string", "minLength": 1},
-                "family": {"type": "string", "pattern": "^[A-Za-z0-9_.-]+$"},
+                "scenario": _text,
+                "file": _text,
+                "family": _label,
                 "generate": {
                     "type": "object", "additionalProperties": False, "required": ["seeds"],
                     "properties": {
                         "seeds": _seeds, "arena": _range, "distractors": _int_range,
                         "distractor_kinds": _kinds, "colours": _strings, "obstacles": _int_range,
-                        "goal_distance": _range, "goal": _probability, "goal_class": {"type": "string"},
+                        "goal_distance": _range, "goal": _probability, "goal_class": _text,
                         "goal_size": _range, "occluded": _probability, "near_wall": _probability,
                         "success_radius_m": {"type": "number", "exclusiveMinimum": 0},
                         "time_limit_s": {"type": "number", "exclusiveMinimum": 0},
@@ -114,15 +123,15 @@ SUITE_SCHEMA: dict[str, Any] = {
         }},
         "seeds": _seeds,
         "trees": _strings,
-        "patterns": {"type": "array", "minItems": 1, "uniqueItems": True,
-                     "items": {"oneOf": [{"type": "string", "minLength": 1}, {"type": "null"}]}},
+        "patterns": {"type": "array", "minItems": 1, "maxItems": MAX_LISTED, "uniqueItems": True,
+                     "items": {"oneOf": [_text, {"type": "null"}]}},
         "detectors": _strings,
         "vlm_profiles": _strings,
         "vlm_options": {"type": "object"},
         "args": {"type": "object"},
         "limits": {"type": "object", "additionalProperties": False, "properties": {
-            "wall_s": {"type": "number", "exclusiveMinimum": 0},
-            "memory_mb": {"type": "integer", "minimum": 0},
+            "wall_s": {"type": "number", "exclusiveMinimum": 0, "maximum": checks.WALL_S_MAX},
+            "memory_mb": {"type": "integer", "minimum": 0, "maximum": checks.MEMORY_MB_MAX},
         }},
     },
 }
@@ -223,8 +232,10 @@ class Suite:
                     for w in items[:max(1, round(max_worlds * len(items) / total))]]
             suite = replace(suite, worlds=tuple(kept))
         if vlm_profile is not None:
+            checks.check_vlm([vlm_profile], self.vlm_options, where="vlm_profile", indexed=False)
             suite = replace(suite, vlm_profiles=(vlm_profile,))
         if detector is not None:
+            checks.check_detectors([detector], where="detector", indexed=False)
             suite = replace(suite, detectors=(detector,))
         return suite
 
@@ -241,14 +252,6 @@ def _body(error: jsonschema.ValidationError) -> str:
     return error.message
 
 
-def _seed_list(value: Any) -> tuple[int, ...]:
-    if isinstance(value, dict):
-        if value["stop"] <= value["start"]:
-            raise SuiteError(f"seeds: stop ({value['stop']}) must be > start ({value['start']})")
-        return tuple(range(value["start"], value["stop"]))
-    return tuple(value)
-
-
 def _pair(value: Any) -> tuple[float, float]:
     return (value, value) if isinstance(value, (int, float)) else (value[0], value[1])
 
@@ -256,9 +259,9 @@ def _pair(value: Any) -> tuple[float, float]:
 def knobs_from_dict(data: dict) -> WorldKnobs:
     """The generator knobs of a ``generate:`` block (seeds excluded)."""
     kw: dict[str, Any] = {}
-    for name in ("arena", "goal_distance", "goal_size"):
+    for name in ("arena", "goal_distance", "goal_size"):  # as given: WorldKnobs bounds them (10**400 too)
         if name in data:
-            kw[name] = tuple(float(v) for v in _pair(data[name]))
+            kw[name] = tuple(_pair(data[name]))
     for name in ("distractors", "obstacles"):
         if name in data:
             kw[name] = tuple(int(v) for v in _pair(data[name]))
@@ -293,7 +296,7 @@ def _worlds(items: Sequence[dict], base: Path) -> list[World]:
                 gen = item["generate"]
                 knobs = knobs_from_dict(gen)
                 family = item.get("family", "generated")
-                for seed in _seed_list(gen["seeds"]):
+                for seed in checks.seed_list(gen["seeds"], f"{where}.generate.seeds"):
                     data = generate_world(seed, knobs, name=f"{family}_{seed}")
                     worlds.append(World(f"gen:{family}:{seed}", family, scenario_from_dict(data), world_seed=seed,
                                         entry=i))
@@ -304,20 +307,6 @@ def _worlds(items: Sequence[dict], base: Path) -> list[World]:
     if duplicates:
         raise SuiteError(f"worlds: listed twice: {', '.join(duplicates)}")
     return worlds
-
-
-def _check_settings(data: dict) -> None:
-    """Refuses patterns and ``args`` the default mission would refuse, before any episode runs
-    (the same :class:`trees.patterns.PatternSettings` check as ``treehound run`` and Python callers)."""
-    if DEFAULT_TREE not in data.get("trees", [DEFAULT_TREE]):
-        return
-    from trees.patterns import PatternSettings
-
-    for pattern in _patterns(data):
-        try:
-            PatternSettings.from_mapping({**data.get("args", {}), **({} if pattern is None else {"pattern": pattern})})
-        except ValueError as error:
-            raise SuiteError(f"patterns/args: {error}") from None
 
 
 def _patterns(data: dict) -> list[Optional[str]]:
@@ -340,20 +329,37 @@ def suite_from_dict(data: Any, base: Path = Path("."), source: Optional[Path] = 
     Raises:
         SuiteError: naming the first offending field.
     """
-    error = first_error(jsonschema.Draft202012Validator(SUITE_SCHEMA), data)
+    try:
+        error = first_error(jsonschema.Draft202012Validator(SUITE_SCHEMA), data)
+    except ValueError as failure:  # jsonschema's own message could not repr an integer of > 4300 digits
+        raise SuiteError(f"suite: {str(failure).splitlines()[0][:200]}") from None
     if error is not None:
         raise SuiteError(one_line(error, _where, _body))
+    checks.refuse_nan(data)
     limits = data.get("limits", {})
-    _check_settings(data)
+    checks.check_limits(limits.get("wall_s"), limits.get("memory_mb"))
+    seeds = checks.seed_list(data.get("seeds", [0]))
+    trees, patterns = tuple(data.get("trees", [DEFAULT_TREE])), tuple(_patterns(data))
+    detectors = tuple(data.get("detectors", ["yolo"]))
+    vlm_profiles = tuple(data.get("vlm_profiles", [DEFAULT_PROFILE]))
+    # Counted before any world is generated: a million worlds is refused in a millisecond.
+    for i, item in enumerate(data["worlds"]):
+        if "generate" in item:
+            checks.check_seeds(item["generate"]["seeds"], f"worlds[{i}].generate.seeds")
+    worlds = sum(checks.seed_count(w["generate"]["seeds"]) if "generate" in w else 1 for w in data["worlds"])
+    checks.check_counts(worlds, len(seeds), len(trees), len(patterns), len(detectors), len(vlm_profiles))
+    checks.check_detectors(detectors)
+    checks.check_vlm(vlm_profiles, data.get("vlm_options", {}))
+    checks.check_trees(trees, patterns, data.get("args", {}))
     return Suite(
         name=data["name"],
         description=data.get("description", ""),
         worlds=tuple(_worlds(data["worlds"], base)),
-        seeds=_seed_list(data.get("seeds", [0])),
-        trees=tuple(data.get("trees", [DEFAULT_TREE])),
-        patterns=tuple(_patterns(data)),
-        detectors=tuple(data.get("detectors", ["yolo"])),
-        vlm_profiles=tuple(data.get("vlm_profiles", [DEFAULT_PROFILE])),
+        seeds=seeds,
+        trees=trees,
+        patterns=patterns,
+        detectors=detectors,
+        vlm_profiles=vlm_profiles,
         vlm_options=dict(data.get("vlm_options", {})),
         args=dict(data.get("args", {})),
         wall_s=float(limits.get("wall_s", 600.0)),
@@ -384,12 +390,10 @@ def load_suite(name_or_path: str) -> Suite:
     path = suite_path(name_or_path)
     if not path.is_file():
         raise SuiteError(f"suite not found: {name_or_path} (shipped: {', '.join(shipped_suites())}; or a .yaml file)")
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as error:
-        raise SuiteError(f"cannot read suite {path}: {error}") from None
-    except yaml.YAMLError as error:
-        raise SuiteError(f"malformed suite file {path}: {str(error).splitlines()[0]}") from None
+    try:  # the scenario files' bounded loader: size, nodes, aliases, depth; YAML 1.2 floats
+        data = read_scenario_data(path, what="suite file")
+    except ScenarioFileError as error:
+        raise SuiteError(str(error)) from None
     try:
         return suite_from_dict(data, base=path.parent, source=path)
     except SuiteError as error:
