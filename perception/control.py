@@ -4,12 +4,13 @@ Why: the servo is the one place where perception turns into motion. Keeping the 
 (error from a box, PD on the error, clamps) makes its signs and limits testable for any
 input, including NaN, without a tree, a model or a simulator.
 
-Two kinds of bad numbers, two answers. Bad *input* to a running controller (a zero-area
-or inverted box, a NaN range, an infinite yaw from a broken odometry message) is something
-the robot will meet: the law answers with a zero command, never an exception and never
-motion. Bad *configuration* (a NaN or negative speed limit, a negative target size) is a
-programming error: it raises ``ValueError``, at construction where there is one
-(:class:`ServoGains`, the leaves) and otherwise on the first call, before anything moves.
+Two kinds of bad numbers, two answers. Bad *input* to a running controller (a zero-area,
+inverted, sub-pixel or off-image box, a NaN or negative range, an infinite yaw from a broken
+odometry message) is something the robot will meet: the law answers with a zero command,
+never an exception, never motion, and never another estimate in its place. Bad
+*configuration* (a NaN or negative speed limit, a negative target size) is a programming
+error: it raises ``ValueError``, at construction where there is one (:class:`ServoGains`,
+the leaves) and otherwise on the first call, before anything moves.
 
 Sign conventions (REP 103): a target left of the image centre has a positive bearing and
 asks for a positive (counter-clockwise) yaw rate; a target farther than the desired range
@@ -89,6 +90,57 @@ class ServoError:
     range: float
 
 
+#: The smallest box side, pixels, the servo acts on. A detector cannot place a target to less
+#: than a pixel, and the area estimate of range has no floor: a box 1e-12 px wide reads as a
+#: target 3.6e13 m away, hence full speed. The smallest target a named scenario servos on is
+#: 6.4 px, so the floor takes nothing real away.
+MIN_BOX_PX = 1.0
+
+
+def image_size_usable(image_width: float, image_height: float) -> bool:
+    """Whether an image size is one a box can be judged against: finite and at least a pixel each way."""
+    return math.isfinite(image_width) and math.isfinite(image_height) and image_width >= 1.0 and image_height >= 1.0
+
+
+def box_in_image(box: Box, image_width: float, image_height: float, min_side_px: float = MIN_BOX_PX) -> bool:
+    """Whether the servo may act on a box: a finite, sane box whose centre lies in the image.
+
+    The rule, side by side with what each clause keeps out:
+
+    * every corner finite (a NaN or infinite box from a broken track);
+    * width and height at least ``min_side_px`` (no area, inverted, or a sub-pixel box whose
+      area gives an absurd range) and at most the image's (no box larger than its frame);
+    * the centre inside ``[0, width] x [0, height]`` (a box centred at u = 1e6 px is no
+      target the camera sees, and its bearing is nearly 90 degrees: full yaw). Edges may
+      reach past the frame, as a target at the border's do. A tracker's prediction that has
+      coasted out of the frame is a guess, not a sighting, and is no exception: the servo
+      waits until the target is seen again or its watchdog hands back to the search.
+
+    Args:
+        box: the target box in pixels.
+        image_width: width of the frame the box lives in, pixels.
+        image_height: height of that frame, pixels.
+        min_side_px: the smallest side accepted (see :data:`MIN_BOX_PX`).
+
+    Returns:
+        True only when every clause holds (and the image size is usable).
+    """
+    if not image_size_usable(image_width, image_height):
+        return False
+    x1, y1, x2, y2 = box.x1, box.y1, box.x2, box.y2  # once: this runs on every servo tick
+    if not (math.isfinite(x1) and math.isfinite(y1) and math.isfinite(x2) and math.isfinite(y2)):
+        return False
+    if not (min_side_px <= x2 - x1 <= image_width and min_side_px <= y2 - y1 <= image_height):
+        return False
+    return 0.0 <= 0.5 * (x1 + x2) <= image_width and 0.0 <= 0.5 * (y1 + y2) <= image_height
+
+
+def _camera_usable(intrinsics: CameraIntrinsics) -> bool:
+    """Whether the intrinsics turn a pixel into a bearing: a usable size, ``fx > 0``, finite ``cx``."""
+    return (image_size_usable(intrinsics.width, intrinsics.height) and math.isfinite(intrinsics.fx)
+            and intrinsics.fx > 0.0 and math.isfinite(intrinsics.cx))
+
+
 def range_error_from_box(box: Box, image_width: int, image_height: int,
                          desired_area_fraction: float, desired_range_m: float) -> float:
     """Range error estimated from box area, for when no depth is available.
@@ -105,39 +157,55 @@ def range_error_from_box(box: Box, image_width: int, image_height: int,
 
     Returns:
         Metres still to close (positive: drive forward; negative: back off); NaN when the
-        box has no area (zero-size or inverted) or the settings give no range, so the law
-        commands zero instead of "infinitely far: full speed".
+        box is not one to act on (see :func:`box_in_image`: no area, sub-pixel, outside the
+        image) or the settings give no range, so the law commands zero instead of
+        "infinitely far: full speed".
     """
     if not (math.isfinite(desired_area_fraction) and desired_area_fraction > 0.0
-            and math.isfinite(desired_range_m) and desired_range_m > 0.0 and image_width > 0 and image_height > 0):
+            and math.isfinite(desired_range_m) and desired_range_m > 0.0):
         return math.nan
-    if not all(math.isfinite(v) for v in (box.x1, box.y1, box.x2, box.y2)):
+    if not box_in_image(box, image_width, image_height):
         return math.nan
-    area_fraction = box.area / float(image_width * image_height)
-    if not math.isfinite(area_fraction) or area_fraction <= 0.0:
+    area_fraction = box.area / (float(image_width) * float(image_height))
+    if not (math.isfinite(area_fraction) and area_fraction > 0.0):  # an image too large to have shares
         return math.nan
     return desired_range_m * (math.sqrt(desired_area_fraction / area_fraction) - 1.0)
 
 
 def servo_error(box: Box, intrinsics: CameraIntrinsics, desired_range_m: float,
-                range_m: Optional[float] = None, desired_area_fraction: float = 0.04) -> ServoError:
+                range_m: Optional[float] = None, desired_area_fraction: float = 0.04,
+                image_size: Optional[tuple[int, int]] = None) -> ServoError:
     """The servo error for a target box: bearing from the box centre, range from depth or area.
 
     Args:
         box: the target box in pixels.
-        intrinsics: the camera's intrinsics.
+        intrinsics: the camera's intrinsics (its ``width`` and ``height`` are the camera
+            info's image size).
         desired_range_m: where to stop, metres from the camera to the target's surface.
-        range_m: the measured range (e.g. the box's depth); ``None`` falls back to box area.
+        range_m: the measured range (e.g. the box's depth); ``None`` (no measurement) falls
+            back to box area. A measurement that is NaN, infinite, zero or negative is no
+            range and is never replaced by the area estimate.
         desired_area_fraction: the box's image share at ``desired_range_m`` (area fallback).
+        image_size: ``(width, height)`` of the frames the box was measured in (a track's
+            ``image_size``); ``None`` takes the intrinsics' size. A size other than the
+            intrinsics' means the box and the camera model describe different images.
 
     Returns:
-        The bearing and range errors; both NaN for a box with no area or a non-finite
-        corner (no target to servo on: the law commands zero).
+        The bearing and range errors; both NaN (the law commands zero) unless the box is one
+        to act on (:func:`box_in_image`) in a frame the intrinsics describe, and the range,
+        where one is given, is finite and positive.
     """
-    if not (all(math.isfinite(v) for v in (box.x1, box.y1, box.x2, box.y2)) and box.width > 0 and box.height > 0):
-        return ServoError(bearing=math.nan, range=math.nan)
+    nothing = ServoError(bearing=math.nan, range=math.nan)
+    if not _camera_usable(intrinsics):
+        return nothing
+    if image_size is not None and tuple(image_size) != (intrinsics.width, intrinsics.height):
+        return nothing
+    if not box_in_image(box, intrinsics.width, intrinsics.height):
+        return nothing
+    if range_m is not None and not (math.isfinite(range_m) and range_m > 0.0):
+        return nothing
     bearing = box_bearing(box, intrinsics)
-    if range_m is not None and math.isfinite(range_m):
+    if range_m is not None:
         err_range = range_m - desired_range_m
     else:
         err_range = range_error_from_box(box, intrinsics.width, intrinsics.height,
