@@ -11,6 +11,12 @@ floor in the robot's corridor, nearer than the target) cap the forward speed so 
 never drives into them; when one blocks the way the leaf turns towards the freer side and
 drives a short detour, after which the servo (or, if the target was lost meanwhile, the
 search) takes over again.
+
+Nonsense never moves the robot. A non-finite pose or world point stops it (zero, PD history
+and detour dropped): the range is then unknown, and the box area is not asked to stand in
+for it. A box that is not one to act on (:func:`perception.control.box_in_image`) or a range
+that is not finite and positive gives the law no error, hence a zero command; a detour
+already under way, steered by depth and not by the box, runs on.
 """
 
 from __future__ import annotations
@@ -49,8 +55,10 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
 
     Returns:
         RUNNING always (a ``TargetClose`` condition above it decides when it is done);
-        ``terminate()`` commands zero velocity. A track whose box has no area (zero-size,
-        inverted, non-finite) commands zero; bad gains or limits are refused here, at
+        ``terminate()`` commands zero velocity. A track whose box is not one to act on
+        (non-finite, under a pixel, larger than its frame, centred outside it, or measured
+        in a frame the intrinsics do not describe), a non-finite pose or world point, or a
+        range that is not positive commands zero; bad gains or limits are refused here, at
         construction (``ValueError``).
     """
 
@@ -88,6 +96,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
     def _reset(self, reason: str) -> None:
         if self._previous is not None or not self._command.is_zero():
             self.watchdog_trips += 1
+        self._stop(reason)
+
+    def _stop(self, reason: str) -> None:
         self._previous = None
         self._command = Twist.zero()
         self.detour.reset()  # standing still is not being stuck
@@ -110,11 +121,18 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
             self._reset(f"watchdog: target unseen for {unseen:.1f}s")
             return py_trees.common.Status.RUNNING
         pose = self.robot.pose()
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.yaw)):
+            self._stop("servo: non-finite pose, stopped")
+            return py_trees.common.Status.RUNNING
+        if track.world_point is not None and not all(math.isfinite(v) for v in track.world_point):
+            self._stop("servo: non-finite target point, stopped")
+            return py_trees.common.Status.RUNNING
         if self._previous is None or track.stamp > self._previous_stamp:
             range_m = None
             if track.world_point is not None:
                 range_m = pose.distance_to(track.world_point[0], track.world_point[1])
-            error = servo_error(track.box, observation.intrinsics, self.stop_distance_m, range_m)
+            error = servo_error(track.box, observation.intrinsics, self.stop_distance_m, range_m,
+                                image_size=track.image_size)
             dt = track.stamp - self._previous_stamp if self._previous is not None else 0.0
             self._command = pd_law(error, self._previous, dt, self.gains)
             self._previous, self._previous_stamp = error, track.stamp
