@@ -275,3 +275,12 @@ def test_the_documented_table_is_the_settings_own():
     rows = table.splitlines()[2:]
     assert [row.split("|")[1].strip(" `") for row in rows] == list(PatternSettings.names())
     assert all(row.count("|") == 6 for row in rows)
+
+
+def test_the_readme_lists_every_setting_with_its_default_range_and_unit():
+    def columns(text: str) -> list[list[str]]:
+        start = text.index("| setting | default | range | unit | meaning |")
+        rows = text[start:].split("\n\n")[0].splitlines()[2:]
+        return [[cell.strip() for cell in row.split("|")[1:5]] for row in rows]
+
+    assert columns((ROOT / "README.md").read_text()) == columns(settings_table())
