@@ -17,6 +17,8 @@ from typing import Callable
 class LoopbackChatServer:
     """POST /v1/chat/completions on 127.0.0.1, answered by ``answer(body) -> (status, payload)``.
 
+    ``payload`` is text or bytes; a ``status`` of None cuts the connection without a reply.
+
     Attributes:
         script: steps the subclass's ``answer`` takes from, in order.
         requests: what was sent: ``{"path", "body", "auth"}`` per request.
@@ -39,7 +41,10 @@ class LoopbackChatServer:
                 outer.requests.append({"path": self.path, "body": body, "auth": self.headers.get("Authorization")})
                 outer.received.set()
                 status, payload = answer(body)
-                data = payload.encode()
+                if status is None:  # a cut connection: closed without a word
+                    self.close_connection = True
+                    return
+                data = payload if isinstance(payload, bytes) else payload.encode()
                 try:
                     self.send_response(status)
                     self.send_header("Content-Type", "application/json")

@@ -78,10 +78,10 @@ def test_vlm_server_down_stops_safely():
     proc = treehound("run", "--scenario", "red_among_distractors", "--detector", "truth", "--vlm", "openai",
                      "--vlm-url", f"http://127.0.0.1:{port}/v1", "--vlm-model", "gpt-4o", "--arg", "budget_s=40",
                      "--quiet", "--json")
-    assert proc.returncode == 0, proc.stderr
-    summary = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert summary["outcome"] in ("failure", "timeout") and summary["stopped"]
-    assert summary["vlm_rejections"] >= 1
+    # A server that refuses every request is down: the run ends with that reason (tests/test_vlm_errors.py).
+    assert proc.returncode == 2, proc.stderr
+    assert "the VLM failed on 5 requests in a row" in proc.stderr and "Connection refused" in proc.stderr
+    assert "SUCCESS" not in proc.stdout
 
 
 def test_malformed_scenario_file_names_the_field(tmp_path):

@@ -302,6 +302,9 @@ def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict) -> int:
     if verdict["unavailable"]:
         print(f"treehound: error: {verdict['reason']}", file=sys.stderr)
         return 1
+    if summary["outcome"] == "error":  # the run could not go on (detector or VLM failing): as treehound run says
+        print(f"treehound: error: {summary['error']}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -24,7 +24,10 @@ Commands:
 
 A detector that raises on a frame is reported on stderr and counted in the summary
 (``detector_errors``, ``detector_error``); one that raises on 5 frames in a row ends the run
-with outcome ``error``, one line on stderr and exit status 2.
+with outcome ``error``, one line on stderr and exit status 2. A VLM request that gets no
+answer (server down, HTTP error, a reply that is no chat completion, timed out) is counted
+in the summary (``vlm_errors``, ``vlm_error``); 3 in a row are said once on stderr as a
+warning, and 5 in a row end the run the same way (``perception.vlm.health``).
 """
 
 from __future__ import annotations
@@ -321,7 +324,8 @@ def _cmd_run(ns: argparse.Namespace) -> int:
                   f"(success radius {summary['success_radius_m']} m), bearing {summary['final_bearing_deg']:+.1f} deg")
         print(f"    robot stopped: {summary['stopped']}; detector calls: {summary['detector_calls']}; "
               f"pattern: {summary['pattern']}; VLM calls: {summary['vlm_calls']} "
-              f"({summary['vlm_rejections']} answers rejected); trace sha256 {summary['trace_sha256'][:16]}...")
+              f"({summary['vlm_rejections']} answers rejected, {summary['vlm_errors']} failed); "
+              f"trace sha256 {summary['trace_sha256'][:16]}...")
         if "memory_recalled" in summary:
             recalled = summary["memory_recalled"]
             print("    memory: " + (f"recalled {recalled['description']!r} at {recalled['position'][:2]}"
@@ -402,6 +406,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from sim.scenarios import ScenarioError
     from trees.loader import TreeLoadError
 
+    if ns.command in ("run", "ask"):
+        from treehound.watch import warnings_on_stderr
+
+        warnings_on_stderr()  # a VLM failing request after request is said while the mission runs
     try:
         if ns.command == "run":
             return _cmd_run(ns)

@@ -1,15 +1,36 @@
 """Watching a mission: print the tree as it runs, the way ``treehound run`` and ``ask`` show it.
 
 Why: a person watching a mission wants the tree whenever its statuses change (or every N
-ticks), with the robot's pose and velocity command beside it. Both commands that run a
-mission print the same view, so it is made in one place.
+ticks), with the robot's pose and velocity command beside it, and to hear at once when a
+component the mission needs keeps failing (the VLM's streaks of failed requests, logged by
+``perception.vlm.health``). Both commands that run a mission show the same, so it is made in
+one place.
 """
 
 from __future__ import annotations
 
+import logging
+import sys
 from typing import Any, Callable
 
 import py_trees
+
+
+class _WarningLines(logging.Handler):
+    """Each record as one ``treehound: warning: ...`` line on the stderr of the moment."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            print(f"treehound: warning: {record.getMessage()}", file=sys.stderr, flush=True)
+        except Exception:  # a closed stderr must not end the mission
+            self.handleError(record)
+
+
+def warnings_on_stderr(logger: str = "perception.vlm") -> None:
+    """Shows ``logger``'s warnings as ``treehound: warning:`` lines on stderr (installed once)."""
+    target = logging.getLogger(logger)
+    if not any(isinstance(handler, _WarningLines) for handler in target.handlers):
+        target.addHandler(_WarningLines(logging.WARNING))
 
 
 def tick_header(tick: int, now: float, scenario_name: str) -> str:

@@ -10,9 +10,12 @@ trace, bit for bit; its SHA-256 is the run's fingerprint.
 The driver knows no simulator: it takes any :class:`DrivenRobot` (a ``Robot`` that can let
 time pass) and reads what the tree did from the blackboard's declared keys (see
 :meth:`trees.mission.Mission.report`), never from leaf internals. A detector that keeps
-raising (see ``behaviours.detect``) ends the run as an *error* (``RunResult.error``)
-instead of a mission outcome. With a ``LatencyMonitor`` it times each tick and hands the
-monitor to every leaf's ``setup(monitor=...)``; the figures never decide anything.
+raising (see ``behaviours.detect``), or a VLM that keeps failing (the health of the
+mission's VLM client, ``Mission.vlm``: the client is shared by several leaves, so its
+health is the client's, see ``perception.vlm.health``), ends the run as an *error*
+(``RunResult.error``) instead of a mission outcome. With a ``LatencyMonitor`` it times each
+tick and hands the monitor to every leaf's ``setup(monitor=...)``; the figures never decide
+anything.
 
 Driven through a :class:`robot_api.mux.VelocityMux`, the driver feeds scripted inputs
 (a joystick, an e-stop: anything with ``feed(mux, elapsed)``) into the mux on the robot
@@ -33,6 +36,7 @@ import py_trees
 from behaviours import keys
 from perception.latency import LatencyMonitor, fps
 from perception.params import require_positive_finite
+from perception.vlm.health import VlmHealth
 from robot_api.mux import VelocityMux
 from robot_api.robot import Robot
 from trees.mission import Mission, as_mission, tree_report
@@ -77,9 +81,13 @@ class RunResult:
         sim_time_s: robot seconds at the end, counted from the start (``ticks / tick_hz``).
         wall_s: wall-clock seconds the loop took (for figures only; it decides nothing).
         trace: one line per tick (line 0 names the nodes).
-        error: why the run could not go on (a detector that failed frame after frame), or None.
+        error: why the run could not go on (a detector that failed frame after frame, a VLM
+            that failed request after request), or None.
         detector_errors: frames on which a detector raised.
         first_detector_error: the first of those errors' messages.
+        vlm_errors: requests to the mission's VLM that got no answer (server down, HTTP
+            error, a reply that is no chat completion, timed out).
+        first_vlm_error: the first of those failures' messages (one line, bounded).
     """
 
     status: py_trees.common.Status
@@ -91,6 +99,8 @@ class RunResult:
     error: Optional[str] = None
     detector_errors: int = 0
     first_detector_error: Optional[str] = None
+    vlm_errors: int = 0
+    first_vlm_error: Optional[str] = None
 
     @property
     def trace_sha256(self) -> str:
@@ -185,10 +195,8 @@ def run_tree(tree: Union[Mission, py_trees.behaviour.Behaviour], robot: DrivenRo
         trace.append(trace_line(ticks, robot, root, mux))
         if on_tick is not None:
             on_tick(ticks, root)
-        health = keys.peek(keys.DETECTOR_HEALTH)
-        if health is not None and health.failed:
-            error = (f"the detector raised on {health.consecutive} frames in a row "
-                     f"(first error: {health.first_error})")
+        error = cannot_go_on(mission)
+        if error is not None:
             if root.status == py_trees.common.Status.RUNNING:
                 root.stop(py_trees.common.Status.INVALID)
             break
@@ -204,10 +212,29 @@ def run_tree(tree: Union[Mission, py_trees.behaviour.Behaviour], robot: DrivenRo
     if settle_s > 0:
         robot.step(settle_s)
     wall = time.perf_counter() - start_wall
-    health = keys.peek(keys.DETECTOR_HEALTH)
+    health, vlm = keys.peek(keys.DETECTOR_HEALTH), vlm_health(mission)
     return RunResult(status=status, timed_out=timed_out, ticks=ticks, sim_time_s=ticks * dt, wall_s=wall,
                      trace=trace, error=error, detector_errors=0 if health is None else health.errors,
-                     first_detector_error=None if health is None else health.first_error)
+                     first_detector_error=None if health is None else health.first_error,
+                     vlm_errors=0 if vlm is None else vlm.errors, first_vlm_error=None if vlm is None else vlm.first_error)
+
+
+def vlm_health(mission: Mission) -> Optional[VlmHealth]:
+    """The health of the mission's VLM client (None: the mission names no VLM, or one without health)."""
+    health = getattr(mission.vlm, "health", None)
+    return health if isinstance(health, VlmHealth) else None
+
+
+def cannot_go_on(mission: Mission) -> Optional[str]:
+    """Why the run cannot go on, or None: the detector raised, or the mission's VLM failed, too
+    many times in a row (``behaviours.detect``, ``perception.vlm.health``)."""
+    detector = keys.peek(keys.DETECTOR_HEALTH)
+    if detector is not None and detector.failed:
+        return f"the detector raised on {detector.consecutive} frames in a row (first error: {detector.first_error})"
+    vlm = vlm_health(mission)
+    if vlm is not None and vlm.failed:
+        return f"the VLM failed on {vlm.consecutive} requests in a row (first error: {vlm.first_error})"
+    return None
 
 
 def tree_outcome(result: RunResult) -> str:
@@ -224,7 +251,8 @@ def tree_outcome(result: RunResult) -> str:
 def run_summary(result: RunResult, robot: Robot, mission: Optional[Mission] = None,
                 monitor: Optional[LatencyMonitor] = None) -> dict:
     """What a run did, on any robot: time, ticks, whether the robot stopped, the detector's
-    calls and errors, the mux's switches, per-stage latency and the trace's fingerprint.
+    calls and errors, the VLM's failed requests, the mux's switches, per-stage latency and the
+    trace's fingerprint.
 
     Args:
         result: the driver's result.
@@ -246,6 +274,8 @@ def run_summary(result: RunResult, robot: Robot, mission: Optional[Mission] = No
         "error": result.error,
         "detector_errors": result.detector_errors,
         "detector_error": result.first_detector_error,
+        "vlm_errors": result.vlm_errors,
+        "vlm_error": result.first_vlm_error,
     }
     summary.update(mission.report() if mission is not None else tree_report())
     if isinstance(robot, VelocityMux):

@@ -47,6 +47,8 @@ class Mission:
         command_verdict: the commander's validated verdict, when a sentence built it.
         mux: the velocity mux the mission drives through, set by whoever runs it (the text
             view shows who drives); None when not known.
+        vlm: the VLM client the mission's leaves ask (``perception.vlm.client.Vlm``), or None;
+            the driver reads its ``health`` and ends the run when the VLM is down.
     """
 
     root: py_trees.behaviour.Behaviour
@@ -57,6 +59,7 @@ class Mission:
     command: Optional[str] = None
     command_verdict: Any = None
     mux: Any = None
+    vlm: Any = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.root, py_trees.behaviour.Behaviour):
@@ -72,7 +75,7 @@ class Mission:
         """The same mission under a new root (e.g. wrapped in a budget), optionally renamed."""
         return Mission(root=root, pattern=self.pattern if pattern is None else pattern, phases=self.phases,
                        stages=self.stages, memory=self.memory, command=self.command,
-                       command_verdict=self.command_verdict, mux=self.mux)
+                       command_verdict=self.command_verdict, mux=self.mux, vlm=self.vlm)
 
 
 def as_mission(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> Mission:

@@ -129,7 +129,8 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
     plan = memory_first(robot, store, query, detector_class or "object", search.root,
                         local_budget_s=settings.memory_local_budget_s, local_radius_m=settings.memory_goal_radius_m)
     return Mission(root=SimTimeout(plan, robot, settings.budget_s, name="MissionBudget"),
-                   pattern=f"{search.pattern}+memory", phases=search.phases, stages=search.stages, memory=store)
+                   pattern=f"{search.pattern}+memory", phases=search.phases, stages=search.stages, memory=store,
+                   vlm=vlm)
 
 
 # The loader passes the context's ``budget_s`` and the user's settings to ``**overrides``, and no other names.

@@ -35,6 +35,7 @@ from perception.vlm.answers import VerifyAnswer, locate_rejection, verify_reject
 from perception.vlm.backend import VlmBackend
 from perception.vlm.boxes import ValidationLimits
 from perception.vlm.families import BOX_FORMATS, check_family
+from perception.vlm.health import FAIL_AFTER, FailureCounter, VlmHealth
 from perception.vlm.parse_locate import parse_locate
 from perception.vlm.parse_verify import parse_verify
 from perception.vlm.pending import ControlledAnswer, PendingAnswer, VlmStats
@@ -58,6 +59,8 @@ class Vlm:
             distrusted (``perception.vlm.trust``); the record is :attr:`trust`.
         monitor: optional latency recorder (``perception.latency``): time to answer (robot
             clock) per question, and an HTTP backend's wall round trips.
+        max_consecutive_errors: failed requests in a row after which :attr:`health` says the
+            run cannot go on (``perception.vlm.health``).
 
     :attr:`observer` (None unless a recorder sets it) is called as ``observer(event, info)``
     with ``event`` ``"request"`` or ``"answer"`` and a dict (``id``, ``kind``, ``description``,
@@ -70,7 +73,7 @@ class Vlm:
 
     def __init__(self, backend: VlmBackend, clock, timeout_s: float = 20.0,
                  limits: ValidationLimits = ValidationLimits(), verify_padding: float = 0.15,
-                 trust: TrustPolicy = TrustPolicy(), monitor=None) -> None:
+                 trust: TrustPolicy = TrustPolicy(), monitor=None, max_consecutive_errors: int = FAIL_AFTER) -> None:
         require_positive_finite("timeout_s", timeout_s, "VLM")
         if backend.box_format not in BOX_FORMATS:
             raise ValueError(f"unknown box format {backend.box_format!r} (known: {', '.join(BOX_FORMATS)})")
@@ -80,13 +83,18 @@ class Vlm:
         self.timeout_s = timeout_s
         self.limits = limits
         self.verify_padding = verify_padding
-        self.stats = VlmStats()
+        self.stats = VlmStats(failures=FailureCounter(fail_after=max_consecutive_errors))
         self.trust = TrustRecord(policy=trust)
         self.monitor = monitor
         self.observer = None
         self._requests = 0
         if monitor is not None and hasattr(backend, "monitor"):
             backend.monitor = monitor  # an HTTP backend times its round trips
+
+    @property
+    def health(self) -> VlmHealth:
+        """Failed requests this mission, how many in a row now, the first message, whether the run cannot go on."""
+        return self.stats.failures.health
 
     def locate(self, image: np.ndarray, description: str) -> PendingAnswer:
         """Asks where ``description`` is in ``image``; the answer's box is in ``image``'s pixels."""

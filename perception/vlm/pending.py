@@ -2,7 +2,9 @@
 
 Why: a VLM takes seconds and a tick must not wait. A pending answer is polled, cancelled
 from ``terminate()``, and times out on the robot's clock; a controlled answer pairs a
-verify question with a control question on the same crop (``perception.vlm.trust``).
+verify question with a control question on the same crop (``perception.vlm.trust``). Every
+request ends here, so this is where one that got no answer is told from one that did, and
+counted (``perception.vlm.health``).
 """
 
 from __future__ import annotations
@@ -11,12 +13,14 @@ from dataclasses import dataclass, field
 
 from perception.vlm.answers import verify_rejection
 from perception.vlm.backend import RawRequest, VlmUnavailable
+from perception.vlm.health import FailureCounter
 from perception.vlm.trust import TrustRecord
 
 
 @dataclass
 class VlmStats:
-    """Counters a mission reports."""
+    """Counters a mission reports; ``failures`` counts the requests that got no answer
+    (unavailable or timed out) and how many in a row (``perception.vlm.health``)."""
 
     calls: int = 0
     rejections: int = 0
@@ -24,6 +28,7 @@ class VlmStats:
     timeouts: int = 0
     cancelled: int = 0
     reasons: list[str] = field(default_factory=list)
+    failures: FailureCounter = field(default_factory=FailureCounter)
 
     def reject(self, reason: str) -> None:
         self.rejections += 1
@@ -71,6 +76,9 @@ class PendingAnswer:
             except VlmUnavailable as error:
                 self._stats.unavailable += 1
                 answer = self._fail(f"VLM unavailable: {error}", "")
+                self._stats.failures.failed(answer.rejected)
+            else:  # the model answered, however badly: not a failure of the server
+                self._stats.failures.answered()
             if answer.rejected:
                 self._stats.reject(answer.rejected)
             if self._monitor is not None:  # robot-clock time to answer, for monitoring only
@@ -84,6 +92,8 @@ class PendingAnswer:
             self._stats.timeouts += 1
             self._answer = self._fail("timed out waiting for the VLM", "")
             self._stats.reject(self._answer.rejected)
+            self._stats.failures.failed(f"{self._answer.rejected} "
+                                        f"({self.deadline - self._submitted_at:.0f} s of robot time)")
             if self._on_answer is not None:
                 self._on_answer(self._answer)
             return self._answer

@@ -149,6 +149,8 @@ def make_record(spec: EpisodeSpec, wall_s: float, result: Optional[dict] = None,
         record.update({"summary": result["summary"], "outcome": result["summary"]["outcome"],
                        "wall_s": round(wall_s, 3), "episode_wall_s": result["wall_s"],
                        "versions": result.get("versions", {})})
+        if record["outcome"] == "error":  # the run could not go on (detector or VLM failing): the report says why
+            record["error"] = result["summary"].get("error")
     else:
         record.update({"outcome": "error", "error": error, "wall_s": round(wall_s, 3), "versions": versions()})
     return record

@@ -65,4 +65,4 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
     root: py_trees.behaviour.Behaviour = compose(tree, context.ledger, name)
     if budget:
         root = SimTimeout(root, robot, settings.budget_s, name="MissionBudget")
-    return Mission(root=root, pattern=spec.name, phases=tree.phases, stages=tree.stages)
+    return Mission(root=root, pattern=spec.name, phases=tree.phases, stages=tree.stages, vlm=vlm)
