@@ -133,10 +133,14 @@ def treehound(*args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("failing", ["http_500", "cut"], indirect=True)
-def test_run_says_once_that_the_vlm_keeps_failing_then_ends_with_an_error(failing):
+def test_run_says_once_that_the_vlm_keeps_failing_then_ends_with_an_error(failing, tmp_path):
+    from treehound.recording import topics
+    from treehound.recording.reader import Recording
+
     url, says = failing
     proc = treehound("run", "--scenario", "red_among_distractors", "--detector", "truth", "--vlm", "openai",
-                     "--vlm-url", url, "--vlm-model", "gpt-4o", "--arg", "budget_s=60", "--quiet", "--json")
+                     "--vlm-url", url, "--vlm-model", "gpt-4o", "--arg", "budget_s=60", "--quiet", "--json",
+                     "--record", str(tmp_path / "down.mcap"))
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     # One warning for the streak (not one per failed request), then the reason the run ended.
@@ -146,6 +150,11 @@ def test_run_says_once_that_the_vlm_keeps_failing_then_ends_with_an_error(failin
     assert lines[1].startswith("treehound: error: ") and f"failed on {FAIL_AFTER} requests in a row" in lines[1]
     assert says in lines[1]
     assert "SUCCESS" not in proc.stdout
+    # The recording of a run that could not go on is finished, summary and warning included.
+    recording = Recording.open(tmp_path / "down.mcap")
+    summary = recording.topic(topics.SUMMARY)[0].data
+    assert summary["outcome"] == "error" and summary["vlm_errors"] >= FAIL_AFTER and summary["stopped"]
+    assert any(f"failed on {WARN_AFTER} requests in a row" in r.data.message for r in recording.topic(topics.LOG))
 
 
 @pytest.mark.parametrize("failing", ["http_500"], indirect=True)

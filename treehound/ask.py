@@ -20,7 +20,7 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 from perception.llm.client import ToolCallClient
 from perception.llm.openai_backend import OpenAILlmSettings, OpenAIToolsBackend
 from perception.llm.whitelist import ToolVerdict
-from treehound.watch import tree_watcher
+from treehound.watch import tree_watcher, warnings_on_stderr
 from trees.driver import trace_poses
 
 #: The commands of ``treehound ask --table``; the last two must never move the robot.
@@ -216,6 +216,7 @@ def cmd_ask(ns: argparse.Namespace) -> int:
 
     # The verdict is printed on stdout; the refusal log would repeat it on stderr.
     logging.getLogger("perception.llm").addHandler(logging.NullHandler())
+    warnings_on_stderr()  # a VLM failing request after request is said while the mission runs
 
     if ns.table == (ns.sentence is not None):
         raise UsageError("ask needs a sentence, or --table (not both)")

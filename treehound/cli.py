@@ -24,10 +24,8 @@ Commands:
 
 A detector that raises on a frame is reported on stderr and counted in the summary
 (``detector_errors``, ``detector_error``); one that raises on 5 frames in a row ends the run
-with outcome ``error``, one line on stderr and exit status 2. A VLM request that gets no
-answer (server down, HTTP error, a reply that is no chat completion, timed out) is counted
-in the summary (``vlm_errors``, ``vlm_error``); 3 in a row are said once on stderr as a
-warning, and 5 in a row end the run the same way (``perception.vlm.health``).
+with outcome ``error``, one line on stderr and exit status 2. So do VLM requests that get no
+answer (``vlm_errors``, ``vlm_error``; 3 in a row are a warning: ``perception.vlm.health``).
 """
 
 from __future__ import annotations
@@ -218,8 +216,10 @@ def _cmd_scenarios() -> int:
 def _cmd_run(ns: argparse.Namespace) -> int:
     from sim.episode import DEFAULT_DETECTOR, run_episode
     from sim.scenarios import get_scenario
-    from treehound.watch import tree_watcher
+    from treehound.watch import tree_watcher, warnings_on_stderr
     from trees.loader import DEFAULT_TREE, resolve
+
+    warnings_on_stderr()  # a VLM failing request after request is said while the mission runs
 
     tree = ns.tree or DEFAULT_TREE
     if ns.every < 0:
@@ -301,6 +301,10 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         if recorder is not None and "episode" not in locals():
             recorder.close()
     summary = episode.summary
+    if recorder is not None and summary["outcome"] == "error":
+        from treehound.recording.command import finish_recorder
+
+        finish_recorder(recorder, summary)  # a run that could not go on is the one worth replaying
     if summary["outcome"] == "error":
         raise UsageError(summary["error"])
     if summary["detector_errors"]:
@@ -406,10 +410,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from sim.scenarios import ScenarioError
     from trees.loader import TreeLoadError
 
-    if ns.command in ("run", "ask"):
-        from treehound.watch import warnings_on_stderr
-
-        warnings_on_stderr()  # a VLM failing request after request is said while the mission runs
     try:
         if ns.command == "run":
             return _cmd_run(ns)
