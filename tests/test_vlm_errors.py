@@ -216,7 +216,7 @@ def test_a_robot_clock_timeout_counts_and_a_cancelled_request_does_not():
         pending = vlm.locate(FRAME, "red ball")
         clock[0] = 31.0  # past the client's 30 s of robot time
         assert "timed out" in pending.poll().rejected
-        assert vlm.health.errors == 1 and "timed out waiting for the VLM (30 s of robot time)" == vlm.health.first_error
+        assert vlm.health.errors == 1 and vlm.health.first_error == "timed out waiting for the VLM (30 s of robot time)"
         vlm.locate(FRAME, "red ball").cancel()
         assert vlm.health.errors == 1 and vlm.health.consecutive == 1
     finally:
