@@ -24,7 +24,8 @@ Commands:
 
 A detector that raises on a frame is reported on stderr and counted in the summary
 (``detector_errors``, ``detector_error``); one that raises on 5 frames in a row ends the run
-with outcome ``error``, one line on stderr and exit status 2.
+with outcome ``error``, one line on stderr and exit status 2. So do VLM requests that get no
+answer (``vlm_errors``, ``vlm_error``; 3 in a row are a warning: ``perception.vlm.health``).
 """
 
 from __future__ import annotations
@@ -195,8 +196,10 @@ def _cmd_scenarios() -> int:
 def _cmd_run(ns: argparse.Namespace) -> int:
     from sim.episode import DEFAULT_DETECTOR, run_episode
     from sim.scenarios import get_scenario
-    from treehound.watch import tree_watcher
+    from treehound.watch import tree_watcher, warnings_on_stderr
     from trees.loader import DEFAULT_TREE, resolve
+
+    warnings_on_stderr()  # a VLM failing request after request is said while the mission runs
 
     tree = ns.tree or DEFAULT_TREE
     if ns.every < 0:
@@ -283,6 +286,10 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         if recorder is not None and "episode" not in locals():
             recorder.close()
     summary = episode.summary
+    if recorder is not None and summary["outcome"] == "error":
+        from treehound.recording.command import finish_recorder
+
+        finish_recorder(recorder, summary)  # a run that could not go on is the one worth replaying
     if summary["outcome"] == "error":
         raise UsageError(summary["error"])
     if summary["detector_errors"]:
@@ -304,7 +311,8 @@ def _cmd_run(ns: argparse.Namespace) -> int:
                   f"(success radius {summary['success_radius_m']} m), bearing {summary['final_bearing_deg']:+.1f} deg")
         print(f"    robot stopped: {summary['stopped']}; detector calls: {summary['detector_calls']}; "
               f"pattern: {summary['pattern']}; VLM calls: {summary['vlm_calls']} "
-              f"({summary['vlm_rejections']} answers rejected); trace sha256 {summary['trace_sha256'][:16]}...")
+              f"({summary['vlm_rejections']} answers rejected, {summary['vlm_errors']} failed); "
+              f"trace sha256 {summary['trace_sha256'][:16]}...")
         if "memory_recalled" in summary:
             recalled = summary["memory_recalled"]
             print("    memory: " + (f"recalled {recalled['description']!r} at {recalled['position'][:2]}"
