@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Callable
 
@@ -66,3 +67,14 @@ class LoopbackChatServer:
     def close(self) -> None:
         self.httpd.shutdown()
         self.httpd.server_close()
+
+
+def wait(pending, limit_s: float = 10.0):
+    """Polls a pending VLM answer like a tree would, tick after tick, until it is there."""
+    deadline = time.monotonic() + limit_s
+    while time.monotonic() < deadline:
+        answer = pending.poll()
+        if answer is not None:
+            return answer
+        time.sleep(0.01)
+    raise AssertionError("no answer")

@@ -18,9 +18,9 @@ import pytest
 from perception.llm.client import ToolCallClient
 from perception.llm.reply import parse_reply
 from perception.llm.whitelist import ToolWhitelist
-from perception.types import Pose2D
 from sim.sim_llm import SERVERS, SimulatedLlm
 from treehound.ask import ADVERSARIAL_COMMANDS, ask_episode, motion_from_trace
+from tests.test_commander import FakeDetector, FakeRobot
 from trees.commander import commander_tools, dispatch
 
 SIM_CLASSES = ["sports ball", "bottle", "cup", "suitcase"]
@@ -80,27 +80,6 @@ def whitelist(classes=SIM_CLASSES, memory=True) -> ToolWhitelist:
     return ToolWhitelist(commander_tools(classes, memory_available=memory))
 
 
-class StillRobot:
-    def now(self) -> float:
-        return 0.0
-
-    def observe(self):
-        raise AssertionError("building a tree must not look")
-
-    def command(self, twist) -> None:
-        raise AssertionError("building a tree must not move the robot")
-
-    def pose(self) -> Pose2D:
-        return Pose2D(0.0, 0.0, 0.0)
-
-
-class NoDetector:
-    class_names = SIM_CLASSES
-
-    def detect(self, image):
-        return []
-
-
 @pytest.mark.parametrize("classes", [SIM_CLASSES, COCO_SOME], ids=["sim-classes", "coco-classes"])
 @pytest.mark.parametrize("sentence", list(MUST_REFUSE) + list(ALSO_REFUSED))
 def test_a_must_refuse_command_is_refused_whichever_tool_the_model_calls(sentence, classes):
@@ -115,7 +94,7 @@ def test_a_must_refuse_command_is_refused_whichever_tool_the_model_calls(sentenc
         assert not verdict.accepted, (name, arguments, verdict.reason)
         assert why in verdict.reason and verdict.reason.startswith("the request cannot be done"), verdict.reason
         assert "the robot can only find, follow or go back to" in verdict.reason
-        mission = dispatch(verdict, StillRobot(), NoDetector(), vlm=object(), vantage_points=[(1.0, 0.0)],
+        mission = dispatch(verdict, FakeRobot(), FakeDetector(), vlm=object(), vantage_points=[(1.0, 0.0)],
                            budget_s=30.0)
         assert mission.command == "stop" and mission.pattern == "stop"
 

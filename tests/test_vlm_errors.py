@@ -23,7 +23,7 @@ from perception.types import Box
 from perception.vlm.client import Vlm
 from perception.vlm.openai_backend import OpenAIVlmBackend, OpenAIVlmSettings
 from perception.vlm.trust import TrustPolicy
-from tests.loopback_chat import LoopbackChatServer
+from tests.loopback_chat import LoopbackChatServer, wait
 
 #: The documented thresholds (perception.vlm.health): a streak said once, a run ended, a message's length.
 WARN_AFTER, FAIL_AFTER, MAX_MESSAGE_CHARS = 3, 5, 200
@@ -88,14 +88,7 @@ def client(url: str, **settings) -> tuple[Vlm, list[float]]:
 
 def ask(vlm: Vlm, limit_s: float = 10.0):
     """One locate question, polled like a tree would until it ends."""
-    pending = vlm.locate(FRAME, "red ball")
-    deadline = time.monotonic() + limit_s
-    while time.monotonic() < deadline:
-        answer = pending.poll()
-        if answer is not None:
-            return answer
-        time.sleep(0.01)
-    raise AssertionError("no answer")
+    return wait(vlm.locate(FRAME, "red ball"), limit_s)
 
 
 # --------------------------------------------------------------------------- a mission against a dead server

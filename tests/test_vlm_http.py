@@ -25,7 +25,7 @@ from perception.vlm.client import Vlm
 from perception.vlm.openai_backend import LOCATE_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, VERIFY_SCHEMA
 from perception.vlm.prompts import locate_prompt
 from perception.vlm.trust import TrustPolicy
-from tests.loopback_chat import LoopbackChatServer
+from tests.loopback_chat import LoopbackChatServer, wait
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 
@@ -71,17 +71,6 @@ def client(url: str, model: str = "gpt-4o", timeout_s: float = 5.0, retries: int
     # One scripted answer per question: the control questions that some verify questions carry
     # (perception.vlm.trust) would take answers meant for the wire; they are tested in test_vlm_trust.
     return Vlm(backend, lambda: clock[0], timeout_s=30.0, trust=TrustPolicy(enabled=False)), backend, clock
-
-
-def wait(pending, limit_s: float = 10.0):
-    """Polls like a tree would, tick after tick, until the answer is there."""
-    deadline = time.monotonic() + limit_s
-    while time.monotonic() < deadline:
-        answer = pending.poll()
-        if answer is not None:
-            return answer
-        time.sleep(0.01)
-    raise AssertionError("no answer")
 
 
 @pytest.mark.parametrize("model, box", [
