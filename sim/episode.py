@@ -247,7 +247,9 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                         "pattern": mission.pattern,
                         "vlm": vlm, "vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections,
                         "vlm_control_questions": client.trust.controls, "vlm_control_yes": client.trust.control_yes,
-                        "vlm_distrusted": client.trust.distrusted})
+                        "vlm_distrusted": client.trust.distrusted,
+                        "vlm_open_questions": client.stats.open_questions,
+                        "vlm_open_disagreed": client.stats.open_disagreed})
         if vlm == "sim":
             summary.update({"vlm_profile": client.backend.profile, "vlm_family": client.backend.family})
         if store is not None:

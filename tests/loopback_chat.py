@@ -12,7 +12,7 @@ import json
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from typing import Callable
+from typing import Callable, Optional
 
 
 class LoopbackChatServer:
@@ -20,16 +20,22 @@ class LoopbackChatServer:
 
     ``payload`` is text or bytes; a ``status`` of None cuts the connection without a reply.
 
+    ``aside(body)``, when given, picks requests recorded in ``aside_requests`` instead of
+    ``requests`` (the VLM's open questions, which go beside the questions a test scripts).
+
     Attributes:
         script: steps the subclass's ``answer`` takes from, in order.
         requests: what was sent: ``{"path", "body", "auth"}`` per request.
+        aside_requests: the requests ``aside`` picked, the same way.
         received: set when the first request arrived.
         url: the base URL (``http://127.0.0.1:<port>/v1``).
     """
 
-    def __init__(self, answer: Callable[[dict], tuple[int, str]]) -> None:
+    def __init__(self, answer: Callable[[dict], tuple[int, str]],
+                 aside: Optional[Callable[[dict], bool]] = None) -> None:
         self.script: list[dict] = []
         self.requests: list[dict] = []
+        self.aside_requests: list[dict] = []
         self.received = threading.Event()
         outer = self
 
@@ -39,7 +45,8 @@ class LoopbackChatServer:
 
             def do_POST(self) -> None:
                 body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
-                outer.requests.append({"path": self.path, "body": body, "auth": self.headers.get("Authorization")})
+                record = {"path": self.path, "body": body, "auth": self.headers.get("Authorization")}
+                (outer.aside_requests if aside is not None and aside(body) else outer.requests).append(record)
                 outer.received.set()
                 status, payload = answer(body)
                 if status is None:  # a cut connection: closed without a word

@@ -23,28 +23,40 @@ from perception.chat.refusals import error_fields, refuses_response_format, refu
 from perception.types import Box
 from perception.vlm.client import Vlm
 from perception.vlm.openai_backend import LOCATE_SCHEMA, OpenAIVlmBackend, OpenAIVlmSettings, VERIFY_SCHEMA
-from perception.vlm.prompts import locate_prompt
+from perception.vlm.prompts import describe_prompt, locate_prompt
 from perception.vlm.trust import TrustPolicy
 from tests.loopback_chat import LoopbackChatServer, wait
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 
 
+def is_open_question(body: dict) -> bool:
+    """Whether a request is the open question every verify question goes with (``perception.vlm.evidence``)."""
+    text = body["messages"][-1]["content"][0]["text"]
+    return text == describe_prompt("paligemma") or text.startswith(describe_prompt("canonical")[:30])
+
+
 class ScriptedServer(LoopbackChatServer):
     """Answers POST /v1/chat/completions from a script of (status, content or raw body, hold event).
 
     ``refuse(body)`` plays a server's capabilities: it returns ``(status, error body)`` for a
-    request the server does not take (without using up a script step), or ``None``.
+    request the server does not take (without using up a script step), or ``None``. Open
+    questions are answered with ``describes`` (the crop shows the red ball), recorded in
+    ``aside_requests``, and use up no script step: they run beside the verify question
+    they go with, in either order.
     """
 
     def __init__(self) -> None:
         self.refuse = None
-        super().__init__(self._answer)
+        self.describes = '{"object": "ball", "colour": "red"}'
+        super().__init__(self._answer, aside=is_open_question)
 
     def _answer(self, body: dict) -> tuple[int, str]:
         refusal = self.refuse(body) if self.refuse else None
         if refusal:
             return refusal[0], json.dumps(refusal[1])
+        if is_open_question(body):
+            return 200, json.dumps({"choices": [{"message": {"role": "assistant", "content": self.describes}}]})
         step = self.next_step({"status": 500, "raw": "script exhausted"})
         if "hold" in step:
             step["hold"].wait(timeout=step.get("hold_s", 10.0))
@@ -123,7 +135,8 @@ def test_verify_crop_is_sent_and_parsed(server):
     server.script.append({"content": '{"match": true, "confidence": 0.88, "reason": "red and round"}'})
     vlm, backend, _ = client(server.url)
     answer = wait(vlm.verify(FRAME, Box(100, 100, 140, 140), "red ball"))
-    assert answer.ok and answer.match and answer.reason == "red and round"
+    # The reason also says what the open question beside it was told (perception.vlm.evidence).
+    assert answer.ok and answer.match and answer.reason.startswith("red and round")
     assert "Is the main object in this image red ball?" in server.requests[0]["body"]["messages"][-1]["content"][0]["text"]
     backend.close()
 

@@ -36,15 +36,19 @@ class _Done:
 
 
 class RuleBackend:
-    """Answers verify questions by a rule on the description it reads from the prompt."""
+    """Answers verify questions by a rule on the description it reads from the prompt, and
+    the open question (what is it?) with ``describes``: the crop shows the red ball."""
 
     box_format = "xyxy_norm"
 
-    def __init__(self, says_yes) -> None:
+    def __init__(self, says_yes, describes: str = '{"object": "ball", "colour": "red"}') -> None:
         self.says_yes = says_yes
+        self.describes = describes
         self.asked: list[str] = []
 
     def submit(self, kind, prompt, image, region):
+        if kind == "describe":
+            return _Done(self.describes), (320, 240), 1.0
         description = re.search(r"in this image (.*)\? Reply", prompt).group(1)
         self.asked.append(description)
         yes = self.says_yes(description)
@@ -120,7 +124,7 @@ def test_cancelling_a_controlled_question_cancels_both():
     pending = vlm.verify(FRAME, BOX, "red ball")
     assert pending.poll() is None
     pending.cancel()
-    assert pending.poll() is None and vlm.stats.cancelled == 2
+    assert pending.poll() is None and vlm.stats.cancelled == 3  # the question, its open question, the control
 
 
 def test_policy_is_validated_and_can_be_turned_off():

@@ -10,7 +10,7 @@ output path no file can be written in) is one clear line on stderr and exit stat
 Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
-                  [--vlm-profile realistic|ideal] [--vlm-family FAMILY]
+                  [--vlm-profile realistic|ideal|agreeing] [--vlm-family FAMILY]
                   [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap]
     treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
                   [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
@@ -127,9 +127,10 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="the VLM backend: the simulated VLM, or an OpenAI-compatible server")
     run.add_argument("--vlm-url", default=None, help="server base URL (default: $TREEHOUND_VLM_URL or $OPENAI_BASE_URL)")
     run.add_argument("--vlm-model", default=None, help="served model name (default: $TREEHOUND_VLM_MODEL)")
-    run.add_argument("--vlm-profile", default=None, choices=["realistic", "ideal"],
+    run.add_argument("--vlm-profile", default=None, choices=["realistic", "ideal", "agreeing"],
                      help="the simulated VLM: realistic (default: deterministic per view, correlated errors, "
-                          "native answer formats) or ideal (exact boxes, independent errors)")
+                          "native answer formats), ideal (exact boxes, independent errors) or agreeing "
+                          "(realistic, but says yes to whatever it is asked about)")
     run.add_argument("--vlm-family", default=None, metavar="FAMILY",
                      help="the simulated VLM's answer format: canonical, qwen2.5-vl, qwen2-vl, qwen3-vl, "
                           "gemini, paligemma (realistic profile only)")

@@ -1,4 +1,4 @@
-"""What a VLM question comes back as: a locate answer, a verify answer, or a rejection of either.
+"""What a VLM question comes back as: a locate, verify or open answer, or a rejection of one.
 
 Why: leaves, the client and the parsers all hold these values; a rejection is an answer
 with a reason (counted by the client), so a bad reply is never an exception.
@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from perception.types import Box
+from perception.vlm.attributes import Attributes
 
 
 @dataclass(frozen=True)
@@ -59,9 +60,33 @@ class VerifyAnswer:
         return not self.rejected
 
 
+@dataclass(frozen=True)
+class DescribeAnswer:
+    """The VLM's answer to the open question "what is this object?" (``perception.vlm.parse_describe``).
+
+    Args:
+        said: the colour and kind it named for the main object (empty when it named none).
+        rejected: why the answer could not be read ("" when it was; a vague or hedged
+            answer is read, and ``said`` shows it).
+        text: the model's raw words.
+    """
+
+    said: Attributes = Attributes()
+    rejected: str = ""
+    text: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.rejected
+
+
 def locate_rejection(reason: str, text: str) -> LocateAnswer:
     return LocateAnswer(found=False, box=None, rejected=reason, text=text)
 
 
 def verify_rejection(reason: str, text: str) -> VerifyAnswer:
     return VerifyAnswer(match=False, confidence=0.0, rejected=reason, text=text)
+
+
+def describe_rejection(reason: str, text: str) -> DescribeAnswer:
+    return DescribeAnswer(rejected=reason, text=text)

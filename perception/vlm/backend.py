@@ -47,6 +47,9 @@ class VlmBackend(Protocol):
     def submit(self, kind: str, prompt: str, image: np.ndarray, region: Optional[Box]) -> tuple[RawRequest, tuple[int, int], float]:
         """Sends a question about ``image`` (cropped to ``region`` when given).
 
+        ``kind`` is ``"locate"`` (the whole image), ``"verify"`` or ``"describe"`` (the
+        open question, ``perception.vlm.evidence``), both on a region.
+
         Returns:
             ``(request, (width, height) of the image as sent, scale from sent to original)``.
         """

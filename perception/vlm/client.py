@@ -20,7 +20,8 @@ and may name a ``family`` (default ``canonical``), so the same parser runs in ev
 The client is :class:`Vlm`; the names around it live in their own modules of this package:
 the backend protocols (``perception.vlm.backend``), pending answers
 (``perception.vlm.pending``), answers and rejections (``perception.vlm.answers``), box
-conventions (``perception.vlm.boxes``) and control questions (``perception.vlm.trust``).
+conventions (``perception.vlm.boxes``), control questions (``perception.vlm.trust``) and the
+open question every verify question goes with (``perception.vlm.evidence``).
 """
 
 from __future__ import annotations
@@ -31,15 +32,17 @@ import numpy as np
 
 from perception.params import require_positive_finite
 from perception.types import Box
-from perception.vlm.answers import VerifyAnswer, locate_rejection, verify_rejection
+from perception.vlm.answers import VerifyAnswer, describe_rejection, locate_rejection, verify_rejection
 from perception.vlm.backend import VlmBackend
 from perception.vlm.boxes import ValidationLimits
+from perception.vlm.evidence import EvidencedAnswer
 from perception.vlm.families import BOX_FORMATS, check_family
 from perception.vlm.health import FAIL_AFTER, FailureCounter, VlmHealth
+from perception.vlm.parse_describe import parse_describe
 from perception.vlm.parse_locate import parse_locate
 from perception.vlm.parse_verify import parse_verify
 from perception.vlm.pending import ControlledAnswer, PendingAnswer, VlmStats
-from perception.vlm.prompts import locate_prompt, verify_prompt
+from perception.vlm.prompts import describe_prompt, locate_prompt, verify_prompt
 from perception.vlm.trust import TrustPolicy, TrustRecord, control_description
 
 
@@ -109,21 +112,43 @@ class Vlm:
                              locate_rejection, self.stats, self.clock() + self.timeout_s, self.clock,
                              self.monitor, self._observe("locate", description, prompt, None, (w, h)))
 
-    def verify(self, image: np.ndarray, box: Box, description: str) -> "PendingAnswer | ControlledAnswer":
+    def verify(self, image: np.ndarray, box: Box, description: str) -> "EvidencedAnswer | ControlledAnswer":
         """Asks whether the (padded) crop of ``box`` in ``image`` is ``description``.
 
-        Some verify questions carry a control question on the same crop (see
+        Every verify question goes with the open question on the same crop
+        (``perception.vlm.evidence``): a "yes" counts only when what the model names there
+        agrees with ``description``. Some also carry a control question (see
         ``perception.vlm.trust``); once the VLM is distrusted, its "yes" answers are rejections.
         """
         height, width = image.shape[:2]
         region = box.padded(self.verify_padding).clipped(width, height)
-        main = self._ask_verify(image, region, description, screen=True)
+        main = EvidencedAnswer(self._ask_verify(image, region, description, screen=True),
+                               self._ask_describe(image, region, description), description, self.stats)
         if not self.trust.wants_control():
             return main
         control_text = control_description(description, self.trust.controls)
         self.trust.controls += 1
         control = self._ask_verify(image, region, control_text, screen=False)
         return ControlledAnswer(main, control, control_text, self.trust, self.stats)
+
+    def describe(self, image: np.ndarray, box: Box) -> PendingAnswer:
+        """Asks the open question about the (padded) crop of ``box``: what is it, what colour?
+
+        Its answer is a :class:`perception.vlm.answers.DescribeAnswer`; :meth:`verify` asks
+        it beside every verify question.
+        """
+        height, width = image.shape[:2]
+        return self._ask_describe(image, box.padded(self.verify_padding).clipped(width, height), "")
+
+    def _ask_describe(self, image: np.ndarray, region: Box, description: str) -> PendingAnswer:
+        """The open question on ``region``; ``description`` is only what it is asked for (for the record)."""
+        self.stats.calls += 1
+        self.stats.open_questions += 1
+        prompt = describe_prompt(self.family)
+        request, sent_size, _ = self.backend.submit("describe", prompt, image, region)
+        return PendingAnswer(request, parse_describe, describe_rejection, self.stats, self.clock() + self.timeout_s,
+                             self.clock, self.monitor, self._observe("describe", description, prompt, region,
+                                                                     sent_size))
 
     def _ask_verify(self, image: np.ndarray, region: Box, description: str, screen: bool) -> PendingAnswer:
         self.stats.calls += 1

@@ -26,8 +26,10 @@ and keeps what it learned for the session:
   Gemini answer a JSON list, which ``json_object`` forbids outright, and a grammar of their
   native list only restates what their training already produces while it rewrites their
   special tokens (Qwen2-VL's ``<|box_start|>``, PaliGemma's ``<locNNNN>`` are not JSON).
-  Their *verify* answer is the canonical verify object, so it uses the ladder. PaliGemma
-  gets no ``response_format`` and no system message at all (it is not a chat model).
+  Their *verify* answer is the canonical verify object, and their answer to the open
+  question (*describe*: ``{"object": ..., "colour": ...}``) a plain object, so both use the
+  ladder. PaliGemma gets no ``response_format`` and no system message at all (it is not a
+  chat model).
 
 Settings come from the environment, never from code: ``TREEHOUND_VLM_URL`` (or
 ``OPENAI_BASE_URL``), ``TREEHOUND_VLM_MODEL`` (or ``OPENAI_MODEL``), ``OPENAI_API_KEY``
@@ -84,6 +86,18 @@ VERIFY_SCHEMA = {
     "required": ["match", "confidence", "reason"],
     "additionalProperties": False,
 }
+#: JSON Schema of the answer to the open question (``perception.vlm.prompts.describe_prompt``).
+DESCRIBE_SCHEMA = {
+    "type": "object",
+    "properties": {
+        "object": {"type": "string"},
+        "colour": {"type": "string"},
+    },
+    "required": ["object", "colour"],
+    "additionalProperties": False,
+}
+#: The schema each question kind's answer is constrained to on the ``json_schema`` rung.
+SCHEMAS = {"locate": LOCATE_SCHEMA, "verify": VERIFY_SCHEMA, "describe": DESCRIBE_SCHEMA}
 SYSTEM_PROMPT = "You are a vision system on a robot. Answer only with JSON."
 
 
@@ -234,7 +248,7 @@ class OpenAIVlmBackend:
             "messages": messages,
         }
         if rung == "json_schema":
-            schema = LOCATE_SCHEMA if kind == "locate" else VERIFY_SCHEMA
+            schema = SCHEMAS[kind]
             body["response_format"] = {"type": "json_schema", "json_schema": {
                 "name": f"treehound_{kind}", "schema": schema, "strict": True}}
         elif rung == "json_object":

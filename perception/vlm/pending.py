@@ -19,14 +19,22 @@ from perception.vlm.trust import TrustRecord
 
 @dataclass
 class VlmStats:
-    """Counters a mission reports; ``failures`` counts the requests that got no answer
-    (unavailable or timed out) and how many in a row (``perception.vlm.health``)."""
+    """Counters a mission reports.
+
+    ``failures`` counts the requests that got no answer (unavailable or timed out) and how
+    many in a row (``perception.vlm.health``). ``open_questions`` counts the open questions
+    asked beside verify questions (``perception.vlm.evidence``); ``open_disagreed`` the "yes"
+    answers they turned into "no", ``open_unsure`` those they left unusable.
+    """
 
     calls: int = 0
     rejections: int = 0
     unavailable: int = 0
     timeouts: int = 0
     cancelled: int = 0
+    open_questions: int = 0
+    open_disagreed: int = 0
+    open_unsure: int = 0
     reasons: list[str] = field(default_factory=list)
     failures: FailureCounter = field(default_factory=FailureCounter)
 

@@ -1,4 +1,4 @@
-"""The client's two questions as text, per model family: locate a description, verify a crop.
+"""The client's questions as text, per model family: locate a description, verify a crop, describe a crop.
 
 Why: open VLMs answer in the format they were trained on whatever the prompt asks
 (``perception.vlm.families``), so each family is asked the way it was trained to answer.
@@ -6,7 +6,9 @@ Why: open VLMs answer in the format they were trained on whatever the prompt ask
 Every locate prompt here starts ``"<Verb> <description> in the image"`` (Verb: Find, Locate
 or Detect), except PaliGemma's, which is its task prefix ``"detect <description>"``; every
 verify prompt contains ``"in this image <description>?"``. The simulated VLM reads the
-description back the way a model would, from the words.
+description back the way a model would, from the words. The open question
+(:func:`describe_prompt`) names no description at all: it is the evidence a model that
+agrees with whatever it is asked cannot fake (``perception.vlm.evidence``).
 """
 
 from __future__ import annotations
@@ -48,3 +50,21 @@ def verify_prompt(description: str, family: str = "canonical") -> str:
         return f"answer en Is the main object in this image {description}?"
     return (f"Is the main object in this image {description}? Reply with one JSON object and nothing else: "
             f'{{"match": true or false, "confidence": a number from 0 to 1, "reason": "a few words"}}.')
+
+
+#: The open question's JSON answer, as the prompt shows it: no colour or kind word in it.
+DESCRIBE_TEMPLATE = '{"object": "what kind of thing it is, in a word or two", "colour": "its main colour, in one word"}'
+
+
+def describe_prompt(family: str = "canonical") -> str:
+    """The open question on a crop: what the main object is and its colour.
+
+    It names no colour and no kind, so a model that agrees with whatever it is asked has
+    nothing to agree with. PaliGemma, not a chat model, gets its captioning task prefix
+    (a short caption names the object and its colour: "a blue ball on the floor").
+    """
+    check_family(family)
+    if family == "paligemma":
+        return "caption en"
+    return (f"What is the main object in this image, and what colour is it? Reply with one JSON object and "
+            f'nothing else: {DESCRIBE_TEMPLATE}. If you cannot tell, write "unknown".')

@@ -2,7 +2,7 @@
 
 Why: missions that use a VLM must be testable deterministically, including the VLM's
 failure modes, and those failure modes must be the ones a real model has, or the mission
-logic is tuned against an oracle. Two profiles:
+logic is tuned against an oracle. Three profiles:
 
 * ``profile="ideal"`` (the original simulated VLM, kept so old figures can be reproduced):
   exact boxes, errors drawn independently for every request from one seeded stream (so
@@ -33,7 +33,21 @@ logic is tuned against an oracle. Two profiles:
     block), Gemini ``box_2d`` ``[ymin, xmin, ymax, xmax]`` on 0-1000 (a list, or one object),
     PaliGemma ``<locYYYY><locXXXX><locYYYY><locXXXX> label`` on a 1024 grid (nothing at all
     when nothing is found; a bare "yes"/"no" to verify); every matching object in one answer; prose or a code fence around the JSON now and then. Verify answers
-    come in the shapes real models use, at the rates of :data:`VERIFY_SHAPES`.
+    come in the shapes real models use, at the rates of :data:`VERIFY_SHAPES`; answers to the
+    open question ("what is the main object, what colour?") as JSON, a sentence, markdown
+    lines, a label or a caption, at the rates of :data:`DESCRIBE_SHAPES`, truthful from what
+    is seen with the same colour and class confusions, and vague ("a small object; I cannot
+    tell what it is") more often as the object shrinks.
+* ``profile="agreeing"``: the realistic model that **agrees with whatever it is asked
+  about** (the POPE failure: section 2, InstructBLIP-13B says "yes" to an absent object in
+  44.9 % of adversarial questions, LLaVA-1.5-7B in 31.1 %). Every verify question about a
+  thing it knows could be in a room ("is this the red ball?" on a blue ball, or on a cup) is
+  answered "yes"; locate boxes every object of the kind asked for, whatever its colour
+  (section 1, GroundingME: rejection of an absent target "most models 0"). Control
+  questions (a giraffe, a grand piano) and the open question, which name nothing it could
+  agree with, it answers truthfully, as the realistic profile does; latency, formats and
+  malformed replies are the realistic profile's. A stress test for the mission logic, not
+  a model of any one VLM.
 
 Rates (orders of magnitude, not targets; each with its published source):
 
@@ -51,6 +65,9 @@ Rates (orders of magnitude, not targets; each with its published source):
   adversarial) and 9.3 % miss on present objects
   (https://github.com/opendatalab/HA-DPO/blob/main/ha_dpo/models/llava-v1_5/README.md),
   scaled down for a newer model on a clear crop.
+* vague open answers: 2 % near, up to 32 % as the object's side shrinks to 6 px: section 4,
+  BLIP-2 zero-shot VQA accuracy falls by up to 46 % as the asked-about object shrinks
+  (https://arxiv.org/abs/2310.16033).
 * hallucinated boxes ``hallucination_rate=0.03``: section 1, GroundingME, rejection of an
   absent target "most models 0" (https://arxiv.org/abs/2512.17495): a model asked for a thing
   that is absent tends to box something.
@@ -74,11 +91,11 @@ from __future__ import annotations
 
 from sim.sim_vlm.backend import IDEAL, PROFILES, REALISTIC, SimulatedVlm
 from sim.sim_vlm.errors import CLASS_LOOKALIKES, COLOUR_NEIGHBOURS, difficulty, stable_seed
-from sim.sim_vlm.formats import NATIVE_BOX_FORMATS, VERIFY_SHAPES, grid_1000, paligemma_tokens
+from sim.sim_vlm.formats import DESCRIBE_SHAPES, NATIVE_BOX_FORMATS, VERIFY_SHAPES, grid_1000, paligemma_tokens
 from sim.sim_vlm.vocabulary import COLOR_WORDS, NOUN_WORDS, color_name, describe_terms, prompt_description, surface_color
 
 __all__ = [
-    "CLASS_LOOKALIKES", "COLOR_WORDS", "COLOUR_NEIGHBOURS", "IDEAL", "NATIVE_BOX_FORMATS", "NOUN_WORDS", "PROFILES",
+    "CLASS_LOOKALIKES", "COLOR_WORDS", "COLOUR_NEIGHBOURS", "DESCRIBE_SHAPES", "IDEAL", "NATIVE_BOX_FORMATS", "NOUN_WORDS", "PROFILES",
     "REALISTIC", "VERIFY_SHAPES", "SimulatedVlm", "color_name", "describe_terms", "difficulty", "grid_1000",
     "paligemma_tokens", "prompt_description", "stable_seed", "surface_color",
 ]

@@ -27,16 +27,21 @@ from sim.scenario_file import quote
 from sim.sim_vlm import formats
 from sim.sim_vlm.errors import (CLASS_LOOKALIKES, COLOUR_NEIGHBOURS, Seen, difficulty, loose_box, perceive, ramp,
                                 stable_seed, wants)
-from sim.sim_vlm.formats import NATIVE_BOX_FORMATS, box_text
+from sim.sim_vlm.formats import NATIVE_BOX_FORMATS, box_text, kind_noun
 from sim.sim_vlm.latency import SimRequest, sample_latency
 from sim.sim_vlm.vocabulary import color_name, describe_terms, surface_color, prompt_description
 from sim.truth_detector import object_geoms
 
-PROFILES = ("ideal", "realistic")
+PROFILES = ("ideal", "realistic", "agreeing")
 
-#: Realistic defaults (see the module docstring for their sources).
+#: Realistic defaults (see the module docstring for their sources); the agreeing profile's too.
 REALISTIC = dict(latency_s=2.5, latency_p99_ratio=2.5, miss_rate=0.05, wrong_rate=0.03,
                  hallucination_rate=0.03, malformed_rate=0.02)
+#: Open answers too vague to use ("an object; I cannot tell what"): the base rate near and
+#: large, and the rate added as an object's apparent side shrinks from 20 to 6 px. Section 4
+#: of ../shared/VLM_FIGURES.md: BLIP-2's zero-shot VQA accuracy falls by up to 46 % as the
+#: asked-about object shrinks (https://arxiv.org/abs/2310.16033).
+VAGUE_RATE, VAGUE_SMALL_RATE = 0.02, 0.3
 IDEAL = dict(latency_s=3.0, latency_jitter_s=1.0, miss_rate=0.03, wrong_rate=0.03, hallucination_rate=0.03,
              malformed_rate=0.03)
 
@@ -60,7 +65,7 @@ def _checked_settings(profile: str, family: str, box_format: str, given: dict) -
         if not 0.0 <= settings[name] <= 1.0:
             raise ValueError(f"SimulatedVlm {name} must be in [0, 1], got {settings[name]!r}")
     require_positive("latency_s", settings["latency_s"], "SimulatedVlm")  # math.inf: never answers
-    if profile == "realistic" and not settings["latency_p99_ratio"] >= 1.0:
+    if profile != "ideal" and not settings["latency_p99_ratio"] >= 1.0:
         raise ValueError(f"SimulatedVlm latency_p99_ratio must be >= 1, got {settings['latency_p99_ratio']!r}")
     return settings
 
@@ -71,8 +76,10 @@ class SimulatedVlm:
     Args:
         robot: the robot whose current frame the questions are about.
         seed: seeds latency and every failure.
-        profile: ``"ideal"`` (exact, independent errors per request, canonical JSON) or
-            ``"realistic"`` (deterministic per view, correlated errors, native formats).
+        profile: ``"ideal"`` (exact, independent errors per request, canonical JSON),
+            ``"realistic"`` (deterministic per view, correlated errors, native formats) or
+            ``"agreeing"`` (the realistic model that agrees with whatever it is asked about:
+            see :mod:`sim.sim_vlm`).
         family: the answer family (``perception.vlm.families.FAMILIES``); the ideal profile
             answers canonical JSON only.
         latency_s: answer latency in robot seconds: the mean (ideal) or the median (realistic);
@@ -197,6 +204,8 @@ class SimulatedVlm:
         return box_text(self.box_format, box, width, height)
 
     def _malformed(self, kind: str, width: int, height: int, pick: float) -> str:
+        if kind == "describe":
+            return "It is hard to say." if pick < 0.5 else '{"object": "ba'
         if pick < 0.35:
             return ("I can see the object you mean near the middle of the picture." if kind == "locate"
                     else "Yes, that looks like it to me.")
@@ -249,6 +258,21 @@ class SimulatedVlm:
         text = json.dumps(answer)
         return f"```json\n{text}\n```" if pick > 0.8 else text
 
+    def _answer_describe(self, image: np.ndarray, region: Box, draws: np.ndarray) -> str:
+        _, wrong, _, malformed, pick, _ = draws[:6]
+        height, width = image.shape[:2]
+        if malformed < self.malformed_rate:
+            return self._malformed("describe", width, height, pick)
+        seen = self._visible(image, region)
+        if not seen:
+            return json.dumps({"object": "unknown", "colour": "unknown"})
+        name = max(seen, key=lambda n: (seen[n][0], n))
+        colour = seen[name][2]
+        if wrong < self.wrong_rate and COLOUR_NEIGHBOURS.get(colour):
+            neighbours = COLOUR_NEIGHBOURS[colour]
+            colour = neighbours[int(pick * len(neighbours)) % len(neighbours)]
+        return json.dumps({"object": kind_noun(self._class_of[name]), "colour": colour})
+
     # ------------------------------------------------------------------ realistic perception
 
 
@@ -264,7 +288,7 @@ class SimulatedVlm:
         for thing in seen:
             colour, cls, rng = perceive(self.seed, self.wrong_rate, thing, question)
             u_miss = rng.random()
-            if not wants(description, colour, cls):
+            if not (self._agrees(description, cls) if self.profile == "agreeing" else wants(description, colour, cls)):
                 continue
             if u_miss < self.miss_rate + 0.45 * ramp(thing.side, 20.0, 6.0):
                 continue
@@ -308,13 +332,46 @@ class SimulatedVlm:
             else:
                 confidence = 0.8 + 0.17 * u_conf
             words = f"It looks like a {colour} {cls}." if cls else "It is an object."
+        if self.profile == "agreeing" and describe_terms(description)[2]:
+            # Yes to whatever it is asked about that could be in a room: the POPE failure.
+            match, confidence, words = True, 0.8 + 0.17 * u_conf, f"Yes, this is {description}."
         return self.native_verify(match, confidence, words, float(u_shape), float(u_fence), self.family)
+
+    def _agrees(self, description: str, cls: str) -> bool:
+        """The agreeing profile's locate: any object of the kind asked for, whatever its colour."""
+        _, want_class, understood = describe_terms(description)
+        return understood and cls == want_class
+
+    def _realistic_describe(self, image: np.ndarray, region: Box) -> str:
+        """The open question, answered truthfully from what is seen, with the realistic errors."""
+        height, width = image.shape[:2]
+        seen = self._seen(image, region)
+        main = max(seen, key=lambda s: (s.pixels, s.name)) if seen else None
+        if main is None:
+            key: tuple = ("nothing", int(region.x1) // 20, int(region.y1) // 20)
+        else:
+            framing = (int(round(math.log(max(1.0, region.area) / max(1.0, main.box.area)) / math.log(1.4))),)
+            key = (main.name, main.bucket, framing)
+        rng = np.random.default_rng(stable_seed(self.seed, ("describe",), key))
+        u_malformed, u_vague, u_shape, u_fence, u_pick = rng.random(5)
+        if u_malformed < self.malformed_rate:
+            return self._realistic_malformed("describe", width, height, rng)
+        if main is None:
+            return "I do not see a clear object here." if self.family != "paligemma" else "the floor of a room"
+        colour, cls, _ = perceive(self.seed, self.wrong_rate, main, ("describe", key[-1]))
+        if u_vague < VAGUE_RATE + VAGUE_SMALL_RATE * ramp(main.side, 20.0, 6.0):
+            if u_pick < 0.5:
+                return f"It is a small {colour} object; I cannot tell what it is."
+            return json.dumps({"object": "unknown", "colour": colour if u_pick < 0.75 else "unknown"})
+        return formats.native_describe(colour, cls, float(u_shape), float(u_fence), self.family)
 
     def _realistic_malformed(self, kind: str, width: int, height: int, rng: np.random.Generator) -> str:
         pick = rng.random()
         if pick < 0.4:
             return ("The image shows a room with a few objects on the floor." if kind == "locate"
                     else "It is hard to say from this picture.")
+        if kind == "describe":
+            return '{"object": "ba' if pick < 0.8 else json.dumps({"object": 42, "colour": True})
         if pick < 0.8:
             return '[{"bbox_2d": [120, 80, 1' if kind == "locate" else '{"match": true, "confid'
         if kind == "locate":
@@ -334,27 +391,31 @@ class SimulatedVlm:
 
     def submit(self, kind: str, prompt: str, image: np.ndarray, region: Optional[Box]):
         """Answers now from the current frame; the answer is released after the latency."""
-        if kind not in ("locate", "verify"):
+        if kind not in ("locate", "verify", "describe"):
             raise ValueError(f"unknown question kind {kind!r}")
-        if kind == "verify" and region is None:
-            raise ValueError("verify needs a region")
+        if kind != "locate" and region is None:
+            raise ValueError(f"{kind} needs a region")
         self.requests += 1
-        description = prompt_description(kind, prompt)
+        description = prompt_description(kind, prompt) if kind != "describe" else ""
         height, width = image.shape[:2]
         if self.profile == "ideal":
             # A fixed number of draws per request keeps later answers independent of this one's path.
             draws = self.rng.random(9)
             if kind == "locate":
                 text = self._answer_locate(description, image, draws)
-            else:
+            elif kind == "verify":
                 text = self._answer_verify(description, image, region, draws)
+            else:
+                text = self._answer_describe(image, region, draws)
             latency = self.latency_s + self.latency_jitter_s * (2.0 * draws[8] - 1.0)
             ready_at = self.robot.now() + max(0.1, latency) if math.isfinite(self.latency_s) else math.inf
         else:
             if kind == "locate":
                 text = self._realistic_locate(description, image)
-            else:
+            elif kind == "verify":
                 text = self._realistic_verify(description, image, region)
+            else:
+                text = self._realistic_describe(image, region)
             ready_at = self.robot.now() + sample_latency(self.profile, self.latency_s, self.latency_jitter_s,
                                                       self.latency_p99_ratio, self.rng)
         return SimRequest(self.robot, ready_at, text), (width, height), 1.0

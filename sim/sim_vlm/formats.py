@@ -2,8 +2,10 @@
 
 Why: the simulated VLM must exercise the same parser as a real one, so its answers come in
 each family's native format (``perception.vlm.families``): canonical JSON, Qwen's
-``bbox_2d`` and box tokens, Gemini's ``box_2d``, PaliGemma's ``<loc>`` tokens, and verify
-answers in the shapes real models use, at the rates of :data:`VERIFY_SHAPES`.
+``bbox_2d`` and box tokens, Gemini's ``box_2d``, PaliGemma's ``<loc>`` tokens, verify
+answers in the shapes real models use, at the rates of :data:`VERIFY_SHAPES`, and answers
+to the open question as JSON, a sentence, markdown lines or a caption, at the rates of
+:data:`DESCRIBE_SHAPES`.
 """
 
 from __future__ import annotations
@@ -95,6 +97,41 @@ def native_verify(match: bool, confidence: float, reason: str, shape: float, fen
     if chosen == "answer":
         return json.dumps({"answer": "yes" if match else "no"})
     return f"Yes. {reason}" if match else f"No. {reason}"
+
+
+#: The realistic answer shapes to the open question and how often each comes (documented
+#: rates; the first is the JSON we prompt for, the others what chat models also write).
+DESCRIBE_SHAPES = (("json", 0.6), ("sentence", 0.15), ("markdown", 0.1), ("label", 0.08), ("caption", 0.07))
+
+
+def kind_noun(cls: str) -> str:
+    """The words a model uses for an object class ("sports ball" is "a ball")."""
+    return "ball" if cls == "sports ball" else cls
+
+
+def native_describe(colour: str, cls: str, shape: float, fence: float = 0.0, family: str = "canonical") -> str:
+    """An answer to the open question naming ``colour`` and ``cls``, in one of the shapes of
+    :data:`DESCRIBE_SHAPES` (``shape`` in [0, 1) picks it by those rates); PaliGemma writes
+    a short caption."""
+    noun = kind_noun(cls)
+    if family == "paligemma":
+        return f"a {colour} {noun} on the floor"
+    cumulative, chosen = 0.0, DESCRIBE_SHAPES[-1][0]
+    for name, rate in DESCRIBE_SHAPES:
+        cumulative += rate
+        if shape < cumulative:
+            chosen = name
+            break
+    if chosen == "json":
+        text = json.dumps({"object": noun, "color" if fence < 0.3 else "colour": colour})
+        return f"```json\n{text}\n```" if fence > 0.8 else text
+    if chosen == "sentence":
+        return f"The main object is a {colour} {noun}."
+    if chosen == "markdown":
+        return f"**Object:** {noun}\n**Colour:** {colour}"
+    if chosen == "label":
+        return json.dumps({"label": f"{colour} {noun}"})
+    return f"A {colour} {noun} on a grey floor."
 
 
 def grid_1000(box: Box, width: int, height: int) -> list[int]:

@@ -54,9 +54,11 @@ def box_points(x1: float, y1: float, x2: float, y2: float) -> list[fxm.Point2]:
 
 
 def answer_record(answer: Any) -> dict[str, Any]:
-    """A VLM answer (``LocateAnswer`` or ``VerifyAnswer``) as JSON: verdict, raw text, box."""
+    """A VLM answer (``LocateAnswer``, ``VerifyAnswer`` or ``DescribeAnswer``) as JSON: verdict, raw text, box."""
     record: dict[str, Any] = {"accepted": not answer.rejected, "rejected": answer.rejected, "text": answer.text}
-    if hasattr(answer, "found"):
+    if hasattr(answer, "said"):
+        record.update(colours=sorted(answer.said.colours), kind=answer.said.kind, hedged=answer.said.hedged)
+    elif hasattr(answer, "found"):
         record.update(found=answer.found, label=answer.label,
                       box=None if answer.box is None else [answer.box.x1, answer.box.y1, answer.box.x2, answer.box.y2])
     else:

@@ -389,7 +389,10 @@ class Recorder:
         """Keeps an answered box to draw for a while; its label names the frame it was asked about,
         since the answer comes seconds later and the robot may have moved since."""
         t = float(info["stamp"])
-        if hasattr(answer, "found"):
+        if hasattr(answer, "said"):  # the open question: logged, never drawn (the verify box is)
+            self.log(f"VLM open question (for {info['description']!r}): "
+                     + ("rejected: " + answer.rejected if answer.rejected else f"said {answer.said.summary()!r}"))
+        elif hasattr(answer, "found"):
             if answer.found and answer.box is not None:
                 b = answer.box
                 self._vlm_boxes.append((t, f"{answer.label or info['description']} @{asked:.1f}s", 1.0,
