@@ -4,7 +4,10 @@ Why: YOLO says "a sports ball"; the user asked for "the red ball". The VLM is sl
 always right, and consistently so about one view, so each answer becomes one opinion in the
 mission's :class:`perception.vlm.opinions.OpinionLedger`, filed with the viewpoint it came from;
 a decision needs agreeing opinions from distinct viewpoints. What an answer counts as (yes,
-no, unusable) is ``perception.verdict``'s typed judgement.
+no, unusable) is ``perception.verdict``'s typed judgement, of the answer as the client hands
+it back: a "yes" already weighed against the open question asked beside it
+(``perception.vlm.evidence``: what the model names on the crop must agree with the query),
+so no yes/no alone ever becomes an opinion for the target.
 
 The leaf asks without blocking (submit, RUNNING, poll; cancelled in ``terminate()``). An
 unusable answer (unparseable, low confidence, timed out) is asked again on a differently

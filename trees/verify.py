@@ -14,6 +14,11 @@ kept in one :class:`behaviours.verify.OpinionLedger` that a mission's verify lea
 * when the close-up opinion leaves it undecided (one "yes", one "no"), the robot backs off
   for a third viewpoint (``check_candidate``'s step-back branch, which runs before the servo
   so that the approach does not fight it), then drives in again.
+
+Every opinion, on the way in and close up, is a verify answer weighed against the open
+question asked beside it (``perception.vlm.evidence``): a "yes" whose open answer names
+another colour or kind is a "no", so each "yes" that counts carries evidence a yes/no alone
+cannot give.
 """
 
 from __future__ import annotations
