@@ -15,8 +15,9 @@ import pytest
 
 import sim  # noqa: F401  (headless GL)
 from perception.types import Box
-from perception.vlm.answers import DescribeAnswer, VerifyAnswer
-from perception.vlm.attributes import COLOUR_WORDS, kind_table, read_query, tokens
+from perception.vlm.answers import VerifyAnswer
+from perception.vlm.attributes import COLOURS, tokens
+from perception.vocabulary import KIND_PHRASES
 from perception.vlm.client import Vlm
 from perception.vlm.evidence import Agreement, EvidencedAnswer, agreement, weigh
 from perception.vlm.families import FAMILIES
@@ -91,10 +92,10 @@ def test_agreement_rules(query, text, expected):
 
 
 def test_the_open_question_names_no_colour_and_no_kind_in_any_family():
-    kinds = {word for phrase in kind_table() for word in phrase}
+    kinds = {word for phrase in KIND_PHRASES for word in phrase}
     for family in FAMILIES:
         words = set(tokens(describe_prompt(family)))
-        assert not words & set(COLOUR_WORDS), family
+        assert not words & set(COLOURS), family
         assert not words & kinds, family
 
 

@@ -238,8 +238,8 @@ def test_the_threshold_is_a_count():
             max_consecutive_errors=0)
 
 
-def test_verify_and_its_control_question_count_as_two_requests():
-    server = Scripted((500, "down"), (500, "down"))
+def test_verify_its_open_question_and_its_control_question_count_as_three_requests():
+    server = Scripted((500, "down"), (500, "down"), (500, "down"))
     backend = OpenAIVlmBackend(OpenAIVlmSettings(base_url=server.url, model="gpt-4o", timeout_s=5.0, retries=0))
     vlm = Vlm(backend, lambda: 0.0)  # the first verify question carries a control question
     try:
@@ -247,7 +247,7 @@ def test_verify_and_its_control_question_count_as_two_requests():
         deadline = time.monotonic() + 10.0
         while pending.poll() is None and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert vlm.trust.controls == 1 and vlm.health.errors == 2 and vlm.health.consecutive == 2
+        assert vlm.trust.controls == 1 and vlm.health.errors == 3 and vlm.health.consecutive == 3
     finally:
         backend.close()
         server.close()

@@ -14,7 +14,7 @@ import re
 from typing import Any, Optional
 
 from perception.vlm.answers import DescribeAnswer, describe_rejection
-from perception.vlm.attributes import Attributes, drop_negated, hedged, read_answer, singular, tokens, COLOUR_WORDS
+from perception.vlm.attributes import COLOURS, Attributes, drop_negated, hedged, read_answer, tokens
 from perception.vlm.extract import ExtractLimits, extract
 
 #: Keys that may carry the kind (compared without case, spaces or punctuation).
@@ -77,8 +77,8 @@ def attributes_from_fields(obj: dict) -> Optional[Attributes]:
     if colour_text is not None and not _missing(colour_text):
         raw = tokens(colour_text)
         named = drop_negated(raw)
-        colours = frozenset(COLOUR_WORDS[w] for w in named if w in COLOUR_WORDS)
-        words |= {singular(w) for w in named if w}
+        colours = frozenset(COLOURS[w] for w in named if w in COLOURS)
+        words |= {w for w in named if w}
         if not colours and hedged(raw):
             return Attributes(frozenset(), said.kind, "", True, frozenset(words))
     return Attributes(frozenset(colours), said.kind, "", said.hedged, frozenset(words))

@@ -30,7 +30,7 @@ from typing import Any
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Adds ``eval`` to the CLI's subparsers."""
     ev = sub.add_parser("eval", help="run a suite of episodes (pool or Ray) and report success rates")
-    ev.add_argument("suite", help="a shipped suite (smoke, generalise, hard) or a suite .yaml file")
+    ev.add_argument("suite", help="a shipped suite (smoke, generalise, hard, agreeing) or a suite .yaml file")
     ev.add_argument("--out", default=None, metavar="DIR",
                     help="the run's folder: episodes.jsonl, report.md, PNGs (default: eval-<suite name>)")
     ev.add_argument("--workers", type=int, default=None, metavar="N",

@@ -50,7 +50,7 @@ at most 100 trees, patterns, detectors and VLM profiles; generated-world knobs w
 0 or in [256, 1048576] and not above the host's hard address-space limit; every detector,
 VLM profile and option, tree and argument one the episodes accept.
 
-The shipped suites (``smoke``, ``generalise``, ``hard``) live beside this module and are
+The shipped suites (``smoke``, ``generalise``, ``hard``, ``agreeing``) live beside this module and are
 named without a path: ``treehound eval smoke``.
 """
 
