@@ -9,8 +9,9 @@ control about a giraffe. What such a model cannot do is *name* the red ball when
 asked about it. So every verify question goes with an open question on the same crop,
 "what is the main object, what colour?", whose prompt names no colour and no kind (an
 acquiescent model has nothing to agree with), asked in a request of its own (no shared
-conversation), at the same time (it costs a request, not latency). Its answer is read
-(``perception.vlm.parse_describe``) and compared with the user's words:
+conversation), at the same time (a request more; the answer waits for the slower of the
+two). Its answer is read (``perception.vlm.parse_describe``) and compared with the user's
+words:
 
 * **agrees**: every colour the query names is named, and the kind it names (or its head
   noun) is the kind named; a "yes" then counts as a yes.
