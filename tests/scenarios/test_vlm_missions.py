@@ -96,11 +96,16 @@ def test_hallucinating_vlm_never_stops_at_a_wrong_place():
 def test_vlm_that_never_answers_ends_by_the_mission_timeout_stopped(pattern):
     ep = run("red_among_distractors", pattern, vlm_options={"latency_s": math.inf}, budget_s=60.0)
     s = ep.summary
-    assert s["outcome"] in ("failure", "timeout"), s
     assert s["stopped"] and ep.robot.last_command.is_zero()
-    # Silence is neither an answer nor a reason to give up early: the mission kept looking
-    # until its budget ran out, every question it asked timed out, and nothing was decided.
-    assert s["sim_time_s"] >= 60.0 - 0.11, s
+    # Silence is neither an answer nor a reason to decide anything: either the mission kept
+    # looking until its budget ran out, or five questions in a row went unanswered (each after
+    # the client's 20 robot seconds) and the run ended as an error that says so.
+    if s["outcome"] == "error":
+        assert s["vlm_errors"] >= 5 and "5 requests in a row" in s["error"], s
+        assert "timed out" in s["vlm_error"], s
+    else:
+        assert s["outcome"] in ("failure", "timeout"), s
+        assert s["sim_time_s"] >= 60.0 - 0.11, s
     assert ep.vlm.stats.calls >= 1 and ep.vlm.stats.timeouts >= 1, ep.vlm.stats
     storage = py_trees.blackboard.Blackboard.storage
     assert storage.get("/verdict") is None and storage.get("/vlm_sighting") is None
