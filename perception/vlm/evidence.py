@@ -33,7 +33,7 @@ from typing import Optional, Union
 
 from perception.vlm.answers import DescribeAnswer, VerifyAnswer, verify_rejection
 from perception.vlm.attributes import Attributes, read_query
-from perception.vlm.pending import PendingAnswer, VlmStats
+from perception.vlm.pending import PairedAnswer, PendingAnswer, VlmStats
 
 
 class Agreement(enum.Enum):
@@ -133,7 +133,7 @@ def weigh(answer: VerifyAnswer, described: DescribeAnswer, query: str
     return verify_rejection(f"unsure: said yes, but {named}: {evidence.reason}"[:500], answer.text), Agreement.UNSURE
 
 
-class EvidencedAnswer:
+class EvidencedAnswer(PairedAnswer):
     """A verify answer paired with the open question on the same crop.
 
     ``poll()`` is ``None`` until both answers are in (they run concurrently), then the verify
@@ -148,32 +148,16 @@ class EvidencedAnswer:
     """
 
     def __init__(self, main: PendingAnswer, described: PendingAnswer, query: str, stats: VlmStats) -> None:
-        self._main = main
-        self._described = described
+        super().__init__(main, described)
         self._query = query
         self._stats = stats
-        self.deadline = main.deadline
-        self._answer = None
-        self.cancelled = False
 
-    def poll(self):
-        """The weighed answer once both are ready, ``None`` while waiting."""
-        if self._answer is not None or self.cancelled:
-            return self._answer
-        main, described = self._main.poll(), self._described.poll()
-        if main is None or described is None:
-            return None
+    def combine(self, main, described):
+        """The verify answer weighed by the open answer."""
         answer, verdict = weigh(main, described, self._query)
         if verdict is Agreement.DISAGREES:
             self._stats.open_disagreed += 1
         elif verdict is Agreement.UNSURE:
             self._stats.open_unsure += 1
             self._stats.reject(answer.rejected)
-        self._answer = answer
         return answer
-
-    def cancel(self) -> None:
-        """Drops both requests."""
-        self._main.cancel()
-        self._described.cancel()
-        self.cancelled = True

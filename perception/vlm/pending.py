@@ -115,7 +115,47 @@ class PendingAnswer:
         self.cancelled = True
 
 
-class ControlledAnswer:
+class PairedAnswer:
+    """Two concurrent requests about one crop whose answers make one: the base of the pairs below.
+
+    ``poll()`` is ``None`` until both answers are in (they run concurrently, so the pair costs
+    no latency beyond the slower of the two); then :meth:`combine` makes the one answer, once.
+    ``cancel()`` drops both.
+
+    Args:
+        main: the verify question, whose deadline the pair keeps.
+        other: the request asked beside it.
+    """
+
+    def __init__(self, main: PendingAnswer, other: PendingAnswer) -> None:
+        self._main = main
+        self._other = other
+        self.deadline = main.deadline
+        self._answer = None
+        self.cancelled = False
+
+    def combine(self, main, other):
+        """The answer the pair stands for, from both answers (called once)."""
+        raise NotImplementedError
+
+    def poll(self):
+        """The combined answer once both are ready, ``None`` while waiting."""
+        if self._answer is not None or self.cancelled:
+            return self._answer
+        main, other = self._main.poll(), self._other.poll()
+        if main is None or other is None:
+            return None
+        self._answer = self.combine(main, other)
+        return self._answer
+
+    def cancel(self) -> None:
+        """Drops both requests."""
+        self._main.cancel()
+        self._other.cancel()
+        self.cancelled = True
+
+
+class ControlledAnswer(PairedAnswer):
     """A verify answer paired with a control question about the same crop (``perception.vlm.trust``).
 
     ``poll()`` is ``None`` until both answers are in (they run concurrently, so this costs no
@@ -132,32 +172,16 @@ class ControlledAnswer:
 
     def __init__(self, main: PendingAnswer, control: PendingAnswer, control_text: str, trust: TrustRecord,
                  stats: VlmStats) -> None:
-        self._main = main
-        self._control = control
+        super().__init__(main, control)
         self._control_text = control_text
         self._trust = trust
         self._stats = stats
-        self.deadline = main.deadline
-        self._answer = None
-        self.cancelled = False
 
-    def poll(self):
-        """The real answer once both are ready (a rejection when the control caught the model)."""
-        if self._answer is not None or self.cancelled:
-            return self._answer
-        main, control = self._main.poll(), self._control.poll()
-        if main is None or control is None:
-            return None
+    def combine(self, main, control):
+        """The real answer (a rejection when the control caught the model)."""
         caught = (not control.rejected) and self._trust.control_answered(control.match, self._control_text)
         if caught and main.match and not main.rejected:
             main = verify_rejection(f"untrusted: the VLM also said yes to the control question "
                                     f"{self._control_text!r}", main.text)
             self._stats.reject(main.rejected)
-        self._answer = main
         return main
-
-    def cancel(self) -> None:
-        """Drops both requests."""
-        self._main.cancel()
-        self._control.cancel()
-        self.cancelled = True
