@@ -209,6 +209,9 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
     ask.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     ask.add_argument("--record", default=None, metavar="FILE.mcap",
                      help="record the run as MCAP for Foxglove (the LLM's answer and verdict included)")
+    from treehound.robot_cli import add_robot_arguments
+
+    add_robot_arguments(ask)  # --robot ros2 --robot-config FILE: the same chain on a ROS 2 robot
 
 
 def cmd_ask(ns: argparse.Namespace) -> int:
@@ -247,9 +250,16 @@ def cmd_ask(ns: argparse.Namespace) -> int:
         vlm_options = {"base_url": ns.vlm_url, "model": ns.vlm_model}
     elif ns.vlm_url or ns.vlm_model:
         raise UsageError("--vlm-url and --vlm-model need --vlm openai")
-    scenario = get_scenario(ns.scenario)
     if ns.llm == "openai":
         OpenAILlmSettings.from_env(**llm_options)  # fail fast on missing settings, before the world is built
+    if ns.robot == "ros2":
+        if ns.table:
+            raise UsageError("--table runs the command table in simulation: give a sentence with --robot ros2")
+        return _ask_on_ros2(ns, llm_options, vlm_options)
+    from treehound.robot_cli import check_robot_flags
+
+    check_robot_flags(ns)
+    scenario = get_scenario(ns.scenario)
     options: dict[str, Any] = {"llm": ns.llm, "llm_options": llm_options, "detector": ns.detector,
                                "pattern": ns.pattern, "vlm": ns.vlm, "vlm_options": vlm_options}
     memory = None
@@ -315,6 +325,25 @@ def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict) -> int:
         print(f"treehound: error: {summary['error']}", file=sys.stderr)
         return 2
     return 0
+
+
+def _ask_on_ros2(ns: argparse.Namespace, llm_options: Mapping[str, Any], vlm_options: Mapping[str, Any]) -> int:
+    """``ask --robot ros2``: the sentence, the validated call and its tree, on a ROS 2 robot."""
+    from treehound.robot_cli import run_ros2_command
+
+    client = make_commander(ns.llm, ns.seed, llm_options)
+    verdicts: list[ToolVerdict] = []
+
+    def on_verdict(verdict: ToolVerdict) -> None:
+        verdicts.append(verdict)
+        if not (ns.json and ns.quiet):
+            print(f">>> {ns.sentence!r}  (LLM: {ns.llm}{', SIMULATION' if ns.llm == 'sim' else ''})")
+            print(describe_verdict(verdict), flush=True)
+
+    args = {"commander": client, "sentence": ns.sentence, "on_verdict": on_verdict, "pattern": ns.pattern,
+            "mission_args": {}}
+    return run_ros2_command(ns, COMMAND_TREE, args, vlm_options, extra_summary=lambda: {
+        "sentence": ns.sentence, "verdict": verdicts[-1].to_dict() if verdicts else None})
 
 
 __all__ = ["TABLE_COMMANDS", "ADVERSARIAL_COMMANDS", "make_commander", "motion_from_trace",

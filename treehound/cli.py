@@ -144,6 +144,9 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     run.add_argument("--save", default=None, metavar="DIR", help="save the top-down path and the last frame as PNGs")
     from treehound.ask import add_ask_parser
+    from treehound.robot_cli import add_robot_arguments, add_sim_robot_parser
+
+    add_robot_arguments(run)
 
     add_ask_parser(sub)  # treehound ask "follow the ball" | --table (treehound/ask.py)
     run.add_argument("--latency", action="store_true",
@@ -181,6 +184,7 @@ def _build_parser() -> argparse.ArgumentParser:
     from treehound.recording.command import add_parsers as add_recording_parsers
 
     add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
+    add_sim_robot_parser(sub)  # treehound sim-robot: the MuJoCo world as a ROS 2 robot (treehound/robot_cli.py)
     parser.commands = list(sub.choices)  # type: ignore[attr-defined]
     return parser
 
@@ -248,6 +252,11 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         if ns.vlm_profile == "ideal" and ns.vlm_family != "canonical":
             raise UsageError("the ideal simulated VLM answers in the canonical format only")
         vlm_options["family"] = ns.vlm_family
+    from treehound.robot_cli import check_robot_flags, run_ros2_command
+
+    if ns.robot == "ros2":  # the same mission on a ROS 2 robot over DDS (treehound/robot_cli.py)
+        return run_ros2_command(ns, tree, args, vlm_options)
+    check_robot_flags(ns)
     detector = ns.detector or DEFAULT_DETECTOR
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
     recorder = None
@@ -418,6 +427,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from treehound.recording.command import cmd_movie, cmd_replay
 
             return (cmd_replay if ns.command == "replay" else cmd_movie)(ns)
+        if ns.command == "sim-robot":
+            from treehound.robot_cli import cmd_sim_robot
+
+            return cmd_sim_robot(ns)
         if ns.command == "eval":
             from treehound.evaluation.command import run as run_eval
 

@@ -57,9 +57,30 @@ def tree_watcher(scenario_name: str, quiet: bool, every: int
         ``(on_tick, robot_factory)`` for :func:`sim.episode.run_episode`.
     """
     from sim.robot import SimRobot
+
+    state: dict[str, Any] = {"robot": None}
+
+    def robot_factory(scenario: Any, seed: int) -> SimRobot:
+        robot = SimRobot(scenario, seed=seed)
+        state["robot"] = robot
+        return robot
+
+    return status_printer(scenario_name, quiet, every, lambda: state["robot"]), robot_factory
+
+
+def status_printer(name: str, quiet: bool, every: int, robot: Callable[[], Any]
+                   ) -> Callable[[int, py_trees.behaviour.Behaviour], None]:
+    """An ``on_tick`` callback that prints the tree with the robot's pose and command, on any robot.
+
+    Args:
+        name: shown in each header line (the scenario, or the robot config).
+        quiet: print nothing.
+        every: print every N ticks; 0 prints whenever a status changes.
+        robot: returns the robot (anything with ``now``, ``pose`` and ``last_command``).
+    """
     from trees.render import render_status
 
-    state: dict[str, Any] = {"last": None, "robot": None}
+    state: dict[str, Any] = {"last": None}
 
     def on_tick(tick: int, root: py_trees.behaviour.Behaviour) -> None:
         if quiet:
@@ -68,13 +89,8 @@ def tree_watcher(scenario_name: str, quiet: bool, every: int
         due = (tick % every == 0) if every else signature != state["last"]
         state["last"] = signature
         if due:
-            robot = state["robot"]
-            print(render_status(root, header=tick_header(tick, robot.now(), scenario_name),
-                                extra=robot_lines(robot.pose(), robot.last_command)), flush=True)
+            bot = robot()
+            print(render_status(root, header=tick_header(tick, bot.now(), name),
+                                extra=robot_lines(bot.pose(), bot.last_command)), flush=True)
 
-    def robot_factory(scenario: Any, seed: int) -> SimRobot:
-        robot = SimRobot(scenario, seed=seed)
-        state["robot"] = robot
-        return robot
-
-    return on_tick, robot_factory
+    return on_tick

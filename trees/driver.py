@@ -59,6 +59,22 @@ class DrivenRobot(Robot, Protocol):
 
 
 @runtime_checkable
+class SupervisedRobot(Protocol):
+    """A robot that can tell when it can no longer be driven safely (a ROS 2 robot whose camera
+    went stale, whose clock jumped back, whose link was lost). The simulator never faults."""
+
+    def fault(self) -> Optional[str]:
+        """Why the robot cannot be driven now (it has already commanded zero itself), or None."""
+        ...
+
+
+def robot_fault(robot: Robot) -> Optional[str]:
+    """The fault of ``robot`` (or of the robot behind a mux), or None for a robot that never faults."""
+    inner = robot.robot if isinstance(robot, VelocityMux) else robot
+    return inner.fault() if isinstance(inner, SupervisedRobot) else None
+
+
+@runtime_checkable
 class ScriptedInput(Protocol):
     """Input played into the mux on the robot clock (a scripted joystick, an e-stop)."""
 
@@ -88,6 +104,8 @@ class RunResult:
         vlm_errors: requests to the mission's VLM that got no answer (server down, HTTP
             error, a reply that is no chat completion, timed out).
         first_vlm_error: the first of those failures' messages (one line, bounded).
+        robot_fault: why the robot could no longer be driven (camera stale, clock jumped back,
+            link lost), or None; the run then ends ``failure`` with the tree halted.
     """
 
     status: py_trees.common.Status
@@ -101,6 +119,7 @@ class RunResult:
     first_detector_error: Optional[str] = None
     vlm_errors: int = 0
     first_vlm_error: Optional[str] = None
+    robot_fault: Optional[str] = None
 
     @property
     def trace_sha256(self) -> str:
@@ -180,6 +199,7 @@ def run_tree(tree: Union[Mission, py_trees.behaviour.Behaviour], robot: DrivenRo
     ticks = 0
     timed_out = False
     error: Optional[str] = None
+    fault: Optional[str] = None
     max_ticks = int(math.ceil(time_limit_s * tick_hz - 1e-9))
     while True:
         if mux is not None:
@@ -187,6 +207,12 @@ def run_tree(tree: Union[Mission, py_trees.behaviour.Behaviour], robot: DrivenRo
                 inputs.feed(mux, robot.now() - start)
             mux.update()
         robot.step(dt)
+        fault = robot_fault(robot)
+        if fault is not None:
+            # The robot has stopped itself; halting the tree runs every leaf's terminate() too.
+            if root.status == py_trees.common.Status.RUNNING:
+                root.stop(py_trees.common.Status.INVALID)
+            break
         tick_start = time.perf_counter()
         root.tick_once()
         if monitor is not None:
@@ -208,7 +234,7 @@ def run_tree(tree: Union[Mission, py_trees.behaviour.Behaviour], robot: DrivenRo
             # Halting the tree runs every leaf's terminate(): the servo and scan command zero.
             root.stop(py_trees.common.Status.INVALID)
             break
-    status = root.status if not timed_out else final
+    status = py_trees.common.Status.FAILURE if fault is not None else root.status if not timed_out else final
     if settle_s > 0:
         robot.step(settle_s)
     wall = time.perf_counter() - start_wall
@@ -216,7 +242,8 @@ def run_tree(tree: Union[Mission, py_trees.behaviour.Behaviour], robot: DrivenRo
     return RunResult(status=status, timed_out=timed_out, ticks=ticks, sim_time_s=ticks * dt, wall_s=wall,
                      trace=trace, error=error, detector_errors=0 if health is None else health.errors,
                      first_detector_error=None if health is None else health.first_error,
-                     vlm_errors=0 if vlm is None else vlm.errors, first_vlm_error=None if vlm is None else vlm.first_error)
+                     vlm_errors=0 if vlm is None else vlm.errors, first_vlm_error=None if vlm is None else vlm.first_error,
+                     robot_fault=fault)
 
 
 def vlm_health(mission: Mission) -> Optional[VlmHealth]:
@@ -276,6 +303,7 @@ def run_summary(result: RunResult, robot: Robot, mission: Optional[Mission] = No
         "detector_error": result.first_detector_error,
         "vlm_errors": result.vlm_errors,
         "vlm_error": result.first_vlm_error,
+        "robot_fault": result.robot_fault,
     }
     summary.update(mission.report() if mission is not None else tree_report())
     if isinstance(robot, VelocityMux):

@@ -1,0 +1,230 @@
+"""The same trees on a ROS 2 robot: ``sim-robot`` and ``run --robot ros2`` in two processes over
+loopback DDS, watched on the wire by the test itself.
+
+What is asserted is what the robot did (the simulator's ground truth at the end: where it
+stopped, how far from the goal) and what went over the wire (every command, on which topic),
+never only what the mission says about itself.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytest.importorskip("cyclonedds")
+
+from ros2 import messages as msg  # noqa: E402
+from ros2.qos import DEFAULT, SENSOR_DATA  # noqa: E402
+from tests.ros2_processes import SimRobotProcess, WireObserver, dds_env, finish, mission  # noqa: E402
+
+def _zero(twist: msg.Twist) -> bool:
+    return twist.linear.x == 0.0 and twist.angular.z == 0.0
+
+
+@pytest.mark.parametrize("scenario", ["ball_in_view", "ball_behind_robot"])
+def test_a_mission_over_dds_succeeds_and_leaves_the_robot_stopped(tmp_path: Path, scenario: str) -> None:
+    env = dds_env()
+    observer = WireObserver(int(env["ROS_DOMAIN_ID"]))
+    observer.watch("/cmd_vel", msg.Twist, DEFAULT)
+    robot = SimRobotProcess(tmp_path, env, scenario)
+    try:
+        robot.wait_ready()
+        status, summary, err = finish(mission(env, "--robot-config", "sim", "--time-limit", "90"))
+        time.sleep(1.0)  # the sim runs on: a robot left moving would show it in the truth
+        truth = robot.stop()
+    finally:
+        robot.kill()
+        observer.close()
+    assert status == 0, err
+    assert summary["outcome"] == "success", summary
+    assert summary["robot_fault"] is None
+    assert truth["within_success_radius"], truth
+    assert truth["stopped"], truth
+    commands = [twist for _, twist in observer.of("/cmd_vel")]
+    assert commands and any(not _zero(t) for t in commands), "the mission drove the robot over /cmd_vel"
+    assert _zero(commands[0]) and _zero(commands[-1]), "zero first and zero last on the wire"
+
+
+def _pupper_config(tmp_path: Path, calibration: dict, **changes: object) -> Path:
+    """The shipped Pupper config with this (simulated) robot's calibration, as a user would write it."""
+    from ros2.config import shipped_config_path
+
+    data = yaml.safe_load(Path(shipped_config_path("pupper")).read_text())
+    data["camera"]["intrinsics"] = calibration["intrinsics"]
+    data["mount"].update(calibration["mount"])
+    data.update(changes)
+    path = tmp_path / "pupper-calibrated.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_the_pupper_config_publishes_only_on_its_own_mux_input(tmp_path: Path) -> None:
+    env = dds_env()
+    observer = WireObserver(int(env["ROS_DOMAIN_ID"]))
+    for topic in ("/cmd_vel", "/llm_cmd_vel", "/teleop_cmd_vel", "/person_following_cmd_vel"):
+        observer.watch(topic, msg.Twist, DEFAULT)
+    robot = SimRobotProcess(tmp_path, env, "ball_in_view", "--robot-config", "pupper", "--no-depth")
+    try:
+        calibration = robot.wait_ready()
+        config = _pupper_config(tmp_path, calibration)
+        status, summary, err = finish(mission(env, "--robot-config", str(config), "--time-limit", "90"))
+        truth = robot.stop()
+    finally:
+        robot.kill()
+        observer.close()
+    assert status == 0, err
+    assert observer.of("/cmd_vel") == [] and observer.of("/teleop_cmd_vel") == [] \
+        and observer.of("/person_following_cmd_vel") == []
+    assert len(observer.of("/llm_cmd_vel")) > 10
+    # Monocular (the Pupper has no depth): it still finds and reaches the ball, and says so.
+    assert summary["outcome"] == "success", summary
+    assert truth["within_success_radius"] and truth["stopped"], truth
+    assert "unavailable" in str(summary.get("obstacle_clearance")), summary
+
+
+def test_a_robot_that_dies_mid_mission_is_commanded_zero_within_half_a_second(tmp_path: Path) -> None:
+    env = dds_env()
+    observer = WireObserver(int(env["ROS_DOMAIN_ID"]))
+    observer.watch("/cmd_vel", msg.Twist, DEFAULT)
+    observer.watch("/camera/image_raw/compressed", msg.CompressedImage, SENSOR_DATA)
+    robot = SimRobotProcess(tmp_path, env, "ball_behind_robot")
+    try:
+        robot.wait_ready()
+        run = mission(env, "--robot-config", "sim", "--time-limit", "90")
+        deadline = time.monotonic() + 90
+        while not any(not _zero(t) for _, t in observer.of("/cmd_vel")):  # wait until it drives
+            assert time.monotonic() < deadline and run.poll() is None, "the mission never drove"
+            time.sleep(0.05)
+        robot.kill()
+        status, summary, err = finish(run)
+    finally:
+        robot.kill()
+        observer.close()
+    last_frame = observer.of("/camera/image_raw/compressed")[-1][0]
+    after = [(t, twist) for t, twist in observer.of("/cmd_vel") if t > last_frame]
+    first_zero = next(t for t, twist in after if _zero(twist))
+    assert first_zero - last_frame <= 0.5 + 0.05, f"zero {first_zero - last_frame:.3f} s after the last frame"
+    assert all(_zero(twist) for t, twist in after if t >= first_zero)
+    assert status == 0, err
+    assert summary["outcome"] == "failure" and "camera" in summary["robot_fault"], summary
+
+
+def test_sigterm_to_the_mission_leaves_zero_as_the_last_command_on_the_wire(tmp_path: Path) -> None:
+    env = dds_env()
+    observer = WireObserver(int(env["ROS_DOMAIN_ID"]))
+    observer.watch("/cmd_vel", msg.Twist, DEFAULT)
+    robot = SimRobotProcess(tmp_path, env, "ball_behind_robot")
+    try:
+        robot.wait_ready()
+        run = mission(env, "--robot-config", "sim", "--time-limit", "90")
+        deadline = time.monotonic() + 90
+        while not any(not _zero(t) for _, t in observer.of("/cmd_vel")):
+            assert time.monotonic() < deadline and run.poll() is None, "the mission never drove"
+            time.sleep(0.05)
+        run.send_signal(signal.SIGTERM)
+        status, _, err = finish(run)
+        time.sleep(0.5)
+        truth = robot.stop()
+    finally:
+        robot.kill()
+        observer.close()
+    assert status == 143, err
+    assert "SIGTERM" in err
+    commands = [twist for _, twist in observer.of("/cmd_vel")]
+    assert _zero(commands[-1]) and any(not _zero(t) for t in commands)
+    assert truth["stopped"], truth
+
+
+def test_the_topic_detector_drives_a_mission_from_detections_published_by_another_process(tmp_path: Path) -> None:
+    """The test is the robot's accelerator: it runs YOLO on the camera topic and publishes
+    Detection2DArray stamped like the frames; the mission runs no model of its own."""
+    from perception.yolo import DEFAULT_MODEL, YoloOnnxDetector
+    from ros2 import convert
+    from ros2.config import shipped_config_path
+
+    env = dds_env()
+    domain = int(env["ROS_DOMAIN_ID"])
+    observer = WireObserver(domain)
+    detections = observer.link.writer("/detections", msg.Detection2DArray, SENSOR_DATA)
+    yolo = YoloOnnxDetector(DEFAULT_MODEL)
+    published = []
+
+    def accelerator(frame: msg.CompressedImage) -> None:
+        rgb = convert.decode_compressed(frame)
+        stamp = convert.stamp_to_seconds(frame.header.stamp)
+        detections.write(convert.detections_message(yolo.detect(rgb), stamp, frame.header.frame_id))
+        published.append(stamp)
+
+    observer.link.reader("/camera/image_raw/compressed", msg.CompressedImage, SENSOR_DATA, accelerator)
+    data = yaml.safe_load(Path(shipped_config_path("sim")).read_text())
+    data["detections"] = {"topic": "/detections", "max_age_s": 0.3}
+    config = tmp_path / "sim-with-detections.yaml"
+    config.write_text(yaml.safe_dump(data))
+    robot = SimRobotProcess(tmp_path, env, "ball_in_view")
+    try:
+        robot.wait_ready()
+        status, summary, err = finish(mission(env, "--robot-config", str(config), "--detector", "topic",
+                                              "--time-limit", "90"))
+        truth = robot.stop()
+    finally:
+        robot.kill()
+        observer.close()
+    assert status == 0, err
+    assert summary["outcome"] == "success" and summary["detector"] == "topic", summary
+    assert truth["within_success_radius"] and truth["stopped"], truth
+    assert len(published) > 20
+
+
+def test_no_robot_on_the_domain_is_a_clear_error_naming_what_is_missing(tmp_path: Path) -> None:
+    from ros2.config import shipped_config_path
+
+    env = dds_env()
+    data = yaml.safe_load(Path(shipped_config_path("sim")).read_text())
+    data["timeouts"] = {**data.get("timeouts", {}), "startup_s": 1.0}
+    config = tmp_path / "impatient.yaml"
+    config.write_text(yaml.safe_dump(data))
+    status, summary, err = finish(mission(env, "--robot-config", str(config)), timeout_s=60)
+    assert status == 1 and summary is None
+    assert err.startswith("treehound: error: the robot is not ready") and "/camera/image_raw/compressed" in err
+    assert f"ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--robot-config", "nope"], "nope"),
+    (["--robot-config", "sim", "--detector", "truth"], "ground truth"),
+    (["--robot-config", "sim", "--query", "red ball"], "--vlm openai"),
+    (["--robot-config", "sim", "--memory", "m.sqlite"], "--memory"),
+    (["--robot-config", "sim", "--time-limit", "nan"], "--time-limit"),
+    ([], "--robot-config"),
+])
+def test_bad_robot_arguments_are_one_line_and_exit_2_before_any_robot(argv: list, words: str, capsys) -> None:
+    from treehound.cli import main
+
+    status = main(["run", "--robot", "ros2", "--quiet", *argv])
+    line = capsys.readouterr().err
+    assert status == 2
+    assert line.startswith("treehound: error:") and words in line and len(line.strip().splitlines()) == 1
+
+
+def test_robot_flags_on_the_simulated_robot_are_refused(capsys) -> None:
+    from treehound.cli import main
+
+    assert main(["run", "--robot-config", "sim", "--quiet"]) == 2
+    assert "--robot ros2" in capsys.readouterr().err
+
+
+def test_the_sim_robots_calibration_describes_its_camera(tmp_path: Path) -> None:
+    env = dds_env()
+    robot = SimRobotProcess(tmp_path, env, "ball_in_view", "--duration", "0.5")
+    try:
+        calibration = robot.wait_ready()
+        robot.stop()
+    finally:
+        robot.kill()
+    assert calibration["intrinsics"]["width"] == 320 and calibration["intrinsics"]["fx"] > 0
+    assert math.isfinite(calibration["mount"]["xyz"][2]) and calibration["mount"]["xyz"][2] > 0
