@@ -1,21 +1,12 @@
 """Reading a scenario file with bounded work: size, node, alias and nesting limits (SIMULATION).
 
-Why: a scenario file is user input, and YAML is a small language with a big appetite. An
-alias bomb ("billion laughs": nine levels of ten aliases each) is a few hundred bytes that
-stand for 10**9 nodes; PyYAML builds it with shared references, so it loads, and then the
-first ``str()`` of it (a description, an error message) tries to write out every node. A
-50 MB file parses for minutes in pure Python. So the file is read only up to
-:data:`MAX_FILE_BYTES`, and the YAML composer counts every node *as expanded* (an alias
-counts the whole subtree it stands for), every alias, and the nesting depth, and stops at
-the first limit crossed, before anything is constructed. JSON is parsed by the standard
-library within the same size limit.
-
-PyYAML implements YAML 1.1, whose float rule needs a dot and a signed exponent, so ``1e3``
-and ``2.5e3`` read as strings. YAML 1.2 (and JSON) read them as numbers, and so does this
-loader, so a scenario means the same in either format.
-
-Nothing parsed from the file is ever written into an error message whole: :func:`quote`
-gives at most :data:`QUOTE_CHARS` characters of any value, however large or recursive.
+Why: a scenario file is user input, and YAML is a small language with a big appetite (an
+alias bomb, a 50 MB file). The bounded reader itself lives in :mod:`perception.input_files`,
+because the ROS 2 robot reads its config within the same limits and ``sim`` and ``ros2``
+never import each other. This module keeps the names its callers have always imported and
+gives the reader's errors the scenario's own class: every error is a
+:class:`ScenarioFileError` (a limit crossed is its subclass :class:`InputLimitError`), so an
+``except ScenarioFileError`` catches what it always caught.
 
 Suite files (``treehound eval``) are read by the same functions within the same limits;
 ``what`` names the kind of document in their messages ("suite file too large: ...").
@@ -23,111 +14,36 @@ Suite files (``treehound eval``) are read by the same functions within the same 
 
 from __future__ import annotations
 
-import json
-import re
-import reprlib
 from pathlib import Path
-from typing import Any, Union
+from typing import Any, Callable, Union
 
-import yaml
+from perception import input_files
+from perception.input_files import (MAX_ALIASES, MAX_DEPTH, MAX_FILE_BYTES, MAX_NODES, QUOTE_CHARS,
+                                    BoundedSafeLoader, InputFileError, quote)
 
-#: Largest scenario file read, bytes (a scenario of 200 objects and 200 crates is ~40 kB).
-MAX_FILE_BYTES = 256 * 1024
-#: Most YAML nodes, counted as expanded (an alias counts every node of what it stands for).
-MAX_NODES = 20_000
-#: Most aliases (``*name``) in one file.
-MAX_ALIASES = 100
-#: Deepest nesting of YAML collections (a scenario needs 4).
-MAX_DEPTH = 32
-#: Longest quotation of a file's value in an error message.
-QUOTE_CHARS = 60
-
-_REPR = reprlib.Repr()
-_REPR.maxlevel = 2
-_REPR.maxstring = QUOTE_CHARS
-_REPR.maxother = QUOTE_CHARS
-_REPR.maxlong = QUOTE_CHARS
-for _name in ("maxlist", "maxtuple", "maxdict", "maxset", "maxfrozenset", "maxdeque", "maxarray"):
-    setattr(_REPR, _name, 4)
+__all__ = ["MAX_ALIASES", "MAX_DEPTH", "MAX_FILE_BYTES", "MAX_NODES", "QUOTE_CHARS", "BoundedSafeLoader",
+           "InputLimitError", "ScenarioFileError", "load_json_text", "load_yaml_text", "quote",
+           "read_scenario_data"]
 
 
-class ScenarioFileError(ValueError):
+class ScenarioFileError(InputFileError):
     """A scenario file that cannot be read within the limits, or is not YAML/JSON."""
 
 
-class InputLimitError(ScenarioFileError):
+class InputLimitError(ScenarioFileError, input_files.InputLimitError):
     """A document beyond a limit: too many bytes, nodes or aliases, or nested too deep."""
 
 
-def quote(value: Any) -> str:
-    """A short, bounded ``repr`` of any parsed value, for error messages.
-
-    Args:
-        value: anything a YAML/JSON parser can return (possibly huge, possibly recursive).
-
-    Returns:
-        At most :data:`QUOTE_CHARS` characters.
-    """
+def _as_scenario_error(read: Callable[[], Any]) -> Any:
+    """Runs a reader of :mod:`perception.input_files`, its errors re-raised as this module's classes."""
     try:
-        text = _REPR.repr(value)
-    except Exception:  # a repr that fails (an int too long to print) must not hide the real error
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= QUOTE_CHARS else text[:QUOTE_CHARS - 3] + "..."
-
-
-class BoundedSafeLoader(yaml.SafeLoader):
-    """``yaml.SafeLoader`` that refuses documents beyond the node, alias and depth limits.
-
-    The counts are made while composing, so a bomb is stopped after at most
-    :data:`MAX_NODES` nodes of work, before any Python object is constructed.
-    """
-
-    max_nodes = MAX_NODES
-    max_aliases = MAX_ALIASES
-    max_depth = MAX_DEPTH
-
-    def __init__(self, stream: Any, what: str = "scenario file") -> None:
-        super().__init__(stream)
-        self.what = what  # the document's kind, for the messages
-        self._expanded_nodes = 0
-        self._aliases = 0
-        self._depth = 0
-        self._subtree_size: dict[int, int] = {}  # id(node) -> its expanded node count
-
-    def _count(self, nodes: int) -> None:
-        self._expanded_nodes += nodes
-        if self._expanded_nodes > self.max_nodes:
-            raise InputLimitError(f"{self.what} too large: more than {self.max_nodes} YAML nodes "
-                                    "(aliases expanded)")
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        if self.check_event(yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > self.max_aliases:
-                raise InputLimitError(f"{self.what} has more than {self.max_aliases} YAML aliases")
-            anchored = self.anchors.get(self.peek_event().anchor)
-            # An alias to a collection still being composed (recursive) counts as one node.
-            self._count(1 if anchored is None else self._subtree_size.get(id(anchored), 1))
-            return super().compose_node(parent, index)
-        self._depth += 1
-        if self._depth > self.max_depth:
-            raise InputLimitError(f"{self.what} nested deeper than {self.max_depth} levels")
-        before = self._expanded_nodes
-        self._count(1)
-        try:
-            node = super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-        self._subtree_size[id(node)] = self._expanded_nodes - before
-        return node
-
-
-# YAML 1.2 core schema floats that YAML 1.1 reads as strings: an exponent without a sign or
-# without a dot (``1e3``, ``2.5e3``, ``-1E-2``). The dotted forms PyYAML already reads.
-BoundedSafeLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."))
+        return read()
+    except ScenarioFileError:
+        raise
+    except input_files.InputLimitError as error:
+        raise InputLimitError(str(error)) from None
+    except InputFileError as error:
+        raise ScenarioFileError(str(error)) from None
 
 
 def load_yaml_text(text: str, what: str = "scenario file") -> Any:
@@ -140,21 +56,7 @@ def load_yaml_text(text: str, what: str = "scenario file") -> Any:
     Raises:
         ScenarioFileError: a limit crossed, or malformed YAML (first line of the parser's message).
     """
-    if len(text) > MAX_FILE_BYTES:
-        raise InputLimitError(f"{what} too large: more than {MAX_FILE_BYTES} characters")
-    try:
-        loader = BoundedSafeLoader(text, what)  # the reader already rejects control characters here
-    except yaml.YAMLError as error:
-        raise ScenarioFileError(f"malformed {what}: not valid YAML: {_first_line(error)}") from None
-    try:
-        return loader.get_single_data()
-    except ScenarioFileError:
-        raise
-    except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as error:
-        # ValueError: e.g. an integer too long to convert; TypeError: an unhashable key.
-        raise ScenarioFileError(f"malformed {what}: not valid YAML: {_first_line(error)}") from None
-    finally:
-        loader.dispose()
+    return _as_scenario_error(lambda: input_files.load_yaml_text(text, what))
 
 
 def load_json_text(text: str, what: str = "scenario file") -> Any:
@@ -163,19 +65,11 @@ def load_json_text(text: str, what: str = "scenario file") -> Any:
     Raises:
         ScenarioFileError: too large, or malformed JSON.
     """
-    if len(text) > MAX_FILE_BYTES:
-        raise InputLimitError(f"{what} too large: more than {MAX_FILE_BYTES} characters")
-    try:
-        return json.loads(text)
-    except (ValueError, RecursionError) as error:  # JSONDecodeError, an integer too long, deep nesting
-        raise ScenarioFileError(f"malformed {what}: not valid JSON: {_first_line(error)}") from None
+    return _as_scenario_error(lambda: input_files.load_json_text(text, what))
 
 
 def read_scenario_data(path: Union[str, Path], what: str = "scenario file") -> Any:
     """Reads and parses a ``.json`` (JSON) or any other (YAML) scenario file, within the limits.
-
-    The size is checked before reading, and at most one byte past the limit is read, so a
-    huge file (or one growing while read) costs nothing.
 
     Args:
         path: the file.
@@ -187,32 +81,4 @@ def read_scenario_data(path: Union[str, Path], what: str = "scenario file") -> A
     Raises:
         ScenarioFileError: missing, unreadable, too large, not UTF-8, or malformed.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioFileError(f"{what} not found: {path}")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise InputLimitError(f"{what} {path} is {size} bytes, more than the limit of "
-                                    f"{MAX_FILE_BYTES} bytes")
-        with open(path, "rb") as handle:
-            raw = handle.read(MAX_FILE_BYTES + 1)
-    except OSError as error:
-        raise ScenarioFileError(f"cannot read {what} {path}: {error.strerror or error}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise InputLimitError(f"{what} {path} is more than the limit of {MAX_FILE_BYTES} bytes")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise ScenarioFileError(f"cannot read {what} {path}: not UTF-8 text ({error.reason} "
-                                f"at byte {error.start})") from None
-    try:
-        return load_json_text(text, what) if path.suffix.lower() == ".json" else load_yaml_text(text, what)
-    except ScenarioFileError as error:
-        raise type(error)(f"{path}: {error}") from None
-
-
-def _first_line(error: BaseException) -> str:
-    lines = str(error).strip().splitlines()
-    line = lines[0] if lines else type(error).__name__
-    return line if len(line) <= 200 else line[:197] + "..."
+    return _as_scenario_error(lambda: input_files.read_input_data(path, what))
