@@ -149,14 +149,14 @@ def load_yaml_text(text: str, what: str = "scenario file") -> Any:
     try:
         loader = BoundedSafeLoader(text, what)  # the reader already rejects control characters here
     except yaml.YAMLError as error:
-        raise InputFileError(f"malformed {what}: not valid YAML: {first_line(error)}") from None
+        raise InputFileError(f"malformed {what}: not valid YAML: {_yaml_problem(error)}") from None
     try:
         return loader.get_single_data()
     except InputFileError:
         raise
     except (yaml.YAMLError, ValueError, TypeError, OverflowError, RecursionError) as error:
         # ValueError: e.g. an integer too long to convert; TypeError: an unhashable key.
-        raise InputFileError(f"malformed {what}: not valid YAML: {first_line(error)}") from None
+        raise InputFileError(f"malformed {what}: not valid YAML: {_yaml_problem(error)}") from None
     finally:
         loader.dispose()
 
@@ -196,7 +196,8 @@ def read_input_data(path: Union[str, Path], what: str = "scenario file") -> Any:
     path = Path(path)
     if not path.is_file():
         raise InputFileError(f"{what} not found: {path}" if not path.exists() else
-                             f"{what} {path} is not a file")
+                             f"{what} {path} is a directory, not a file" if path.is_dir() else
+                             f"{what} {path} is not a regular file")
     try:
         size = path.stat().st_size
         if size > MAX_FILE_BYTES:
@@ -217,6 +218,19 @@ def read_input_data(path: Union[str, Path], what: str = "scenario file") -> Any:
         return load_json_text(text, what) if path.suffix.lower() == ".json" else load_yaml_text(text, what)
     except InputFileError as error:
         raise type(error)(f"{path}: {error}") from None
+
+
+def _yaml_problem(error: BaseException) -> str:
+    """PyYAML's problem and where it is (``expected ',' or ']', but got '<stream end>' (line 3, column 1)``).
+
+    PyYAML's message puts the context first and the place on later lines; one line needs the
+    problem itself and the line and column of it.
+    """
+    if isinstance(error, yaml.MarkedYAMLError) and (error.problem or error.context):
+        mark = error.problem_mark if error.problem else error.context_mark
+        place = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        return first_line(Exception(f"{error.problem or error.context}{place}"))
+    return first_line(error)
 
 
 def first_line(error: BaseException) -> str:
