@@ -12,8 +12,9 @@ the ``.msg`` files of the releases we claim (Humble and Jazzy ``common_interface
 string ``class_id``), and ``tests/test_ros2_messages.py`` checks every field and every byte
 against ``rosbags``' ROS 2 typestores, which are written independently of ours.
 
-Data representation (read in rmw_cyclonedds 3.2.0, ``src/serdata.cpp`` and
-``src/Serialization.cpp``): the RMW's sertype allows ``DDS_DATA_REPRESENTATION_FLAG_XCDR1``
+Data representation (read in rmw_cyclonedds_cpp's ``src/serdata.cpp`` and
+``src/Serialization.cpp``, the same in 1.3.4 for Humble, 2.2.2 for Jazzy and 3.2.0 for
+Rolling): the RMW's sertype allows ``DDS_DATA_REPRESENTATION_FLAG_XCDR1``
 only, and its CDR writer (``EncodingVersion::CDR_Legacy``, maximum alignment 8) puts the
 4-byte encapsulation header ``00 01 00 00`` (PLAIN_CDR, little endian on a little-endian
 host; ``00 00 00 00`` on a big-endian one) before the body, aligning from the end of that

@@ -11,7 +11,7 @@ Humble and Jazzy alike) so the rest of the room never spells one out again:
   = reliable, keep last 100, volatile; ``/tf_static`` (``StaticBroadcasterQoS``) = reliable,
   transient local, keep last 1, and its listener (``StaticListenerQoS``) keep last 100.
 * How rmw_cyclonedds_cpp maps a profile to DDS (``create_readwrite_qos`` in
-  ``src/rmw_node.cpp``): history and depth as given; reliable or best effort; volatile, or
+  ``src/rmw_node.cpp``, alike in 1.3.4 for Humble and 2.2.2 for Jazzy): history and depth as given; reliable or best effort; volatile, or
   transient local with a durability service keeping the same history; liveliness automatic
   with an infinite lease; ``autodispose`` off on writers; and the sertype allows XCDR1 only,
   so every profile here asks for the XCDR1 data representation (a reader on the robot lists
