@@ -51,6 +51,41 @@ except ImportError as error:  # the optional extra is not installed
     raise ImportError(f"the ROS 2 robot needs the Cyclone DDS binding: {INSTALL_HINT}") from error
 
 
+def _describe_bytes_as_sequence_of_uint8() -> None:
+    """Lets a ``bytes`` field (``uint8[] data`` of images) be a topic's type.
+
+    cyclonedds serialises ``bytes`` exactly as ``sequence<uint8>`` (a length, then the bytes)
+    and deserialises it to one ``bytes`` object, where ``sequence[uint8]`` makes a Python
+    list of ints (64 ms against 0.3 ms to serialise a 640x480 depth image here). But its
+    XTypes builder, which describes a topic's type in discovery, knows no ``bytes`` and
+    refuses to create the topic. Describing ``bytes`` as ``sequence<uint8>`` there is what
+    the wire carries (rmw_cyclonedds sends no type information and matches on the name).
+    """
+    import typing
+
+    from cyclonedds.idl import _xt_builder
+
+    builder = _xt_builder.XTBuilder
+    if getattr(builder, "_treehound_bytes", False):
+        return
+    as_sequence = typing.get_args(sequence[uint8])[1]
+    identifier = builder._xt_type_identifier.__func__
+    descriptive = builder._impl_xt_is_fully_descriptive.__func__
+
+    def type_identifier(cls, name, entity, minimal):  # type: ignore[no-untyped-def]
+        return identifier(cls, name, as_sequence if entity is bytes else entity, minimal)
+
+    def fully_descriptive(cls, entity):  # type: ignore[no-untyped-def]
+        return descriptive(cls, as_sequence if entity is bytes else entity)
+
+    builder._xt_type_identifier = classmethod(type_identifier)
+    builder._impl_xt_is_fully_descriptive = classmethod(fully_descriptive)
+    builder._treehound_bytes = True
+
+
+_describe_bytes_as_sequence_of_uint8()
+
+
 def _zeros(n: int):
     """A default factory for a fixed array of ``n`` float64 zeros."""
     return field(default_factory=lambda: [0.0] * n)

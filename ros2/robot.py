@@ -38,7 +38,7 @@ from perception.types import CameraIntrinsics, Observation, Pose2D, Pose3D, Twis
 from ros2 import convert, messages as msg
 from ros2.config import RobotConfig
 from ros2.link import DdsLink
-from ros2.qos import CLOCK, DEFAULT, SENSOR_DATA, TF_STATIC, domain_id as env_domain_id
+from ros2.qos import CLOCK, DEFAULT, SENSOR_DATA, TF_STATIC_LISTENER, domain_id as env_domain_id
 
 
 class RobotLinkError(RuntimeError):
@@ -171,7 +171,7 @@ class Ros2Robot:
             link.reader(c.camera.info_topic, msg.CameraInfo, SENSOR_DATA, self._on_camera_info)
         link.reader(c.odometry_topic, msg.Odometry, SENSOR_DATA, self._on_odometry)
         if c.mount.source == "tf_static":
-            link.reader("/tf_static", msg.TFMessage, TF_STATIC, self._on_tf_static)
+            link.reader("/tf_static", msg.TFMessage, TF_STATIC_LISTENER, self._on_tf_static)
         if c.clock.source == "clock":
             link.reader(c.clock.topic, msg.Clock, CLOCK, self._on_clock)
         self._write(Twist())  # zero first, whatever the robot was doing
@@ -247,6 +247,10 @@ class Ros2Robot:
     def observe(self) -> Observation:
         with self._cond:
             frame = self._frames[-1]
+            if self.has_depth and self._matching_depth(frame) is None:
+                # A depth image is larger and often arrives a little after its colour frame:
+                # the newest frame whose depth is in is the one to look at.
+                frame = next((f for f in reversed(self._frames) if self._matching_depth(f) is not None), frame)
             if frame.observation is None:
                 frame.observation = self._observation(frame)
             self._observed_stamp = frame.stamp
@@ -261,12 +265,16 @@ class Ros2Robot:
         intrinsics = self._intrinsics
         if message_size(message) is not None and message_size(message) != (intrinsics.width, intrinsics.height):
             intrinsics = scale_intrinsics(intrinsics, *message_size(message))
-        depth = None
-        if self.has_depth and self._depths:
-            stamp, image = min(self._depths, key=lambda item: abs(item[0] - frame.stamp))
-            if abs(stamp - frame.stamp) <= 0.5 / max(self.config.camera.frame_rate_hz, 1.0) + 0.02:
-                depth = lambda: convert.decode_image(image)  # noqa: E731 - decoded only if asked for
+        image = self._matching_depth(frame)
+        depth = None if image is None else (lambda: convert.decode_image(image))
         return Observation(frame.stamp, camera_pose, intrinsics, decode, depth)
+
+    def _matching_depth(self, frame: _Frame) -> Optional[Any]:
+        """The depth image stamped with ``frame`` (within half a frame period), or None."""
+        if not self._depths:
+            return None
+        stamp, image = min(self._depths, key=lambda item: abs(item[0] - frame.stamp))
+        return image if abs(stamp - frame.stamp) <= 0.5 / max(self.config.camera.frame_rate_hz, 1.0) else None
 
     def command(self, twist: Twist) -> None:
         """Holds ``twist`` (clamped to the limits) and puts it on the wire at once; the command

@@ -63,14 +63,12 @@ class TopicDetector:
             self.stale += 1
             return []
         size = (observation.intrinsics.width, observation.intrinsics.height)
-        detections, dropped = convert.detections_from_message(message, image_size=self.config.image_size or size,
-                                                              labels=self.config.labels)
-        self.dropped += dropped
-        if self.config.image_size and tuple(self.config.image_size) != size:
-            detections = [scale_detection(d, size[0] / self.config.image_size[0], size[1] / self.config.image_size[1])
-                          for d in detections]
-        return [d if d.source else Detection(d.box, d.label, d.score, source="topic", object_id=d.object_id)
-                for d in detections]
+        given = tuple(self.config.image_size) if self.config.image_size else size
+        decoded = convert.detections_from_message(message, image_size=given, labels=self.config.labels)
+        self.dropped += decoded.dropped
+        if given != size:
+            return [scale_detection(d, size[0] / given[0], size[1] / given[1]) for d in decoded.detections]
+        return list(decoded.detections)
 
     def detect(self, image: np.ndarray) -> list[Detection]:
         """Without a frame stamp, the newest detections within ``max_age_s`` of the newest array."""
@@ -78,10 +76,10 @@ class TopicDetector:
             if not self._arrays:
                 return []
             _, message = self._arrays[-1]
-        detections, dropped = convert.detections_from_message(message, image_size=(image.shape[1], image.shape[0]),
-                                                              labels=self.config.labels)
-        self.dropped += dropped
-        return detections
+        decoded = convert.detections_from_message(message, image_size=(image.shape[1], image.shape[0]),
+                                                  labels=self.config.labels)
+        self.dropped += decoded.dropped
+        return list(decoded.detections)
 
 
 def scale_detection(detection: Detection, sx: float, sy: float) -> Detection:

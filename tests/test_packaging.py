@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-ROOMS = ("treehound", "sim", "trees", "behaviours", "robot_api", "perception")
+ROOMS = ("treehound", "sim", "ros2", "trees", "behaviours", "robot_api", "perception")
 #: Data the code opens by path at run time: worlds, suites, detector models and their reports.
 DATA_SUFFIXES = (".yaml", ".onnx", ".json")
 _SKIP = shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info", "__pycache__", "*.pyc", "tests",

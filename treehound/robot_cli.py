@@ -71,7 +71,7 @@ def cmd_sim_robot(ns: argparse.Namespace) -> int:
         raise UsageError(f"--seed must be >= 0, got {ns.seed}")
     for option, path in (("--truth-out", ns.truth_out), ("--calibration-out", ns.calibration_out)):
         if path is not None:
-            check_output_file(Path(path), option)
+            check_output_file(Path(path), option, (".json",))
     scenario = get_scenario(ns.scenario)
     config = load_robot_config(ns.robot_config)
     stop = threading.Event()

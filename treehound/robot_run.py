@@ -167,7 +167,8 @@ def run_on_robot(config: Any, tree: str, args: Mapping[str, Any], detector: str 
                        "vlm": vlm, "commands_published": robot.commands_published,
                        "bad_samples": dict(robot.link.bad_samples), "bad_sample": robot.link.first_bad_sample}
             summary.update(run_summary(result, mux, mission, monitor))
-            samples = robot.stamp_to_wire_ms
+            # Only a robot that stamps on this host's wall clock gives a latency; others give nonsense.
+            samples = [v for v in robot.stamp_to_wire_ms if 0.0 <= v < 10_000.0]
             summary["stamp_to_wire_ms"] = None if not samples else {
                 "median": round(statistics.median(samples), 2), "p95": round(sorted(samples)[int(0.95 * (len(samples) - 1))], 2),
                 "n": len(samples)}
