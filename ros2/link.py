@@ -17,6 +17,7 @@ from typing import Any, Callable, Iterable, Optional
 
 from cyclonedds.core import Listener
 from cyclonedds.domain import DomainParticipant
+from cyclonedds.internal import InvalidSample
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -71,13 +72,23 @@ class DdsLink:
                on_sample: Callable[[Any], None]) -> DataReader:
         """A reader on ``ros_name`` whose samples go to ``on_sample`` (on Cyclone's thread)."""
 
-        def on_data_available(reader: DataReader) -> None:
+        made: dict[str, DataReader] = {}
+
+        def on_data_available(_: Any) -> None:
+            # Cyclone may call before the constructor has returned (a transient-local topic's
+            # history arrives at once), when the reader it hands over is not yet an object:
+            # the samples wait in the reader's cache until the drain below.
+            reader = made.get("reader")
+            if reader is None:
+                return
             try:
-                samples = reader.take(N=64)
+                samples = reader.take(N=256)
             except Exception as error:  # a sample that does not deserialise is counted, not raised
                 self._bad(ros_name, error)
                 return
             for sample in samples:
+                if isinstance(sample, InvalidSample):
+                    continue  # a writer went away (its instance state changed): no data in it
                 try:
                     on_sample(sample)
                 except Exception as error:  # malformed content: counted, the stream goes on
@@ -85,7 +96,9 @@ class DdsLink:
 
         reader = DataReader(self.participant, self._topic(ros_name, message_type), qos=qos,
                             listener=Listener(on_data_available=on_data_available))
+        made["reader"] = reader
         self._entities.append(reader)
+        on_data_available(reader)  # whatever came before the reader was ready
         return reader
 
     def _bad(self, ros_name: str, error: Exception) -> None:

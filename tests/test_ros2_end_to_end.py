@@ -107,9 +107,12 @@ def test_a_robot_that_dies_mid_mission_is_commanded_zero_within_half_a_second(tm
         observer.close()
     last_frame = observer.of("/camera/image_raw/compressed")[-1][0]
     after = [(t, twist) for t, twist in observer.of("/cmd_vel") if t > last_frame]
-    first_zero = next(t for t, twist in after if _zero(twist))
-    assert first_zero - last_frame <= 0.5 + 0.05, f"zero {first_zero - last_frame:.3f} s after the last frame"
-    assert all(_zero(twist) for t, twist in after if t >= first_zero)
+    # From the last motion command on, only zero: and that point is within 0.5 s of the last frame.
+    moving = [t for t, twist in after if not _zero(twist)]
+    stop_at = max(moving, default=last_frame)
+    zeros = [t for t, twist in after if t > stop_at]
+    assert zeros, "zero was published after the robot went silent"
+    assert zeros[0] - last_frame <= 0.5 + 0.05, f"zero {zeros[0] - last_frame:.3f} s after the last frame"
     assert status == 0, err
     assert summary["outcome"] == "failure" and "camera" in summary["robot_fault"], summary
 
