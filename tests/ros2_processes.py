@@ -43,8 +43,9 @@ class SimRobotProcess:
     """``treehound sim-robot`` in a process of its own; :meth:`stop` returns its ground truth."""
 
     def __init__(self, tmp: Path, env: dict[str, str], scenario: str, *extra: str) -> None:
-        self.truth_path = tmp / f"truth-{scenario}.json"
-        self.calibration_path = tmp / f"calibration-{scenario}.json"
+        stem = Path(scenario).stem  # a registered name, or a scenario file
+        self.truth_path = tmp / f"truth-{stem}.json"
+        self.calibration_path = tmp / f"calibration-{stem}.json"
         self.process = subprocess.Popen(
             treehound("sim-robot", "--scenario", scenario, "--truth-out", str(self.truth_path),
                       "--calibration-out", str(self.calibration_path), *extra),
