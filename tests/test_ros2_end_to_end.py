@@ -31,6 +31,9 @@ def test_a_mission_over_dds_succeeds_and_leaves_the_robot_stopped(tmp_path: Path
     env = dds_env()
     observer = WireObserver(int(env["ROS_DOMAIN_ID"]))
     observer.watch("/cmd_vel", msg.Twist, DEFAULT)
+    for topic, kind in (("/treehound/status", msg.String), ("/treehound/detections", msg.Detection2DArray),
+                        ("/treehound/target", msg.PointStamped)):
+        observer.watch(topic, kind, DEFAULT)
     robot = SimRobotProcess(tmp_path, env, scenario)
     try:
         robot.wait_ready()
@@ -48,6 +51,13 @@ def test_a_mission_over_dds_succeeds_and_leaves_the_robot_stopped(tmp_path: Path
     commands = [twist for _, twist in observer.of("/cmd_vel")]
     assert commands and any(not _zero(t) for t in commands), "the mission drove the robot over /cmd_vel"
     assert _zero(commands[0]) and _zero(commands[-1]), "zero first and zero last on the wire"
+    # What the tree saw went out live: its text view, the detector's boxes, the target's point.
+    statuses = [m.data for _, m in observer.of("/treehound/status")]
+    assert len(statuses) >= summary["ticks"] - 5 and "Search" in statuses[0]
+    boxes = [d for _, m in observer.of("/treehound/detections") for d in m.detections]
+    assert any(d.results[0].hypothesis.class_id == "sports ball" for d in boxes)
+    targets = [m for _, m in observer.of("/treehound/target")]
+    assert targets and targets[-1].header.frame_id == "odom"
 
 
 def _pupper_config(tmp_path: Path, calibration: dict, **changes: object) -> Path:
@@ -231,3 +241,24 @@ def test_the_sim_robots_calibration_describes_its_camera(tmp_path: Path) -> None
         robot.kill()
     assert calibration["intrinsics"]["width"] == 320 and calibration["intrinsics"]["fx"] > 0
     assert math.isfinite(calibration["mount"]["xyz"][2]) and calibration["mount"]["xyz"][2] > 0
+
+
+def test_ask_drives_the_ros2_robot_through_the_same_validated_chain(tmp_path: Path) -> None:
+    import subprocess
+
+    from tests.ros2_processes import ROOT, treehound
+
+    env = dds_env()
+    robot = SimRobotProcess(tmp_path, env, "ball_in_view")
+    try:
+        robot.wait_ready()
+        run = subprocess.Popen(treehound("ask", "Follow the ball.", "--robot", "ros2", "--robot-config", "sim",
+                                         "--time-limit", "90", "--quiet", "--json"),
+                               cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        status, summary, err = finish(run)
+        truth = robot.stop()
+    finally:
+        robot.kill()
+    assert status == 0, err
+    assert summary["verdict"]["accepted"] and summary["tool_call"]["name"] == "follow_object" and summary["sentence"] == "Follow the ball."
+    assert summary["outcome"] == "success" and truth["within_success_radius"] and truth["stopped"], (summary, truth)

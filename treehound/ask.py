@@ -343,7 +343,8 @@ def _ask_on_ros2(ns: argparse.Namespace, llm_options: Mapping[str, Any], vlm_opt
     args = {"commander": client, "sentence": ns.sentence, "on_verdict": on_verdict, "pattern": ns.pattern,
             "mission_args": {}}
     return run_ros2_command(ns, COMMAND_TREE, args, vlm_options, extra_summary=lambda: {
-        "sentence": ns.sentence, "verdict": verdicts[-1].to_dict() if verdicts else None})
+        "sentence": ns.sentence, "verdict": verdicts[-1].to_dict() if verdicts else None,
+        "tool_call": verdicts[-1].call.to_dict() if verdicts and verdicts[-1].call is not None else None})
 
 
 __all__ = ["TABLE_COMMANDS", "ADVERSARIAL_COMMANDS", "make_commander", "motion_from_trace",

@@ -133,6 +133,10 @@ def dispatch(verdict: ToolVerdict, robot: Robot, detector: Optional[Detector], v
     if call.name == "find_object":
         mission = find_object(query=args["description"], **common)
     elif call.name == "follow_object":
+        if vlm is None and common.get("pattern") is None:
+            # A detector class needs no words checked: with no VLM (a robot without a server),
+            # the detector alone follows it.
+            common["pattern"] = "yolo_only"
         mission = find_object(query=args["object_class"], base_class=args["object_class"], **common)
     elif call.name == "go_back_to":
         if memory is None:  # the whitelist refuses it first; this keeps the dispatcher safe on its own
