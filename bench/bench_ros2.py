@@ -57,10 +57,11 @@ def through_dds(scenario_file: Path, tmp: Path, rtf: float, time_limit_s: float)
     finally:
         robot.kill()
     if summary is None:
-        return {"success": False, "outcome": f"exit {status}: {err.strip()[-200:]}", "latency": []}
+        return {"success": False, "outcome": f"exit {status}: {err.strip()[-200:]}", "latency": [], "arrival": []}
     return {"success": summary["outcome"] == "success" and truth["within_success_radius"] and truth["stopped"],
             "outcome": summary["outcome"], "sim_time_s": summary["sim_time_s"], "wall_s": round(time.monotonic() - start, 1),
-            "latency": summary.get("stamp_to_wire_ms_samples", [])}
+            "latency": summary.get("stamp_to_wire_ms_samples", []),
+            "arrival": summary.get("arrival_to_wire_ms_samples", []), "sim_behind_s": truth.get("max_behind_s")}
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -78,7 +79,7 @@ def main() -> int:
 
     from sim.scenarios.generated import generate_world
 
-    rows, latencies = [], []
+    rows, latencies, arrivals = [], [], []
     with tempfile.TemporaryDirectory() as folder:
         tmp = Path(folder)
         for seed in range(ns.first_seed, ns.first_seed + ns.worlds):
@@ -88,6 +89,7 @@ def main() -> int:
             local = in_process(path)
             remote = through_dds(path, tmp, ns.real_time_factor, float(world.get("time_limit_s", 180.0)))
             latencies += remote.pop("latency")
+            arrivals += remote.pop("arrival")
             rows.append({"seed": seed, "in_process": local, "dds": remote})
             print(f"world {seed}: in process {local['outcome']:>13} {local.get('sim_time_s', 0):6.1f}s | "
                   f"DDS {remote['outcome']:>13} {remote.get('sim_time_s', 0):6.1f}s "
@@ -101,7 +103,11 @@ def main() -> int:
     if latencies:
         print(f"stamp -> command on the wire: median {statistics.median(latencies):.1f} ms, "
               f"p95 {percentile(latencies, 0.95):.1f} ms over {len(latencies)} commands "
-              f"(real-time factor {ns.real_time_factor:g})")
+              f"(real-time factor {ns.real_time_factor:g}; the sim fell behind by at most "
+              f"{max(r['dds'].get('sim_behind_s') or 0 for r in rows):.2f} s)")
+    if arrivals:
+        print(f"frame arrival -> command on the wire (this process's share): median "
+              f"{statistics.median(arrivals):.1f} ms, p95 {percentile(arrivals, 0.95):.1f} ms")
     if ns.out:
         Path(ns.out).write_text(json.dumps(rows, indent=1))
     return 0

@@ -127,12 +127,16 @@ class Ros2Robot:
         self._last_stamp: Optional[float] = None
         self._now_floor = -math.inf
         self._observed_stamp: Optional[float] = None
+        self._observed_arrival: Optional[float] = None
         self._last_write = -math.inf
         self._write_lock = threading.Lock()
         self._latency_stamp: Optional[float] = None
         #: Wall milliseconds from a frame's stamp to the first command computed after it went
         #: on the wire (meaningful when the robot stamps frames on this host's wall clock).
         self.stamp_to_wire_ms: list[float] = []
+        #: Wall milliseconds from that frame's arrival here to the same command on the wire
+        #: (this process's share of the latency, on any robot).
+        self.arrival_to_wire_ms: list[float] = []
         self._command = Twist()
         self._engaged = False
         self._fault: Optional[str] = None
@@ -253,7 +257,7 @@ class Ros2Robot:
                 frame = next((f for f in reversed(self._frames) if self._matching_depth(f) is not None), frame)
             if frame.observation is None:
                 frame.observation = self._observation(frame)
-            self._observed_stamp = frame.stamp
+            self._observed_stamp, self._observed_arrival = frame.stamp, frame.arrived
             return frame.observation
 
     def _observation(self, frame: _Frame) -> Observation:
@@ -388,6 +392,8 @@ class Ros2Robot:
             if frame_stamp is not None and frame_stamp != self._latency_stamp:
                 self._latency_stamp = frame_stamp
                 self.stamp_to_wire_ms.append((time.time() - frame_stamp) * 1e3)
+                if self._observed_arrival is not None:
+                    self.arrival_to_wire_ms.append((time.monotonic() - self._observed_arrival) * 1e3)
 
     def _watch(self) -> Optional[float]:
         """Faults a robot whose streams stopped; returns the wall time of the next deadline

@@ -167,13 +167,15 @@ def run_on_robot(config: Any, tree: str, args: Mapping[str, Any], detector: str 
                        "vlm": vlm, "commands_published": robot.commands_published,
                        "bad_samples": dict(robot.link.bad_samples), "bad_sample": robot.link.first_bad_sample}
             summary.update(run_summary(result, mux, mission, monitor))
-            # Only a robot that stamps on this host's wall clock gives a latency; others give nonsense.
-            samples = [v for v in robot.stamp_to_wire_ms if 0.0 <= v < 10_000.0]
-            summary["stamp_to_wire_ms"] = None if not samples else {
-                "median": round(statistics.median(samples), 2), "p95": round(sorted(samples)[int(0.95 * (len(samples) - 1))], 2),
-                "n": len(samples)}
-            if keep_latency_samples:
-                summary["stamp_to_wire_ms_samples"] = [round(v, 2) for v in samples]
+            # Only a robot that stamps on this host's wall clock gives a stamp latency.
+            figures = {"stamp_to_wire_ms": [v for v in robot.stamp_to_wire_ms if 0.0 <= v < 10_000.0],
+                       "arrival_to_wire_ms": robot.arrival_to_wire_ms}
+            for name, samples in figures.items():
+                summary[name] = None if not samples else {
+                    "median": round(statistics.median(samples), 2),
+                    "p95": round(sorted(samples)[int(0.95 * (len(samples) - 1))], 2), "n": len(samples)}
+                if keep_latency_samples:
+                    summary[name + "_samples"] = [round(v, 2) for v in samples]
             if client is not None:
                 summary.update({"vlm_calls": client.stats.calls, "vlm_rejections": client.stats.rejections})
             return summary, mission

@@ -136,9 +136,11 @@ def serve(scenario: Scenario, config: RobotConfig, real_time_factor: float = 1.0
             i = robot.intrinsics
             on_ready({"intrinsics": {"width": i.width, "height": i.height, "fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy},
                       "mount": mount_as_config(mount), "domain_id": domain_id})
+        if wall_clock:  # the setup took time: the clock starts at the wall time the loop starts
+            robot.clock_start_s += time.time() - robot.now()
         start_sim, start_wall = robot.now(), time.monotonic()
         next_camera = next_odometry = start_sim
-        frames = 0
+        frames, behind = 0, 0.0  # behind: robot seconds the sim fell behind the real-time factor, at most
         while not stop.is_set() and (duration_s is None or robot.now() - start_sim < duration_s - 1e-9):
             robot.command(commands.current())
             robot.step(CLOCK_PERIOD_S)
@@ -161,7 +163,9 @@ def serve(scenario: Scenario, config: RobotConfig, real_time_factor: float = 1.0
             lag = start_wall + (now - start_sim) / real_time_factor - time.monotonic()
             if lag > 0:
                 stop.wait(lag)
-        return ground_truth(robot, scenario, commands, frames)
+            else:
+                behind = max(behind, -lag * real_time_factor)
+        return {**ground_truth(robot, scenario, commands, frames), "max_behind_s": round(behind, 3)}
     finally:
         link.close()
         robot.close()
@@ -175,7 +179,7 @@ def ground_truth(robot: SimRobot, scenario: Scenario, commands: _Commands, frame
     if goal is not None:
         gx, gy = robot.object_position(goal.name)[:2]
         distance = round(pose.distance_to(float(gx), float(gy)), 3)
-    return {"scenario": scenario.name, "sim_time_s": round(robot.now(), 3),
+    return {"scenario": scenario.name, "sim_time_s": round(robot.now() - robot.clock_start_s, 3),
             "pose": [round(pose.x, 4), round(pose.y, 4), round(pose.yaw, 4)],
             "stopped": abs(velocity.vx) < 0.02 and abs(velocity.wz) < 0.02,
             "final_distance_m": distance, "success_radius_m": scenario.success_radius_m,
