@@ -20,6 +20,7 @@ import py_trees
 
 from behaviours import keys
 from perception.detector import Detector
+from perception.obstacles import clearance_limit, monocular_max_vx
 from perception.params import require_count, require_positive
 from robot_api.robot import Robot
 
@@ -45,7 +46,9 @@ class Detect(py_trees.behaviour.Behaviour):
     """Runs ``detector`` on a fresh observation every ``1 / rate_hz`` robot seconds.
 
     Blackboard:
-        writes ``/observation``, ``/detections``, ``/detector_calls``, ``/detector_health``.
+        writes ``/observation``, ``/detections``, ``/detector_calls``, ``/detector_health``,
+        ``/obstacle_clearance`` (whether the frame has depth; without it, the robot's
+        monocular speed cap: ``perception.obstacles.clearance_limit``).
 
     Parameters:
         robot: the robot (its clock and camera).
@@ -70,6 +73,7 @@ class Detect(py_trees.behaviour.Behaviour):
         super().__init__(name=name)
         require_positive("rate_hz", rate_hz, "Detect")
         require_count("max_consecutive_errors", max_consecutive_errors, 1, "Detect")
+        monocular_max_vx(robot)  # a robot's bad monocular cap is refused here, not mid-run
         self.robot = robot
         self.detector = detector
         self.period = 1.0 / rate_hz
@@ -82,7 +86,7 @@ class Detect(py_trees.behaviour.Behaviour):
         self.monitor = None
         self._last = -float("inf")
         self.blackboard = self.attach_blackboard_client(name=name)
-        for key in (keys.OBSERVATION, keys.DETECTIONS, keys.DETECTOR_CALLS, keys.DETECTOR_HEALTH):
+        for key in (keys.OBSERVATION, keys.DETECTIONS, keys.DETECTOR_CALLS, keys.DETECTOR_HEALTH, keys.CLEARANCE):
             keys.register(self.blackboard, key, write=True)
 
     @property
@@ -135,6 +139,7 @@ class Detect(py_trees.behaviour.Behaviour):
             self._publish_health()
         self.calls += 1
         self.blackboard.set(keys.OBSERVATION.name, observation, overwrite=True)
+        self.blackboard.set(keys.CLEARANCE.name, clearance_limit(observation, self.robot), overwrite=True)
         self.blackboard.set(keys.DETECTIONS.name, tuple(detections), overwrite=True)
         self.blackboard.set(keys.DETECTOR_CALLS.name, self.calls, overwrite=True)
         self.feedback_message = f"{len(detections)} detections at t={now:.1f}s"

@@ -4,8 +4,8 @@ Why one leaf: exploring to a vantage point, going to a VLM sighting and going ba
 remembered place are the same job: a point on the blackboard, a pose controller towards it
 (``perception.control.drive_to_point``), the shared obstacle rule on the way
 (``perception.control.detour_step``, fed by the depth image through
-``perception.obstacles``), a stop distance, maybe a final turn to face it, and a robot-clock
-limit. What differs between them is parameters, not code, so they are parameters here.
+``perception.obstacles``; without depth, a capped forward speed instead), a stop distance,
+maybe a final turn to face it, and a robot-clock limit. What differs between them is parameters, not code, so they are parameters here.
 
 The goal is read every tick from a blackboard key: anything with a ``world_point``
 (a ``VlmSighting``, a ``VantageGoal``) or a bare ``(x, y)`` point. A goal that moves (a newer

@@ -35,6 +35,9 @@ DETECTOR_CALLS = Key("/detector_calls", "int", "Detect", "how many frames were r
 DETECTOR_HEALTH = Key("/detector_health", "behaviours.detect.DetectorHealth", "Detect",
                       "frames on which the detector raised, how many in a row now, the first message, and "
                       "whether the run cannot go on")
+CLEARANCE = Key("/obstacle_clearance", "perception.obstacles.ClearanceLimit", "Detect",
+                "whether the latest detector frame has depth for the obstacle rule; without it, the forward "
+                "speed the driving leaves are capped at (a monocular robot)")
 TARGET_TRACK = Key("/target_track", "perception.types.TargetTrack | None", "SelectTarget",
                    "the Kalman-smoothed target, None when no target is tracked")
 VANTAGE = Key("/vantage", "behaviours.vantage.VantageGoal | None", "NextVantage",
@@ -50,6 +53,9 @@ REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...
                       "world points of candidates the VLM rejected: never selected again this mission")
 EMPTY_SIGHTINGS = Key("/empty_sightings", "tuple[tuple[float, float, float], ...]", "ApproachSighting",
                       "world points of VLM sightings found empty on arrival: never approached again this mission")
+VLM_CLEARANCE = Key("/vlm_frame_clearance", "perception.obstacles.ClearanceLimit", "LocateWithVlm",
+                    "/obstacle_clearance of the latest frame the VLM was asked about (what a tree without a "
+                    "detector, vlm_only, knows of its frames)")
 MISSION_PHASE = Key("/mission_phase", "str", "PhaseTransition",
                     "the adaptive mission's phase, kept by its transitions state machine")
 
@@ -67,9 +73,14 @@ LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | N
 
 #: The places a mission never goes back to: candidates the VLM rejected, sightings found empty.
 JUDGED_PLACES: tuple[Key, ...] = (REJECTED_POINTS, EMPTY_SIGHTINGS)
+#: What the frames a tree saw leave its obstacle rule, per perception leaf, the detector's first
+#: (each perception leaf states it of its own frames: one writer per key).
+CLEARANCE_KEYS: tuple[Key, ...] = (CLEARANCE, VLM_CLEARANCE)
 
-ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_HEALTH, TARGET_TRACK, VANTAGE, VANTAGES_LEFT,
-                             VLM_SIGHTING, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS, MISSION_PHASE,
+ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_HEALTH, CLEARANCE, TARGET_TRACK,
+                             VANTAGE, VANTAGES_LEFT,
+                             VLM_SIGHTING, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS,
+                             MISSION_PHASE,
                              MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, LOCAL_SEARCH)
 
 

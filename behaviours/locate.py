@@ -8,6 +8,12 @@ frame*. An answer is used only if it passes the parser's schema checks and a dep
 check (something must stand in the box: a hallucinated box on bare floor or wall is
 rejected), and only if it is not at a place the mission already rejected (a refused
 candidate, or a sighting found empty on arrival). The latest good answer is ``/vlm_sighting``.
+
+On a robot without depth the grounding check is geometry alone
+(``perception.geometry.monocular_grounding``: the box's bottom edge must meet the floor within
+range, and an object filling it must be of a plausible height) and the world point is the
+ground plane's; a hallucinated box that sits on the floor can then get through, to be judged
+empty on arrival (``ApproachSighting``) or refused by the verification.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import py_trees
 
 from behaviours import keys
 from perception.geometry import box_grounding, box_to_world, near_any
+from perception.obstacles import clearance_limit, monocular_max_vx
 from perception.params import require_positive_finite
 from perception.types import Observation, VlmSighting
 from perception.vlm.client import Vlm
@@ -31,7 +38,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
 
     Blackboard:
         reads ``/target_track`` (with ``pause_while_tracking``), ``/rejected_points``, ``/empty_sightings``; writes
-        ``/vlm_sighting``.
+        ``/vlm_sighting``, ``/vlm_frame_clearance`` (whether the frame asked about has depth).
 
     Parameters:
         robot: the robot (clock and camera).
@@ -54,6 +61,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         if not query.strip():
             raise ValueError("LocateWithVlm needs a non-empty query")
         require_positive_finite("rate_hz", rate_hz, "LocateWithVlm")
+        monocular_max_vx(robot)  # a robot's bad monocular cap is refused here, not mid-run
         self.robot = robot
         self.vlm = vlm
         self.query = query
@@ -70,6 +78,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         for key in keys.JUDGED_PLACES:
             keys.register(self.blackboard, key)
         keys.register(self.blackboard, keys.VLM_SIGHTING, write=True)
+        keys.register(self.blackboard, keys.VLM_CLEARANCE, write=True)
 
     def new_run(self) -> None:
         # A new run of the pattern may ask at once (a request in flight was cancelled when the
@@ -120,7 +129,8 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         if (self.pause_while_tracking and tracking) or now - self._last_submit < self.period - 1e-6:
             return py_trees.common.Status.SUCCESS
         frame = self.robot.observe()
-        frame.depth  # keep this frame's depth: the answer will refer to it
+        frame.depth  # keep this frame's depth (None without depth): the answer will refer to it
+        self.blackboard.set(keys.VLM_CLEARANCE.name, clearance_limit(frame, self.robot), overwrite=True)
         self._pending = self.vlm.locate(frame.rgb, self.query)
         self._frame = frame
         self._last_submit = now

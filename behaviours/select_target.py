@@ -6,7 +6,8 @@ of the target class, associates later detections with it (gating on the predicte
 second ball does not steal the track), and publishes the filtered track with its world point.
 
 A detection is the tracked object only if it is where that object is: near the predicted box
-in the image and, when both have a depth, near the track's world point (within
+in the image and, when both have a world point (from depth, or without depth from the ground
+plane), near the track's world point (within
 ``same_object_m``, plus ``max_target_speed_mps`` for every second since it was last seen).
 Two balls a few pixels apart in the image are metres apart in the world, so a missed frame
 hands the track to neither: it coasts instead of taking up the other ball, whose verdict
@@ -114,7 +115,10 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self.blackboard.set(keys.TARGET_TRACK.name, None, overwrite=True)
 
     def _point_of(self, detection: Detection, observation: Observation) -> Optional[tuple[float, float, float]]:
-        point = box_to_world(detection.box, observation.depth, observation.intrinsics, observation.camera_pose)
+        # Without depth (observation.depth is None) the point is the ground plane's, checked
+        # against the class's known size where it has one (perception.geometry.monocular_point).
+        point = box_to_world(detection.box, observation.depth, observation.intrinsics, observation.camera_pose,
+                             label=detection.label)
         return None if point is None else (float(point[0]), float(point[1]), float(point[2]))
 
     def _new_candidate(self, detections: Sequence[Detection], observation: Observation) -> Candidate:

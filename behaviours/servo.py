@@ -10,7 +10,10 @@ Obstacles between the robot and the target (from the depth image: points 5-60 cm
 floor in the robot's corridor, nearer than the target) cap the forward speed so the robot
 never drives into them; when one blocks the way the leaf turns towards the freer side and
 drives a short detour, after which the servo (or, if the target was lost meanwhile, the
-search) takes over again.
+search) takes over again. Without depth (a monocular robot) the range comes from the ground
+plane (``perception.geometry.monocular_point``, through the track's world point) and, with
+no clearance to go by, the obstacle rule holds the forward speed to the robot's
+``monocular_max_vx`` (``perception.obstacles.Detour``).
 
 Nonsense never moves the robot. A non-finite pose or world point stops it (zero, PD history
 and detour dropped): the range is then unknown, and the box area is not asked to stand in

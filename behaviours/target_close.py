@@ -21,7 +21,7 @@ class TargetClose(py_trees.behaviour.Behaviour):
     """SUCCESS when the robot stands at the stop distance from the target, facing it.
 
     Blackboard:
-        reads ``/target_track`` (its world point, from depth).
+        reads ``/target_track`` (its world point, from depth or, without depth, the ground plane).
 
     Parameters:
         robot: for its odometry pose and clock.

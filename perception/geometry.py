@@ -4,6 +4,13 @@ Why: memory, "close enough" checks and go-to-point all need to know *where* a de
 not just where it sits in the image. With a depth image, pinhole intrinsics and the camera
 pose, the centre of a box back-projects to a world point. These are small pure functions so
 they can be checked against the simulator's ground truth without a tree or a model.
+
+Without depth (a monocular robot: ``Observation.has_depth`` is False) the ground plane
+answers: an object stands on the floor, so the ray through its box's bottom-centre pixel
+meets the floor (z = 0) where it stands, given the camera's height and pitch
+(:func:`box_ground_point`); a known size (:data:`NOMINAL_HEIGHT_M`) checks and backs it up
+(:func:`monocular_point` says which wins and why). :func:`box_to_world` and
+:func:`box_grounding` take ``depth=None``, so every consumer serves both robots with one call.
 """
 
 from __future__ import annotations
@@ -85,19 +92,25 @@ def world_to_camera(point_world: np.ndarray, camera_pose: Pose3D) -> np.ndarray:
     return camera_pose.rotation.T @ (np.asarray(point_world, dtype=float) - camera_pose.position)
 
 
-def box_to_world(box: Box, depth: np.ndarray, intrinsics: CameraIntrinsics,
-                 camera_pose: Pose3D) -> Optional[np.ndarray]:
+def box_to_world(box: Box, depth: Optional[np.ndarray], intrinsics: CameraIntrinsics,
+                 camera_pose: Pose3D, label: str = "") -> Optional[np.ndarray]:
     """The world point seen at the centre of a box, using the box's robust depth.
+
+    Without depth (``depth=None``, a monocular robot) the point is :func:`monocular_point`'s.
 
     Args:
         box: the box in pixels.
-        depth: ``(H, W)`` z-depth image in metres.
+        depth: ``(H, W)`` z-depth image in metres, or ``None`` for a robot without depth.
         intrinsics: the camera intrinsics.
         camera_pose: the optical frame in the world.
+        label: the box's class (only the monocular estimate reads it: known sizes).
 
     Returns:
-        ``(3,)`` world point (on the object's visible surface), or ``None`` without valid depth.
+        ``(3,)`` world point (with depth: on the object's visible surface), or ``None`` without
+        valid depth (or, monocular, without a ground point or known size that can be trusted).
     """
+    if depth is None:
+        return monocular_point(box, intrinsics, camera_pose, label)
     z = box_depth(depth, box)
     if z is None:
         return None
@@ -172,7 +185,7 @@ def corridor_clearance(points: np.ndarray, x: float, y: float, yaw: float, half_
     return clearance, (1.0 if left <= right else -1.0)
 
 
-def box_grounding(depth: np.ndarray, box: Box, intrinsics: CameraIntrinsics, camera_pose: Pose3D,
+def box_grounding(depth: Optional[np.ndarray], box: Box, intrinsics: CameraIntrinsics, camera_pose: Pose3D,
                   min_height_m: float = 0.04, min_object_fraction: float = 0.3, min_step_m: float = 0.15,
                   min_background_fraction: float = 0.3) -> tuple[bool, str]:
     """Whether depth shows an object standing in a box, rather than bare floor or wall.
@@ -181,8 +194,11 @@ def box_grounding(depth: np.ndarray, box: Box, intrinsics: CameraIntrinsics, cam
     in a box leaves two marks in the depth image: some of its points stand above the floor,
     and the background around it is farther away than the object itself.
 
+    Without depth (``depth=None``) neither mark can be seen; :func:`monocular_grounding`
+    still refuses a box no object on the floor could fill.
+
     Args:
-        depth: ``(H, W)`` z-depth in metres.
+        depth: ``(H, W)`` z-depth in metres, or ``None`` for a robot without depth.
         box: the claimed box in pixels.
         intrinsics: camera intrinsics.
         camera_pose: the optical frame in the world (floor at z = 0).
@@ -194,6 +210,8 @@ def box_grounding(depth: np.ndarray, box: Box, intrinsics: CameraIntrinsics, cam
     Returns:
         ``(True, "")`` or ``(False, reason)``.
     """
+    if depth is None:
+        return monocular_grounding(box, intrinsics, camera_pose, min_height_m=min_height_m)
     height, width = depth.shape[:2]
     x1, y1 = max(0, int(math.floor(box.x1))), max(0, int(math.floor(box.y1)))
     x2, y2 = min(width, int(math.ceil(box.x2))), min(height, int(math.ceil(box.y2)))
@@ -233,3 +251,187 @@ def near_any(point: Optional[Sequence[float]], points: Sequence[Sequence[float]]
     if point is None:
         return False
     return any(math.hypot(point[0] - p[0], point[1] - p[1]) <= radius_m for p in points)
+
+
+# ---------------------------------------------------------------------- monocular: the ground plane
+
+#: Planar range (metres from the camera) beyond which a ground-plane point is not trusted: a
+#: pixel's error grows with the range squared (at 8 m, 0.35 m up, one pixel of the sim's camera
+#: is ~0.9 m), and depth is not trusted beyond it either (``perception.obstacles``).
+GROUND_MAX_RANGE_M = 8.0
+#: A box edge within this many pixels of the frame's edge is where the frame ends, not the object.
+FRAME_EDGE_PX = 1.0
+#: Nominal heights in metres of detector classes whose real size is standard enough to range
+#: by, and where the simulator's objects agree with real ones. ``"sports ball"``: a size-5
+#: football is 68-70 cm round (IFAB Laws of the Game, Law 2), 0.216-0.223 m across, and the
+#: simulator's ball is 0.22 m (radius 0.11 m, ``sim.scenarios.schema.OBJECT_CLASSES``). COCO's
+#: "sports ball" also holds tennis balls (0.067 m) and basketballs (0.24 m), which is why a known
+#: size only checks and backs up the ground plane. Bottles, cups and suitcases vary too much
+#: between real ones (a 0.5 l bottle is 0.2 m, a 1.5 l one 0.33 m) to range by, so are not here.
+NOMINAL_HEIGHT_M: dict[str, float] = {"sports ball": 0.22}
+#: When the known size puts the object nearer than this fraction of the ground-plane range, the
+#: object is taken not to stand on the floor and the known size wins (see :func:`monocular_point`).
+SIZE_NEARER_FRACTION = 0.7
+
+
+def _pixel_ray(u: float, v: float, intrinsics: CameraIntrinsics, camera_pose: Pose3D) -> np.ndarray:
+    """The world direction of pixel ``(u, v)``'s ray (not normalised: its optical z is 1)."""
+    return camera_pose.rotation @ np.array([(u - intrinsics.cx) / intrinsics.fx,
+                                            (v - intrinsics.cy) / intrinsics.fy, 1.0])
+
+
+def _planar_range(point: np.ndarray, camera_pose: Pose3D) -> float:
+    return math.hypot(float(point[0] - camera_pose.position[0]), float(point[1] - camera_pose.position[1]))
+
+
+def _height_at(u: float, v: float, planar_m: float, intrinsics: CameraIntrinsics, camera_pose: Pose3D) -> float:
+    """How high pixel ``(u, v)``'s ray is when ``planar_m`` from the camera (inf straight down)."""
+    ray = _pixel_ray(u, v, intrinsics, camera_pose)
+    across = math.hypot(float(ray[0]), float(ray[1]))
+    return math.inf if across <= 1e-9 else float(camera_pose.position[2]) + planar_m / across * float(ray[2])
+
+
+def ground_point(u: float, v: float, intrinsics: CameraIntrinsics, camera_pose: Pose3D,
+                 max_range_m: float = GROUND_MAX_RANGE_M) -> Optional[np.ndarray]:
+    """Where the ray through pixel ``(u, v)`` meets the floor (world z = 0).
+
+    Args:
+        u, v: the pixel (column, row).
+        intrinsics: camera intrinsics.
+        camera_pose: the optical frame in the world (its z: the camera's height above the floor).
+        max_range_m: farther points (planar, from the camera) are refused.
+
+    Returns:
+        ``(3,)`` world point with z = 0, or ``None`` when the camera is not above the floor,
+        the ray points at or above the horizon, or the point lies beyond ``max_range_m``.
+    """
+    position = np.asarray(camera_pose.position, dtype=float)
+    height = float(position[2])
+    if not (math.isfinite(height) and height > 0.0 and math.isfinite(u) and math.isfinite(v)):
+        return None
+    ray = _pixel_ray(u, v, intrinsics, camera_pose)
+    down = -float(ray[2])
+    if not (down > 1e-9):  # at or above the horizon (or NaN): the ray never meets the floor
+        return None
+    point = position + (height / down) * ray
+    if not np.all(np.isfinite(point)) or _planar_range(point, camera_pose) > max_range_m:
+        return None
+    point[2] = 0.0
+    return point
+
+
+def box_ground_point(box: Box, intrinsics: CameraIntrinsics, camera_pose: Pose3D,
+                     max_range_m: float = GROUND_MAX_RANGE_M, bound_cut_off: bool = False) -> Optional[np.ndarray]:
+    """The world point of an object standing on the floor, from its box's bottom edge.
+
+    The ray through the bottom-centre pixel ``((x1 + x2) / 2, y2)`` meets the floor where the
+    object stands (:func:`ground_point`); the point's height is where the ray through the
+    box's centre passes above that spot, so it is comparable with :func:`box_to_world`'s
+    point with depth. On an object with a flat base (a bottle, a suitcase) that spot is the
+    near edge of its base, on the visible surface as with depth; on a ball it is the point
+    under its centre, one radius farther than the surface depth sees (the silhouette's lowest
+    ray grazes the ball ``r * tan(angle / 2)`` before its contact point).
+
+    A box cut off by the frame's bottom edge has its foot out of view, nearer than the floor
+    the frame's bottom row sees: its point is refused or, with ``bound_cut_off``, is that
+    bound (the object stands no farther, so "close enough" is never judged too soon).
+
+    Returns:
+        ``(3,)`` world point, or ``None``: a non-finite box, a box cut off at the bottom
+        (without ``bound_cut_off``), or no ground point.
+    """
+    if not all(math.isfinite(c) for c in (box.x1, box.y1, box.x2, box.y2)) or box.y2 <= box.y1:
+        return None
+    bottom = box.y2
+    if bottom > intrinsics.height - FRAME_EDGE_PX:
+        if not bound_cut_off:
+            return None
+        bottom = float(intrinsics.height)
+    u = 0.5 * (box.x1 + box.x2)
+    foot = ground_point(u, bottom, intrinsics, camera_pose, max_range_m)
+    if foot is not None:
+        height = _height_at(u, 0.5 * (box.y1 + box.y2), _planar_range(foot, camera_pose), intrinsics, camera_pose)
+        foot[2] = max(0.0, height) if math.isfinite(height) else 0.0
+    return foot
+
+
+def known_size_depth(box: Box, intrinsics: CameraIntrinsics, height_m: float) -> Optional[float]:
+    """The z-depth of an object of known height from its box's height: ``fy * height_m / h``.
+
+    Returns:
+        Metres along the optical axis, or ``None`` for a box cut off by the frame's top or bottom
+        edge (its height is then not the object's) or of no height.
+    """
+    if not all(math.isfinite(c) for c in (box.y1, box.y2)) or not (height_m > 0.0):
+        return None
+    if box.y1 < FRAME_EDGE_PX or box.y2 > intrinsics.height - FRAME_EDGE_PX or box.height < 1.0:
+        return None
+    return intrinsics.fy * height_m / box.height
+
+
+def monocular_point(box: Box, intrinsics: CameraIntrinsics, camera_pose: Pose3D, label: str = "",
+                    max_range_m: float = GROUND_MAX_RANGE_M) -> Optional[np.ndarray]:
+    """A box's world point without depth: the ground plane, checked by a known size.
+
+    Which wins: the ground plane (:func:`box_ground_point`). It needs only what a robot knows
+    of itself (the camera's height and pitch, from its mount or ``/tf``) and a flat floor, and
+    no guess about the object: a detector's "sports ball" may be a tennis ball or a football,
+    3.5 times apart in size, and a range from a nominal size is off by as much. The known size
+    (:data:`NOMINAL_HEIGHT_M`) takes over when the ground plane has no answer (the bottom edge
+    above the horizon or beyond ``max_range_m``), and when it puts the object nearer than
+    :data:`SIZE_NEARER_FRACTION` of the ground range: that is what an object standing off the
+    floor (on a table, a step) looks like, its bottom edge's ray meeting the floor behind it;
+    nearer is the safe side (the robot stops short and looks again). A box cut off by the
+    frame's bottom (an object close in front) gets the ground plane's bound (it stands no
+    farther); its height is cut off too, so a known size has nothing to add.
+
+    Args:
+        box, intrinsics, camera_pose: the box in pixels, the camera.
+        label: the box's class; only classes in :data:`NOMINAL_HEIGHT_M` have a known size.
+        max_range_m: farther points are refused, whichever way they were found.
+
+    Returns:
+        ``(3,)`` world point, or ``None`` when neither estimate can be trusted.
+    """
+    ground = box_ground_point(box, intrinsics, camera_pose, max_range_m, bound_cut_off=True)
+    sized = None
+    height_m = NOMINAL_HEIGHT_M.get(label)
+    z = None if height_m is None else known_size_depth(box, intrinsics, height_m)
+    if z is not None and math.isfinite(box.x1) and math.isfinite(box.x2):
+        sized = camera_pose.transform(pixel_to_camera(*box.center, z, intrinsics))
+        sized = sized if _planar_range(sized, camera_pose) <= max_range_m else None
+    if ground is None:
+        return sized
+    if sized is not None and _planar_range(sized, camera_pose) < SIZE_NEARER_FRACTION * _planar_range(ground, camera_pose):
+        return sized
+    return ground
+
+
+def monocular_grounding(box: Box, intrinsics: CameraIntrinsics, camera_pose: Pose3D, min_height_m: float = 0.04,
+                        max_height_m: float = 2.5, max_range_m: float = GROUND_MAX_RANGE_M) -> tuple[bool, str]:
+    """Whether an object standing on the floor could fill a box, judged without depth.
+
+    Why: without depth nothing shows that an object stands in a VLM's box (see
+    :func:`box_grounding`), but geometry still refuses boxes no object on the floor could fill:
+    a bottom edge at or above the horizon or beyond ``max_range_m``, a camera below the floor,
+    or a box that would make the object flatter than ``min_height_m`` or taller than
+    ``max_height_m`` at the range its bottom edge gives. A box cut off by the frame's bottom
+    edge passes: an object close in front fills such a box (its foot is out of view, so there
+    is nothing to check it against); the close-up verification asks about exactly these.
+
+    Returns:
+        ``(True, "")`` or ``(False, reason)``.
+    """
+    if not all(math.isfinite(c) for c in (box.x1, box.y1, box.x2, box.y2)) or box.width < 2 or box.height < 2:
+        return False, "box too small to check against the ground plane"
+    if box.y2 > intrinsics.height - FRAME_EDGE_PX:
+        return True, ""
+    foot = box_ground_point(box, intrinsics, camera_pose, max_range_m)
+    if foot is None:
+        return False, f"the box's bottom edge meets no floor within {max_range_m:g} m (no depth)"
+    height = _height_at(0.5 * (box.x1 + box.x2), box.y1, _planar_range(foot, camera_pose), intrinsics, camera_pose)
+    if height < min_height_m:
+        return False, "the box stands no higher than the floor (no depth)"
+    if height > max_height_m:
+        return False, f"an object filling the box would stand {height:.1f} m tall (no depth)"
+    return True, ""

@@ -10,13 +10,21 @@ clearance, and :class:`Detour` keeps the rule's state between one leaf's ticks.
 Cost: the depth image of a frame is read and turned into obstacle points once, whichever
 leaves ask (servo, DriveTo: see :func:`frame_obstacles`), through pixel rays computed once
 per camera; a tick that brings no new frame costs no depth work at all.
+
+Without depth (a monocular robot) there are no obstacle points, so the rule sees a clear
+way it cannot vouch for. Every leaf that drives through a :class:`Detour` (the servo,
+``DriveTo``, ``ApproachSighting``) then has its forward speed capped by it at the robot's
+``monocular_max_vx`` (:func:`monocular_max_vx`, default :data:`MONOCULAR_MAX_VX`), and
+:func:`clearance_limit` states the fact for the run's summary. The stuck rule (back up when commanded forward without moving) still runs: it reads
+odometry, not depth.
 """
 
 from __future__ import annotations
 
 import math
 import weakref
-from typing import Optional, Protocol
+from dataclasses import dataclass
+from typing import Any, Optional, Protocol
 
 import numpy as np
 
@@ -31,7 +39,14 @@ MAX_RANGE_M = 8.0
 MIN_HEIGHT_M = 0.05
 MAX_HEIGHT_M = 0.6
 
+#: Forward speed (m/s) a driving leaf never exceeds on frames without depth, unless the robot
+#: says otherwise with a ``monocular_max_vx`` attribute (see ``robot_api.robot``). Why 0.25 m/s:
+#: with no clearance, what stops the robot is its stuck rule and a person; at a walking pace
+#: over a 0.5 s mux timeout it covers 0.125 m, and the servo's approach still converges.
+MONOCULAR_MAX_VX = 0.25
+
 _rays: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_NO_POINTS = np.empty((2, 0))
 _last_frame: list = [None, None]  # [weak reference to the observation, its obstacle points]
 
 
@@ -64,7 +79,10 @@ def frame_obstacles(observation: Observation) -> np.ndarray:
     so a frame costs one pass over the strided depth with per-camera rays; the last frame's
     result is kept, so every leaf checking clearance on one frame shares it. Rows, not
     columns, hold the coordinates, so every later pass over them reads contiguous memory.
+    A frame without depth has no points (``(2, 0)``).
     """
+    if not observation.has_depth:
+        return _NO_POINTS  # a monocular frame: clearance is unknown (see Detour.max_vx)
     cached, points = _last_frame
     if cached is not None and cached() is observation:
         return points
@@ -113,6 +131,54 @@ def planar_clearance(obstacles: np.ndarray, x: float, y: float, yaw: float, half
     return clearance, (1.0 if left <= right else -1.0)
 
 
+def monocular_max_vx(robot: Any) -> float:
+    """The forward-speed cap of ``robot`` on frames without depth.
+
+    The robot's own ``monocular_max_vx`` attribute when it has one (a ``SimRobot``, a ROS 2
+    robot's config; read through a velocity mux too), else :data:`MONOCULAR_MAX_VX`.
+
+    Raises:
+        ValueError: the robot gives a cap that is not a positive finite number.
+    """
+    cap = getattr(robot, "monocular_max_vx", MONOCULAR_MAX_VX)
+    if isinstance(cap, bool) or not isinstance(cap, (int, float)) or not (math.isfinite(cap) and cap > 0.0):
+        raise ValueError(f"the robot's monocular_max_vx must be a positive finite speed in m/s, got {cap!r}")
+    return float(cap)
+
+
+@dataclass(frozen=True)
+class ClearanceLimit:
+    """Whether the frames a mission sees can tell the obstacle rule what is in the way.
+
+    Attributes:
+        available: the frames carry depth, so the rule has a clearance.
+        max_vx: without depth, the forward speed the driving leaves are capped at (m/s).
+    """
+
+    available: bool
+    max_vx: Optional[float] = None
+
+    def __str__(self) -> str:
+        if self.available:
+            return "available (depth)"
+        return f"unavailable: no depth; forward speed capped at {self.max_vx:.2f} m/s"
+
+
+def clearance_limit(observation: Observation, robot: Any) -> ClearanceLimit:
+    """What ``observation`` leaves the obstacle rule: a clearance with depth, else a speed cap."""
+    if observation.has_depth:
+        return ClearanceLimit(True)
+    return ClearanceLimit(False, monocular_max_vx(robot))
+
+
+def cap_forward(twist: Twist, max_vx: Optional[float]) -> Twist:
+    """``twist`` with its forward speed at most ``max_vx`` (``None``: unchanged); turning and
+    reversing are left as they are."""
+    if max_vx is None or not twist.vx > max_vx:
+        return twist
+    return Twist(max_vx, twist.wz)
+
+
 class Sensing(Protocol):
     """What :meth:`Detour.clearance` reads of a robot: its latest observation and its pose."""
 
@@ -137,6 +203,9 @@ class Detour:
     def __init__(self, rule: Optional[DetourRule] = None, **settings: float) -> None:
         self.rule = rule if rule is not None else DetourRule(**settings)
         self.state = DetourState()
+        #: The forward-speed cap of the frame :meth:`clearance` read last: None with depth, else the
+        #: robot's monocular cap (:func:`monocular_max_vx`); :meth:`steer` applies it.
+        self.max_vx: Optional[float] = None
 
     @classmethod
     def for_limits(cls, max_speed: float, max_yaw_rate: float, clearance_m: float,
@@ -160,6 +229,7 @@ class Detour:
     def reset(self) -> None:
         """Forgets everything: a new run starts unblocked, with no detour and no stuck clock."""
         self.state = DetourState()
+        self.max_vx = None
 
     def engaged(self, now: float) -> bool:
         """Whether the rule is steering now (backing up, turning away, or on its detour)."""
@@ -169,13 +239,19 @@ class Detour:
                   ignore_radius_m: float = 0.35, pose: Optional[Pose2D] = None) -> tuple[float, float]:
         """Free distance ahead and the freer side, from the robot's current depth image.
 
+        A frame without depth has no obstacle points, so the way looks clear (``inf``): it
+        also sets :attr:`max_vx`, the cap :meth:`steer` then holds the command to, because
+        what looks clear is only unknown.
+
         Args:
             robot: the robot (its cached observation is reused).
             ignore_near: a world point whose surroundings are not obstacles (the goal itself).
             ignore_radius_m: radius around ``ignore_near`` that is ignored.
             pose: the robot's pose now, when the caller has read it already.
         """
-        points = frame_obstacles(robot.observe())
+        observation = robot.observe()
+        self.max_vx = None if observation.has_depth else monocular_max_vx(robot)
+        points = frame_obstacles(observation)
         counted = None
         if ignore_near is not None and points.size:
             gx, gy = points[0] - ignore_near[0], points[1] - ignore_near[1]
@@ -186,7 +262,8 @@ class Detour:
 
     def steer(self, now: float, clearance: float, free_side: float, wanted: Twist,
               position: Optional[tuple[float, float]] = None) -> tuple[Twist, str]:
-        """The command to send: ``wanted`` unless an obstacle is in the way.
+        """The command to send: ``wanted`` unless an obstacle is in the way, its forward speed
+        held to :attr:`max_vx` when the last :meth:`clearance` read a frame without depth.
 
         Args:
             now: robot time.
@@ -199,4 +276,4 @@ class Detour:
             ``(command, note)``; ``note`` is empty when ``wanted`` went through.
         """
         self.state, command, note = detour_step(self.state, self.rule, now, clearance, free_side, wanted, position)
-        return command, note
+        return cap_forward(command, self.max_vx), note

@@ -203,19 +203,25 @@ class CameraIntrinsics:
 
 
 class Observation:
-    """One camera observation: RGB, depth, camera pose and intrinsics at a time stamp.
+    """One camera observation: RGB, depth (when the robot has it), camera pose and intrinsics at a time stamp.
 
     Why lazy: rendering (or copying a frame off a driver) costs milliseconds, and not every
     consumer needs every channel. A sim robot hands in callables that render on first access;
     a real robot hands in arrays it already has.
 
+    Why depth may be missing: a monocular robot (the lab's Pupper) has no depth camera. Its
+    observations carry ``depth=None`` and :attr:`has_depth` is False; a consumer then takes a
+    box's range from the ground plane (``perception.geometry.box_ground_point``), and the
+    obstacle rule has no clearance (``perception.obstacles``). :attr:`has_depth` never renders.
+
     Args:
         stamp: time of the frame on the robot's clock, seconds.
-        camera_pose: the optical frame (x right, y down, z forward) in the world frame.
+        camera_pose: the optical frame (x right, y down, z forward) in the world frame; its
+            position's z is the camera's height above the floor (z = 0).
         intrinsics: the camera's pinhole intrinsics.
         rgb: an ``(H, W, 3) uint8`` array, or a callable returning one.
-        depth: an ``(H, W) float32`` array of metres along the optical axis (z-depth), or a
-            callable returning one.
+        depth: an ``(H, W) float32`` array of metres along the optical axis (z-depth), a
+            callable returning one, or ``None`` for a robot without depth.
     """
 
     def __init__(
@@ -224,7 +230,7 @@ class Observation:
         camera_pose: Pose3D,
         intrinsics: CameraIntrinsics,
         rgb: "np.ndarray | Callable[[], np.ndarray]",
-        depth: "np.ndarray | Callable[[], np.ndarray]",
+        depth: "np.ndarray | Callable[[], np.ndarray] | None",
     ) -> None:
         self.stamp = stamp
         self.camera_pose = camera_pose
@@ -239,7 +245,13 @@ class Observation:
         return self._rgb
 
     @property
-    def depth(self) -> np.ndarray:
+    def has_depth(self) -> bool:
+        """Whether this frame carries depth (known without rendering it)."""
+        return self._depth is not None
+
+    @property
+    def depth(self) -> Optional[np.ndarray]:
+        """The z-depth image in metres, or ``None`` for a robot without depth."""
         if callable(self._depth):
             self._depth = self._depth()
         return self._depth
@@ -255,7 +267,8 @@ class TargetTrack:
         stamp: robot-clock time the box refers to.
         last_seen: robot-clock time of the last detection that updated the track.
         hits: number of detections folded in.
-        world_point: the target's position in the world frame (metres), if depth was valid.
+        world_point: the target's position in the world frame (metres), if depth (or, without
+            depth, the ground plane) gave one.
         image_size: ``(width, height)`` of the frames the box lives in.
         object_id: the simulator's object name when known (ground-truth detector only).
         track_id: a number that changes each time a new track starts.

@@ -166,7 +166,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                 robot_factory: Optional[Callable[[Scenario, int], SimRobot]] = None,
                 close: bool = True, vlm: str = "sim", vlm_options: Optional[Mapping[str, Any]] = None,
                 vlm_timeout_s: float = 20.0, memory: "SpatialMemory | str | Path | None" = None,
-                clock_start_s: Optional[float] = None, recorder: Any = None) -> Episode:
+                clock_start_s: Optional[float] = None, recorder: Any = None, depth: bool = True) -> Episode:
     """Runs one episode and summarises it.
 
     Args:
@@ -189,10 +189,14 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
             stamps keep increasing across episodes as they would on a real robot.
         recorder: a :class:`treehound.recording.recorder.Recorder`: started here, it records every
             tick (it observes and changes nothing); the caller finishes it with the summary.
+        depth: False runs a monocular robot: the robot's observations carry no depth (see
+            ``SimRobot(depth=False)``; set on the robot ``robot_factory`` builds, too).
 
     Returns:
         The :class:`Episode`.
     """
+    if not isinstance(depth, bool):
+        raise ValueError(f"depth must be True or False, got {depth!r}")
     if isinstance(scenario, str):
         scenario = get_scenario(scenario)
     robot_seed, detector_seed, vlm_seed = (int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(3))
@@ -204,7 +208,9 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         if clock_start_s is None:
             clock_start_s = store.latest_stamp() + MEMORY_GAP_S if len(store) else 0.0
         errors_before = len(store.write_errors)
-    robot = (robot_factory or (lambda sc, s: SimRobot(sc, seed=s)))(scenario, robot_seed)
+    robot = (robot_factory or (lambda sc, s: SimRobot(sc, seed=s, depth=depth)))(scenario, robot_seed)
+    if not depth:
+        robot.depth = False
     robot.clock_start_s = 0.0 if clock_start_s is None else float(clock_start_s)
     try:
         monitor = LatencyMonitor()

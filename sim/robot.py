@@ -13,6 +13,11 @@ How it behaves like the real thing:
     * Frames are rendered headless (EGL), shadows and anti-aliasing off, and only when asked
       for: ``observe()`` returns an observation whose RGB and depth render on first access.
     * Depth carries seeded noise that grows with range, like a stereo camera.
+    * ``depth=False`` withholds depth from every observation (``Observation.depth`` is None),
+      as on a monocular robot such as the lab's Pupper, so the monocular path (ground-plane
+      ranges, no obstacle clearance, a capped speed) can be tested. The simulator's own
+      sensors, the ground-truth detector and the simulated VLM, still read its segmentation
+      and truth: they stand in for a detector and a VLM, not for a depth camera.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from typing import Callable, Optional
 import mujoco
 import numpy as np
 
+from perception.obstacles import MONOCULAR_MAX_VX
 from perception.types import CameraIntrinsics, Observation, Pose2D, Pose3D, Twist
 from sim.scenarios import Scenario
 from sim.scene import Lighting, RobotBody, build_mjcf
@@ -136,14 +142,25 @@ class SimRobot:
         depth_noise: standard deviation of depth noise at 1 m, metres (grows with range squared).
         body: robot geometry and camera mount.
         lighting: the scene's lighting.
+        depth: False withholds depth from the observations (a monocular robot).
+        monocular_max_vx: the forward speed (m/s) the driving leaves keep to on frames without
+            depth (``perception.obstacles.monocular_max_vx`` reads it).
     """
 
     def __init__(self, scenario: Scenario, seed: int = 0, width: int = 320, height: int = 240,
                  physics_dt: float = 0.005, limits: BaseLimits = BaseLimits(), depth_noise: float = 0.003,
                  body: RobotBody = RobotBody(), lighting: Lighting = Lighting(),
-                 mjcf: Optional[str] = None, clock_start_s: float = 0.0) -> None:
+                 mjcf: Optional[str] = None, clock_start_s: float = 0.0, depth: bool = True,
+                 monocular_max_vx: float = MONOCULAR_MAX_VX) -> None:
         if not math.isfinite(clock_start_s):
             raise ValueError(f"clock_start_s must be finite, got {clock_start_s!r}")
+        if not isinstance(depth, bool):
+            raise ValueError(f"depth must be True or False, got {depth!r}")
+        if isinstance(monocular_max_vx, bool) or not isinstance(monocular_max_vx, (int, float)) or \
+                not (math.isfinite(monocular_max_vx) and monocular_max_vx > 0.0):
+            raise ValueError(f"monocular_max_vx must be a positive finite speed in m/s, got {monocular_max_vx!r}")
+        self.depth = depth
+        self.monocular_max_vx = float(monocular_max_vx)
         self.clock_start_s = float(clock_start_s)
         if width < 16 or height < 16 or width > 640 or height > 480:
             raise ValueError(f"camera size {width}x{height} must be within 16x16 .. 640x480")
@@ -201,7 +218,8 @@ class SimRobot:
                               min(max(wz, -self.limits.max_wz), self.limits.max_wz))
 
     def observe(self) -> Observation:
-        """The camera's view of the current state; RGB and depth render lazily, once per state."""
+        """The camera's view of the current state; RGB and depth render lazily, once per state
+        (no depth at all with ``depth=False``)."""
         if self._observation is not None and self._observation_step == self.steps:
             return self._observation
         cam_pos = self.data.cam_xpos[self.camera.camera_id].copy()
@@ -216,7 +234,7 @@ class SimRobot:
             return get
 
         self._observation = Observation(self.now(), Pose3D(cam_pos, optical), self.intrinsics, channel("rgb"),
-                                        channel("depth"))
+                                        channel("depth") if self.depth else None)
         self._observation_step = self.steps
         self.observations += 1
         return self._observation
@@ -247,7 +265,7 @@ class SimRobot:
             else:
                 rgb, depth = self.camera.render_rgbd(self.data)
                 self._frame["rgb"] = rgb
-            if "depth" not in self._frame:
+            if self.depth and "depth" not in self._frame:
                 if self.depth_noise > 0.0:
                     noise = self._rng.standard_normal(depth.shape).astype(np.float32)
                     depth = depth + noise * np.float32(self.depth_noise) * depth * depth
