@@ -4,6 +4,17 @@ Why: leaves must run unchanged on a real robot and in simulation. They only ever
 four methods; ``sim.SimRobot`` satisfies the protocol structurally, and a ROS 2 adapter
 (``now`` from the node clock, ``observe`` from synchronised image/depth/camera_info/tf,
 ``command`` publishing ``/cmd_vel``, ``pose`` from odometry) would satisfy it the same way.
+
+A robot without a depth camera (the lab's Pupper) is a ``Robot`` too: its observations carry
+``depth=None`` (``Observation.has_depth`` is False). Leaves then range boxes on the ground
+plane (the camera pose's height and pitch must be right: they are the range), obstacle
+clearance is unavailable, and every leaf that drives through the obstacle rule holds its
+forward speed to a monocular cap. The cap is the robot's to give, by convention as a
+``monocular_max_vx`` attribute (m/s, positive and finite; see :class:`MonocularSpeed`), read
+with ``getattr`` so that any robot may give it and none must (``SimRobot(monocular_max_vx=...)``,
+a ROS 2 robot from its config); without it the cap is
+``perception.obstacles.MONOCULAR_MAX_VX`` (0.25 m/s). A velocity mux in front of the robot
+passes the attribute through.
 """
 
 from __future__ import annotations
@@ -32,3 +43,15 @@ class Robot(Protocol):
     def pose(self) -> Pose2D:
         """The base's pose in the odometry/world frame."""
         ...
+
+
+@runtime_checkable
+class MonocularSpeed(Protocol):
+    """Optional: a robot that says how fast it may drive on frames without depth.
+
+    Not part of :class:`Robot`: a leaf reads it with ``getattr`` (see
+    ``perception.obstacles.monocular_max_vx``) and falls back to the house default.
+    """
+
+    #: Forward speed cap in m/s on frames without depth (obstacle clearance unavailable).
+    monocular_max_vx: float
