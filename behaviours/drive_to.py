@@ -5,7 +5,8 @@ remembered place are the same job: a point on the blackboard, a pose controller 
 (``perception.control.drive_to_point``), the shared obstacle rule on the way
 (``perception.control.detour_step``, fed by the depth image through
 ``perception.obstacles``; without depth, a capped forward speed instead), a stop distance,
-maybe a final turn to face it, and a robot-clock limit. What differs between them is parameters, not code, so they are parameters here.
+maybe a final turn to face it, and a robot-clock limit. What differs between them is
+parameters, not code, so they are parameters here.
 
 The goal is read every tick from a blackboard key: anything with a ``world_point``
 (a ``VlmSighting``, a ``VantageGoal``) or a bare ``(x, y)`` point. A goal that moves (a newer

@@ -402,7 +402,8 @@ def monocular_point(box: Box, intrinsics: CameraIntrinsics, camera_pose: Pose3D,
         sized = sized if _planar_range(sized, camera_pose) <= max_range_m else None
     if ground is None:
         return sized
-    if sized is not None and _planar_range(sized, camera_pose) < SIZE_NEARER_FRACTION * _planar_range(ground, camera_pose):
+    nearer = SIZE_NEARER_FRACTION * _planar_range(ground, camera_pose)
+    if sized is not None and _planar_range(sized, camera_pose) < nearer:
         return sized
     return ground
 

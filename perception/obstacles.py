@@ -15,8 +15,8 @@ Without depth (a monocular robot) there are no obstacle points, so the rule sees
 way it cannot vouch for. Every leaf that drives through a :class:`Detour` (the servo,
 ``DriveTo``, ``ApproachSighting``) then has its forward speed capped by it at the robot's
 ``monocular_max_vx`` (:func:`monocular_max_vx`, default :data:`MONOCULAR_MAX_VX`), and
-:func:`clearance_limit` states the fact for the run's summary. The stuck rule (back up when commanded forward without moving) still runs: it reads
-odometry, not depth.
+:func:`clearance_limit` states the fact for the run's summary. The stuck rule (back up when
+commanded forward without moving) still runs: it reads odometry, not depth.
 """
 
 from __future__ import annotations
@@ -41,8 +41,9 @@ MAX_HEIGHT_M = 0.6
 
 #: Forward speed (m/s) a driving leaf never exceeds on frames without depth, unless the robot
 #: says otherwise with a ``monocular_max_vx`` attribute (see ``robot_api.robot``). Why 0.25 m/s:
-#: with no clearance, what stops the robot is its stuck rule and a person; at a walking pace
-#: over a 0.5 s mux timeout it covers 0.125 m, and the servo's approach still converges.
+#: with no clearance what stops the robot is its stuck rule and a person watching; at half the
+#: servo's and DriveTo's own limits it bumps rather than rams, and a mission process that dies
+#: leaves it 0.125 m before a 500 ms command timeout (the Pupper's mux) stops it.
 MONOCULAR_MAX_VX = 0.25
 
 _rays: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}

@@ -51,8 +51,8 @@ def test_the_ground_point_of_a_pixel_is_the_floor_point_it_sees():
     rng = np.random.default_rng(22)
     checked = 0
     while checked < 300:
-        pose = camera(rng.uniform(0.08, 1.2), rng.uniform(0.0, 40.0), *rng.uniform(-3, 3, 2), rng.uniform(-math.pi, math.pi))
-        yaw = math.atan2(pose.rotation[1, 2], pose.rotation[0, 2])
+        yaw = rng.uniform(-math.pi, math.pi)
+        pose = camera(rng.uniform(0.08, 1.2), rng.uniform(0.0, 40.0), *rng.uniform(-3, 3, 2), yaw)
         reach, off = rng.uniform(0.3, 7.5), rng.uniform(-0.4, 0.4)
         floor = pose.position + reach * np.array([math.cos(yaw + off), math.sin(yaw + off), 0.0])
         floor[2] = 0.0
