@@ -41,6 +41,10 @@ from ros2.link import DdsLink
 from ros2.qos import CLOCK, DEFAULT, SENSOR_DATA, TF_STATIC_LISTENER, domain_id as env_domain_id
 
 
+#: Seconds before a stale limit at which the watch fires (a thread's wake-up latency under load).
+WAKE_GUARD_S = 0.05
+
+
 class RobotLinkError(RuntimeError):
     """The robot never became ready (no frames, odometry, intrinsics or mount within the startup time)."""
 
@@ -410,11 +414,13 @@ class Ros2Robot:
                            f"the robot clock ({self.config.clock.topic}) stopped for {limits.camera_stale_s:g} s"))
         deadlines = []
         for last, limit, reason in checks:
-            if last is not None and t - last > limit:
+            # The check fires WAKE_GUARD_S early, so that zero is on the wire by the limit even
+            # when a busy machine wakes this thread late.
+            if last is not None and t - last > limit - WAKE_GUARD_S:
                 self._set_fault(reason)
                 return None
             if last is not None:
-                deadlines.append(last + limit)
+                deadlines.append(last + limit - WAKE_GUARD_S)
         return min(deadlines) if deadlines else None
 
     def _publish_loop(self) -> None:

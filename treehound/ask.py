@@ -261,7 +261,8 @@ def cmd_ask(ns: argparse.Namespace) -> int:
     check_robot_flags(ns)
     scenario = get_scenario(ns.scenario)
     options: dict[str, Any] = {"llm": ns.llm, "llm_options": llm_options, "detector": ns.detector,
-                               "pattern": ns.pattern, "vlm": ns.vlm, "vlm_options": vlm_options}
+                               "pattern": ns.pattern, "vlm": ns.vlm, "vlm_options": vlm_options,
+                               "depth": not ns.no_depth}
     memory = None
     if ns.memory is not None:
         from perception.memory import SpatialMemory

@@ -280,7 +280,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     try:
         episode = run_episode(scenario, tree=tree, seed=ns.seed, detector=detector, args=args, on_tick=on_tick,
                               robot_factory=robot_factory, close=ns.save is None, vlm=ns.vlm,
-                              vlm_options=vlm_options, memory=memory, recorder=recorder)
+                              vlm_options=vlm_options, memory=memory, recorder=recorder, depth=not ns.no_depth)
     except (UsageError, ScenarioError, TreeLoadError, MemoryFileError, ModelError):
         raise
     except SystemExit as stop:

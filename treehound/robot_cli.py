@@ -28,6 +28,9 @@ def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sim: the MuJoCo world in this process (default); ros2: a ROS 2 robot over DDS")
     parser.add_argument("--robot-config", default=None, metavar="NAME|FILE",
                         help="the ROS 2 robot's topics, mount, clock and limits: pupper, generic, sim, or a YAML file")
+    parser.add_argument("--no-depth", action="store_true",
+                        help="--robot sim: withhold depth (SIMULATION of a monocular robot such as the Pupper): "
+                             "ranges from the ground plane, no obstacle clearance, forward speed capped")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
                         help="--robot ros2: robot seconds before the mission is stopped (default 180)")
 
@@ -101,6 +104,8 @@ def check_robot_flags(ns: argparse.Namespace) -> None:
         if ns.robot_config is not None or ns.time_limit is not None:
             raise UsageError("--robot-config and --time-limit are for --robot ros2")
         return
+    if ns.no_depth:
+        raise UsageError("--no-depth is for --robot sim: a ROS 2 robot is monocular when its config names no depth topic")
     _positive("--time-limit", ns.time_limit, 1e6)
     for flag, given in (("--memory", getattr(ns, "memory", None) is not None),
                         ("--save", getattr(ns, "save", None) is not None),
