@@ -46,7 +46,7 @@ def in_process(scenario_file: Path) -> dict:
 
 def through_dds(scenario_file: Path, tmp: Path, rtf: float, time_limit_s: float) -> dict:
     env = dds_env()
-    robot = SimRobotProcess(tmp, env, str(scenario_file), "--wall-clock", "--real-time-factor", f"{rtf:g}")
+    robot = SimRobotProcess(tmp, env, str(scenario_file), "--wall-clock", real_time_factor=rtf)
     start = time.monotonic()
     try:
         robot.wait_ready()

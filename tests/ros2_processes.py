@@ -40,15 +40,21 @@ def treehound(*args: str) -> list[str]:
 
 
 class SimRobotProcess:
-    """``treehound sim-robot`` in a process of its own; :meth:`stop` returns its ground truth."""
+    """``treehound sim-robot`` in a process of its own; :meth:`stop` returns its ground truth.
 
-    def __init__(self, tmp: Path, env: dict[str, str], scenario: str, *extra: str) -> None:
+    The tests serve at twice real time (a slower machine simply falls behind: the mission
+    ticks on ``/clock``); the bench serves at the real-time factor it measures latency at.
+    """
+
+    def __init__(self, tmp: Path, env: dict[str, str], scenario: str, *extra: str,
+                 real_time_factor: float = 2.0) -> None:
         stem = Path(scenario).stem  # a registered name, or a scenario file
         self.truth_path = tmp / f"truth-{stem}.json"
         self.calibration_path = tmp / f"calibration-{stem}.json"
         self.process = subprocess.Popen(
             treehound("sim-robot", "--scenario", scenario, "--truth-out", str(self.truth_path),
-                      "--calibration-out", str(self.calibration_path), *extra),
+                      "--calibration-out", str(self.calibration_path),
+                      "--real-time-factor", f"{real_time_factor:g}", *extra),
             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
     def wait_ready(self, timeout_s: float = 60.0) -> dict:

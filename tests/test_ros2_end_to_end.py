@@ -26,6 +26,16 @@ def _zero(twist: msg.Twist) -> bool:
     return twist.linear.x == 0.0 and twist.angular.z == 0.0
 
 
+def _driving_mission(env: dict, observer: WireObserver, timeout_s: float = 90.0):
+    """A mission started on the ``sim`` config, returned once its first motion command is on the wire."""
+    run = mission(env, "--robot-config", "sim", "--time-limit", "90")
+    deadline = time.monotonic() + timeout_s
+    while not any(not _zero(t) for _, t in observer.of("/cmd_vel")):
+        assert time.monotonic() < deadline and run.poll() is None, "the mission never drove"
+        time.sleep(0.05)
+    return run
+
+
 @pytest.mark.parametrize("scenario", ["ball_in_view", "ball_behind_robot"])
 def test_a_mission_over_dds_succeeds_and_leaves_the_robot_stopped(tmp_path: Path, scenario: str) -> None:
     env = dds_env()
@@ -78,7 +88,9 @@ def test_the_pupper_config_publishes_only_on_its_own_mux_input(tmp_path: Path) -
     observer = WireObserver(int(env["ROS_DOMAIN_ID"]))
     for topic in ("/cmd_vel", "/llm_cmd_vel", "/teleop_cmd_vel", "/person_following_cmd_vel"):
         observer.watch(topic, msg.Twist, DEFAULT)
-    robot = SimRobotProcess(tmp_path, env, "ball_in_view", "--robot-config", "pupper", "--no-depth")
+    # The Pupper's clock is its messages' stamps, which a real robot makes in real time.
+    robot = SimRobotProcess(tmp_path, env, "ball_in_view", "--robot-config", "pupper", "--no-depth",
+                            real_time_factor=1.0)
     try:
         calibration = robot.wait_ready()
         config = _pupper_config(tmp_path, calibration)
@@ -105,11 +117,7 @@ def test_a_robot_that_dies_mid_mission_is_commanded_zero_within_half_a_second(tm
     robot = SimRobotProcess(tmp_path, env, "ball_behind_robot")
     try:
         robot.wait_ready()
-        run = mission(env, "--robot-config", "sim", "--time-limit", "90")
-        deadline = time.monotonic() + 90
-        while not any(not _zero(t) for _, t in observer.of("/cmd_vel")):  # wait until it drives
-            assert time.monotonic() < deadline and run.poll() is None, "the mission never drove"
-            time.sleep(0.05)
+        run = _driving_mission(env, observer)
         robot.kill()
         status, summary, err = finish(run)
     finally:
@@ -134,11 +142,7 @@ def test_sigterm_to_the_mission_leaves_zero_as_the_last_command_on_the_wire(tmp_
     robot = SimRobotProcess(tmp_path, env, "ball_behind_robot")
     try:
         robot.wait_ready()
-        run = mission(env, "--robot-config", "sim", "--time-limit", "90")
-        deadline = time.monotonic() + 90
-        while not any(not _zero(t) for _, t in observer.of("/cmd_vel")):
-            assert time.monotonic() < deadline and run.poll() is None, "the mission never drove"
-            time.sleep(0.05)
+        run = _driving_mission(env, observer)
         run.send_signal(signal.SIGTERM)
         status, _, err = finish(run)
         time.sleep(0.5)
