@@ -32,12 +32,12 @@ import time
 from collections import deque
 from typing import Any, Optional
 
-import numpy as np
-
-from perception.types import CameraIntrinsics, Observation, Pose2D, Pose3D, Twist, wrap_angle
+from perception.types import CameraIntrinsics, Observation, Pose2D, Pose3D, Twist
 from ros2 import convert, messages as msg
 from ros2.config import RobotConfig
 from ros2.link import DdsLink
+from ros2.poses import (base_pose3d, clamp_command, interpolate_pose, message_size, mount_from_tf,  # noqa: F401
+                        scale_intrinsics)
 from ros2.qos import CLOCK, DEFAULT, SENSOR_DATA, TF_STATIC_LISTENER, domain_id as env_domain_id
 
 
@@ -47,49 +47,6 @@ WAKE_GUARD_S = 0.05
 
 class RobotLinkError(RuntimeError):
     """The robot never became ready (no frames, odometry, intrinsics or mount within the startup time)."""
-
-
-def interpolate_pose(history: "deque[tuple[float, Pose2D]]", stamp: float) -> Optional[Pose2D]:
-    """The base pose at ``stamp`` from time-ordered ``(stamp, pose)`` samples: linear between
-    the two that bracket it, the nearest end outside them, None with no samples."""
-    if not history:
-        return None
-    if stamp <= history[0][0]:
-        return history[0][1]
-    if stamp >= history[-1][0]:
-        return history[-1][1]
-    after = next(i for i, (t, _) in enumerate(history) if t >= stamp)
-    (t0, p0), (t1, p1) = history[after - 1], history[after]
-    f = 0.0 if t1 <= t0 else (stamp - t0) / (t1 - t0)
-    return Pose2D(p0.x + f * (p1.x - p0.x), p0.y + f * (p1.y - p0.y), wrap_angle(p0.yaw + f * wrap_angle(p1.yaw - p0.yaw)))
-
-
-def base_pose3d(pose: Pose2D) -> Pose3D:
-    """The base frame of a planar pose, in the odometry frame (floor at z = 0)."""
-    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-    return Pose3D(np.array([pose.x, pose.y, 0.0]), np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]))
-
-
-def clamp_command(twist: Twist, max_vx: float, max_wz: float) -> Twist:
-    """``twist`` within the base's limits; anything not finite is zero."""
-    if not (math.isfinite(twist.vx) and math.isfinite(twist.wz)):
-        return Twist()
-    return Twist(max(-max_vx, min(max_vx, twist.vx)), max(-max_wz, min(max_wz, twist.wz)))
-
-
-def mount_from_tf(transforms: dict[str, tuple[str, Pose3D]], base_frame: str, camera_frame: str) -> Optional[Pose3D]:
-    """The camera frame in the base frame, walking ``child -> (parent, child-in-parent)`` links
-    up from the camera; None while the chain does not reach the base."""
-    pose = Pose3D(np.zeros(3), np.eye(3))
-    frame, hops = camera_frame, 0
-    while frame != base_frame:
-        link = transforms.get(frame)
-        if link is None or hops > 32:
-            return None
-        parent, child_in_parent = link
-        pose = convert.compose(child_in_parent, pose)
-        frame, hops = parent, hops + 1
-    return pose
 
 
 class _Frame:
@@ -437,15 +394,3 @@ class Ros2Robot:
                 zero_for_fault = faulted
             wake = self._last_write + period if deadline is None else min(self._last_write + period, deadline + 1e-3)
             self._stop.wait(max(0.001, min(wake - time.monotonic(), period)))
-
-
-def message_size(message: Any) -> Optional[tuple[int, int]]:
-    """``(width, height)`` of a raw Image message; None for a compressed one (known after decoding)."""
-    width, height = getattr(message, "width", None), getattr(message, "height", None)
-    return (int(width), int(height)) if width and height else None
-
-
-def scale_intrinsics(intrinsics: CameraIntrinsics, width: int, height: int) -> CameraIntrinsics:
-    """Intrinsics for the same camera at another resolution (a driver that resizes its frames)."""
-    sx, sy = width / intrinsics.width, height / intrinsics.height
-    return CameraIntrinsics(width, height, intrinsics.fx * sx, intrinsics.fy * sy, intrinsics.cx * sx, intrinsics.cy * sy)

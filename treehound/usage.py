@@ -11,3 +11,10 @@ from __future__ import annotations
 
 class UsageError(ValueError):
     """Bad command-line input."""
+
+
+def one_line(error: BaseException, limit: int = 300) -> str:
+    """The first line of an error's message, at most ``limit`` characters (MuJoCo's run to two)."""
+    lines = str(error).strip().splitlines()
+    line = lines[0].strip() if lines else type(error).__name__
+    return line if len(line) <= limit else line[:limit - 3] + "..."
