@@ -156,6 +156,8 @@ def _build_parser() -> argparse.ArgumentParser:
     from treehound.recording.command import add_parsers as add_recording_parsers
 
     add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
+    from treehound.perceive import add_perceive_parser
+    add_perceive_parser(sub)  # treehound perceive BAG --query ... --out DIR (treehound/perceive.py)
     add_sim_robot_parser(sub)  # treehound sim-robot: the MuJoCo world as a ROS 2 robot (treehound/robot_cli.py)
     parser.commands = list(sub.choices)  # type: ignore[attr-defined]
     return parser
@@ -349,6 +351,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from treehound.robot_cli import cmd_sim_robot
 
             return cmd_sim_robot(ns)
+        if ns.command == "perceive": return ns.perceive(ns)  # noqa: E701 (treehound/perceive.py)
         if ns.command == "eval":
             from treehound.evaluation.command import run as run_eval
 
