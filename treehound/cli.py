@@ -157,6 +157,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
     add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
     from treehound.perceive import add_perceive_parser
+
     add_perceive_parser(sub)  # treehound perceive BAG --query ... --out DIR (treehound/perceive.py)
     add_sim_robot_parser(sub)  # treehound sim-robot: the MuJoCo world as a ROS 2 robot (treehound/robot_cli.py)
     parser.commands = list(sub.choices)  # type: ignore[attr-defined]
@@ -351,7 +352,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from treehound.robot_cli import cmd_sim_robot
 
             return cmd_sim_robot(ns)
-        if ns.command == "perceive": return ns.perceive(ns)  # noqa: E701 (treehound/perceive.py)
+        if ns.command == "perceive":
+            from treehound.perceive import cmd_perceive
+
+            return cmd_perceive(ns)
         if ns.command == "eval":
             from treehound.evaluation.command import run as run_eval
 

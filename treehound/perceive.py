@@ -48,7 +48,7 @@ def add_perceive_parser(sub: "argparse._SubParsersAction") -> None:
                    help='per-frame boxes, one JSON object a line: {"stamp": s, "boxes": [{"label", "x1", ...}]}')
     p.add_argument("--frames", action="store_true", help="also write each detected frame, annotated, as PNG")
     p.add_argument("--out", required=True, metavar="DIR", help="where the summary, the MCAP and the PNGs go")
-    p.set_defaults(perceive=cmd_perceive)  # the CLI's entry point dispatches to it
+
 
 
 def check_inputs(ns: argparse.Namespace) -> dict[str, Any]:
