@@ -155,6 +155,9 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="record the run as MCAP for Foxglove (camera, boxes, poses, tree, models, log)")
     from treehound.recording.command import add_parsers as add_recording_parsers
 
+    from treehound.ros2_bag import add_bag_argument
+
+    add_bag_argument(run)  # --bag PATH: the run as a ROS 2 bag (treehound/ros2_bag.py)
     add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
     add_sim_robot_parser(sub)  # treehound sim-robot: the MuJoCo world as a ROS 2 robot (treehound/robot_cli.py)
     parser.commands = list(sub.choices)  # type: ignore[attr-defined]
@@ -225,12 +228,17 @@ def _cmd_run(ns: argparse.Namespace) -> int:
             raise UsageError("the ideal simulated VLM answers in the canonical format only")
         vlm_options["family"] = ns.vlm_family
     from treehound.robot_cli import check_robot_flags, run_ros2_command
+    from treehound.ros2_bag import bag_option, close_bag
+
+    bag = bag_option(ns)  # checked before the world is built; refuses --robot ros2
 
     if ns.robot == "ros2":  # the same mission on a ROS 2 robot over DDS (treehound/robot_cli.py)
         return run_ros2_command(ns, tree, args, vlm_options)
     check_robot_flags(ns)
     detector = ns.detector or DEFAULT_DETECTOR
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
+    if bag is not None:
+        on_tick, robot_factory = bag.attach(on_tick, robot_factory)
     recorder = None
     if ns.record is not None:
         from treehound.recording.command import open_recorder
@@ -265,6 +273,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     finally:
         if memory is not None:
             memory.close()
+        close_bag(bag)
         if recorder is not None and "episode" not in locals():
             recorder.close()
     summary = episode.summary
