@@ -11,7 +11,7 @@ Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--vlm-profile realistic|ideal|agreeing] [--vlm-family FAMILY]
-                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap]
+                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap] [--bag PATH]
     treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
                   [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
     treehound replay RUN.mcap [--at SECONDS | --every N | --summary]   (treehound/recording)
