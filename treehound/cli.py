@@ -11,7 +11,7 @@ Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--vlm-profile realistic|ideal|agreeing] [--vlm-family FAMILY]
-                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap]
+                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap] [--bag PATH]
     treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
                   [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
     treehound replay RUN.mcap [--at SECONDS | --every N | --summary]   (treehound/recording)
@@ -155,6 +155,9 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="record the run as MCAP for Foxglove (camera, boxes, poses, tree, models, log)")
     from treehound.recording.command import add_parsers as add_recording_parsers
 
+    from treehound.ros2_bag import add_bag_argument
+
+    add_bag_argument(run)  # --bag PATH: the run as a ROS 2 bag (treehound/ros2_bag.py)
     add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
     from treehound.perceive import add_perceive_parser
 
@@ -228,12 +231,17 @@ def _cmd_run(ns: argparse.Namespace) -> int:
             raise UsageError("the ideal simulated VLM answers in the canonical format only")
         vlm_options["family"] = ns.vlm_family
     from treehound.robot_cli import check_robot_flags, run_ros2_command
+    from treehound.ros2_bag import bag_option, close_bag
+
+    bag = bag_option(ns)  # checked before the world is built; refuses --robot ros2
 
     if ns.robot == "ros2":  # the same mission on a ROS 2 robot over DDS (treehound/robot_cli.py)
         return run_ros2_command(ns, tree, args, vlm_options)
     check_robot_flags(ns)
     detector = ns.detector or DEFAULT_DETECTOR
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
+    if bag is not None:
+        on_tick, robot_factory = bag.attach(on_tick, robot_factory)
     recorder = None
     if ns.record is not None:
         from treehound.recording.command import open_recorder
@@ -268,6 +276,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     finally:
         if memory is not None:
             memory.close()
+        close_bag(bag)
         if recorder is not None and "episode" not in locals():
             recorder.close()
     summary = episode.summary
