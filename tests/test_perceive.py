@@ -136,3 +136,22 @@ def test_bad_input_is_one_line_and_exit_2(run, bad, case, words, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("treehound: error: ") and words in err, err
     assert not Path(out).is_dir() or case == "out_file"
+
+
+def test_perceive_over_a_runs_bag_finds_the_track_that_run_followed(tmp_path):
+    """``run --bag`` then ``perceive`` over that bag: the same detector on the same frames ends on
+    the same object, in the same place in the image."""
+    from behaviours import keys
+    from perception.types import iou
+
+    bag = tmp_path / "run.mcap"
+    assert main(["run", "--scenario", "ball_behind_robot", "--quiet", "--bag", str(bag)]) == 0
+    followed = keys.peek(keys.TARGET_TRACK)  # what the run's tree settled on, still on its blackboard
+    assert followed is not None
+    out = tmp_path / "out"
+    assert main(["perceive", str(bag), "--query", "sports ball", "--out", str(out)]) == 0
+    target = json.loads((out / "summary.json").read_text())["target"]
+    assert target["label"] == followed.label == "sports ball"
+    box = followed.box
+    assert iou(type(box)(*target["box"]), box) >= 0.5, (target, box)
+    assert abs(target["last_seen"] - followed.last_seen) <= 0.5

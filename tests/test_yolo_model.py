@@ -99,3 +99,70 @@ def test_any_frame_size_maps_back_into_the_frame():
         assert 0 <= det.box.x1 < det.box.x2 <= 640 and 0 <= det.box.y1 < det.box.y2 <= 480
     with pytest.raises(ValueError, match="uint8"):
         detector.detect(frame.astype(np.float32))
+
+
+#: Box heights (px) the held-out figures are split by: what the detector misses is mostly small.
+HEIGHT_BUCKETS = (0.0, 16.0, 32.0, 64.0, float("inf"))
+
+
+def _bucket(box) -> int:
+    height = box.y2 - box.y1
+    return next(i for i in range(len(HEIGHT_BUCKETS) - 1) if height < HEIGHT_BUCKETS[i + 1])
+
+
+def held_out_ball_rates(detections, truths, min_score: float = 0.25) -> tuple[list[float], float]:
+    """The fp32 model's ball recall per box-height bucket on the held-out frames, and its false
+    ball detections per frame (most land on other objects), at the missions' score threshold."""
+    from perception.types import iou
+
+    found, missed, false = [0] * (len(HEIGHT_BUCKETS) - 1), [0] * (len(HEIGHT_BUCKETS) - 1), 0
+    for dets, frame_truths in zip(detections, truths):
+        balls = [box for label, box in frame_truths if label == "sports ball"]
+        used = [False] * len(balls)
+        for det in sorted((d for d in dets if d.label == "sports ball" and d.score >= min_score), key=lambda d: -d.score):
+            best, j = max(((iou(det.box, box), j) for j, box in enumerate(balls) if not used[j]), default=(0.0, -1))
+            if best >= 0.5:  # greedy, highest score first, as perception.metrics matches
+                used[j] = True
+                found[_bucket(balls[j])] += 1
+            else:
+                false += 1
+        for j, box in enumerate(balls):
+            if not used[j]:
+                missed[_bucket(box)] += 1
+    return [f / (f + m) if f + m else 1.0 for f, m in zip(found, missed)], false / len(truths)
+
+
+def test_perceive_over_a_sim_bag_scores_what_the_held_out_figures_predict(held_out, tmp_path):
+    """``perceive`` over a bag the sim wrote (``run --bag``): its ball precision and recall against
+    the bag's truth are the held-out rates of the box sizes the bag holds, within 0.05."""
+    from ros2.bag import open_bag
+    from ros2.convert import detections_from_message
+    from ros2 import messages as msg
+    from tests.bagged_run import cli
+
+    bag = tmp_path / "distractors.mcap"
+    status, _ = cli(["run", "--scenario", "red_among_distractors", "--detector", "truth", "--quiet", "--json",
+                     "--bag", str(bag)])
+    assert status == 0
+    out = tmp_path / "perceived"
+    assert cli(["perceive", str(bag), "--query", "red ball", "--out", str(out)])[0] == 0
+    summary = json.loads((out / "summary.json").read_text())
+    ball = summary["detector_scores"]["per_class"]["sports ball"]
+    opened = open_bag(bag)
+    size = (opened.intrinsics.width, opened.intrinsics.height)
+    heights = [0] * (len(HEIGHT_BUCKETS) - 1)
+    # The mission may end before the bag does: the frames it ran on are the first ones.
+    for _, raw in opened.truth[:summary["detector_scores"]["frames"]]:
+        for d in detections_from_message(msg.Detection2DArray.deserialize(raw), size).detections:
+            if d.label == "sports ball":
+                heights[_bucket(d.box)] += 1
+    recall_by_height, false_per_frame = held_out_ball_rates(*held_out)
+    n, frames = sum(heights), summary["detector_scores"]["frames"]
+    assert n == ball["ground_truth"] and n >= 50
+    # The prediction: the held-out recall of the sizes this bag holds, and the held-out rate of
+    # false ball detections per frame over this bag's frames.
+    predicted_recall = sum(h * r for h, r in zip(heights, recall_by_height)) / n
+    found = predicted_recall * n
+    predicted_precision = found / (found + false_per_frame * frames)
+    assert abs(ball["recall"] - predicted_recall) <= 0.05, (ball, predicted_recall, heights, recall_by_height)
+    assert abs(ball["precision"] - predicted_precision) <= 0.05, (ball, predicted_precision, false_per_frame, frames)
