@@ -209,6 +209,9 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
     ask.add_argument("--json", action="store_true", help="print the summary as one JSON object on the last line")
     ask.add_argument("--record", default=None, metavar="FILE.mcap",
                      help="record the run as MCAP for Foxglove (the LLM's answer and verdict included)")
+    from treehound.recording.command import add_live_argument
+
+    add_live_argument(ask)
     from treehound.robot_cli import add_robot_arguments
 
     add_robot_arguments(ask)  # --robot ros2 --robot-config FILE: the same chain on a ROS 2 robot
@@ -233,8 +236,8 @@ def cmd_ask(ns: argparse.Namespace) -> int:
             raise UsageError(str(error)) from None
     if ns.every < 0:
         raise UsageError(f"--every must be >= 0, got {ns.every}")
-    if ns.record is not None and ns.table:
-        raise UsageError("--record records one run: give a sentence, not --table")
+    if (ns.record is not None or ns.live is not None) and ns.table:
+        raise UsageError("--record and --live show one run: give a sentence, not --table")
     if ns.llm == "openai":
         llm_options: dict[str, Any] = {"base_url": ns.llm_url, "model": ns.llm_model}
         if ns.llm_quirks:
@@ -292,10 +295,11 @@ def _ask_one(ns: argparse.Namespace, scenario: Any, options: dict) -> int:
             print(describe_verdict(verdict), flush=True)
 
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
-    if ns.record is not None:
-        from treehound.recording.command import open_recorder
+    from treehound.recording.command import recorder_from_args
 
-        options = {**options, "recorder": open_recorder(ns.record)}
+    recorder = recorder_from_args(ns)  # --record and --live: checked before the world is built
+    if recorder is not None:
+        options = {**options, "recorder": recorder}
     try:
         episode = ask_episode(ns.sentence, scenario, seed=ns.seed, on_verdict=on_verdict, on_tick=on_tick,
                               robot_factory=robot_factory, **options)
@@ -334,9 +338,12 @@ def _ask_on_ros2(ns: argparse.Namespace, llm_options: Mapping[str, Any], vlm_opt
 
     client = make_commander(ns.llm, ns.seed, llm_options)
     verdicts: list[ToolVerdict] = []
+    recorders: list[Any] = []
 
     def on_verdict(verdict: ToolVerdict) -> None:
         verdicts.append(verdict)
+        for recorder in recorders:  # --record/--live: the verdict goes onto the /llm channel
+            recorder.llm(ns.sentence, verdict)
         if not (ns.json and ns.quiet):
             print(f">>> {ns.sentence!r}  (LLM: {ns.llm}{', SIMULATION' if ns.llm == 'sim' else ''})")
             print(describe_verdict(verdict), flush=True)
@@ -345,7 +352,8 @@ def _ask_on_ros2(ns: argparse.Namespace, llm_options: Mapping[str, Any], vlm_opt
             "mission_args": {}}
     return run_ros2_command(ns, COMMAND_TREE, args, vlm_options, extra_summary=lambda: {
         "sentence": ns.sentence, "verdict": verdicts[-1].to_dict() if verdicts else None,
-        "tool_call": verdicts[-1].call.to_dict() if verdicts and verdicts[-1].call is not None else None})
+        "tool_call": verdicts[-1].call.to_dict() if verdicts and verdicts[-1].call is not None else None},
+        on_recorder=recorders.append)
 
 
 __all__ = ["TABLE_COMMANDS", "ADVERSARIAL_COMMANDS", "make_commander", "motion_from_trace",

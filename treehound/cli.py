@@ -11,7 +11,7 @@ Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--vlm-profile realistic|ideal|agreeing] [--vlm-family FAMILY]
-                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap]
+                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap] [--live [ADDR]]
     treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
                   [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
     treehound replay RUN.mcap [--at SECONDS | --every N | --summary]   (treehound/recording)
@@ -153,8 +153,9 @@ def _build_parser() -> argparse.ArgumentParser:
     add_eval_parser(sub)
     run.add_argument("--record", default=None, metavar="FILE.mcap",
                      help="record the run as MCAP for Foxglove (camera, boxes, poses, tree, models, log)")
-    from treehound.recording.command import add_parsers as add_recording_parsers
+    from treehound.recording.command import add_live_argument, add_parsers as add_recording_parsers
 
+    add_live_argument(run)  # --live [ADDR]: the same channels to Foxglove while it runs
     add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
     add_sim_robot_parser(sub)  # treehound sim-robot: the MuJoCo world as a ROS 2 robot (treehound/robot_cli.py)
     parser.commands = list(sub.choices)  # type: ignore[attr-defined]
@@ -231,11 +232,6 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     check_robot_flags(ns)
     detector = ns.detector or DEFAULT_DETECTOR
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
-    recorder = None
-    if ns.record is not None:
-        from treehound.recording.command import open_recorder
-
-        recorder = open_recorder(ns.record)  # checked before the world is built
 
     memory = None
     if ns.memory is not None:
@@ -244,6 +240,9 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         if "query" not in args and scenario.query is None:
             raise UsageError("--memory needs a query (only VLM-verified sightings are remembered): add --query")
         memory = SpatialMemory(ns.memory)  # MemoryFileError (bad file) is reported as bad input
+    from treehound.recording.command import recorder_from_args
+
+    recorder = recorder_from_args(ns)  # --record and --live: checked before the world is built
     from perception.memory import MemoryFileError
     from perception.yolo import ModelError
     from sim.scenarios import ScenarioError

@@ -109,7 +109,6 @@ def check_robot_flags(ns: argparse.Namespace) -> None:
     _positive("--time-limit", ns.time_limit, 1e6)
     for flag, given in (("--memory", getattr(ns, "memory", None) is not None),
                         ("--save", getattr(ns, "save", None) is not None),
-                        ("--record", getattr(ns, "record", None) is not None),
                         ("--vlm-profile", getattr(ns, "vlm_profile", None) is not None),
                         ("--vlm-family", getattr(ns, "vlm_family", None) is not None)):
         if given:
@@ -117,8 +116,13 @@ def check_robot_flags(ns: argparse.Namespace) -> None:
 
 
 def run_ros2_command(ns: argparse.Namespace, tree: str, args: Mapping[str, Any], vlm_options: Mapping[str, Any],
-                     extra_summary: Optional[Callable[[], Mapping[str, Any]]] = None) -> int:
-    """``treehound run --robot ros2`` (and ``ask``) after the shared checks: runs, prints, exits."""
+                     extra_summary: Optional[Callable[[], Mapping[str, Any]]] = None,
+                     on_recorder: Optional[Callable[[Any], None]] = None) -> int:
+    """``treehound run --robot ros2`` (and ``ask``) after the shared checks: runs, prints, exits.
+
+    ``--record``/``--live`` record or serve the frames the tree observed (no scene: the world is
+    not known); ``on_recorder`` gets the recorder (``ask`` hands it the LLM's verdict).
+    """
     from ros2.robot import RobotLinkError
     from treehound.robot_run import (DEFAULT_TIME_LIMIT_S, Stopped, check_ros2_detector, load_config,
                                      print_summary, run_on_robot)
@@ -132,6 +136,11 @@ def run_ros2_command(ns: argparse.Namespace, tree: str, args: Mapping[str, Any],
     if ns.vlm == "sim" and needs_vlm and args.get("pattern") != "yolo_only":
         raise UsageError("the simulated VLM reads the simulator's truth: on a ROS 2 robot use --vlm openai "
                          "(or --pattern yolo_only)")
+    from treehound.recording.command import finish_recorder, recorder_from_args
+
+    recorder = recorder_from_args(ns)  # before the robot is contacted
+    if recorder is not None and on_recorder is not None:
+        on_recorder(recorder)
     holder: dict[str, Any] = {}
     on_tick = status_printer(f"ros2:{config.name}", ns.quiet, ns.every, lambda: holder["robot"])
     try:
@@ -139,13 +148,18 @@ def run_ros2_command(ns: argparse.Namespace, tree: str, args: Mapping[str, Any],
                                   vlm="openai" if ns.vlm == "openai" else None, vlm_options=vlm_options,
                                   time_limit_s=ns.time_limit or DEFAULT_TIME_LIMIT_S, on_tick=on_tick,
                                   on_robot=lambda robot: holder.__setitem__("robot", robot),
-                                  keep_latency_samples=bool(getattr(ns, "latency", False)))
+                                  keep_latency_samples=bool(getattr(ns, "latency", False)), recorder=recorder)
     except RobotLinkError as error:
         print(f"treehound: error: {error}", file=sys.stderr)
         return 1
     except Stopped as stopped:
         print(f"treehound: stopped by {stopped}; zero velocity was published", file=sys.stderr)
         return EXIT_SIGNAL.get(stopped.signum, 1)
+    finally:
+        if recorder is not None and "summary" not in locals():
+            recorder.close()
+    if recorder is not None:
+        finish_recorder(recorder, summary)
     if extra_summary is not None:
         summary.update(extra_summary())
     if not ns.json or not ns.quiet:

@@ -110,7 +110,8 @@ def run_on_robot(config: Any, tree: str, args: Mapping[str, Any], detector: str 
                  tick_hz: float = 10.0, time_limit_s: float = DEFAULT_TIME_LIMIT_S,
                  on_tick: Optional[Callable[[int, py_trees.behaviour.Behaviour], None]] = None,
                  domain: Optional[int] = None, on_robot: Optional[Callable[[Any], None]] = None,
-                 publish_tree: bool = True, keep_latency_samples: bool = False) -> tuple[dict, Any]:
+                 publish_tree: bool = True, keep_latency_samples: bool = False,
+                 recorder: Any = None) -> tuple[dict, Any]:
     """Runs one mission on the ROS 2 robot ``config`` describes; returns ``(summary, mission)``.
 
     Args:
@@ -128,6 +129,8 @@ def run_on_robot(config: Any, tree: str, args: Mapping[str, Any], detector: str 
         publish_tree: publish detections, target and status on the config's output topics.
         keep_latency_samples: put every stamp-to-wire latency in the summary, not only its
             median and p95 (a benchmark pools them over runs).
+        recorder: a :class:`treehound.recording.recorder.Recorder` (``--record``/``--live``),
+            started here on the robot, the mux and the VLM; the caller finishes it.
 
     Raises:
         ros2.robot.RobotLinkError: the robot was not ready in time.
@@ -160,6 +163,10 @@ def run_on_robot(config: Any, tree: str, args: Mapping[str, Any], detector: str 
                 mission.vlm = client
             topics = TreeTopics(robot.link, config.outputs, robot.now) if publish_tree else None
             ticker = topics.chain(on_tick) if topics is not None else on_tick
+            if recorder is not None:
+                recorder.start(robot, mux, client, metadata={"robot": "ros2", "robot_config": config.name,
+                                                             "tree": tree, "detector": detector, "tick_hz": tick_hz})
+                ticker = recorder.chain(ticker)
             result = run_tree(mission, mux, tick_hz=tick_hz, time_limit_s=time_limit_s, on_tick=ticker,
                               monitor=monitor)
             summary = {"robot": "ros2", "robot_config": config.name, "domain_id": robot.domain_id,

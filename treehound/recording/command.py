@@ -1,4 +1,4 @@
-"""The CLI's side of recordings: ``--record`` checks, ``treehound replay`` and ``treehound movie``.
+"""The CLI's side of recordings: ``--record`` and ``--live`` checks, ``treehound replay`` and ``movie``.
 
 Why: ``run``, ``ask`` and ``eval`` share one check of the ``--record`` path (before anything
 runs) and one way of finishing a recording; ``replay`` and ``movie`` read a file and print
@@ -17,7 +17,7 @@ import math
 import re
 import sys
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Optional
 
 from treehound.usage import UsageError
 
@@ -42,25 +42,53 @@ def check_record_path(path: "str | Path") -> Path:
     return path
 
 
-def open_recorder(path: "str | Path") -> Any:
-    """A :class:`treehound.recording.recorder.Recorder` for ``path`` (checked first).
+def add_live_argument(parser: argparse.ArgumentParser) -> None:
+    """``--live [ADDR]``: serve the recording's channels to Foxglove while the run goes."""
+    parser.add_argument("--live", nargs="?", const="", default=None, metavar="ADDR",
+                        help="serve the run live to Foxglove over WebSocket (the channels of --record, with or "
+                             "without it) on 127.0.0.1:8765, or on PORT or HOST:PORT (port 0: a free one); a host "
+                             "other than loopback serves the run beyond this machine, unauthenticated. Write "
+                             "--live=ADDR, or put --live last, when a sentence follows")
+
+
+def open_recorder(path: "str | Path | None", live: Optional[str] = None) -> Any:
+    """A :class:`treehound.recording.recorder.Recorder` for ``path`` and/or ``--live`` (both checked first).
+
+    The live server is listening when this returns (before the world is built), and its address
+    is said on stderr.
 
     Raises:
-        UsageError: the path cannot take a recording.
+        UsageError: the path cannot take a recording; ``live`` is not an address, or it is in use.
     """
+    from treehound.recording.live import LiveAddressError, is_loopback, parse_live_address
     from treehound.recording.recorder import Recorder, RecordingError
 
     try:
-        return Recorder(check_record_path(path))
+        address = None if live is None else parse_live_address(live)
+    except LiveAddressError as error:
+        raise UsageError(str(error)) from None
+    try:
+        recorder = Recorder(None if path is None else check_record_path(path), live=address)
     except RecordingError as error:
         raise UsageError(str(error)) from None
+    if address is not None:
+        beyond = "" if is_loopback(address[0]) else " (beyond this machine: anyone who reaches it can watch)"
+        print(f"treehound: live on {recorder.writer.url}{beyond}: in Foxglove, Open connection -> "
+              f"Foxglove WebSocket", file=sys.stderr, flush=True)
+    return recorder
+
+
+def recorder_from_args(ns: argparse.Namespace) -> Any:
+    """The recorder ``--record`` and/or ``--live`` ask for, or None (checked before the world is built)."""
+    record, live = getattr(ns, "record", None), getattr(ns, "live", None)
+    return None if record is None and live is None else open_recorder(record, live)
 
 
 def finish_recorder(recorder: Any, summary: Mapping[str, Any]) -> None:
     """Finishes a recording with the run's summary; a failed recording is a warning, not a failed run."""
     recorder.finish(summary)
     if recorder.error:
-        print(f"treehound: warning: {recorder.path}: {recorder.error}", file=sys.stderr)
+        print(f"treehound: warning: {recorder.path or recorder.writer.url}: {recorder.error}", file=sys.stderr)
 
 
 def episode_filename(key: str) -> str:

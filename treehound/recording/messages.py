@@ -48,6 +48,23 @@ def yaw_matrix(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def robot_transforms(now: float, x: float, y: float, yaw: float, camera: Any) -> fxm.FrameTransforms:
+    """world -> base_link (the robot's 2-D pose) and, given ``(position, rotation)`` of the camera's
+    optical frame in the world, base_link -> camera_optical, stamped at robot time ``now``."""
+    base_rot = yaw_matrix(yaw)
+    ts = stamp(now)
+    transforms = [fxm.FrameTransform(timestamp=ts, parent_frame_id=topics.WORLD_FRAME, child_frame_id=topics.BASE_FRAME,
+                                     translation=fxm.Vector3(x=x, y=y, z=0.0), rotation=quaternion(base_rot))]
+    if camera is not None:
+        rel_pos = base_rot.T @ (np.asarray(camera[0], dtype=np.float64) - np.array([x, y, 0.0]))
+        rel_rot = base_rot.T @ np.asarray(camera[1], dtype=np.float64)
+        transforms.append(fxm.FrameTransform(
+            timestamp=ts, parent_frame_id=topics.BASE_FRAME, child_frame_id=topics.CAMERA_FRAME,
+            translation=fxm.Vector3(x=float(rel_pos[0]), y=float(rel_pos[1]), z=float(rel_pos[2])),
+            rotation=quaternion(rel_rot)))
+    return fxm.FrameTransforms(transforms=transforms)
+
+
 def box_points(x1: float, y1: float, x2: float, y2: float) -> list[fxm.Point2]:
     """A box's corners, for a LINE_LOOP points annotation."""
     return [fxm.Point2(x=x1, y=y1), fxm.Point2(x=x2, y=y1), fxm.Point2(x=x2, y=y2), fxm.Point2(x=x1, y=y2)]

@@ -1,4 +1,4 @@
-"""The recorder: writes a run as MCAP with the Foxglove SDK while the runner ticks (SIMULATION).
+"""The recorder: writes a run as MCAP with the Foxglove SDK while the runner ticks, and serves it live.
 
 Why: an engineer looks at a failed mission in Foxglove, the field's viewer, which knows the
 well-known Foxglove schemas without a plugin. The recorder observes the tick (after the tree
@@ -6,7 +6,8 @@ has ticked, through the runner's ``on_tick``), the VLM client (its ``observer``)
 verdict and the log, and never changes the run: it reads state, renders nothing the run
 would see (a colour frame it needs is rendered beside the run's and its frame counter left
 as it was), consumes no random numbers, and every stamp is ROBOT time (the sim clock). The
-trace hash is the same with and without it.
+trace hash is the same with and without it. A live viewer (``--live``) gets the same
+messages through the same context (:mod:`treehound.recording.live`).
 
 What survives a crash: the SDK's writer buffers messages in chunks and writes a chunk when
 it is full; the recorder also finishes a chunk every ``flush_every_s`` robot seconds. A run
@@ -30,7 +31,8 @@ from foxglove import messages as fxm
 
 from behaviours import keys
 from treehound.recording import topics
-from treehound.recording.messages import answer_record, box_points, json_schema_channel, quaternion, stamp, world_scene, yaw_matrix
+from treehound.recording.live import Sinks
+from treehound.recording.messages import answer_record, box_points, json_schema_channel, robot_transforms, stamp, world_scene
 from treehound.recording.tree_state import feedback, statuses, structure
 
 #: JPEG quality of the camera channel: boxes and colours stay readable at a few MB per minute.
@@ -88,35 +90,37 @@ class _LogHandler(logging.Handler):
 
 
 class Recorder:
-    """Writes one run to an MCAP file (see the module docstring for what and why).
+    """Writes one run to an MCAP file, serves it live, or both (see the module docstring for what and why).
 
     Args:
-        path: the ``.mcap`` file (overwritten if it exists).
+        path: the ``.mcap`` file (overwritten if it exists), or None (live only).
         chunk_size: target uncompressed chunk size in bytes.
         flush_every_s: robot seconds between forced chunk ends.
         jpeg_quality: the camera channel's JPEG quality.
+        live: ``(host, port)`` to serve the channels on (:mod:`treehound.recording.live`), or None.
 
     Raises:
-        RecordingError: the file cannot be created.
+        RecordingError: the file cannot be created or the address cannot be served on.
 
     Use: ``start(...)`` once the robot, mux and VLM exist; ``on_tick`` after every tick
     (:meth:`chain` wraps a caller's own ``on_tick``); ``llm(...)`` when a verdict comes;
-    ``finish(summary)`` at the end; ``close()`` always (also a context manager).
+    ``finish(summary)`` at the end; ``close()`` always (also a context manager). The robot is
+    the simulator's (rendered frames, the world as a scene) or a ROS 2 robot (the frames the
+    tree observed, with their own stamps; no scene).
     """
 
-    def __init__(self, path: "str | Path", chunk_size: int = CHUNK_SIZE, flush_every_s: float = FLUSH_EVERY_S,
-                 jpeg_quality: int = JPEG_QUALITY) -> None:
-        self.path = Path(path)
+    def __init__(self, path: "str | Path | None", chunk_size: int = CHUNK_SIZE, flush_every_s: float = FLUSH_EVERY_S,
+                 jpeg_quality: int = JPEG_QUALITY, live: Optional[tuple[str, int]] = None) -> None:
+        self.path = None if path is None else Path(path)
         self.flush_every_s = flush_every_s
         self.jpeg_quality = int(jpeg_quality)
         self.context = foxglove.Context()
         options = foxglove.mcap.MCAPWriteOptions(chunk_size=chunk_size, compression=foxglove.mcap.MCAPCompression.Zstd,
                                                  profile="", compression_threads=0)
         try:
-            self.writer = foxglove.open_mcap(str(self.path), allow_overwrite=True, context=self.context,
-                                             writer_options=options)
-        except Exception as error:
-            raise RecordingError(f"cannot write the recording {self.path}: {error}") from None
+            self.writer = Sinks(self.context, self.path, live, options)  # one context: the file and the viewers
+        except RuntimeError as error:
+            raise RecordingError(str(error)) from None
         ctx = self.context
         self.camera = fxc.CompressedImageChannel(topics.CAMERA, context=ctx)
         self.camera_info = fxc.CameraCalibrationChannel(topics.CAMERA_INFO, context=ctx)
@@ -157,6 +161,7 @@ class Recorder:
         self._last_flush = 0.0
         self._last_phase: Optional[str] = None
         self._last_source: Any = ()
+        self._last_frame: Optional[float] = None
         self._handler: Optional[_LogHandler] = None
         self._closed = False
 
@@ -276,52 +281,53 @@ class Recorder:
             self.log(f"mux: {source or 'none (zero)'} drives the robot")
             self._last_source = source
         self._write_tf(now, pose)
-        rgb = self._rendered_rgb()
-        if rgb is not None:
-            self._write_frame(now, rgb)
+        frame = self._rendered_rgb(now)
+        if frame is not None:
+            self._write_frame(now, *frame)
         if now - self._last_flush >= self.flush_every_s - 1e-9:
             self.writer.flush()
             self._last_flush = now
 
-    def _rendered_rgb(self) -> Optional[np.ndarray]:
-        """The colour frame of this step if the run rendered one (colour or segmentation), else None.
+    def _rendered_rgb(self, now: float) -> Optional[tuple[np.ndarray, float, Any]]:
+        """``(rgb, its stamp, intrinsics)`` of this step's colour frame if the run took one, else None.
 
-        A run that rendered only segmentation (the ground-truth detector) gets a colour pass here,
-        beside the run's: it consumes no random numbers and the camera's frame count is restored,
-        so the run's summary and trace do not change.
+        A simulated run that rendered only segmentation (the ground-truth detector) gets a colour
+        pass here, beside the run's: it consumes no random numbers and the camera's frame count is
+        restored, so the run's summary and trace do not change. A ROS 2 robot renders nothing: its
+        frame is the observation the tree took, once, with the frame's own stamp.
         """
         robot = self.robot
+        if not hasattr(robot, "rendered_channels"):
+            observation = keys.peek(keys.OBSERVATION)
+            if observation is None or observation.stamp == self._last_frame:
+                return None
+            self._last_frame = observation.stamp
+            return observation.rgb, observation.stamp, observation.intrinsics
         frame = robot.rendered_channels()
         if not frame:
             return None
         if "rgb" in frame:
-            return frame["rgb"]
+            return frame["rgb"], now, robot.intrinsics
         camera = robot.camera
         counted = camera.frames
         rgb, _ = camera.render_rgbd(robot.data)
         camera.frames = counted
-        return rgb
+        return rgb, now, robot.intrinsics
 
     def _write_tf(self, now: float, pose: Any) -> None:
         robot = self.robot
-        base_rot = yaw_matrix(pose.yaw)
-        base_pos = np.array([pose.x, pose.y, 0.0])
-        cam_id = robot.camera.camera_id
-        cam_pos = np.asarray(robot.data.cam_xpos[cam_id], dtype=np.float64)
-        cam_rot = np.asarray(robot.data.cam_xmat[cam_id], dtype=np.float64).reshape(3, 3) @ _MUJOCO_TO_OPTICAL
-        rel_pos = base_rot.T @ (cam_pos - base_pos)
-        rel_rot = base_rot.T @ cam_rot
-        ts = stamp(now)
-        self.tf.log(fxm.FrameTransforms(transforms=[
-            fxm.FrameTransform(timestamp=ts, parent_frame_id=topics.WORLD_FRAME, child_frame_id=topics.BASE_FRAME,
-                               translation=fxm.Vector3(x=pose.x, y=pose.y, z=0.0), rotation=quaternion(base_rot)),
-            fxm.FrameTransform(timestamp=ts, parent_frame_id=topics.BASE_FRAME, child_frame_id=topics.CAMERA_FRAME,
-                               translation=fxm.Vector3(x=float(rel_pos[0]), y=float(rel_pos[1]), z=float(rel_pos[2])),
-                               rotation=quaternion(rel_rot)),
-        ]), log_time=topics.to_ns(now))
+        camera = None
+        if hasattr(robot, "data"):  # the simulator: MuJoCo's camera, every tick
+            cam_id = robot.camera.camera_id
+            camera = (robot.data.cam_xpos[cam_id],
+                      np.asarray(robot.data.cam_xmat[cam_id], dtype=np.float64).reshape(3, 3) @ _MUJOCO_TO_OPTICAL)
+        elif (observation := keys.peek(keys.OBSERVATION)) is not None:  # a ROS 2 robot: the last frame's mount
+            camera = (observation.camera_pose.position, observation.camera_pose.rotation)
+        self.tf.log(robot_transforms(now, pose.x, pose.y, pose.yaw, camera), log_time=topics.to_ns(now))
 
-    def _write_frame(self, now: float, rgb: np.ndarray) -> None:
-        ns, ts = topics.to_ns(now), stamp(now)
+    def _write_frame(self, now: float, rgb: np.ndarray, frame_t: float, k: Any) -> None:
+        """The frame (JPEG), its calibration and boxes: logged at tick time, stamped with the frame's time."""
+        ns, ts = topics.to_ns(now), stamp(frame_t)
         ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
                                 [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
         if not ok:
@@ -329,24 +335,23 @@ class Recorder:
         self.camera.log(fxm.CompressedImage(timestamp=ts, frame_id=topics.CAMERA_FRAME, data=jpeg.tobytes(),
                                             format="jpeg"), log_time=ns)
         self.frames += 1
-        k = self.robot.intrinsics
         self.camera_info.log(fxm.CameraCalibration(
             timestamp=ts, frame_id=topics.CAMERA_FRAME, width=k.width, height=k.height, distortion_model="plumb_bob",
             D=[0.0] * 5, K=[k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0], R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
             P=[k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), log_time=ns)
-        self.annotations.log(self._annotations(now), log_time=ns)
+        self.annotations.log(self._annotations(now, frame_t), log_time=ns)
 
-    def _annotations(self, now: float) -> fxm.ImageAnnotations:
+    def _annotations(self, now: float, frame_t: float) -> fxm.ImageAnnotations:
         """The detector's boxes of this frame (when it ran on it) and the VLM's recent boxes."""
         observation = keys.peek(keys.OBSERVATION)
         boxes: list[tuple[str, float, str, tuple[float, float, float, float]]] = []
-        if observation is not None and abs(observation.stamp - now) < 1e-9:
+        if observation is not None and abs(observation.stamp - frame_t) < 1e-9:
             for det in keys.peek(keys.DETECTIONS) or ():
                 boxes.append((det.label, float(det.score), det.source or "detector",
                               (det.box.x1, det.box.y1, det.box.x2, det.box.y2)))
         self._vlm_boxes = [b for b in self._vlm_boxes if now - b[0] <= VLM_BOX_HOLD_S]
         boxes.extend((label, score, "vlm", box) for _, label, score, box in self._vlm_boxes)
-        ts = stamp(now)
+        ts = stamp(frame_t)
         points, texts = [], []
         for label, score, source, (x1, y1, x2, y2) in boxes:
             color = fxm.Color(r=1.0, g=0.3, b=0.9, a=1.0) if source == "vlm" else fxm.Color(r=0.1, g=1.0, b=0.2, a=1.0)
@@ -361,7 +366,9 @@ class Recorder:
         return fxm.ImageAnnotations(timestamp=ts, points=points, texts=texts)
 
     def _write_scene(self) -> None:
-        """The world's walls, crates and objects as a scene (geometry read from the MuJoCo model)."""
+        """The world's walls, crates and objects as a scene (from the MuJoCo model; no scene on a ROS 2 robot)."""
+        if not hasattr(self.robot, "model"):
+            return
         now = self.robot.now()
         self.scene.log(world_scene(self.robot, now), log_time=topics.to_ns(now))
 
