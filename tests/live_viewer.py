@@ -37,7 +37,7 @@ class Viewer:
         if stalled:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
         self.ws = connect(url, sock=sock, subprotocols=[SUBPROTOCOL], max_size=None,
-                          max_queue=1 if stalled else 4096)
+                          max_queue=1 if stalled else 4096, ping_interval=None, close_timeout=1)
         self.stalled = stalled
         self.server_info = json.loads(self.ws.recv(timeout=10))
         self.channels: dict[int, dict] = {}

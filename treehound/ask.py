@@ -237,7 +237,8 @@ def cmd_ask(ns: argparse.Namespace) -> int:
     if ns.every < 0:
         raise UsageError(f"--every must be >= 0, got {ns.every}")
     if (ns.record is not None or ns.live is not None) and ns.table:
-        raise UsageError("--record and --live show one run: give a sentence, not --table")
+        raise UsageError(f"{'--record records' if ns.record is not None else '--live shows'} one run: "
+                         "give a sentence, not --table")
     if ns.llm == "openai":
         llm_options: dict[str, Any] = {"base_url": ns.llm_url, "model": ns.llm_model}
         if ns.llm_quirks:
