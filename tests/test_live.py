@@ -18,7 +18,7 @@ import sim  # noqa: F401  (headless GL)
 from sim.episode import run_episode
 from tests.live_viewer import Viewer
 from treehound.recording import topics
-from treehound.recording.live import DEFAULT_HOST, DEFAULT_PORT, LiveAddressError, parse_live_address
+from treehound.recording.live import DEFAULT_HOST, DEFAULT_PORT, STOP_WAIT_S, LiveAddressError, parse_live_address
 from treehound.recording.reader import Recording
 from treehound.recording.recorder import Recorder
 
@@ -55,11 +55,13 @@ def live_run(tmp_path_factory):
     episode = run_episode(SCENARIO, detector=DETECTOR, args=dict(ARGS), recorder=recorder)
     reader.wait_for(topics.TREE, episode.summary["ticks"])
     reader.wait_for(topics.CAMERA, recorder.frames)
-    recorder.finish(episode.summary)
+    started = time.monotonic()
+    recorder.finish(episode.summary)  # with the stalled viewer still connected
+    finish_s = time.monotonic() - started
     reader.close()
     stalled.close()
     return {"path": path, "url": url, "summary": episode.summary, "plain": plain, "reader": reader,
-            "stalled": stalled, "recorder": recorder}
+            "stalled": stalled, "recorder": recorder, "finish_s": finish_s}
 
 
 def test_the_viewer_speaks_the_sdk_protocol(live_run):
@@ -91,6 +93,7 @@ def test_a_stalled_viewer_changes_nothing_in_the_run(live_run):
     for key in ("trace_sha256", "outcome", "ticks", "frames_rendered", "detector_calls", "vlm_calls"):
         assert summary[key] == plain[key], key
     assert len(live_run["stalled"].messages[topics.CAMERA]) == 0  # it read nothing after subscribing
+    assert live_run["finish_s"] < STOP_WAIT_S + 3.0, "the end of the run waited on the stalled viewer"
     # A generous bound only (the figures are the bench's): a blocked tick would be seconds.
     live_tick, plain_tick = summary["latency_ms"]["tick"]["median"], plain["latency_ms"]["tick"]["median"]
     assert live_tick < 5 * plain_tick + 20.0, (live_tick, plain_tick)

@@ -32,6 +32,8 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 #: The WebSocket subprotocol the SDK's server speaks (the Foxglove app offers it).
 SUBPROTOCOL = "foxglove.sdk.v1"
+#: Wall seconds the end of a run waits for the server to stop (a stalled viewer never lets it).
+STOP_WAIT_S = 2.0
 
 
 class LiveAddressError(ValueError):
@@ -146,7 +148,12 @@ class Sinks:
             self.writer.flush()
 
     def close(self) -> None:
-        """Closes the file, then stops the server (a viewer keeps what it received)."""
+        """Closes the file, then stops the server (a viewer keeps what it received).
+
+        The SDK's ``stop()`` waits for every client's connection to close, and a client that stopped
+        reading never lets its connection close: the server is stopped on a daemon thread and
+        waited for at most :data:`STOP_WAIT_S`, so a stalled viewer cannot keep the run from ending.
+        """
         writer, self.writer = self.writer, None
         server, self.server = self.server, None
         try:
@@ -154,4 +161,6 @@ class Sinks:
                 writer.close()
         finally:
             if server is not None:
-                server.stop()
+                stopping = threading.Thread(target=server.stop, name="live-server-stop", daemon=True)
+                stopping.start()
+                stopping.join(STOP_WAIT_S)
