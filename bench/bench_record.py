@@ -13,7 +13,7 @@ it costs more there than with YOLO, whose frames it only compresses.
 With ``--live`` it measures the live view instead: the median tick (the summary's
 ``latency_ms.tick``: the tree's own tick), the wall milliseconds per tick (the tick plus the
 recorder's ``on_tick``, where a viewer that made the run wait would show) and the real-time
-factor, of runs without ``--live``, with a reading viewer and with a viewer that subscribed and
+factor, of runs without a recorder, recording to a file only, served to a reading viewer and with a viewer that subscribed and
 stopped reading; the trace hashes must be the same.
 
 Run: ``nice -n 10 .venv/bin/python bench/bench_record.py [--scenario NAME] [--repeats N] [--detector D ...] [--live]``
@@ -23,6 +23,7 @@ Run: ``nice -n 10 .venv/bin/python bench/bench_record.py [--scenario NAME] [--re
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
 import tempfile
 import time
@@ -46,9 +47,13 @@ def one_run(scenario: str, detector: str, query: str, record: Path | None) -> tu
 
 
 def live_run(scenario: str, detector: str, query: str, viewer: str) -> dict:
-    """One episode with no live view (``viewer="none"``) or served to a ``reading``/``stalled`` viewer."""
+    """One episode with no recorder (``viewer="none"``), recorded to a file only (``"file"``), or
+    served live (no file) to a ``reading`` or ``stalled`` viewer."""
     recorder = None
-    if viewer != "none":
+    if viewer == "file":
+        folder = tempfile.mkdtemp()
+        recorder = Recorder(Path(folder) / "run.mcap")
+    elif viewer != "none":
         from tests.live_viewer import Viewer
         from treehound.recording import topics
 
@@ -60,12 +65,15 @@ def live_run(scenario: str, detector: str, query: str, viewer: str) -> dict:
     episode = run_episode(scenario, detector=detector, args={"query": query} if query else None, recorder=recorder)
     if recorder is not None:
         recorder.finish(episode.summary)
-        client.close()
+        if viewer == "file":
+            shutil.rmtree(folder)
+        else:
+            client.close()
     return episode.summary
 
 
 def main_live(ns: argparse.Namespace, detectors: list[str]) -> None:
-    kinds = ("none", "reading", "stalled")
+    kinds = ("none", "file", "reading", "stalled")
     print(f"scenario {ns.scenario}, query {ns.query!r}, {ns.repeats} repeats each, alternating")
     print(f"{'detector':10s} {'viewer':8s} {'tick median ms':>15s} {'wall ms/tick':>13s} {'RTF':>6s}  hash")
     for detector in detectors:

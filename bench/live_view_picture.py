@@ -33,7 +33,8 @@ def main(out: str = "docs/live_view.png") -> None:
     viewer.subscribe_all({topics.CAMERA, topics.ANNOTATIONS})
     while recorder.writer.viewers.subscriptions < len(viewer.channels):
         time.sleep(0.02)
-    episode = run_episode("ball_behind_robot", detector="yolo", args={"query": "red ball"}, recorder=recorder)
+    url = recorder.writer.url
+    episode = run_episode("ball_in_view", detector="yolo", args={"query": "red ball"}, recorder=recorder)
     viewer.wait_for(topics.CAMERA, recorder.frames)
     recorder.finish(episode.summary)
     viewer.close()
@@ -47,15 +48,18 @@ def main(out: str = "docs/live_view.png") -> None:
     log_time, payload = max(viewer.messages[topics.CAMERA], key=lambda m: (len(notes[m[0]].points), m[0]))
     image = classes[topics.CAMERA].FromString(payload)
     frame = cv2.imdecode(np.frombuffer(image.data, np.uint8), cv2.IMREAD_COLOR)
+    scale = 3  # the camera's 320x240 drawn larger, so the labels can be read
+    frame = cv2.resize(frame, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    line = 0
     for points, text in zip(notes[log_time].points, notes[log_time].texts):
         c = points.outline_color
         bgr = (int(255 * c.b), int(255 * c.g), int(255 * c.r))
-        xy = np.array([[p.x, p.y] for p in points.points], np.int32)
+        xy = np.array([[scale * p.x, scale * p.y] for p in points.points], np.int32)
         cv2.polylines(frame, [xy], True, bgr, 2)
-        cv2.putText(frame, text.text, (int(text.position.x), int(text.position.y)), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.4, bgr, 1, cv2.LINE_AA)
-    cv2.putText(frame, f"{viewer.ws.remote_address[0]}:{viewer.ws.remote_address[1]}  {topics.CAMERA}  "
-                f"t={log_time / 1e9:.1f}s robot time", (6, frame.shape[0] - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+        line += 1  # labels listed top left: Foxglove draws them at the box, where they overlap here
+        cv2.putText(frame, text.text, (8, 22 * line), cv2.FONT_HERSHEY_SIMPLEX, 0.6, bgr, 2, cv2.LINE_AA)
+    cv2.putText(frame, f"{url}  {topics.CAMERA}  "
+                f"t={log_time / 1e9:.1f}s robot time", (8, frame.shape[0] - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
                 (255, 255, 255), 1, cv2.LINE_AA)
     cv2.imwrite(out, frame)
     print(f"wrote {out}: frame at {log_time / 1e9:.2f} s with {len(notes[log_time].points)} boxes, "
