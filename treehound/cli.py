@@ -11,11 +11,14 @@ Commands:
     treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--vlm-profile realistic|ideal|agreeing] [--vlm-family FAMILY]
-                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap] [--bag PATH]
+                  [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap]
+                  [--live [ADDR]] [--bag PATH] [--robot sim|ros2 --robot-config NAME_OR_FILE]
     treehound ask SENTENCE | --table [--scenario NAME_OR_FILE] [--llm sim|openai] [--llm-url URL]
                   [--llm-model NAME] [--seed N] [--detector ...] [--memory PATH] [--quiet] [--json]
     treehound replay RUN.mcap [--at SECONDS | --every N | --summary]   (treehound/recording)
     treehound movie RUN.mcap [-o RUN.mp4|RUN.gif] [--speed 4] [--fps 10]
+    treehound sim-robot [--scenario NAME_OR_FILE] [--robot-config NAME_OR_FILE] [--real-time-factor X]
+    treehound perceive BAG --query TEXT --out DIR [--detector ...] [--vlm none|openai] [--labels FILE.jsonl]
     treehound scenarios
     treehound make-dataset OUT [--train N --val N --test N --far-balls N]
     treehound train-detector --data DATA_YAML [--epochs N --imgsz N --out DIR]
@@ -153,10 +156,11 @@ def _build_parser() -> argparse.ArgumentParser:
     add_eval_parser(sub)
     run.add_argument("--record", default=None, metavar="FILE.mcap",
                      help="record the run as MCAP for Foxglove (camera, boxes, poses, tree, models, log)")
-    from treehound.recording.command import add_parsers as add_recording_parsers
+    from treehound.recording.command import add_live_argument, add_parsers as add_recording_parsers
 
     from treehound.ros2_bag import add_bag_argument
 
+    add_live_argument(run)  # --live [ADDR]: the same channels to Foxglove while it runs
     add_bag_argument(run)  # --bag PATH: the run as a ROS 2 bag (treehound/ros2_bag.py)
     add_recording_parsers(sub)  # treehound replay FILE.mcap | treehound movie FILE.mcap (treehound/recording)
     from treehound.perceive import add_perceive_parser
@@ -242,11 +246,6 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
     if bag is not None:
         on_tick, robot_factory = bag.attach(on_tick, robot_factory)
-    recorder = None
-    if ns.record is not None:
-        from treehound.recording.command import open_recorder
-
-        recorder = open_recorder(ns.record)  # checked before the world is built
 
     memory = None
     if ns.memory is not None:
@@ -255,6 +254,9 @@ def _cmd_run(ns: argparse.Namespace) -> int:
         if "query" not in args and scenario.query is None:
             raise UsageError("--memory needs a query (only VLM-verified sightings are remembered): add --query")
         memory = SpatialMemory(ns.memory)  # MemoryFileError (bad file) is reported as bad input
+    from treehound.recording.command import recorder_from_args
+
+    recorder = recorder_from_args(ns)  # --record and --live: checked before the world is built
     from perception.memory import MemoryFileError
     from perception.yolo import ModelError
     from sim.scenarios import ScenarioError
