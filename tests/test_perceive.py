@@ -61,6 +61,7 @@ def test_mcap_has_camera_and_annotations(run):
         counts: dict[str, int] = {}
         for _, channel, _ in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert run["summary"]["recording_error"] is None
     assert counts["/camera/image"] == run["made"]["frames"]
     assert counts["/camera/annotations"] == run["made"]["frames"]
     assert counts["/tree"] >= run["made"]["frames"] and counts["/summary"] == 1

@@ -112,37 +112,16 @@ def target_truth(track: Any, truths: Optional[Sequence[tuple[str, Box]]], target
 
 
 class BagRecorder(Recorder):
-    """The house recorder over a bag: the bag's frames instead of a render, the camera pose from the
-    bag's odometry and mount, no world geometry, and the target track drawn beside the boxes."""
-
-    _written: Optional[int] = None
-
-    def _rendered_rgb(self) -> Optional[np.ndarray]:
-        index = self.robot.frame_index
-        if index is None or index == self._written:
-            return None
-        self._written = index
-        return self.robot.rgb(index)
-
-    def _write_tf(self, now: float, pose: Any) -> None:
-        observation = keys.peek(keys.OBSERVATION)
-        if observation is None:
-            return
-        from treehound.recording import topics
-        from treehound.recording.messages import quaternion
-
-        ts, cam = stamp(now), observation.camera_pose
-        self.tf.log(fxm.FrameTransforms(transforms=[fxm.FrameTransform(
-            timestamp=ts, parent_frame_id=topics.WORLD_FRAME, child_frame_id=topics.CAMERA_FRAME,
-            translation=fxm.Vector3(x=float(cam.position[0]), y=float(cam.position[1]), z=float(cam.position[2])),
-            rotation=quaternion(cam.rotation))]), log_time=topics.to_ns(now))
+    """The house recorder over a bag: no world geometry, and the target track drawn beside the boxes.
+    (The frames and the camera pose are the observations the tree took, as on any robot that
+    renders nothing.)"""
 
     def _write_scene(self) -> None:
         return  # a bag has no world model to draw
 
-    def _annotations(self, now: float) -> fxm.ImageAnnotations:
+    def _annotations(self, now: float, frame_t: float) -> fxm.ImageAnnotations:
         """The detector's boxes on this frame, the target track (with its verdict) and the VLM's recent boxes."""
-        ts = stamp(now)
+        ts = stamp(frame_t)
         self._vlm_boxes = [b for b in self._vlm_boxes if now - b[0] <= VLM_BOX_HOLD_S]
         points, texts = [], []
         for text, color, (x1, y1, x2, y2) in annotation_boxes(now, self._vlm_boxes):
