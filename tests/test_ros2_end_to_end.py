@@ -47,7 +47,9 @@ def test_a_mission_over_dds_succeeds_and_leaves_the_robot_stopped(tmp_path: Path
     robot = SimRobotProcess(tmp_path, env, scenario)
     try:
         robot.wait_ready()
-        status, summary, err = finish(mission(env, "--robot-config", "sim", "--time-limit", "90"))
+        recording = tmp_path / "run.mcap"
+        status, summary, err = finish(mission(env, "--robot-config", "sim", "--time-limit", "90",
+                                              "--record", str(recording)))
         time.sleep(1.0)  # the sim runs on: a robot left moving would show it in the truth
         truth = robot.stop()
     finally:
@@ -68,6 +70,12 @@ def test_a_mission_over_dds_succeeds_and_leaves_the_robot_stopped(tmp_path: Path
     assert any(d.results[0].hypothesis.class_id == "sports ball" for d in boxes)
     targets = [m for _, m in observer.of("/treehound/target")]
     assert targets and targets[-1].header.frame_id == "odom"
+    # --record on a ROS 2 robot: the frames the tree observed and one /tree message per tick.
+    from mcap.reader import make_reader
+
+    with open(recording, "rb") as f:
+        topics = [channel.topic for _, channel, _ in make_reader(f).iter_messages()]
+    assert topics.count("/tree") == summary["ticks"] and topics.count("/camera/image") >= summary["detector_calls"] - 1
 
 
 def _pupper_config(tmp_path: Path, calibration: dict, **changes: object) -> Path:
@@ -266,3 +274,18 @@ def test_ask_drives_the_ros2_robot_through_the_same_validated_chain(tmp_path: Pa
     assert status == 0, err
     assert summary["verdict"]["accepted"] and summary["tool_call"]["name"] == "follow_object" and summary["sentence"] == "Follow the ball."
     assert summary["outcome"] == "success" and truth["within_success_radius"] and truth["stopped"], (summary, truth)
+
+
+@pytest.mark.parametrize("argv", [["run", "--robot", "ros2", "--robot-config", "sim"], ["sim-robot"]])
+def test_without_the_dds_binding_the_robot_commands_say_which_extra_to_install(argv: list) -> None:
+    import subprocess
+    import sys
+
+    from tests.ros2_processes import ROOT
+
+    hide = ("import sys; sys.modules['cyclonedds'] = None; from treehound.cli import main; "
+            f"sys.exit(main({argv!r}))")
+    done = subprocess.run([sys.executable, "-c", hide], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.startswith("treehound: error:") and "pip install 'treehound[ros2]'" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1

@@ -62,10 +62,13 @@ def cmd_sim_robot(ns: argparse.Namespace) -> int:
     """Runs ``treehound sim-robot`` until SIGINT/SIGTERM or ``--duration``."""
     import signal
 
+    try:
+        from treehound.sim_robot import serve, write_truth
+    except ImportError as error:  # the DDS binding is an optional extra
+        raise UsageError(str(error)) from None
     from ros2.config import load_robot_config
     from sim.scenarios import get_scenario
     from treehound.cli_checks import check_output_file
-    from treehound.sim_robot import serve, write_truth
 
     _positive("--real-time-factor", ns.real_time_factor, 100.0)
     _positive("--camera-hz", ns.camera_hz, 60.0)
@@ -123,12 +126,15 @@ def run_ros2_command(ns: argparse.Namespace, tree: str, args: Mapping[str, Any],
     ``--record``/``--live`` record or serve the frames the tree observed (no scene: the world is
     not known); ``on_recorder`` gets the recorder (``ask`` hands it the LLM's verdict).
     """
-    from ros2.robot import RobotLinkError
+    check_robot_flags(ns)
+    try:
+        from ros2.robot import RobotLinkError  # the DDS binding is an optional extra
+    except ImportError as error:
+        raise UsageError(str(error)) from None
     from treehound.robot_run import (DEFAULT_TIME_LIMIT_S, Stopped, check_ros2_detector, load_config,
                                      print_summary, run_on_robot)
     from treehound.watch import status_printer
 
-    check_robot_flags(ns)
     config = load_config(ns.robot_config)
     detector = ns.detector or "yolo"
     check_ros2_detector(detector)
