@@ -196,7 +196,7 @@ def test_bad_bag_paths_are_one_line_and_exit_2(tmp_path, capsys):
     existing = tmp_path / "old.mcap"
     existing.write_bytes(b"")
     cases = [(existing, "exists already"), (tmp_path / "missing" / "x.mcap", "does not exist"),
-             (Path("/proc/x.mcap"), "not writable")]
+             (Path("/proc/x.mcap"), "cannot create files in /proc")]
     for path, words in cases:
         assert cli(["run", "--scenario", "ball_in_view", "--bag", str(path)])[0] == 2
         err = capsys.readouterr().err

@@ -90,10 +90,19 @@ def check_output_file(path: Path, option: str, suffixes: Sequence[str]) -> Path:
     if path.suffix.lower() not in suffixes:
         found = f"unsupported format '{path.suffix}'" if path.suffix else "no file extension"
         raise UsageError(f"{option} {path}: {found} (use {allowed})")
+    check_parent_folder(path, option)
+    return path
+
+
+def check_parent_folder(path: Path, option: str, error: type = UsageError) -> None:
+    """Refuses ``path`` when its folder is missing or no file can be created in it.
+
+    Raises:
+        ``error`` (a :class:`UsageError` by default): which of the two, and why.
+    """
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
-        raise UsageError(f"{option} {path}: folder {folder} does not exist")
+        raise error(f"{option} {path}: folder {folder} does not exist")
     problem = creation_problem(folder)
     if problem is not None:
-        raise UsageError(f"{option} {path}: cannot create files in {folder} ({problem})")
-    return path
+        raise error(f"{option} {path}: cannot create files in {folder} ({problem})")

@@ -97,14 +97,9 @@ def check_bag_path(path: "str | Path") -> Path:
         raise BagPathError(f"--bag {path}: exists already (a bag is never overwritten; remove it or name another)")
     if not path.name:
         raise BagPathError(f"--bag {path}: names no file or folder")
-    from treehound.cli_checks import creation_problem
+    from treehound.cli_checks import check_parent_folder
 
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise BagPathError(f"--bag {path}: folder {folder} does not exist")
-    problem = creation_problem(folder)
-    if problem is not None:
-        raise BagPathError(f"--bag {path}: folder {folder} is not writable ({problem})")
+    check_parent_folder(path, "--bag", BagPathError)
     return path
 
 
