@@ -46,7 +46,7 @@ class BagFrame:
     Args:
         stamp: the header stamp, seconds.
         raw: the message's CDR bytes.
-        kind: ``compressed`` or ``raw``.
+        kind: ``compressed`` or ``raw`` (CDR of a ROS 2 message), or ``jpeg`` (a bare JPEG).
     """
 
     stamp: float
@@ -57,6 +57,8 @@ class BagFrame:
         """The frame as ``(H, W, 3) uint8`` RGB."""
         if self.kind == "compressed":
             return convert.decode_compressed(m.CompressedImage.deserialize(self.raw))
+        if self.kind == "jpeg":  # the bare JPEG of a treehound recording's camera channel
+            return convert.decode_compressed(m.CompressedImage(format="jpeg", data=self.raw))
         return convert.decode_image(m.Image.deserialize(self.raw))
 
 

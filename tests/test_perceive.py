@@ -156,3 +156,19 @@ def test_perceive_over_a_runs_bag_finds_the_track_that_run_followed(tmp_path):
     box = followed.box
     assert iou(type(box)(*target["box"]), box) >= 0.5, (target, box)
     assert abs(target["last_seen"] - followed.last_seen) <= 0.5
+
+
+def test_perceive_reads_a_treehound_recording_as_a_bag(tmp_path):
+    """A run recorded with ``--record`` plays like a bag: its JPEG frames with their stamps and its
+    calibration; no depth, so the monocular path."""
+    from behaviours import keys
+
+    recording = tmp_path / "run.mcap"
+    assert main(["run", "--scenario", "ball_behind_robot", "--quiet", "--record", str(recording)]) == 0
+    followed = keys.peek(keys.TARGET_TRACK)
+    out = tmp_path / "out"
+    assert main(["perceive", str(recording), "--query", "sports ball", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["camera_topic"] == "/camera/image" and s["camera_info"] == "bag"
+    assert s["depth"].startswith("none") and s["frames"]["in_bag"] >= 100
+    assert s["target"]["label"] == followed.label == "sports ball"

@@ -90,8 +90,10 @@ def check_inputs(ns: argparse.Namespace) -> dict[str, Any]:
     labels = read_labels(Path(ns.labels)) if ns.labels is not None else None
     if labels is not None and not Path(ns.labels).is_file():
         raise UsageError(f"--labels {ns.labels}: no such file")
+    from treehound.perceive_recording import is_recording, open_recording
+
     try:
-        bag = open_bag(ns.bag, ns.camera_topic)
+        bag = open_recording(ns.bag) if is_recording(ns.bag) else open_bag(ns.bag, ns.camera_topic)
     except BagError as error:
         raise UsageError(str(error)) from None
     return {"bag": bag, "labels": labels, "pattern": pattern}
