@@ -49,7 +49,7 @@ def test_a_mission_over_dds_succeeds_and_leaves_the_robot_stopped(tmp_path: Path
         robot.wait_ready()
         recording = tmp_path / "run.mcap"
         status, summary, err = finish(mission(env, "--robot-config", "sim", "--time-limit", "90",
-                                              "--record", str(recording)))
+                                              "--record", str(recording), "--live", "0"))
         time.sleep(1.0)  # the sim runs on: a robot left moving would show it in the truth
         truth = robot.stop()
     finally:
@@ -70,7 +70,8 @@ def test_a_mission_over_dds_succeeds_and_leaves_the_robot_stopped(tmp_path: Path
     assert any(d.results[0].hypothesis.class_id == "sports ball" for d in boxes)
     targets = [m for _, m in observer.of("/treehound/target")]
     assert targets and targets[-1].header.frame_id == "odom"
-    # --record on a ROS 2 robot: the frames the tree observed and one /tree message per tick.
+    # --record (and --live beside it) on a ROS 2 robot: the frames the tree observed and one /tree
+    # message per tick.
     from mcap.reader import make_reader
 
     with open(recording, "rb") as f:
