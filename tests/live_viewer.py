@@ -36,8 +36,9 @@ class Viewer:
         sock = socket.create_connection((host, int(port)), timeout=10)
         if stalled:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        # Entered as websockets asks (its context manager); closed in close() as the manager would.
         self.ws = connect(url, sock=sock, subprotocols=[SUBPROTOCOL], max_size=None,
-                          max_queue=1 if stalled else 4096, ping_interval=None, close_timeout=1)
+                          max_queue=1 if stalled else 4096, ping_interval=None, close_timeout=1).__enter__()
         self.stalled = stalled
         self.server_info = json.loads(self.ws.recv(timeout=10))
         self.channels: dict[int, dict] = {}
