@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 import tempfile
 import time
@@ -31,6 +30,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import yaml  # noqa: E402
+
+from perception.latency import describe  # noqa: E402
 
 from tests.ros2_processes import SimRobotProcess, dds_env, finish, mission  # noqa: E402
 
@@ -62,11 +63,6 @@ def through_dds(scenario_file: Path, tmp: Path, rtf: float, time_limit_s: float)
             "outcome": summary["outcome"], "sim_time_s": summary["sim_time_s"], "wall_s": round(time.monotonic() - start, 1),
             "latency": summary.get("stamp_to_wire_ms_samples", []),
             "arrival": summary.get("arrival_to_wire_ms_samples", []), "sim_behind_s": truth.get("max_behind_s")}
-
-
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
 
 
 def main() -> int:
@@ -101,13 +97,15 @@ def main() -> int:
     both = sum(r["in_process"]["success"] == r["dds"]["success"] for r in rows)
     print(f"same result both ways on {both}/{n} worlds")
     if latencies:
-        print(f"stamp -> command on the wire: median {statistics.median(latencies):.1f} ms, "
-              f"p95 {percentile(latencies, 0.95):.1f} ms over {len(latencies)} commands "
+        figures = describe(latencies)
+        print(f"stamp -> command on the wire: median {figures['median']:.1f} ms, "
+              f"p95 {figures['p95']:.1f} ms over {figures['n']} commands "
               f"(real-time factor {ns.real_time_factor:g}; the sim fell behind by at most "
               f"{max(r['dds'].get('sim_behind_s') or 0 for r in rows):.2f} s)")
     if arrivals:
+        figures = describe(arrivals)
         print(f"frame arrival -> command on the wire (this process's share): median "
-              f"{statistics.median(arrivals):.1f} ms, p95 {percentile(arrivals, 0.95):.1f} ms")
+              f"{figures['median']:.1f} ms, p95 {figures['p95']:.1f} ms")
     if ns.out:
         Path(ns.out).write_text(json.dumps(rows, indent=1))
     return 0

@@ -108,6 +108,16 @@ def optical_on_base(xyz: tuple[float, float, float], rpy: tuple[float, float, fl
     return Pose3D(position=np.array(xyz, dtype=float), rotation=rpy_matrix(*rpy) @ BODY_TO_OPTICAL)
 
 
+def mount_fields(optical: Pose3D) -> dict[str, list[float]]:
+    """The inverse of :func:`optical_on_base`: a fixed mount's ``xyz`` and ``rpy`` (of the camera's
+    body frame; roll, pitch, yaw about fixed x, y, z) for an optical frame on the base."""
+    body = optical.rotation @ BODY_TO_OPTICAL.T
+    yaw = math.atan2(body[1, 0], body[0, 0])
+    pitch = math.asin(max(-1.0, min(1.0, -body[2, 0])))
+    roll = math.atan2(body[2, 1], body[2, 2])
+    return {"xyz": [float(v) for v in optical.position], "rpy": [roll, pitch, yaw]}
+
+
 @dataclass(frozen=True, kw_only=True)
 class CameraConfig:
     """The camera: ``topic`` (sensor_msgs/CompressedImage or Image), its intrinsics, optional depth."""

@@ -227,9 +227,9 @@ class Ros2Robot:
         message = frame.message
         decode = (lambda: convert.decode_compressed(message)) if self.config.camera.encoding == "compressed" \
             else (lambda: convert.decode_image(message))
-        intrinsics = self._intrinsics
-        if message_size(message) is not None and message_size(message) != (intrinsics.width, intrinsics.height):
-            intrinsics = scale_intrinsics(intrinsics, *message_size(message))
+        intrinsics, size = self._intrinsics, message_size(message)
+        if size is not None and size != (intrinsics.width, intrinsics.height):
+            intrinsics = scale_intrinsics(intrinsics, *size)
         image = self._matching_depth(frame)
         depth = None if image is None else (lambda: convert.decode_image(image))
         return Observation(frame.stamp, camera_pose, intrinsics, decode, depth)

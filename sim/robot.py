@@ -304,6 +304,17 @@ class SimRobot:
         yaw = self.pose().yaw
         return Twist(vx_w * math.cos(yaw) + vy_w * math.sin(yaw), wz)
 
+    def camera_on_base(self) -> Pose3D:
+        """The camera's optical frame in the base frame (the mount a robot's ``/tf_static`` gives),
+        read from MuJoCo's state: nothing is rendered and no observation is counted."""
+        cam = self.camera.camera_id
+        optical = np.asarray(self.data.cam_xmat[cam], dtype=float).reshape(3, 3) @ _MUJOCO_TO_OPTICAL
+        pose = self.pose()
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        offset = np.asarray(self.data.cam_xpos[cam], dtype=float) - np.array([pose.x, pose.y, 0.0])
+        return Pose3D(base.T @ offset, base.T @ optical)
+
     def teleport(self, x: float, y: float, yaw: float) -> None:
         """Puts the base at a pose, at rest (for tests and dataset rendering; the clock keeps running)."""
         for adr, value in zip(self._joint_qpos, (x, y, yaw)):

@@ -20,25 +20,12 @@ from sim.dataset import CLASS_NAMES
 from sim.robot import SimRobot
 from sim.scenarios import get_scenario
 from sim.truth_detector import boxes_from_segmentation, object_geoms
-from treehound.sim_robot import camera_on_base
-
-TYPES = {m.CompressedImage: "sensor_msgs/msg/CompressedImage", m.Image: "sensor_msgs/msg/Image",
-         m.CameraInfo: "sensor_msgs/msg/CameraInfo", m.Odometry: "nav_msgs/msg/Odometry",
-         m.TFMessage: "tf2_msgs/msg/TFMessage", m.Twist: "geometry_msgs/msg/Twist",
-         m.Detection2DArray: "vision_msgs/msg/Detection2DArray"}
-VISION_MSGS = Path(__file__).parent / "data" / "vision_msgs"
-
 
 def typestore():
-    """rosbags' Humble typestore with vision_msgs 4.1.1 registered from its released ``.msg`` files."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    """rosbags' Humble typestore with vision_msgs 4.1.1, as ``run --bag`` writes bags with."""
+    from treehound.ros2_bag import bag_typestore
 
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    types = {}
-    for path in sorted(VISION_MSGS.glob("*.msg")):
-        types.update(get_types_from_msg(path.read_text(), f"vision_msgs/msg/{path.stem}"))
-    store.register(types)
-    return store
+    return bag_typestore()
 
 
 def write_sim_bag(path: Path, scenario: str = "ball_in_view", seconds: float = 8.0, camera_hz: float = 10.0,
@@ -62,11 +49,11 @@ def write_sim_bag(path: Path, scenario: str = "ball_in_view", seconds: float = 8
         def put(topic: str, message, stamp: float) -> None:
             cls = type(message)
             if topic not in conns:
-                conns[topic] = writer.add_connection(topic, TYPES[cls], typestore=store)
+                conns[topic] = writer.add_connection(topic, m.ros_type_name(cls), typestore=store)
             writer.write(conns[topic], int(round(stamp * 1e9)), message.serialize())
 
         frame_id = "camera_optical_frame"
-        put("/tf_static", m.TFMessage([convert.transform_stamped(camera_on_base(robot), 0.0, "base_link", frame_id)]),
+        put("/tf_static", m.TFMessage([convert.transform_stamped(robot.camera_on_base(), 0.0, "base_link", frame_id)]),
             0.0)
         geoms = object_geoms(robot.geom_names)
         steps = int(round(seconds * camera_hz))

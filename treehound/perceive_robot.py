@@ -94,6 +94,7 @@ class BagRobot:
         self.commands: list[tuple[float, float, float]] = []
         self.frame_index: Optional[int] = None
         self._cached: tuple[Optional[int], Optional[np.ndarray]] = (None, None)
+        self._observed: tuple[Optional[int], Optional[Observation]] = (None, None)
 
     def now(self) -> float:
         """Bag time, seconds (the frames' own stamps)."""
@@ -128,10 +129,14 @@ class BagRobot:
         index = self.bag.frame_at(self._clock)
         index = 0 if index is None else index
         self.frame_index = index
+        if self._observed[0] == index:  # one observation per frame: leaves share its depth work
+            return self._observed[1]  # type: ignore[return-value]
         frame = self.bag.frames[index]
         base = self.bag.pose_at(frame.stamp) or Pose2D(0.0, 0.0, 0.0)
         camera_pose: Pose3D = convert.compose(base_pose3d(base), self.mount)
         depth = self.bag.depth_for(frame.stamp) if self.use_depth else None
         if depth is not None and depth.shape != (self.intrinsics.height, self.intrinsics.width):
             depth = None  # a depth image of another size is not registered to this camera
-        return Observation(frame.stamp, camera_pose, self.intrinsics, lambda: self.rgb(index), depth)
+        observation = Observation(frame.stamp, camera_pose, self.intrinsics, lambda: self.rgb(index), depth)
+        self._observed = (index, observation)
+        return observation

@@ -15,14 +15,13 @@ fault does: the tree is halted, zero is published, then the process exits (130 /
 from __future__ import annotations
 
 import signal
-import statistics
 import sys
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Mapping, Optional
 
 import py_trees
 
-from perception.latency import LatencyMonitor
+from perception.latency import LatencyMonitor, describe
 from robot_api.mux import VelocityMux
 from treehound.usage import UsageError
 from trees.driver import run_summary, run_tree, tree_outcome
@@ -80,18 +79,16 @@ def make_ros2_detector(kind: str, robot: Any, monitor: Optional[LatencyMonitor] 
         UsageError: ``truth`` (the simulator's), ``topic`` without a detections topic in the
             config, or an unknown name.
     """
-    from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, load_detector
-
     if kind == "topic":
         if robot.config.detections is None:
             raise UsageError(f"--detector topic needs a detections topic in the robot config ({robot.config.name} has none)")
         from ros2.topic_detector import TopicDetector
 
         return TopicDetector(robot.link, robot.config.detections)
-    if kind in ("yolo", "yolo-int8"):
-        return YoloOnnxDetector(DEFAULT_MODEL if kind == "yolo" else INT8_MODEL, monitor=monitor)
-    if kind.lower().endswith((".onnx", ".pt")):
-        return load_detector(kind, monitor=monitor) if kind.lower().endswith(".onnx") else load_detector(kind)
+    if kind in ("yolo", "yolo-int8") or kind.lower().endswith((".onnx", ".pt")):
+        from sim.episode import make_detector  # the same model loading as a simulated run (and perceive)
+
+        return make_detector(kind, robot, 0, monitor)
     if kind == "truth":
         raise UsageError("--detector truth is the simulator's ground truth; on a ROS 2 robot use "
                          + ", ".join(ROS2_DETECTORS) + " or a model path")
@@ -178,9 +175,7 @@ def run_on_robot(config: Any, tree: str, args: Mapping[str, Any], detector: str 
             figures = {"stamp_to_wire_ms": [v for v in robot.stamp_to_wire_ms if 0.0 <= v < 10_000.0],
                        "arrival_to_wire_ms": robot.arrival_to_wire_ms}
             for name, samples in figures.items():
-                summary[name] = None if not samples else {
-                    "median": round(statistics.median(samples), 2),
-                    "p95": round(sorted(samples)[int(0.95 * (len(samples) - 1))], 2), "n": len(samples)}
+                summary[name] = describe(samples) if samples else None
                 if keep_latency_samples:
                     summary[name + "_samples"] = [round(v, 2) for v in samples]
             if client is not None:

@@ -138,18 +138,6 @@ def _qos(reliable: bool, depth: int, transient_local: bool = False) -> Any:
                QosLiveliness.AUTOMATIC, infinite, False)
 
 
-def camera_pose_on_base(robot: Any) -> Any:
-    """The simulated camera's optical frame in the base frame, read from MuJoCo's state (no render)."""
-    from perception.types import Pose3D
-    from ros2.poses import base_pose3d
-
-    cam = robot.camera.camera_id
-    position = np.asarray(robot.data.cam_xpos[cam], dtype=float)
-    optical = np.asarray(robot.data.cam_xmat[cam], dtype=float).reshape(3, 3) @ np.diag([1.0, -1.0, -1.0])
-    base = base_pose3d(robot.pose())
-    return Pose3D(base.rotation.T @ (position - base.position), base.rotation.T @ optical)
-
-
 def frame_channels(robot: Any, rng: np.random.Generator) -> tuple[np.ndarray, Optional[np.ndarray], np.ndarray]:
     """The colour, depth and segmentation of the robot's current frame, without changing the run.
 
@@ -294,7 +282,7 @@ class BagWriter:
         frame_id = c.mount.camera_frame
         self._write(c.clock.topic, ns, m.Clock(convert.seconds_to_stamp(now)))
         if first:
-            mount = convert.transform_stamped(camera_pose_on_base(robot), now, c.mount.base_frame, frame_id)
+            mount = convert.transform_stamped(robot.camera_on_base(), now, c.mount.base_frame, frame_id)
             self._write(TF_STATIC_TOPIC, ns, m.TFMessage([mount]))
         self._write(c.odometry_topic, ns, convert.odometry_message(robot.pose(), robot.velocity(), now,
                                                                    ODOMETRY_FRAME, c.mount.base_frame))

@@ -29,12 +29,11 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from perception.types import Pose3D, Twist
+from perception.types import Twist
 from ros2 import convert, messages as msg
-from ros2.config import RobotConfig
+from ros2.config import RobotConfig, mount_fields
 from ros2.link import DdsLink
 from ros2.qos import CLOCK, DEFAULT, SENSOR_DATA, TF_STATIC, domain_id as env_domain_id
-from ros2.robot import base_pose3d
 from sim.robot import SimRobot
 from sim.scenarios import Scenario
 
@@ -43,29 +42,6 @@ COMMAND_TIMEOUT_S = 0.5
 #: Physics chunk between two /clock messages, robot seconds.
 CLOCK_PERIOD_S = 0.01
 ODOMETRY_HZ = 50.0
-
-
-#: The optical frame's axes in the camera's body frame (REP 103: x forward, y left, z up; the
-#: optical frame: x right, y down, z forward).
-_BODY_TO_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-
-
-def mount_as_config(mount: Pose3D) -> dict:
-    """The optical frame on the base as a robot config's ``mount`` (the body frame's ``xyz`` and
-    ``rpy``, roll-pitch-yaw about fixed x, y, z)."""
-    body = mount.rotation @ _BODY_TO_OPTICAL.T
-    yaw = math.atan2(body[1, 0], body[0, 0])
-    pitch = math.asin(max(-1.0, min(1.0, -body[2, 0])))
-    roll = math.atan2(body[2, 1], body[2, 2])
-    return {"xyz": [float(v) for v in mount.position], "rpy": [roll, pitch, yaw]}
-
-
-def camera_on_base(robot: SimRobot) -> Pose3D:
-    """The simulated camera's optical frame in the base frame (what ``/tf_static`` publishes)."""
-    camera = robot.observe().camera_pose
-    base = base_pose3d(robot.pose())
-    rotation = base.rotation.T @ camera.rotation
-    return Pose3D(base.rotation.T @ (camera.position - base.position), rotation)
 
 
 class _Commands:
@@ -130,12 +106,12 @@ def serve(scenario: Scenario, config: RobotConfig, real_time_factor: float = 1.0
         clock_writer = link.writer(c.clock.topic, msg.Clock, CLOCK)
         tf_writer = link.writer("/tf_static", msg.TFMessage, TF_STATIC)
         frame_id = c.mount.camera_frame or "camera_optical_frame"
-        mount = camera_on_base(robot)
+        mount = robot.camera_on_base()
         tf_writer.write(msg.TFMessage([convert.transform_stamped(mount, robot.now(), c.mount.base_frame, frame_id)]))
         if on_ready is not None:
             i = robot.intrinsics
             on_ready({"intrinsics": {"width": i.width, "height": i.height, "fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy},
-                      "mount": mount_as_config(mount), "domain_id": domain_id})
+                      "mount": mount_fields(mount), "domain_id": domain_id})
         if wall_clock:  # the setup took time: the clock starts at the wall time the loop starts
             robot.clock_start_s += time.time() - robot.now()
         start_sim, start_wall = robot.now(), time.monotonic()

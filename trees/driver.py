@@ -68,10 +68,11 @@ class SupervisedRobot(Protocol):
         ...
 
 
-def robot_fault(robot: Robot) -> Optional[str]:
-    """The fault of ``robot`` (or of the robot behind a mux), or None for a robot that never faults."""
+def fault_check(robot: Robot) -> Optional[Callable[[], Optional[str]]]:
+    """The ``fault()`` of ``robot`` (or of the robot behind a mux), or None for a robot that never
+    faults: found once per run, so a simulated tick pays nothing for it."""
     inner = robot.robot if isinstance(robot, VelocityMux) else robot
-    return inner.fault() if isinstance(inner, SupervisedRobot) else None
+    return inner.fault if isinstance(inner, SupervisedRobot) else None
 
 
 @runtime_checkable
@@ -200,6 +201,7 @@ def run_tree(tree: Union[Mission, py_trees.behaviour.Behaviour], robot: DrivenRo
     timed_out = False
     error: Optional[str] = None
     fault: Optional[str] = None
+    check_fault = fault_check(robot)
     max_ticks = int(math.ceil(time_limit_s * tick_hz - 1e-9))
     while True:
         if mux is not None:
@@ -207,7 +209,7 @@ def run_tree(tree: Union[Mission, py_trees.behaviour.Behaviour], robot: DrivenRo
                 inputs.feed(mux, robot.now() - start)
             mux.update()
         robot.step(dt)
-        fault = robot_fault(robot)
+        fault = None if check_fault is None else check_fault()
         if fault is not None:
             # The robot has stopped itself; halting the tree runs every leaf's terminate() too.
             if root.status == py_trees.common.Status.RUNNING:
