@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import signal
+import threading
 import time
 from pathlib import Path
 
@@ -178,26 +179,43 @@ def test_the_topic_detector_drives_a_mission_from_detections_published_by_anothe
     observer = WireObserver(domain)
     detections = observer.link.writer("/detections", msg.Detection2DArray, SENSOR_DATA)
     yolo = YoloOnnxDetector(DEFAULT_MODEL)
-    published = []
+    published: list = []
+    newest: dict = {}
+    arrived, done = threading.Event(), threading.Event()
 
-    def accelerator(frame: msg.CompressedImage) -> None:
-        rgb = convert.decode_compressed(frame)
-        stamp = convert.stamp_to_seconds(frame.header.stamp)
-        detections.write(convert.detections_message(yolo.detect(rgb), stamp, frame.header.frame_id))
-        published.append(stamp)
+    def on_frame(frame: msg.CompressedImage) -> None:
+        newest["frame"] = frame  # the DDS thread only hands the frame over (Cyclone's listener rule)
+        arrived.set()
 
-    observer.link.reader("/camera/image_raw/compressed", msg.CompressedImage, SENSOR_DATA, accelerator)
+    def accelerator() -> None:
+        # Like a robot's accelerator: always the newest frame, never a backlog of old ones.
+        while not done.is_set():
+            if not arrived.wait(0.1):
+                continue
+            arrived.clear()
+            frame = newest["frame"]
+            stamp = convert.stamp_to_seconds(frame.header.stamp)
+            boxes = yolo.detect(convert.decode_compressed(frame))
+            detections.write(convert.detections_message(boxes, stamp, frame.header.frame_id))
+            published.append(stamp)
+
+    worker = threading.Thread(target=accelerator, daemon=True)
+    worker.start()
+    observer.link.reader("/camera/image_raw/compressed", msg.CompressedImage, SENSOR_DATA, on_frame)
     data = yaml.safe_load(Path(shipped_config_path("sim")).read_text())
     data["detections"] = {"topic": "/detections", "max_age_s": 0.3}
     config = tmp_path / "sim-with-detections.yaml"
     config.write_text(yaml.safe_dump(data))
-    robot = SimRobotProcess(tmp_path, env, "ball_in_view")
+    # At real time, as the robot's accelerator runs: its answers must come within max_age_s.
+    robot = SimRobotProcess(tmp_path, env, "ball_in_view", real_time_factor=1.0)
     try:
         robot.wait_ready()
         status, summary, err = finish(mission(env, "--robot-config", str(config), "--detector", "topic",
                                               "--time-limit", "90"))
         truth = robot.stop()
     finally:
+        done.set()
+        worker.join()
         robot.kill()
         observer.close()
     assert status == 0, err
