@@ -52,6 +52,36 @@ class BaseLimits:
     max_wz: float = 2.0
 
 
+#: GL contexts of closed cameras, by size, kept for the next camera of this process: a MuJoCo
+#: render context made in a GL context already used costs about a quarter of one made in a
+#: fresh one (a suite's worker builds one world per episode). Frames are the same bit for bit
+#: (``tests/test_worker_reuse.py``): the render context, which holds the model's textures and
+#: buffers, is still made new for every camera; only the EGL surface is kept.
+_SPARE_GL: dict[tuple[int, int], list] = {}
+#: Spare contexts kept per size: more cameras than this alive at once is a test, not a suite.
+MAX_SPARE_GL = 2
+
+
+def _take_gl(width: int, height: int) -> "mujoco.GLContext":
+    spare = _SPARE_GL.get((width, height))
+    return spare.pop() if spare else mujoco.GLContext(width, height)
+
+
+def _give_back_gl(gl: "mujoco.GLContext", width: int, height: int) -> None:
+    spare = _SPARE_GL.setdefault((width, height), [])
+    if len(spare) < MAX_SPARE_GL:
+        spare.append(gl)
+    else:
+        gl.free()
+
+
+def free_spare_gl() -> None:
+    """Frees the kept GL contexts (a worker about to exit, or a test that counts contexts)."""
+    for spare in _SPARE_GL.values():
+        while spare:
+            spare.pop().free()
+
+
 class OffscreenCamera:
     """Renders RGB+depth (one pass) and segmentation (a second pass) of one MJCF camera."""
 
@@ -61,7 +91,7 @@ class OffscreenCamera:
         self.camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if self.camera_id < 0:
             raise ValueError(f"no camera named {camera!r} in the model")
-        self._gl = mujoco.GLContext(width, height)
+        self._gl = _take_gl(width, height)
         self._gl.make_current()
         self._scene = mujoco.MjvScene(model, maxgeom=2000)
         self._option = mujoco.MjvOption()
@@ -125,7 +155,7 @@ class OffscreenCamera:
     def close(self) -> None:
         if self._gl is not None:
             self._context.free()
-            self._gl.free()
+            _give_back_gl(self._gl, self.width, self.height)
             self._gl = None
 
 
@@ -267,8 +297,14 @@ class SimRobot:
                 self._frame["rgb"] = rgb
             if self.depth and "depth" not in self._frame:
                 if self.depth_noise > 0.0:
+                    # depth + noise * sigma * depth * depth, in that order, in one buffer: the
+                    # same float32 values as with a temporary per product, at a third of the cost.
                     noise = self._rng.standard_normal(depth.shape).astype(np.float32)
-                    depth = depth + noise * np.float32(self.depth_noise) * depth * depth
+                    noise *= np.float32(self.depth_noise)
+                    noise *= depth
+                    noise *= depth
+                    noise += depth
+                    depth = noise
                 self._frame["depth"] = depth
             if self.monitor is not None:
                 self.monitor.record("render", (time.perf_counter() - start) * 1e3)
