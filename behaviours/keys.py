@@ -32,6 +32,8 @@ OBSERVATION = Key("/observation", "perception.types.Observation", "Detect",
 DETECTIONS = Key("/detections", "tuple[perception.types.Detection, ...]", "Detect",
                  "detections in /observation, all classes")
 DETECTOR_CALLS = Key("/detector_calls", "int", "Detect", "how many frames were run through the detector")
+DETECTOR_REUSED = Key("/detector_frames_reused", "int", "Detect",
+                      "of those, frames identical to the one before that reused its boxes (no forward pass)")
 DETECTOR_HEALTH = Key("/detector_health", "behaviours.detect.DetectorHealth", "Detect",
                       "frames on which the detector raised, how many in a row now, the first message, and "
                       "whether the run cannot go on")
@@ -77,7 +79,8 @@ JUDGED_PLACES: tuple[Key, ...] = (REJECTED_POINTS, EMPTY_SIGHTINGS)
 #: (each perception leaf states it of its own frames: one writer per key).
 CLEARANCE_KEYS: tuple[Key, ...] = (CLEARANCE, VLM_CLEARANCE)
 
-ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_HEALTH, CLEARANCE, TARGET_TRACK,
+ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_REUSED, DETECTOR_HEALTH, CLEARANCE,
+                             TARGET_TRACK,
                              VANTAGE, VANTAGES_LEFT,
                              VLM_SIGHTING, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS,
                              MISSION_PHASE,

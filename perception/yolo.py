@@ -99,6 +99,8 @@ class YoloOnnxDetector:
     """
 
     source = "yolo"
+    #: ``detect`` depends on the image alone (a session holds no state between frames).
+    image_only = True
 
     def __init__(self, model_path: Union[str, Path] = DEFAULT_MODEL, conf_threshold: float = 0.25,
                  iou_threshold: float = 0.45, classes: Optional[Sequence[str]] = None,

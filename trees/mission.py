@@ -109,13 +109,15 @@ def tree_report(with_memory: bool = False) -> dict:
             ``memory_marked_stale`` (ids) and ``memory_remembered`` (ids and positions).
 
     Returns:
-        ``detector_calls``; ``obstacle_clearance``: ``"available (depth)"``, or on a robot without
+        ``detector_calls`` and ``detector_frames_reused`` (of those, identical frames that
+        reused the last boxes); ``obstacle_clearance``: ``"available (depth)"``, or on a robot without
         depth ``"unavailable: no depth; forward speed capped at 0.25 m/s"`` (its cap), as the
         frames the detector (else the VLM) saw show it, or None before any frame; and the memory
         fields when asked.
     """
     clearance = next((value for value in (keys.peek(key) for key in keys.CLEARANCE_KEYS) if value is not None), None)
     report: dict = {"detector_calls": int(keys.peek(keys.DETECTOR_CALLS, 0)),
+                    "detector_frames_reused": int(keys.peek(keys.DETECTOR_REUSED, 0)),
                     "obstacle_clearance": None if clearance is None else str(clearance)}
     if with_memory:
         hit = keys.peek(keys.MEMORY_HIT)
