@@ -66,7 +66,8 @@ def arena_vantage_points(scenario: Scenario, count: int = 6, fraction: float = 0
     return vantage_ring((0.0, 0.0), radius, count, phase_rad=np.radians(scenario.robot[2]))
 
 
-def make_detector(kind: str, robot: SimRobot, seed: int, monitor: Optional[LatencyMonitor] = None) -> Any:
+def make_detector(kind: str, robot: SimRobot, seed: int, monitor: Optional[LatencyMonitor] = None,
+                  threads: Optional[int] = None) -> Any:
     """Builds the detector named ``kind`` for ``robot``.
 
     Args:
@@ -84,7 +85,8 @@ def make_detector(kind: str, robot: SimRobot, seed: int, monitor: Optional[Laten
     if kind == "truth":
         return GroundTruthDetector(robot, seed=seed)
     if kind in ("yolo", "yolo-int8"):
-        return YoloOnnxDetector(DEFAULT_MODEL if kind == "yolo" else INT8_MODEL, monitor=monitor)
+        return YoloOnnxDetector(DEFAULT_MODEL if kind == "yolo" else INT8_MODEL, monitor=monitor,
+                                **({} if threads is None else {"threads": threads}))
     if kind.lower().endswith(".onnx"):
         return load_detector(kind, monitor=monitor)
     if kind.lower().endswith(".pt"):
@@ -166,7 +168,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                 robot_factory: Optional[Callable[[Scenario, int], SimRobot]] = None,
                 close: bool = True, vlm: str = "sim", vlm_options: Optional[Mapping[str, Any]] = None,
                 vlm_timeout_s: float = 20.0, memory: "SpatialMemory | str | Path | None" = None,
-                clock_start_s: Optional[float] = None, recorder: Any = None, depth: bool = True) -> Episode:
+                clock_start_s: Optional[float] = None, recorder: Any = None, depth: bool = True,
+                detector_threads: Optional[int] = None) -> Episode:
     """Runs one episode and summarises it.
 
     Args:
@@ -191,6 +194,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
             tick (it observes and changes nothing); the caller finishes it with the summary.
         depth: False runs a monocular robot: the robot's observations carry no depth (see
             ``SimRobot(depth=False)``; set on the robot ``robot_factory`` builds, too).
+        detector_threads: the detector's threads (None: its default); a suite's workers share
+            the cores among them.
 
     Returns:
         The :class:`Episode`.
@@ -215,7 +220,7 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
     try:
         monitor = LatencyMonitor()
         robot.monitor = monitor
-        det = make_detector(detector, robot, detector_seed, monitor)
+        det = make_detector(detector, robot, detector_seed, monitor, threads=detector_threads)
         goal = scenario.goal_object
         target_class = goal.cls if goal is not None else "sports ball"
         # The class the tree will look for: an explicit base class, or without a query the target class.

@@ -2,15 +2,18 @@
 
 Why: a suite is embarrassingly parallel (one episode needs nothing from another), so the
 only questions are how many run at once and on which machines. Both backends run every
-episode through :mod:`treehound.evaluation.jobs` (a spawned child with a wall and a memory
-limit), one task per episode, so a record never depends on the backend: the trace hashes
-of a suite are the same from the pool and from Ray. The driver writes each record to
+episode on a living worker (:mod:`treehound.evaluation.workers`: a spawned child with a wall
+and a memory limit that runs episode after episode, each from a fresh start), the pool's
+in the driver and Ray's inside one actor per CPU, so a record never depends on the backend:
+the trace hashes of a suite are the same from the pool and from Ray, and the same as from a
+child per episode (``reuse_workers=False``, the old way, kept as the bench's baseline). The driver writes each record to
 ``episodes.jsonl`` the moment it arrives (one line, flushed), which is what makes a run
 resumable and Ctrl-C safe: a rerun reads the file and skips every key already in it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing.connection
 import os
@@ -20,9 +23,12 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Optional, TextIO
 
 from treehound.evaluation.jobs import Child, finish_child, run_isolated, start_child
+from treehound.evaluation.workers import Worker, default_threads, run_one
 from treehound.evaluation.suite import EpisodeSpec, Suite, canonical_json
 
 RESULTS_FILE = "episodes.jsonl"
+#: The detector a suite names to run the one this machine measures fastest among those that agree.
+AUTO_DETECTOR = "yolo-auto"
 
 Progress = Callable[[dict[str, Any], int, int], None]
 
@@ -77,23 +83,62 @@ class ResultsWriter:
 
 
 def run_pool(specs: list[EpisodeSpec], workers: int, wall_s: float, memory_mb: int,
-             on_record: Callable[[dict[str, Any]], None], record_dir: Optional[str] = None) -> None:
-    """Runs ``specs`` in at most ``workers`` spawned children at once.
+             on_record: Callable[[dict[str, Any]], None], record_dir: Optional[str] = None,
+             reuse_workers: bool = True, threads: Optional[int] = None) -> None:
+    """Runs ``specs`` on at most ``workers`` spawned workers at once.
 
     Args:
         specs: the episodes, started in order.
-        workers: children at once (>= 1).
-        wall_s: wall seconds one episode may take before its child is killed.
-        memory_mb: address-space limit of a child (0: none).
+        workers: workers at once (>= 1).
+        wall_s: wall seconds one episode may take before its worker is killed.
+        memory_mb: address-space limit of a worker (0: none).
         on_record: called in the driver with each record, as it arrives.
         record_dir: record each episode as an MCAP file in this folder (None: no recording).
+        reuse_workers: a worker runs episode after episode (:mod:`treehound.evaluation.workers`);
+            False starts a child per episode, as before workers lived (the bench's baseline).
+        threads: detector threads per worker (None: the cores shared among the workers when
+            workers are reused, the detector's own default otherwise).
     """
+    if not reuse_workers:
+        _run_pool_one_child_each(specs, workers, wall_s, memory_mb, on_record, record_dir, threads)
+        return
+    threads = default_threads(workers) if threads is None else threads
+    queue = list(reversed(specs))
+    pool: list[Worker] = []
+    try:
+        while queue or any(w.busy for w in pool):
+            pool = [w for w in pool if w.busy or w.usable]
+            for worker in pool:
+                if queue and not worker.busy:
+                    worker.submit(queue.pop(), wall_s)
+            while queue and len(pool) < workers:
+                worker = Worker(memory_mb, record_dir, threads)
+                worker.submit(queue.pop(), wall_s)
+                pool.append(worker)
+            busy = [w for w in pool if w.busy]
+            timeout = max(0.0, min(w.deadline for w in busy) - time.monotonic())
+            ready = set(multiprocessing.connection.wait([w.conn for w in busy] + [w.process.sentinel for w in busy],
+                                                        timeout=timeout))
+            now = time.monotonic()
+            for worker in busy:
+                if worker.conn in ready or worker.process.sentinel in ready:
+                    on_record(worker.collect())
+                elif now >= worker.deadline:
+                    on_record(worker.collect(timed_out=True))
+    finally:
+        for worker in pool:  # Ctrl-C or a driver error: no orphans
+            worker.close(kill=worker.busy)
+
+
+def _run_pool_one_child_each(specs: list[EpisodeSpec], workers: int, wall_s: float, memory_mb: int,
+                             on_record: Callable[[dict[str, Any]], None], record_dir: Optional[str],
+                             threads: Optional[int]) -> None:
     queue = list(reversed(specs))
     running: list[Child] = []
     try:
         while queue or running:
             while queue and len(running) < workers:
-                running.append(start_child(queue.pop(), wall_s, memory_mb, record_dir))
+                running.append(start_child(queue.pop(), wall_s, memory_mb, record_dir, threads))
             now = time.monotonic()
             timeout = max(0.0, min(c.deadline for c in running) - now)
             handles = [c.conn for c in running] + [c.process.sentinel for c in running]
@@ -141,45 +186,127 @@ def ray_init(address: Optional[str], workers: int) -> Any:
     return ray
 
 
-def _ray_episode(spec: EpisodeSpec, wall_s: float, memory_mb: int, record_dir: Optional[str] = None) -> dict[str, Any]:
-    return run_isolated(spec, wall_s, memory_mb, backend="ray", record_dir=record_dir)
+class EpisodeActor:
+    """A Ray actor that hosts one living worker: the same worker, limits and records as the pool's.
+
+    The episode runs in the worker's child process, not in the actor, so the wall limit, the
+    address-space limit and a crash are handled exactly as on the pool; an actor lost with its
+    node is the driver's to replace.
+    """
+
+    def __init__(self, memory_mb: int, record_dir: Optional[str], threads: Optional[int]) -> None:
+        self.memory_mb, self.record_dir, self.threads = memory_mb, record_dir, threads
+        self.worker: Optional[Worker] = None
+
+    def run(self, spec: EpisodeSpec, wall_s: float) -> dict[str, Any]:
+        record, self.worker = run_one(self.worker, spec, wall_s, self.memory_mb, self.record_dir, self.threads,
+                                      backend="ray")
+        return record
+
+    def close(self) -> None:
+        if self.worker is not None:
+            self.worker.close()
+
+
+def _ray_episode(spec: EpisodeSpec, wall_s: float, memory_mb: int, record_dir: Optional[str] = None,
+                 threads: Optional[int] = None) -> dict[str, Any]:
+    return run_isolated(spec, wall_s, memory_mb, backend="ray", record_dir=record_dir, threads=threads)
+
+
+def _first_line(error: BaseException) -> str:
+    return str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
 
 
 def run_ray(specs: list[EpisodeSpec], address: Optional[str], workers: int, wall_s: float, memory_mb: int,
             on_record: Callable[[dict[str, Any]], None], shutdown: bool = True,
-            record_dir: Optional[str] = None) -> None:
-    """Runs ``specs`` as Ray tasks, one per episode (each in its own child, as on the pool).
+            record_dir: Optional[str] = None, reuse_workers: bool = True, threads: Optional[int] = None) -> None:
+    """Runs ``specs`` on Ray: one :class:`EpisodeActor` per CPU, each with a living worker.
 
     Args:
         specs: the episodes.
         address: ``None``/``"local"`` for a local instance of ``workers`` CPUs, else a cluster address.
-        workers: CPUs of a local instance (a cluster brings its own).
+        workers: CPUs of a local instance (a cluster brings its own: one actor per CPU).
         wall_s, memory_mb: the per-episode limits.
         on_record: called in the driver with each record, as it arrives.
         shutdown: shut Ray down at the end (tests keep one instance for a module).
         record_dir: record each episode as an MCAP file in this folder, on the machine that runs it.
+        reuse_workers: False runs one Ray task per episode, each in a child of its own (as before).
+        threads: detector threads per worker (None: the local cores shared among the actors; one
+            on a cluster, where each actor holds one CPU).
     """
     from treehound.evaluation.jobs import make_record
 
     ray = ray_init(address, workers)
-    remote = ray.remote(num_cpus=1, max_retries=0)(_ray_episode)
-    tasks = {remote.remote(spec, wall_s, memory_mb, record_dir): spec for spec in specs}
+    local = address in (None, "local")
+    if threads is None and reuse_workers:
+        threads = default_threads(workers) if local else 1
     started = time.monotonic()
+    if not reuse_workers:
+        remote = ray.remote(num_cpus=1, max_retries=0)(_ray_episode)
+        tasks = {remote.remote(spec, wall_s, memory_mb, record_dir, threads): spec for spec in specs}
+        try:
+            while tasks:
+                done, _ = ray.wait(list(tasks), num_returns=1, timeout=5.0)
+                for ref in done:
+                    spec = tasks.pop(ref)
+                    try:
+                        on_record(ray.get(ref))
+                    except ray.exceptions.RayError as error:  # the task's worker or node died
+                        on_record(make_record(spec, time.monotonic() - started, error=f"ray: {_first_line(error)}",
+                                              backend="ray"))
+        finally:
+            for ref in tasks:
+                ray.cancel(ref, force=True)
+            if shutdown:
+                ray.shutdown()
+        return
+    actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EpisodeActor)
+    count = workers if local else max(1, int(ray.cluster_resources().get("CPU", workers)))
+    queue = list(reversed(specs))
+    idle = [actor_class.remote(memory_mb, record_dir, threads) for _ in range(min(count, len(specs)))]
+    in_flight: dict[Any, tuple[Any, EpisodeSpec]] = {}
     try:
-        while tasks:
-            done, _ = ray.wait(list(tasks), num_returns=1, timeout=5.0)
+        while queue or in_flight:
+            while queue and idle:
+                actor, spec = idle.pop(), queue.pop()
+                in_flight[actor.run.remote(spec, wall_s)] = (actor, spec)
+            done, _ = ray.wait(list(in_flight), num_returns=1, timeout=5.0)
             for ref in done:
-                spec = tasks.pop(ref)
+                actor, spec = in_flight.pop(ref)
                 try:
                     on_record(ray.get(ref))
-                except ray.exceptions.RayError as error:  # the task's worker or node died
-                    reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-                    on_record(make_record(spec, time.monotonic() - started, error=f"ray: {reason}", backend="ray"))
+                    idle.append(actor)
+                except ray.exceptions.RayError as error:  # the actor or its node died: a new one takes over
+                    on_record(make_record(spec, time.monotonic() - started, error=f"ray: {_first_line(error)}",
+                                          backend="ray"))
+                    ray.kill(actor)
+                    idle.append(actor_class.remote(memory_mb, record_dir, threads))
     finally:
-        for ref in tasks:
-            ray.cancel(ref, force=True)
+        if not in_flight:  # a finished run: each worker exits on its own
+            try:
+                ray.get([actor.close.remote() for actor in idle], timeout=30)
+            except ray.exceptions.RayError:
+                pass  # an actor already gone has nothing left to close
+        for actor in idle + [a for a, _ in in_flight.values()]:  # Ctrl-C or a driver error: no orphans
+            ray.kill(actor)
         if shutdown:
             ray.shutdown()
+
+
+def resolve_detectors(specs: list[EpisodeSpec], threads: int) -> list[EpisodeSpec]:
+    """The episodes, those of a detector chosen by measurement (``yolo-auto``) told what it chose.
+
+    The choice is made once here, in the driver, with the workers' detector threads (the
+    measurement is cached per machine), so every episode of the run runs the same backend and
+    a worker never measures on its own.
+    """
+    if not any(spec.detector == AUTO_DETECTOR for spec in specs):
+        return specs
+    from sim.detector_choice import resolve_auto
+
+    kind = resolve_auto(threads=threads).kind
+    return [dataclasses.replace(spec, run_detector=kind) if spec.detector == AUTO_DETECTOR else spec
+            for spec in specs]
 
 
 class ProgressBar:
@@ -221,7 +348,8 @@ class ProgressBar:
 def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] = None, use_ray: bool = False,
               retry_errors: bool = False, progress: bool = True, wall_s: Optional[float] = None,
               memory_mb: Optional[int] = None, ray_shutdown: bool = True,
-              extra: Optional[dict[str, Any]] = None, record_dir: Optional[str] = None) -> tuple[int, int]:
+              extra: Optional[dict[str, Any]] = None, record_dir: Optional[str] = None,
+              reuse_workers: bool = True, threads: Optional[int] = None) -> tuple[int, int]:
     """Runs what is left of ``suite`` into ``out/episodes.jsonl``.
 
     Args:
@@ -236,6 +364,8 @@ def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] 
         ray_shutdown: shut Ray down at the end.
         extra: fields added to every record (e.g. the driver's commit).
         record_dir: record each episode as ``<record_dir>/<episode key>.mcap`` (None: no recording).
+        reuse_workers: workers run episode after episode (default); False: a child per episode.
+        threads: detector threads per worker (None: the cores shared among the workers).
 
     Returns:
         ``(ran, skipped)``: episodes run now, and episodes skipped as already done.
@@ -257,6 +387,8 @@ def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] 
     skipped = len(suite.episodes()) - len(specs)
     if not specs:
         return 0, skipped
+    specs = resolve_detectors(specs, threads if threads is not None else (
+        default_threads(workers) if not use_ray or ray_address in (None, "local") else 1))
     bar = ProgressBar(len(specs), enabled=progress)
     writer = ResultsWriter(path)
 
@@ -268,9 +400,11 @@ def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] 
 
     try:
         if use_ray:
-            run_ray(specs, ray_address, workers, wall, memory, on_record, shutdown=ray_shutdown, record_dir=record_dir)
+            run_ray(specs, ray_address, workers, wall, memory, on_record, shutdown=ray_shutdown, record_dir=record_dir,
+                    reuse_workers=reuse_workers, threads=threads)
         else:
-            run_pool(specs, workers, wall, memory, on_record, record_dir=record_dir)
+            run_pool(specs, workers, wall, memory, on_record, record_dir=record_dir, reuse_workers=reuse_workers,
+                     threads=threads)
     finally:
         writer.close()
         if progress and bar.tty and bar.done < bar.total:

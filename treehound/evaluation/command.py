@@ -7,6 +7,7 @@ into one line (``SuiteError`` and friends; the CLI maps them to exit status 2).
     treehound eval SUITE [--out DIR] [--workers N] [--ray [ADDRESS]] [--vlm-profile NAME]
                          [--detector NAME] [--max-worlds N] [--retry-errors] [--wall-limit S] [--memory-mb MB]
                          [--compare OTHER_DIR] [--no-plots] [--quiet] [--record DIR]
+                         [--one-process-per-episode] [--detector-threads N]
 
 Exit status: 0 when every episode has a record and none is an error, 1 when some are
 errors, 2 on bad input, 130 when interrupted (what is done is kept; rerun to resume). Bad
@@ -55,6 +56,11 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                     help="print the difference from another run's episodes.jsonl (Fisher's exact test)")
     ev.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.add_argument("--one-process-per-episode", action="store_true",
+                    help="start a fresh child for every episode instead of workers that run one after another "
+                         "(the same records, slower: a fresh interpreter, world and detector session each time)")
+    ev.add_argument("--detector-threads", type=int, default=None, metavar="N",
+                    help="detector threads per worker (default: the cores shared among the workers)")
     ev.add_argument("--record", default=None, metavar="DIR",
                     help="record every episode as DIR/<episode key>.mcap (for Foxglove, replay and movie)")
     return ev
@@ -93,6 +99,9 @@ def run(ns: argparse.Namespace) -> int:
         checks.check_vlm([ns.vlm_profile], {}, where="--vlm-profile", indexed=False)
     if ns.detector is not None:
         checks.check_detectors([ns.detector], where="--detector", indexed=False)
+    if ns.detector_threads is not None and not 1 <= ns.detector_threads <= 4 * (os.cpu_count() or 1):
+        raise SuiteError(f"--detector-threads must be in [1, {4 * (os.cpu_count() or 1)}] (4 per CPU), "
+                         f"got {ns.detector_threads}")
     if ns.max_worlds is not None and ns.max_worlds < 1:
         raise SuiteError(f"--max-worlds must be >= 1, got {ns.max_worlds}")
     if ns.out is not None:
@@ -138,7 +147,9 @@ def run(ns: argparse.Namespace) -> int:
         ran, skipped = backends.run_suite(suite, out, workers, ray_address=ns.ray, use_ray=ns.ray is not None,
                                           retry_errors=ns.retry_errors, progress=not ns.quiet,
                                           wall_s=ns.wall_limit, memory_mb=ns.memory_mb,
-                                          extra={"driver_commit": _commit()}, record_dir=record_dir)
+                                          extra={"driver_commit": _commit()}, record_dir=record_dir,
+                                          reuse_workers=not ns.one_process_per_episode,
+                                          threads=ns.detector_threads)
         print(f"ran {ran}, skipped {skipped} already in the file", flush=True)
     except KeyboardInterrupt:
         interrupted = True

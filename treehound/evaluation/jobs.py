@@ -45,10 +45,12 @@ def versions() -> dict[str, str]:
     return out
 
 
-def run_spec(spec: EpisodeSpec, record_dir: Optional[str] = None) -> dict[str, Any]:
+def run_spec(spec: EpisodeSpec, record_dir: Optional[str] = None,
+             detector_threads: Optional[int] = None) -> dict[str, Any]:
     """Runs one episode in this process and returns its record (no isolation; see :func:`run_isolated`).
 
-    With ``record_dir``, the episode is also recorded as ``<record_dir>/<key made filename-safe>.mcap``.
+    With ``record_dir``, the episode is also recorded as ``<record_dir>/<key made filename-safe>.mcap``;
+    ``detector_threads`` sets the detector's threads (None: its default).
     """
     import sim  # noqa: F401  (headless GL before MuJoCo loads)
     from sim.episode import run_episode
@@ -65,18 +67,22 @@ def run_spec(spec: EpisodeSpec, record_dir: Optional[str] = None) -> dict[str, A
         args["pattern"] = spec.pattern
     start = time.perf_counter()
     try:
-        episode = run_episode(spec.world.scenario, tree=spec.tree, seed=spec.seed, detector=spec.detector, args=args,
-                              vlm="sim", vlm_options=spec.run_vlm_options(), recorder=recorder)
+        episode = run_episode(spec.world.scenario, tree=spec.tree, seed=spec.seed,
+                              detector=spec.run_detector or spec.detector, args=args,
+                              vlm="sim", vlm_options=spec.run_vlm_options(), recorder=recorder,
+                              detector_threads=detector_threads)
     finally:
         if recorder is not None and "episode" not in locals():
             recorder.close()
+    if spec.run_detector is not None:  # the suite's name for it, and what it stood for here
+        episode.summary.update(detector=spec.detector, detector_resolved=spec.run_detector)
     if recorder is not None:
         recorder.finish(episode.summary)
     return {"summary": episode.summary, "wall_s": round(time.perf_counter() - start, 3)}
 
 
 def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memory_mb: int,
-           record_dir: Optional[str] = None) -> None:
+           record_dir: Optional[str] = None, threads: Optional[int] = None) -> None:
     """Child process body: limit memory, run, send ``("ok", result)`` or ``("error", reason)``."""
     # Ctrl-C reaches the whole process group; only the driver decides what it means (it kills
     # the children and keeps what is done). A child that caught it would report an error line.
@@ -88,7 +94,7 @@ def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memor
         limit = memory_mb * 1024 * 1024
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     try:
-        result = run_spec(spec, record_dir)
+        result = run_spec(spec, record_dir, detector_threads=threads)
         result["versions"] = versions()
         conn.send(("ok", result))
     except MemoryError:
@@ -101,7 +107,7 @@ def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memor
         conn.close()
 
 
-def _exit_reason(exitcode: Optional[int]) -> str:
+def exit_reason(exitcode: Optional[int]) -> str:
     if exitcode is not None and exitcode < 0:
         try:
             name = signal.Signals(-exitcode).name
@@ -129,11 +135,12 @@ class Child:
         self.conn.close()
 
 
-def start_child(spec: EpisodeSpec, wall_s: float, memory_mb: int, record_dir: Optional[str] = None) -> Child:
+def start_child(spec: EpisodeSpec, wall_s: float, memory_mb: int, record_dir: Optional[str] = None,
+                threads: Optional[int] = None) -> Child:
     """Starts one episode in a spawned child process."""
     ctx = multiprocessing.get_context("spawn")
     recv, send = ctx.Pipe(duplex=False)
-    process = ctx.Process(target=_child, args=(spec, send, memory_mb, record_dir), daemon=True,
+    process = ctx.Process(target=_child, args=(spec, send, memory_mb, record_dir, threads), daemon=True,
                           name=f"treehound-eval-{spec.seed}")
     process.start()
     send.close()  # the child holds the only write end: its death closes the pipe
@@ -149,6 +156,8 @@ def make_record(spec: EpisodeSpec, wall_s: float, result: Optional[dict] = None,
         record.update({"summary": result["summary"], "outcome": result["summary"]["outcome"],
                        "wall_s": round(wall_s, 3), "episode_wall_s": result["wall_s"],
                        "versions": result.get("versions", {})})
+        if "worker" in result:
+            record["worker"] = result["worker"]
         if record["outcome"] == "error":  # the run could not go on (detector or VLM failing): the report says why
             record["error"] = result["summary"].get("error")
     else:
@@ -175,7 +184,7 @@ def finish_child(child: Child, backend: str = "pool", timed_out: bool = False) -
         child.process.join(5.0)
     child.conn.close()
     if message is None:
-        return make_record(child.spec, wall, error=_exit_reason(child.process.exitcode), backend=backend)
+        return make_record(child.spec, wall, error=exit_reason(child.process.exitcode), backend=backend)
     kind, payload = message
     if kind == "ok":
         return make_record(child.spec, wall, result=payload, backend=backend)
@@ -183,9 +192,9 @@ def finish_child(child: Child, backend: str = "pool", timed_out: bool = False) -
 
 
 def run_isolated(spec: EpisodeSpec, wall_s: float, memory_mb: int, backend: str = "pool",
-                 record_dir: Optional[str] = None) -> dict[str, Any]:
+                 record_dir: Optional[str] = None, threads: Optional[int] = None) -> dict[str, Any]:
     """Runs one episode in a child process and waits for its record (crash, hang and OOM included)."""
-    child = start_child(spec, wall_s, memory_mb, record_dir)
+    child = start_child(spec, wall_s, memory_mb, record_dir, threads)
     try:
         ready = multiprocessing.connection.wait([child.conn, child.process.sentinel], timeout=wall_s)
         return finish_child(child, backend=backend, timed_out=not ready)

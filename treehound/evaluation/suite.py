@@ -166,6 +166,10 @@ class EpisodeSpec:
     vlm_profile: str
     args: tuple[tuple[str, Any], ...] = ()
     vlm_options: tuple[tuple[str, Any], ...] = ()
+    #: The detector the episode runs when ``detector`` names a choice made once per suite
+    #: (``yolo-auto``: the driver measures once and every worker runs what it chose); not part
+    #: of the key, so a rerun on another machine resumes the same episodes.
+    run_detector: Optional[str] = None
 
     @property
     def key(self) -> str:
