@@ -1,4 +1,4 @@
-"""YOLO detectors: an Ultralytics-format YOLOv8/YOLO11 ONNX export run by onnxruntime.
+"""YOLO detectors: an Ultralytics-format YOLOv8/YOLO11 ONNX export run by onnxruntime, OpenVINO or OpenCV.
 
 Why: missions must see through a real model. The same detector takes treehound's shipped
 sim-trained ``sim_yolo11n.onnx`` or a COCO ``yolo11n.onnx`` exported on a real robot; an
@@ -7,6 +7,9 @@ needed at run time here).
 
 The pipeline is the one Ultralytics exports expect: letterbox, one forward pass, decode
 (the format's pure functions are in ``perception.yolo_format`` and importable from here).
+The forward pass runs on one of ``perception.yolo_backends.BACKENDS``; everything around it is
+this module's, so two backends' boxes differ only by their forward pass. Loaded models are
+cached per process (same file, backend and threads: no second load).
 
 A model is fed the element type its input declares (an fp32 export, a float16 conversion, a
 uint8-input graph) and its head is read whatever float type it has, so a model of another
@@ -25,6 +28,8 @@ import numpy as np
 from perception.latency import LatencyMonitor
 from perception.params import require_fraction
 from perception.types import Box, Detection
+from perception.yolo_backends import (BACKENDS, check_backend, forward_runner, model_precision,  # noqa: F401
+                                      onnxruntime_session, session_options)
 # The format's functions stay importable from here (nms is not used here, only handed on).
 from perception.yolo_format import (ModelError, decode_output, letterbox, load_names_file, nms,  # noqa: F401
                                      parse_names, unletterbox_boxes)
@@ -33,6 +38,12 @@ from perception.yolo_format import (ModelError, decode_output, letterbox, load_n
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "sim_yolo11n.onnx"
 #: The same model quantised to int8 (static QDQ, per-channel weights; ``treehound quantize-detector``).
 INT8_MODEL = DEFAULT_MODEL.with_name("sim_yolo11n.int8.onnx")
+#: The named detectors: ``(backend, model)`` for each name a mission's ``--detector`` takes.
+NAMED_DETECTORS = {"yolo": ("onnxruntime", DEFAULT_MODEL), "yolo-int8": ("onnxruntime", INT8_MODEL),
+                   "yolo-openvino": ("openvino", DEFAULT_MODEL), "yolo-openvino-int8": ("openvino", INT8_MODEL),
+                   "yolo-opencv": ("opencv", DEFAULT_MODEL)}
+#: Intra-op threads of a detector unless told otherwise (these machines have 2 cores).
+DEFAULT_THREADS = 2
 
 #: onnxruntime's tensor element types that an image input may declare, as numpy dtypes.
 #: Float inputs take pixels scaled to [0, 1]; a uint8 input takes the raw pixels.
@@ -51,34 +62,8 @@ def check_image(image: np.ndarray) -> None:
         raise ValueError(f"expected a uint8 image, got dtype {image.dtype}")
 
 
-# --------------------------------------------------------------------------- onnxruntime
-
-def session_options(threads: int = 2):
-    """onnxruntime CPU session options, as measured fastest here (see ``bench/bench_yolo.py``).
-
-    Sequential execution (the graph is one chain; parallel mode only adds scheduling), all
-    graph optimisations (they fuse the int8 model's QDQ pairs into integer kernels),
-    ``threads`` intra-op threads with one inter-op thread, and intra-op threads that sleep
-    rather than spin while they wait for work. Spinning buys latency on an idle machine (the
-    int8 model: 5.8 against 7.6 ms here), but a robot's cores also run the renderer or camera
-    driver, the tree and the servo: a spinning worker takes their time slices, and on this
-    machine shared with other jobs it made every forward pass about twice as slow (the
-    bench's ``--options`` row "spinning").
-    """
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = threads
-    options.inter_op_num_threads = 1
-    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    options.log_severity_level = 3
-    return options
-
-
 class YoloOnnxDetector:
-    """Runs an Ultralytics-format YOLO ONNX export with onnxruntime (CPU).
+    """Runs an Ultralytics-format YOLO ONNX export on a CPU runtime (onnxruntime unless told otherwise).
 
     Args:
         model_path: the ``.onnx`` file (default: the shipped sim detector).
@@ -86,16 +71,24 @@ class YoloOnnxDetector:
         iou_threshold: NMS overlap threshold, in [0, 1].
         classes: class names to report (default all); unknown names are an error.
         names: class names overriding the model's metadata: a list, or a names file path.
-        threads: onnxruntime intra-op threads (default 2: these machines have 2 cores).
+        threads: the backend's threads (default 2: these machines have 2 cores); see
+            :func:`perception.yolo_backends.forward_runner` for what each backend does with it.
         monitor: where the pre-processing, inference and post-processing wall times go
             (``detector_pre``, ``detector_inference``, ``detector_post``, milliseconds); None: nowhere.
         agnostic_nms: one label per object: overlapping boxes of different classes keep only
             the best-scoring one (a robot acting on "the ball" must not act on a cup that the
             model also half-believes is a ball).
+        backend: which runtime runs the forward pass, one of ``perception.yolo_backends.BACKENDS``.
+            The model's signature and class names are always read through onnxruntime (the
+            reference), so every backend accepts and refuses the same files.
+
+    Attributes:
+        backend_name: the backend and the model's precision, e.g. ``"onnxruntime-int8"``.
 
     Raises:
-        ModelError: missing file, not an ONNX model, no class names, or not a detection head.
-        ValueError: thresholds out of range or unknown class names.
+        ModelError: missing file, not an ONNX model, no class names, or not a detection head;
+            ``BackendUnavailableError`` (a ModelError) when the backend is not installed.
+        ValueError: thresholds out of range, unknown class names or an unknown backend.
     """
 
     source = "yolo"
@@ -103,20 +96,17 @@ class YoloOnnxDetector:
     def __init__(self, model_path: Union[str, Path] = DEFAULT_MODEL, conf_threshold: float = 0.25,
                  iou_threshold: float = 0.45, classes: Optional[Sequence[str]] = None,
                  names: Union[Sequence[str], str, Path, None] = None, threads: int = 2,
-                 agnostic_nms: bool = True, monitor: Optional[LatencyMonitor] = None) -> None:
+                 agnostic_nms: bool = True, monitor: Optional[LatencyMonitor] = None,
+                 backend: str = "onnxruntime") -> None:
         require_fraction("conf_threshold", conf_threshold)
         require_fraction("iou_threshold", iou_threshold)
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+        check_backend(backend)
         path = Path(model_path)
         if not path.is_file():
             raise ModelError(f"model file not found: {path}")
-        import onnxruntime as ort
-
-        options = session_options(threads)
-        try:
-            self.session = ort.InferenceSession(str(path), sess_options=options, providers=["CPUExecutionProvider"])
-        except Exception as error:  # onnxruntime raises its own types for unparsable files
-            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-            raise ModelError(f"{path} is not a loadable ONNX model: {first}") from None
+        self.session = onnxruntime_session(path, threads)
         inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
         if len(inputs) != 1 or len(inputs[0].shape) != 4:
             raise ModelError(f"{path}: expected one image input [1, 3, H, W], got "
@@ -164,6 +154,10 @@ class YoloOnnxDetector:
         self.agnostic_nms = agnostic_nms
         self.model_path = path
         self.monitor = monitor
+        self.backend = backend
+        self.threads = threads
+        self.backend_name = f"{backend}-{model_precision(path, self.input_dtype)}"
+        self._forward = forward_runner(backend, path, threads, self.input_name)
         # One input buffer for the detector's life: a frame is packed into it, not into a new array.
         self._tensor = np.empty((1, 3, *self.input_shape), dtype=self.input_dtype)
 
@@ -183,19 +177,36 @@ class YoloOnnxDetector:
             np.divide(chw, self.input_dtype.type(255.0), out=self._tensor[0], casting="unsafe")
         return self._tensor, scale, pad
 
+    def forward(self, tensor: np.ndarray) -> np.ndarray:
+        """The head's raw ``[1, 4 + nc, N]`` output for a packed input (see :meth:`preprocess`)."""
+        return self._forward(tensor)
+
+    def decode(self, output: np.ndarray, scale: float, pad: tuple[float, float], image_shape: tuple[int, int],
+               conf_threshold: Optional[float] = None, agnostic_nms: Optional[bool] = None) -> list[Detection]:
+        """Detections from a head's output, with the detector's thresholds unless others are given.
+
+        Args:
+            output: from :meth:`forward`.
+            scale, pad: from :meth:`preprocess`.
+            image_shape: the original frame's ``(height, width)``.
+            conf_threshold, agnostic_nms: override the detector's (one forward pass, two readings:
+                the mAP protocol reads the whole ranking, a mission its operating point).
+        """
+        conf = self.conf_threshold if conf_threshold is None else conf_threshold
+        agnostic = self.agnostic_nms if agnostic_nms is None else agnostic_nms
+        xyxy, scores, class_ids = decode_output(output, conf, self.iou_threshold, self.class_filter, agnostic=agnostic)
+        boxes = unletterbox_boxes(xyxy, scale, pad, image_shape)
+        return [Detection(box=Box(*map(float, b)), label=self.class_names[int(c)], score=float(s), source=self.source)
+                for b, s, c in zip(boxes, scores, class_ids) if b[2] > b[0] and b[3] > b[1]]
+
     def detect(self, image: np.ndarray) -> list[Detection]:
         """Detects objects in an ``(H, W, 3) uint8`` RGB frame."""
         start = time.perf_counter()
         tensor, scale, pad = self.preprocess(image)
         inferred = time.perf_counter()
-        output = self.session.run(None, {self.input_name: tensor})[0]
+        output = self._forward(tensor)
         decoded = time.perf_counter()
-        xyxy, scores, class_ids = decode_output(output, self.conf_threshold, self.iou_threshold, self.class_filter,
-                                                agnostic=self.agnostic_nms)
-        boxes = unletterbox_boxes(xyxy, scale, pad, image.shape[:2])
-        detections = [Detection(box=Box(*map(float, b)), label=self.class_names[int(c)], score=float(s),
-                                source=self.source)
-                      for b, s, c in zip(boxes, scores, class_ids) if b[2] > b[0] and b[3] > b[1]]
+        detections = self.decode(output, scale, pad, image.shape[:2])
         if self.monitor is not None:
             end = time.perf_counter()
             self.monitor.record("detector_pre", (inferred - start) * 1e3)
@@ -218,6 +229,7 @@ class UltralyticsDetector:
     """
 
     source = "yolo-pt"
+    backend_name = "ultralytics"
 
     def __init__(self, model_path: Union[str, Path], conf_threshold: float = 0.25, iou_threshold: float = 0.45,
                  classes: Optional[Sequence[str]] = None, imgsz: int = 320) -> None:
@@ -254,3 +266,20 @@ def load_detector(model_path: Union[str, Path] = DEFAULT_MODEL, **kwargs) -> Uni
     if path.suffix.lower() == ".pt":
         return UltralyticsDetector(path, **kwargs)
     return YoloOnnxDetector(path, **kwargs)
+
+
+def named_detector(kind: str, threads: int = DEFAULT_THREADS, **kwargs) -> YoloOnnxDetector:
+    """The detector of one of :data:`NAMED_DETECTORS` (``"yolo-openvino-int8"`` ...).
+
+    Args:
+        kind: the name.
+        threads: the backend's threads.
+        kwargs: the rest of :class:`YoloOnnxDetector`'s settings (thresholds, monitor).
+
+    Raises:
+        ValueError: an unknown name; ModelError as :class:`YoloOnnxDetector` raises it.
+    """
+    if kind not in NAMED_DETECTORS:
+        raise ValueError(f"unknown YOLO detector {kind!r} (known: {', '.join(NAMED_DETECTORS)})")
+    backend, model = NAMED_DETECTORS[kind]
+    return YoloOnnxDetector(model, threads=threads, backend=backend, **kwargs)
