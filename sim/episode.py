@@ -19,7 +19,8 @@ from perception.latency import LatencyMonitor
 from perception.memory import SpatialMemory
 from perception.vlm.client import Vlm
 from perception.vlm.openai_backend import OpenAIVlmBackend, OpenAIVlmSettings
-from perception.yolo import DEFAULT_MODEL, INT8_MODEL, YoloOnnxDetector, load_detector
+from perception.yolo import DEFAULT_THREADS, NAMED_DETECTORS, load_detector, named_detector
+from perception.yolo_backends import check_backend
 from robot_api.mux import VelocityMux
 from sim.robot import SimRobot
 from sim.runner import ScriptedInputs, summarise
@@ -31,7 +32,10 @@ from trees.loader import DEFAULT_TREE, load_mission
 from trees.mission import Mission
 from trees.search import vantage_ring
 
-DETECTORS = ("yolo", "yolo-int8", "truth")
+DETECTORS = ("yolo", "yolo-int8", "yolo-openvino", "yolo-openvino-int8", "yolo-opencv", "yolo-auto", "truth")
+#: The detector missions and suites run by default: the backend measured fastest on this
+#: machine among those that agree with fp32 (``sim.detector_choice``).
+MISSION_DETECTOR = "yolo-auto"
 VLMS = ("sim", "openai")
 #: The simulated VLM the CLI, the benchmarks and the scenario tests use unless told otherwise.
 DEFAULT_VLM_PROFILE = "realistic"
@@ -66,27 +70,45 @@ def arena_vantage_points(scenario: Scenario, count: int = 6, fraction: float = 0
     return vantage_ring((0.0, 0.0), radius, count, phase_rad=np.radians(scenario.robot[2]))
 
 
-def make_detector(kind: str, robot: SimRobot, seed: int, monitor: Optional[LatencyMonitor] = None) -> Any:
+def make_detector(kind: str, robot: SimRobot, seed: int, monitor: Optional[LatencyMonitor] = None,
+                  threads: Optional[int] = None) -> Any:
     """Builds the detector named ``kind`` for ``robot``.
 
     Args:
         kind: ``"yolo"`` (the shipped fp32 ONNX model, run by onnxruntime), ``"yolo-int8"``
-            (the same model quantised to int8), ``"truth"`` (the simulator's ground truth), or
-            a path to a ``.onnx``/``.pt`` model.
+            (the same model quantised to int8), ``"yolo-openvino"`` / ``"yolo-openvino-int8"``
+            (either run by OpenVINO, an optional extra), ``"yolo-opencv"`` (fp32 on OpenCV DNN),
+            ``"yolo-auto"`` (the fastest of those that agrees with fp32 on this machine: cached,
+            measured once when not, see :func:`sim.detector_choice.resolve_auto`), ``"truth"``
+            (the simulator's ground truth), or a path to a ``.onnx``/``.pt`` model.
         robot: the robot whose frames are detected (the ground-truth detector reads its
             segmentation).
         seed: seeds the ground-truth detector's noise and misses.
         monitor: gets an ONNX detector's pre/inference/post milliseconds.
+        threads: the ONNX detector's backend threads (None: 2; an eval worker passes 1).
+
+    Returns:
+        The detector; a YOLO one says its ``backend_name`` (``"onnxruntime-int8"``), and the
+        ``yolo-auto`` one also its ``choice`` (a ``perception.detector_choice.Choice``).
 
     Raises:
-        ValueError: for an unknown detector kind (``perception.yolo.ModelError`` for a bad model file).
+        ValueError: for an unknown detector kind (``perception.yolo.ModelError`` for a bad model
+            file or a backend that is not installed).
     """
+    threads = DEFAULT_THREADS if threads is None else threads
     if kind == "truth":
         return GroundTruthDetector(robot, seed=seed)
-    if kind in ("yolo", "yolo-int8"):
-        return YoloOnnxDetector(DEFAULT_MODEL if kind == "yolo" else INT8_MODEL, monitor=monitor)
+    if kind == "yolo-auto":
+        from sim.detector_choice import resolve_auto
+
+        choice = resolve_auto(threads)
+        detector = named_detector(choice.kind, threads=threads, monitor=monitor)
+        detector.choice = choice
+        return detector
+    if kind in NAMED_DETECTORS:
+        return named_detector(kind, threads=threads, monitor=monitor)
     if kind.lower().endswith(".onnx"):
-        return load_detector(kind, monitor=monitor)
+        return load_detector(kind, monitor=monitor, threads=threads)
     if kind.lower().endswith(".pt"):
         return load_detector(kind)
     raise ValueError(f"unknown detector {kind!r} (known: {', '.join(DETECTORS)}, or a .onnx/.pt path)")
@@ -94,12 +116,15 @@ def make_detector(kind: str, robot: SimRobot, seed: int, monitor: Optional[Laten
 
 def check_detector(kind: str) -> None:
     """Refuses, without a robot, a detector :func:`make_detector` would refuse by its name: an
-    unknown name, or a model path that is not a file (a suite checks its detectors so before
-    its first episode).
+    unknown name, a model path that is not a file, or a backend that is not installed (a
+    suite checks its detectors so before its first episode).
 
     Raises:
         ValueError: the words :func:`make_detector` uses, or ``"detector model not found: PATH"``.
     """
+    if isinstance(kind, str) and kind in NAMED_DETECTORS:
+        check_backend(NAMED_DETECTORS[kind][0])
+        return
     if isinstance(kind, str) and kind in DETECTORS:
         return
     if isinstance(kind, str) and kind.lower().endswith((".onnx", ".pt")):

@@ -351,7 +351,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return cmd_ask(ns)
         if ns.command == "scenarios":
             return _cmd_scenarios()
-        if ns.command in ("make-dataset", "train-detector", "quantize-detector"):
+        if ns.command in ("make-dataset", "train-detector", "quantize-detector", "bench-detector"):
             from treehound.detector_cli import run_detector_command
 
             return run_detector_command(ns)

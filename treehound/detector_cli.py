@@ -1,4 +1,5 @@
-"""The detector's own commands: render a dataset, train the sim detector, quantise it to int8.
+"""The detector's own commands: render a dataset, train the sim detector, quantise it to int8,
+and time its backends on this machine.
 
 Why: they make and check the shipped model and touch no mission; keeping them beside
 ``treehound/cli.py`` rather than in it leaves the mission commands readable there. Bad input is
@@ -15,7 +16,7 @@ from treehound.usage import UsageError, one_line
 
 
 def add_detector_parsers(sub: "argparse._SubParsersAction") -> None:
-    """Adds ``make-dataset``, ``train-detector`` and ``quantize-detector``."""
+    """Adds ``make-dataset``, ``train-detector``, ``quantize-detector`` and ``bench-detector``."""
     data = sub.add_parser("make-dataset", help="render a labelled Ultralytics dataset from random worlds")
     data.add_argument("out")
     data.add_argument("--train", type=int, default=700)
@@ -40,12 +41,19 @@ def add_detector_parsers(sub: "argparse._SubParsersAction") -> None:
                        help="frames to calibrate on (rendered from training-range seeds)")
     quant.add_argument("--eval", type=int, default=1000, metavar="N",
                        help="held-out frames to compare fp32 and int8 on (0: skip)")
+    bench = sub.add_parser("bench-detector",
+                           help="time the detector's backends here, check each against fp32, choose yolo-auto's")
+    bench.add_argument("--frames", type=int, default=64, metavar="N", help="held-out frames to measure on")
+    bench.add_argument("--rounds", type=int, default=3, metavar="N", help="timing rounds over those frames")
+    bench.add_argument("--threads", type=int, default=None, metavar="N",
+                       help="each backend's threads (default 2; an eval worker runs 1)")
+    bench.add_argument("--json", action="store_true", help="print the measurement as one JSON object")
 
 
 def run_detector_command(ns: argparse.Namespace) -> int:
     """Runs one of the detector's commands."""
     return {"make-dataset": _cmd_make_dataset, "train-detector": _cmd_train,
-            "quantize-detector": _cmd_quantize}[ns.command](ns)
+            "quantize-detector": _cmd_quantize, "bench-detector": _cmd_bench}[ns.command](ns)
 
 
 def _cmd_make_dataset(ns: argparse.Namespace) -> int:
@@ -97,4 +105,36 @@ def _cmd_quantize(ns: argparse.Namespace) -> int:
     report = quantize_detector(model, out, calibration_frames=ns.calibration, eval_frames=ns.eval,
                                progress=lambda text: print(text, flush=True))
     print(json.dumps(report, indent=2))
+    return 0
+
+
+def _cmd_bench(ns: argparse.Namespace) -> int:
+    from sim.detector_choice import measure_here
+    from sim.quantize import HELD_OUT_SEEDS
+
+    if not 1 <= ns.frames <= len(HELD_OUT_SEEDS):
+        raise UsageError(f"--frames must be in [1, {len(HELD_OUT_SEEDS)}], got {ns.frames}")
+    if ns.rounds < 1:
+        raise UsageError(f"--rounds must be >= 1, got {ns.rounds}")
+    if ns.threads is not None and ns.threads < 1:
+        raise UsageError(f"--threads must be >= 1, got {ns.threads}")
+    from perception.detector_choice import cache_path
+
+    choice = measure_here(ns.threads, frames=ns.frames, rounds=ns.rounds)
+    cache = cache_path(choice.key)
+    if ns.json:
+        print(json.dumps({**choice.to_dict(), "cache": str(cache)}))
+        return 0
+    print(f"{choice.frames} held-out frames x {choice.rounds} rounds, {choice.threads} thread(s), "
+          f"{choice.key.get('cpu')} ({choice.key.get('usable_cores')} cores); forward pass in ms")
+    print(f"{'detector':20s} {'backend':18s} {'median':>7s} {'p95':>7s} {'mAP50':>7s} {'boxes':>6s}  agrees  chosen")
+    for m in choice.measurements:
+        print(f"{m.kind:20s} {m.backend_name:18s} {m.median_ms:7.2f} {m.p95_ms:7.2f} {m.map50:7.4f} "
+              f"{m.agreement:6.0%}  {'yes' if m.agrees else 'no':6s}  {'*' if m.kind == choice.kind else ''}")
+        if m.reason:
+            print(f"    {m.reason}")
+    for kind, reason in choice.skipped.items():
+        print(f"{kind:20s} skipped: {reason}")
+    print(f"chosen: {choice.describe()}")
+    print(f"cached in {cache}" if cache.is_file() else f"not cached: {cache} could not be written")
     return 0
