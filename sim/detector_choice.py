@@ -20,9 +20,11 @@ from perception.yolo_format import ModelError
 from sim.dataset import CLASS_NAMES, LabelledFrame, render_labelled
 from sim.quantize import HELD_OUT_SEEDS
 
-#: yolo-auto's own measurement when nothing is cached: about 10 s on a 2-core machine
-#: (frames rendered, five models loaded, OpenVINO's int8 compile alone some 3-4 s).
-DEFAULT_FRAMES = 32
+#: yolo-auto's own measurement when nothing is cached: 11.8 s on the 2-core EPYC under load 3
+#: (frames rendered, five models loaded, OpenVINO's int8 compile alone some 3 s). So few frames
+#: estimate mAP50 to about +/-0.01: ``treehound bench-detector --frames 200`` measures firmer and
+#: rewrites the cache.
+DEFAULT_FRAMES = 24
 DEFAULT_ROUNDS = 2
 #: The candidates, the reference first.
 CANDIDATES = tuple(NAMED_DETECTORS)
