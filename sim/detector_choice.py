@@ -20,12 +20,14 @@ from perception.yolo_format import ModelError
 from sim.dataset import CLASS_NAMES, LabelledFrame, render_labelled
 from sim.quantize import HELD_OUT_SEEDS
 
-#: yolo-auto's own measurement when nothing is cached: 11.8 s on the 2-core EPYC under load 3
-#: (frames rendered, five models loaded, OpenVINO's int8 compile alone some 3 s). So few frames
-#: estimate mAP50 to about +/-0.01: ``treehound bench-detector --frames 200`` measures firmer and
-#: rewrites the cache.
-DEFAULT_FRAMES = 24
-DEFAULT_ROUNDS = 2
+#: yolo-auto's own measurement when nothing is cached: 200 held-out frames, once each per
+#: candidate (about 20 s on the 2-core EPYC idle, 36 s with a suite running beside it; frames
+#: rendered, five models loaded, OpenVINO's int8 compile some 3 s). Fewer frames estimate
+#: mAP50 too loosely for a 0.01 bound: int8's drop here was 0.000 on 24 frames, 0.013 on 64,
+#: 0.0055 on 200 and 0.004 on 1000. ``treehound bench-detector --frames N`` measures again
+#: and rewrites the cache.
+DEFAULT_FRAMES = 200
+DEFAULT_ROUNDS = 1
 #: The candidates, the reference first.
 CANDIDATES = tuple(NAMED_DETECTORS)
 #: Measurements this process has made (what tests count: a cached choice adds none).

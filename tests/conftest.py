@@ -7,8 +7,12 @@ goes whole to one worker, so a session fixture used by one module is still built
 from __future__ import annotations
 
 import os
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# yolo-auto measures the detector's backends once per machine and caches the choice: the tests
+# (and the commands they start, which inherit this) share one cache of their own, not the user's.
+os.environ.setdefault("TREEHOUND_CACHE_DIR", os.path.join(tempfile.gettempdir(), f"treehound-tests-{os.getuid()}"))
 
 import py_trees  # noqa: E402
 import pytest  # noqa: E402

@@ -22,6 +22,10 @@ def test_run_json_summary():
         assert key in summary
     assert summary["outcome"] == "success"
     assert summary["detector_calls"] > 0
+    # The default detector is chosen by measurement here, and the summary says which it ran.
+    assert summary["detector"] == "yolo-auto"
+    assert summary["detector_resolved"] in ("yolo", "yolo-int8", "yolo-openvino", "yolo-openvino-int8", "yolo-opencv")
+    assert summary["detector_backend"].split("-")[0] in ("onnxruntime", "openvino", "opencv")
 
 
 def test_run_prints_the_tree():

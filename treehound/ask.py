@@ -96,7 +96,7 @@ def ask_episode(sentence: str, scenario: Any = DEFAULT_SCENARIO, seed: int = 0, 
         ``verdict``, ``command`` and ``motion`` (from the trace), and its ``outcome`` is
         ``stopped`` when the command built the hold-still tree.
     """
-    from sim.episode import DEFAULT_DETECTOR, run_episode
+    from sim.episode import MISSION_DETECTOR, run_episode
     from sim.scenarios import get_scenario
 
     if isinstance(scenario, str):
@@ -115,7 +115,7 @@ def ask_episode(sentence: str, scenario: Any = DEFAULT_SCENARIO, seed: int = 0, 
                 shown(verdict)
     args = {"commander": client, "sentence": sentence, "on_verdict": on_verdict, "pattern": pattern,
             "mission_args": dict(mission_args or {})}
-    episode = run_episode(scenario, tree=COMMAND_TREE, seed=seed, detector=detector or DEFAULT_DETECTOR,
+    episode = run_episode(scenario, tree=COMMAND_TREE, seed=seed, detector=detector or MISSION_DETECTOR,
                           args=args, **episode_options)
     verdict: ToolVerdict = episode.mission.command_verdict
     command = episode.mission.command or "stop"
@@ -196,8 +196,8 @@ def add_ask_parser(sub: "argparse._SubParsersAction") -> None:
     ask.add_argument("--llm-model", default=None, help="served model name (default: $TREEHOUND_LLM_MODEL)")
     ask.add_argument("--llm-quirks", type=float, default=0.0, metavar="RATE",
                      help="simulated LLM only: fraction of answers in a quirky server shape (seeded)")
-    ask.add_argument("--detector", default=None, help="truth, yolo, or a model path (its classes are the "
-                                                      "follow_object enum)")
+    ask.add_argument("--detector", default=None, help="yolo-auto (default), yolo, yolo-int8, truth, ... or a model "
+                                                      "path (its classes are the follow_object enum)")
     ask.add_argument("--pattern", default=None, help="hybrid pattern of find_object missions (default: "
                                                      "the settings' default, as for treehound run)")
     ask.add_argument("--vlm", default="sim", choices=["sim", "openai"])

@@ -8,7 +8,7 @@ scenario or tree, malformed scenario file, impossible parameter, no command at a
 output path no file can be written in) is one clear line on stderr and exit status 2.
 
 Commands:
-    treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector truth|yolo|yolo-int8|PATH]
+    treehound run [TREE] [--scenario NAME_OR_FILE] [--seed N] [--detector yolo-auto|yolo|yolo-int8|truth|...|PATH]
                   [--query TEXT] [--pattern NAME] [--vlm sim|openai] [--vlm-url URL] [--vlm-model NAME]
                   [--vlm-profile realistic|ideal|agreeing] [--vlm-family FAMILY]
                   [--arg key=value ...] [--every N] [--quiet] [--json] [--latency] [--record RUN.mcap]
@@ -114,8 +114,10 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="'package.module:function' or 'file.py:function' (default: trees.missions:find_object)")
     run.add_argument("--scenario", default=DEFAULT_SCENARIO, help="a registered name or a .yaml/.json file")
     run.add_argument("--seed", type=int, default=0)
-    run.add_argument("--detector", default=None, help="truth (simulated ground truth), yolo (the shipped fp32 "
-                     "model), yolo-int8 (the same model quantised to int8), or a .onnx/.pt model path")
+    run.add_argument("--detector", default=None, help="yolo-auto (default: the shipped model on the fastest backend "
+                     "that agrees with fp32 here, measured once and cached), yolo (fp32, onnxruntime), yolo-int8, "
+                     "yolo-openvino, yolo-openvino-int8, yolo-opencv, truth (simulated ground truth), or a "
+                     ".onnx/.pt model path")
     run.add_argument("--query", default=None, help="describe the object for the VLM, e.g. 'red ball' "
                      "(default: the scenario's query, if it has one)")
     run.add_argument("--pattern", default=None, help="sequential (default), parallel, adaptive, yolo_only, vlm_only")
@@ -181,7 +183,7 @@ def _cmd_scenarios() -> int:
 
 
 def _cmd_run(ns: argparse.Namespace) -> int:
-    from sim.episode import DEFAULT_DETECTOR, run_episode
+    from sim.episode import MISSION_DETECTOR, run_episode
     from sim.scenarios import get_scenario
     from treehound.watch import tree_watcher, warnings_on_stderr
     from trees.loader import DEFAULT_TREE, resolve
@@ -242,7 +244,7 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     if ns.robot == "ros2":  # the same mission on a ROS 2 robot over DDS (treehound/robot_cli.py)
         return run_ros2_command(ns, tree, args, vlm_options)
     check_robot_flags(ns)
-    detector = ns.detector or DEFAULT_DETECTOR
+    detector = ns.detector or MISSION_DETECTOR
     on_tick, robot_factory = tree_watcher(scenario.name, ns.quiet, ns.every)
     if bag is not None:
         on_tick, robot_factory = bag.attach(on_tick, robot_factory)

@@ -28,7 +28,9 @@ from trees.driver import run_summary, run_tree, tree_outcome
 from trees.loader import load_mission
 
 #: Detectors a ROS 2 mission can use (besides a .onnx/.pt model path).
-ROS2_DETECTORS = ("yolo", "yolo-int8", "topic")
+#: The shipped model on any local backend (``yolo-auto``: the fastest that agrees, measured once on
+#: this computer), or the robot's own detections topic.
+ROS2_DETECTORS = ("yolo", "yolo-int8", "yolo-openvino", "yolo-openvino-int8", "yolo-opencv", "yolo-auto", "topic")
 #: Robot seconds a mission on a robot may run unless told otherwise.
 DEFAULT_TIME_LIMIT_S = 180.0
 
@@ -85,7 +87,7 @@ def make_ros2_detector(kind: str, robot: Any, monitor: Optional[LatencyMonitor] 
         from ros2.topic_detector import TopicDetector
 
         return TopicDetector(robot.link, robot.config.detections)
-    if kind in ("yolo", "yolo-int8") or kind.lower().endswith((".onnx", ".pt")):
+    if (kind in ROS2_DETECTORS and kind != "topic") or kind.lower().endswith((".onnx", ".pt")):
         from sim.episode import make_detector  # the same model loading as a simulated run (and perceive)
 
         return make_detector(kind, robot, 0, monitor)

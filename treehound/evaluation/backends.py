@@ -24,11 +24,9 @@ from typing import Any, Callable, Iterable, Optional, TextIO
 
 from treehound.evaluation.jobs import Child, finish_child, run_isolated, start_child
 from treehound.evaluation.workers import Worker, default_threads, run_one
-from treehound.evaluation.suite import EpisodeSpec, Suite, canonical_json
+from treehound.evaluation.suite import AUTO_DETECTOR, EpisodeSpec, Suite, canonical_json
 
 RESULTS_FILE = "episodes.jsonl"
-#: The detector a suite names to run the one this machine measures fastest among those that agree.
-AUTO_DETECTOR = "yolo-auto"
 
 Progress = Callable[[dict[str, Any], int, int], None]
 

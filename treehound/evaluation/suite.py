@@ -33,7 +33,8 @@ Schema (every field but ``name`` and ``worlds`` has a default)::
     seeds: [0]                       # episode seeds (robot, detector, VLM noise): list or {start, stop}
     trees: [trees.missions:find_object]
     patterns: [sequential]           # default: the settings' default; null: pass no pattern (a tree without one)
-    detectors: [yolo]                # yolo, truth, or a model path
+    detectors: [yolo-auto]           # yolo-auto (the fastest backend that agrees with fp32 here), yolo,
+                                     # yolo-int8, yolo-openvino(-int8), yolo-opencv, truth, or a model path
     vlm_profiles: [default]          # "default" passes no profile to the simulated VLM
     vlm_options: {}                  # further SimulatedVlm options, for every episode
     args: {}                         # further tree arguments, for every episode
@@ -72,6 +73,8 @@ from treehound.evaluation import suite_checks as checks
 from treehound.evaluation.suite_checks import DEFAULT_PROFILE, MAX_LISTED, MAX_SEED, MAX_SEEDS, SuiteError
 
 SUITES_DIR = Path(__file__).resolve().parent / "suites"
+#: A suite's detector unless it names one: the shipped model on this machine's fastest agreeing backend.
+AUTO_DETECTOR = "yolo-auto"
 DEFAULT_TREE = "trees.missions:find_object"
 
 _range = {"oneOf": [{"type": "number", "minimum": 0},
@@ -344,7 +347,7 @@ def suite_from_dict(data: Any, base: Path = Path("."), source: Optional[Path] = 
     checks.check_limits(limits.get("wall_s"), limits.get("memory_mb"))
     seeds = checks.seed_list(data.get("seeds", [0]))
     trees, patterns = tuple(data.get("trees", [DEFAULT_TREE])), tuple(_patterns(data))
-    detectors = tuple(data.get("detectors", ["yolo"]))
+    detectors = tuple(data.get("detectors", [AUTO_DETECTOR]))
     vlm_profiles = tuple(data.get("vlm_profiles", [DEFAULT_PROFILE]))
     # Counted before any world is generated: a million worlds is refused in a millisecond.
     for i, item in enumerate(data["worlds"]):

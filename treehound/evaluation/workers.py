@@ -59,6 +59,12 @@ def _worker_main(conn: multiprocessing.connection.Connection, memory_mb: int, re
     """Worker body: take a spec, run it, send ``(kind, payload, retire)``; ``None`` ends it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to decide (see jobs._child)
     os.environ.setdefault("MUJOCO_GL", "egl")
+    if threads is not None and threads <= 1:
+        # Mesa's software renderer (llvmpipe, what EGL is without a GPU) starts a rasterising
+        # thread per core; with a worker per core those fight each other as detector threads
+        # would. 0 rasterises in the rendering thread: the same pixels (llvmpipe's tiles are
+        # independent), 4.6 against 6.2 ms a frame on a busy 2-core host. A GPU ignores it.
+        os.environ.setdefault("LP_NUM_THREADS", "0")
     if memory_mb > 0:
         import resource
 

@@ -30,6 +30,6 @@ worlds:
     family: nogoal_mixed
 seeds: [0]
 patterns: [sequential, parallel, adaptive, vlm_only]
-detectors: [yolo]
+detectors: [yolo-auto]
 vlm_profiles: [agreeing]
 limits: {wall_s: 900, memory_mb: 6144}

@@ -22,6 +22,6 @@ worlds:
     family: colour_nogoal
 seeds: [0]
 patterns: [sequential, parallel, adaptive, yolo_only, vlm_only]
-detectors: [yolo]
+detectors: [yolo-auto]
 vlm_profiles: [realistic]
 limits: {wall_s: 900, memory_mb: 6144}

@@ -43,6 +43,6 @@ worlds:
     family: near_wall
 seeds: [0]
 patterns: [sequential, parallel, adaptive]
-detectors: [yolo]
+detectors: [yolo-auto]
 vlm_profiles: [realistic]
 limits: {wall_s: 900, memory_mb: 6144}

@@ -24,6 +24,6 @@ worlds:
     family: small_nogoal
 seeds: [0]
 patterns: [sequential, parallel]
-detectors: [yolo]
+detectors: [yolo-auto]
 vlm_profiles: [realistic]
 limits: {wall_s: 300, memory_mb: 6144}
