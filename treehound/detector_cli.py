@@ -43,8 +43,10 @@ def add_detector_parsers(sub: "argparse._SubParsersAction") -> None:
                        help="held-out frames to compare fp32 and int8 on (0: skip)")
     bench = sub.add_parser("bench-detector",
                            help="time the detector's backends here, check each against fp32, choose yolo-auto's")
-    bench.add_argument("--frames", type=int, default=64, metavar="N", help="held-out frames to measure on")
-    bench.add_argument("--rounds", type=int, default=3, metavar="N", help="timing rounds over those frames")
+    bench.add_argument("--frames", type=int, default=None, metavar="N",
+                       help="held-out frames to measure on (default: yolo-auto's own, 200)")
+    bench.add_argument("--rounds", type=int, default=None, metavar="N",
+                       help="timing rounds over those frames (default: yolo-auto's own, 1)")
     bench.add_argument("--threads", type=int, default=None, metavar="N",
                        help="each backend's threads (default 2; an eval worker runs 1)")
     bench.add_argument("--json", action="store_true", help="print the measurement as one JSON object")
@@ -112,6 +114,10 @@ def _cmd_bench(ns: argparse.Namespace) -> int:
     from sim.detector_choice import measure_here
     from sim.quantize import HELD_OUT_SEEDS
 
+    from sim.detector_choice import DEFAULT_FRAMES, DEFAULT_ROUNDS
+
+    ns.frames = DEFAULT_FRAMES if ns.frames is None else ns.frames
+    ns.rounds = DEFAULT_ROUNDS if ns.rounds is None else ns.rounds
     if not 1 <= ns.frames <= len(HELD_OUT_SEEDS):
         raise UsageError(f"--frames must be in [1, {len(HELD_OUT_SEEDS)}], got {ns.frames}")
     if ns.rounds < 1:
