@@ -105,6 +105,8 @@ def run_pool(specs: list[EpisodeSpec], workers: int, wall_s: float, memory_mb: i
     pool: list[Worker] = []
     try:
         while queue or any(w.busy for w in pool):
+            for worker in [w for w in pool if not w.busy and not w.usable]:
+                worker.close(kill=True)  # retired, or died between episodes: its pipe goes too
             pool = [w for w in pool if w.busy or w.usable]
             for worker in pool:
                 if queue and not worker.busy:
