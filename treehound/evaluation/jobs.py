@@ -81,6 +81,42 @@ def run_spec(spec: EpisodeSpec, record_dir: Optional[str] = None,
     return {"summary": episode.summary, "wall_s": round(time.perf_counter() - start, 3)}
 
 
+def limit_memory(memory_mb: int) -> None:
+    """Sets this process's address-space limit (0: none): a runaway allocation becomes a ``MemoryError``."""
+    if memory_mb > 0:
+        import resource
+
+        limit = memory_mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
+def failure_text(error: BaseException) -> str:
+    """An episode's failure as its record says it: type, message, and the file and line it came from."""
+    frames = traceback.extract_tb(error.__traceback__)
+    where = f" at {os.path.basename(frames[-1].filename)}:{frames[-1].lineno}" if frames else ""
+    return f"{type(error).__name__}: {error}{where}"
+
+
+def poll_message(conn: multiprocessing.connection.Connection) -> Optional[tuple]:
+    """What a child sent before it finished or died, or None."""
+    try:
+        return conn.recv() if conn.poll() else None
+    except (EOFError, OSError):
+        return None
+
+
+def hung_record(spec: EpisodeSpec, wall_s: float, limit_s: float, backend: str) -> dict[str, Any]:
+    return make_record(spec, wall_s, error=f"hung: no result after the {limit_s:.0f} s wall limit, worker killed",
+                       backend=backend)
+
+
+def message_record(spec: EpisodeSpec, wall_s: float, kind: str, payload: Any, backend: str) -> dict[str, Any]:
+    """The record of a child's ``("ok", result)`` or ``("error", reason)``."""
+    if kind == "ok":
+        return make_record(spec, wall_s, result=payload, backend=backend)
+    return make_record(spec, wall_s, error=payload, backend=backend)
+
+
 def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memory_mb: int,
            record_dir: Optional[str] = None, threads: Optional[int] = None) -> None:
     """Child process body: limit memory, run, send ``("ok", result)`` or ``("error", reason)``."""
@@ -88,11 +124,7 @@ def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memor
     # the children and keeps what is done). A child that caught it would report an error line.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("MUJOCO_GL", "egl")
-    if memory_mb > 0:
-        import resource
-
-        limit = memory_mb * 1024 * 1024
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    limit_memory(memory_mb)
     try:
         result = run_spec(spec, record_dir, detector_threads=threads)
         result["versions"] = versions()
@@ -100,9 +132,7 @@ def _child(spec: EpisodeSpec, conn: multiprocessing.connection.Connection, memor
     except MemoryError:
         conn.send(("error", f"out of memory (address space limit {memory_mb} MB)"))
     except BaseException as error:  # the episode's failure is data; the suite goes on
-        frames = traceback.extract_tb(error.__traceback__)
-        where = f" at {os.path.basename(frames[-1].filename)}:{frames[-1].lineno}" if frames else ""
-        conn.send(("error", f"{type(error).__name__}: {error}{where}"))
+        conn.send(("error", failure_text(error)))
     finally:
         conn.close()
 
@@ -170,14 +200,8 @@ def finish_child(child: Child, backend: str = "pool", timed_out: bool = False) -
     wall = time.monotonic() - child.started
     if timed_out:
         child.kill()
-        return make_record(child.spec, wall, error=f"hung: no result after the {child.deadline - child.started:.0f} s "
-                                                   "wall limit, worker killed", backend=backend)
-    message = None
-    try:
-        if child.conn.poll():
-            message = child.conn.recv()
-    except (EOFError, OSError):
-        message = None
+        return hung_record(child.spec, wall, child.deadline - child.started, backend)
+    message = poll_message(child.conn)
     child.process.join(10.0)
     if child.process.is_alive():
         child.process.kill()
@@ -185,10 +209,7 @@ def finish_child(child: Child, backend: str = "pool", timed_out: bool = False) -
     child.conn.close()
     if message is None:
         return make_record(child.spec, wall, error=exit_reason(child.process.exitcode), backend=backend)
-    kind, payload = message
-    if kind == "ok":
-        return make_record(child.spec, wall, result=payload, backend=backend)
-    return make_record(child.spec, wall, error=payload, backend=backend)
+    return message_record(child.spec, wall, *message, backend=backend)
 
 
 def run_isolated(spec: EpisodeSpec, wall_s: float, memory_mb: int, backend: str = "pool",

@@ -25,10 +25,10 @@ import multiprocessing.connection
 import os
 import signal
 import time
-import traceback
 from typing import Any, Optional
 
-from treehound.evaluation.jobs import exit_reason, make_record, run_spec, versions
+from treehound.evaluation.jobs import (exit_reason, failure_text, hung_record, limit_memory, make_record,
+                                      message_record, poll_message, run_spec, versions)
 from treehound.evaluation.suite import EpisodeSpec
 
 #: Episodes a worker runs before it is replaced (a bound on any slow leak; the start costs ~2 s).
@@ -65,11 +65,7 @@ def _worker_main(conn: multiprocessing.connection.Connection, memory_mb: int, re
         # would. 0 rasterises in the rendering thread: the same pixels (llvmpipe's tiles are
         # independent), 4.6 against 6.2 ms a frame on a busy 2-core host. A GPU ignores it.
         os.environ.setdefault("LP_NUM_THREADS", "0")
-    if memory_mb > 0:
-        import resource
-
-        limit = memory_mb * 1024 * 1024
-        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    limit_memory(memory_mb)
     episodes = 0
     while True:
         try:
@@ -89,9 +85,7 @@ def _worker_main(conn: multiprocessing.connection.Connection, memory_mb: int, re
             # What was half-built may still hold the memory: a new worker is the fresh start.
             message, retire = ("error", f"out of memory (address space limit {memory_mb} MB)"), True
         except BaseException as error:  # the episode's failure is data; the worker goes on
-            frames = traceback.extract_tb(error.__traceback__)
-            where = f" at {os.path.basename(frames[-1].filename)}:{frames[-1].lineno}" if frames else ""
-            message = ("error", f"{type(error).__name__}: {error}{where}")
+            message = ("error", failure_text(error))
         gc.collect()
         if memory_mb > 0 and _resident_mb() > RETIRE_RSS_FRACTION * memory_mb:
             retire = True
@@ -150,14 +144,8 @@ class Worker:
         self.spec = None
         if timed_out:
             self.close(kill=True)
-            return make_record(spec, wall, error=f"hung: no result after the {self.deadline - self.started:.0f} s "
-                                                 "wall limit, worker killed", backend=self.backend)
-        message = None
-        try:
-            if self.conn.poll():
-                message = self.conn.recv()
-        except (EOFError, OSError):
-            message = None
+            return hung_record(spec, wall, self.deadline - self.started, self.backend)
+        message = poll_message(self.conn)
         if message is None:
             self.process.join(10.0)
             reason = exit_reason(self.process.exitcode)
@@ -166,9 +154,7 @@ class Worker:
         kind, payload, retire = message
         if retire or self.episodes >= EPISODES_PER_WORKER:
             self.close()
-        if kind == "ok":
-            return make_record(spec, wall, result=payload, backend=self.backend)
-        return make_record(spec, wall, error=payload, backend=self.backend)
+        return message_record(spec, wall, kind, payload, self.backend)
 
     @property
     def usable(self) -> bool:
