@@ -220,6 +220,9 @@ class SimRobot:
         self._frame: dict[str, np.ndarray] = {}
         self.steps = 0
         self.observations = 0
+        #: Camera passes answered from the last pass of the same kind, the scene unmoved (see _pass).
+        self.passes_reused = 0
+        self._last_pass: dict[str, tuple] = {}
         #: A ``perception.latency.LatencyMonitor`` that gets each camera pass's wall ms as ``render``.
         self.monitor = None
         self.geom_names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, i) or ""
@@ -290,10 +293,10 @@ class SimRobot:
         if name not in self._frame:
             start = time.perf_counter()
             if name == "segmentation":
-                seg, depth = self.camera.render_segmentation_depth(self.data)
+                seg, depth = self._pass("segmentation", self.camera.render_segmentation_depth)
                 self._frame["segmentation"] = seg
             else:
-                rgb, depth = self.camera.render_rgbd(self.data)
+                rgb, depth = self._pass("rgb", self.camera.render_rgbd)
                 self._frame["rgb"] = rgb
             if self.depth and "depth" not in self._frame:
                 if self.depth_noise > 0.0:
@@ -309,6 +312,29 @@ class SimRobot:
             if self.monitor is not None:
                 self.monitor.record("render", (time.perf_counter() - start) * 1e3)
         return self._frame[name]
+
+    def _scene_state(self) -> np.ndarray:
+        """Everything a camera pass depends on that moves: every geom's and light's pose and the camera's."""
+        data = self.data
+        return np.concatenate((data.geom_xpos.ravel(), data.geom_xmat.ravel(), data.light_xpos.ravel(),
+                               data.light_xdir.ravel(), data.cam_xpos.ravel(), data.cam_xmat.ravel()))
+
+    def _pass(self, kind: str, render: Callable) -> tuple[np.ndarray, np.ndarray]:
+        """A camera pass of ``kind``, or copies of the last one when the scene has not moved since.
+
+        A parked robot in a still world renders the same pixels tick after tick (10-40 % of a
+        hybrid pattern's frames, waiting on the VLM); the renderer is deterministic, so the same
+        poses give the same image and depth buffer bit for bit. The depth noise is still drawn
+        for every frame by the caller, so the random stream, and the trace, are unchanged.
+        """
+        state = self._scene_state()
+        last = self._last_pass.get(kind)
+        if last is not None and np.array_equal(last[0], state):
+            self.passes_reused += 1
+            return last[1].copy(), last[2].copy()
+        image, depth = render(self.data)
+        self._last_pass[kind] = (state, image.copy(), depth.copy())
+        return image, depth
 
     def rendered_channels(self) -> dict[str, np.ndarray]:
         """The channels (``rgb``, ``depth``, ``segmentation``) already rendered for the current

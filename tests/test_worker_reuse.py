@@ -127,3 +127,25 @@ def test_spare_gl_contexts_stay_bounded():
     for robot in robots:
         robot.close()
     assert len(sim_robot._SPARE_GL[(320, 240)]) == sim_robot.MAX_SPARE_GL
+
+
+def _still_frames(reuse: bool, steps: int = 12):
+    with SimRobot(get_scenario("ball_in_view"), seed=5) as robot:
+        frames = []
+        for _ in range(steps):  # a parked robot: zero command, the world settles and stays
+            robot.step(0.1)
+            if not reuse:
+                robot._last_pass.clear()
+            observation = robot.observe()
+            frames.append((observation.rgb.copy(), observation.depth.copy(), robot.segmentation(observation).copy()))
+        return frames, robot.passes_reused
+
+
+def test_a_still_scene_reuses_its_last_camera_pass_with_the_same_bits_and_fresh_noise():
+    reused, count = _still_frames(reuse=True)
+    rendered, none = _still_frames(reuse=False)
+    assert none == 0 and count > 0
+    for (rgb, depth, seg), (rgb2, depth2, seg2) in zip(reused, rendered):
+        assert np.array_equal(rgb, rgb2) and np.array_equal(depth, depth2) and np.array_equal(seg, seg2)
+    # The depth noise is drawn for every frame: two still frames share pixels, never their noise.
+    assert np.array_equal(reused[-1][0], reused[-2][0]) and not np.array_equal(reused[-1][1], reused[-2][1])

@@ -65,6 +65,9 @@ def _worker_main(conn: multiprocessing.connection.Connection, memory_mb: int, re
         # would. 0 rasterises in the rendering thread: the same pixels (llvmpipe's tiles are
         # independent), 4.6 against 6.2 ms a frame on a busy 2-core host. A GPU ignores it.
         os.environ.setdefault("LP_NUM_THREADS", "0")
+        import cv2  # the letterbox's resize: one thread too, the same pixels
+
+        cv2.setNumThreads(1)
     limit_memory(memory_mb)
     episodes = 0
     while True:
