@@ -38,6 +38,15 @@ def pytest_xdist_auto_num_workers(config):
     outcome.force_result(max(1, min(outcome.get_result(), available_kb * 1024 // WORKER_MEMORY_BYTES)))
 
 
+@pytest.fixture(scope="session")
+def detector_choice_made():
+    """yolo-auto's choice for this machine, measured if the tests' cache has none: a run that
+    fails on bad input says one line, not the note that a first measurement prints before it."""
+    from sim.detector_choice import resolve_auto
+
+    return resolve_auto()
+
+
 @pytest.fixture(autouse=True)
 def clean_blackboard():
     py_trees.blackboard.Blackboard.storage.clear()

@@ -17,7 +17,7 @@ def test_minimal_suite_takes_the_defaults():
     suite = suite_from_dict(MINIMAL)
     (spec,) = suite.episodes()
     assert spec.tree == "trees.missions:find_object" and spec.pattern == "sequential"
-    assert spec.detector == "yolo" and spec.vlm_profile == DEFAULT_PROFILE and spec.seed == 0
+    assert spec.detector == "yolo-auto" and spec.vlm_profile == DEFAULT_PROFILE and spec.seed == 0
     assert spec.run_vlm_options() == {}  # "default" passes no profile: runs before profiles exist
     assert spec.world.family == "scenario" and spec.coordinates()["has_goal"] is True
 

@@ -188,7 +188,7 @@ CLI_CASES = {
 
 
 @pytest.mark.parametrize("case", list(CLI_CASES))
-def test_bad_input_at_the_cli_is_one_line_and_exit_2(tmp_path, case):
+def test_bad_input_at_the_cli_is_one_line_and_exit_2(tmp_path, case, detector_choice_made):
     make_args, message = CLI_CASES[case]
     proc = treehound("run", *make_args(tmp_path))
     assert_one_line_error(proc, message)
