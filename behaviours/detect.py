@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass
 from typing import Optional
 
+import numpy as np
 import py_trees
 
 from behaviours import keys
@@ -114,9 +115,8 @@ class Detect(py_trees.behaviour.Behaviour):
         self._last = -float("inf")
 
     def _same_as_last(self, image) -> bool:
-        last = self._last_image
-        return last is not None and last.shape == image.shape and last.dtype == image.dtype and \
-            bool((last == image).all())
+        return self._last_image is not None and self._last_image.dtype == image.dtype and \
+            np.array_equal(self._last_image, image)
 
     def _remember(self, image, detections) -> None:
         if getattr(self.detector, "image_only", False):

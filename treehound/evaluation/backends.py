@@ -239,7 +239,7 @@ def run_ray(specs: list[EpisodeSpec], address: Optional[str], workers: int, wall
     ray = ray_init(address, workers)
     local = address in (None, "local")
     if threads is None and reuse_workers:
-        threads = default_threads(workers) if local else 1
+        threads = default_threads(workers, local)
     started = time.monotonic()
     if not reuse_workers:
         remote = ray.remote(num_cpus=1, max_retries=0)(_ray_episode)
@@ -387,8 +387,8 @@ def run_suite(suite: Suite, out: Path, workers: int, ray_address: Optional[str] 
     skipped = len(suite.episodes()) - len(specs)
     if not specs:
         return 0, skipped
-    specs = resolve_detectors(specs, threads if threads is not None else (
-        default_threads(workers) if not use_ray or ray_address in (None, "local") else 1))
+    specs = resolve_detectors(specs, threads if threads is not None else
+                              default_threads(workers, local=not use_ray or ray_address in (None, "local")))
     bar = ProgressBar(len(specs), enabled=progress)
     writer = ResultsWriter(path)
 

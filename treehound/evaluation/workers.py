@@ -37,13 +37,14 @@ EPISODES_PER_WORKER = 50
 RETIRE_RSS_FRACTION = 0.5
 
 
-def default_threads(workers: int) -> int:
-    """Detector threads per worker: the cores shared among the workers, at least one.
+def default_threads(workers: int, local: bool = True) -> int:
+    """Detector threads per worker: the cores shared among the workers, at least one; one on a
+    Ray cluster, where each worker's actor holds one CPU (``local`` False).
 
     Two workers with two detector threads each on two cores make four threads fight for two
     cores every frame; one each runs the same forward passes without the fight.
     """
-    return max(1, (os.cpu_count() or 1) // max(1, workers))
+    return max(1, (os.cpu_count() or 1) // max(1, workers)) if local else 1
 
 
 def _resident_mb() -> float:
