@@ -45,6 +45,12 @@ TARGET_TRACK = Key("/target_track", "perception.types.TargetTrack | None", "Sele
 VANTAGE = Key("/vantage", "behaviours.vantage.VantageGoal | None", "NextVantage",
               "index and point of the vantage point being visited (None before the first and when none is left)")
 VANTAGES_LEFT = Key("/vantages_left", "int", "VantageVisited", "vantage points not yet visited")
+SEEN_MAP = Key("/seen_map", "perception.exploration.SeenMap", "MapSeen",
+               "free, occupied and seen cells of the floor around the robot, from the frames so far (odometry frame)")
+NEXT_VIEW = Key("/next_view", "perception.exploration.ViewGoal | None", "ChooseNextView",
+                "the place to look from next and the way there (None before the first and once everything is seen)")
+EXPLORATION = Key("/exploration", "perception.exploration.explorer.ExplorationReport | None", "ChooseNextView",
+                  "views looked from, area seen, and whether every reachable place has been seen")
 
 VLM_SIGHTING = Key("/vlm_sighting", "perception.types.VlmSighting | None", "LocateWithVlm",
                    "the latest grounded VLM locate answer (None until one)")
@@ -81,7 +87,7 @@ CLEARANCE_KEYS: tuple[Key, ...] = (CLEARANCE, VLM_CLEARANCE)
 
 ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_REUSED, DETECTOR_HEALTH, CLEARANCE,
                              TARGET_TRACK,
-                             VANTAGE, VANTAGES_LEFT,
+                             VANTAGE, VANTAGES_LEFT, SEEN_MAP, NEXT_VIEW, EXPLORATION,
                              VLM_SIGHTING, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS,
                              MISSION_PHASE,
                              MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, LOCAL_SEARCH)

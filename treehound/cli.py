@@ -304,6 +304,9 @@ def _cmd_run(ns: argparse.Namespace) -> int:
     if not ns.json or not ns.quiet:
         print(f"=== {summary['outcome'].upper()} in {summary['scenario']} after {summary['sim_time_s']:.1f}s sim "
               f"({summary['ticks']} ticks, {summary['real_time_factor']}x real time)")
+        if summary.get("search_result"):
+            explored = summary["exploration"]
+            print(f"    {summary['search_result']}: {explored['views']} views, {explored['seen_m2']} m2 seen")
         if summary["final_distance_m"] is not None:
             print(f"    final distance to goal {summary['final_distance_m']:.2f} m "
                   f"(success radius {summary['success_radius_m']} m), bearing {summary['final_bearing_deg']:+.1f} deg")

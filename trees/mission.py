@@ -19,6 +19,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.phase import MissionPhases, Phase
+from perception.exploration.explorer import SEARCHED_EVERYTHING
 
 #: The pattern name of a tree that did not say what it is (a user's function returning a root).
 CUSTOM = "custom"
@@ -113,12 +114,18 @@ def tree_report(with_memory: bool = False) -> dict:
         reused the last boxes); ``obstacle_clearance``: ``"available (depth)"``, or on a robot without
         depth ``"unavailable: no depth; forward speed capped at 0.25 m/s"`` (its cap), as the
         frames the detector (else the VLM) saw show it, or None before any frame; and the memory
-        fields when asked.
+        fields when asked; with ``search: explore``, ``exploration`` (views, area seen, frames,
+        result) and, once no reachable place is left unseen, ``search_result: "searched everything"``.
     """
     clearance = next((value for value in (keys.peek(key) for key in keys.CLEARANCE_KEYS) if value is not None), None)
     report: dict = {"detector_calls": int(keys.peek(keys.DETECTOR_CALLS, 0)),
                     "detector_frames_reused": int(keys.peek(keys.DETECTOR_REUSED, 0)),
                     "obstacle_clearance": None if clearance is None else str(clearance)}
+    exploration = keys.peek(keys.EXPLORATION)
+    if exploration is not None:  # a search that explores: its views, what it saw, what it concluded
+        report["exploration"] = exploration.as_dict()
+        if exploration.searched_everything:
+            report["search_result"] = SEARCHED_EVERYTHING
     if with_memory:
         hit = keys.peek(keys.MEMORY_HIT)
         report["memory_recalled"] = None if hit is None else {

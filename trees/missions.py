@@ -58,7 +58,7 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
           FindObject (parallel: perception beside the mission body, every tick)
             Perceive: Detect -> SelectTarget (kept running)
             SearchThenApproach (sequence, re-evaluated every tick)
-              Search:   target selected? else scan, then the nearest unvisited vantage point
+              Search:   target selected? else scan, then the next view on the seen map
               Approach: servo until close and centred, then stop
 
     With a ``query`` ("red ball") the VLM decides which object is meant, following the
@@ -80,8 +80,9 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
         robot: the robot.
         detector: the detector (YOLO, ground truth, ...).
         target_class: the detector class to find when there is no query.
-        vantage_points: where to look from after the first scan; default a ring of six
-            points 2.5 m around the start pose.
+        vantage_points: where to look from after the first scan with ``search="vantage"``;
+            default a ring of six points 2.5 m around the start pose. The default search,
+            ``explore``, needs none: it looks from wherever its seen map shows most unseen floor.
         query: the user's description of the object, for the VLM.
         base_class: the detector class candidates must have (default: from the query).
         vlm: the VLM client (needed with a query, except for ``yolo_only``).
@@ -105,8 +106,11 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
     if query is not None:
         require_query(query)  # the user's words: not empty, no control characters, at most 200 characters
     if vantage_points is None:
-        start = robot.pose()
-        vantage_points = vantage_ring((start.x, start.y), 2.5, 6, phase_rad=start.yaw)
+        # Only the vantage baseline needs places to look from; exploration chooses its own.
+        vantage_points = ()
+        if settings.search == "vantage":
+            start = robot.pose()
+            vantage_points = vantage_ring((start.x, start.y), 2.5, 6, phase_rad=start.yaw)
     if query is None:
         if memory is not None:
             raise ValueError("memory needs a query (only VLM-verified sightings are remembered); run with --query")

@@ -14,9 +14,12 @@ import py_trees
 
 from behaviours import keys
 from behaviours.drive_to import DriveTo
+from behaviours.follow_path import FollowPath
 from behaviours.have_target import HaveTarget
+from behaviours.next_view import ChooseNextView
 from behaviours.scan import Scan
 from behaviours.vantage import NextVantage, VantageBook, VantageVisited
+from perception.exploration.explorer import Explorer
 from robot_api.robot import Robot
 
 
@@ -72,6 +75,35 @@ def scan_and_move(robot: Robot, vantage_points: Sequence[tuple[float, float]],
     return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
         name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
                                                     move_to_vantage(robot, vantage_points)]))
+
+
+def move_to_next_view(robot: Robot, explorer: Explorer, max_speed: float = 0.5, max_yaw_rate: float = 1.0,
+                      clearance_m: float = 0.55, robot_half_width_m: float = 0.3,
+                      name: str = "MoveToNextView") -> py_trees.behaviour.Behaviour:
+    """Choose the next view on the seen map and drive there round what is in the way.
+
+    FAILURE ("searched everything") once no reachable pose would show anything unseen.
+    """
+    return py_trees.composites.Sequence(name=name, memory=True, children=[
+        ChooseNextView(robot, explorer),
+        FollowPath(robot, explorer, max_speed=max_speed, max_yaw_rate=max_yaw_rate, clearance_m=clearance_m,
+                   half_width_m=robot_half_width_m)])
+
+
+def scan_and_explore(robot: Robot, explorer: Explorer,
+                     scan_yaw_rate: Union[float, Callable[[], float], None] = None) -> py_trees.behaviour.Behaviour:
+    """The exploring search step: scan a full turn, then go to the view that shows the most
+    unseen floor, and again; FAILURE once everything reachable has been seen.
+
+    Needs the explorer's map kept by a ``MapSeen`` leaf beside the body (``trees.patterns``
+    adds one with ``search: explore``)."""
+    if scan_yaw_rate is None:
+        from trees.patterns.settings import setting_default
+
+        scan_yaw_rate = setting_default("scan_yaw_rate")
+    return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
+        name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
+                                                    move_to_next_view(robot, explorer)]))
 
 
 def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: Optional[float] = None,

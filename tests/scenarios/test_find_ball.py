@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Optional
+
 import pytest
 
 from sim.episode import run_episode
@@ -25,10 +27,10 @@ def assert_stopped_where_the_servo_stops(summary: dict) -> None:
     assert abs(summary["final_bearing_deg"]) <= MAX_BEARING_DEG, summary
 
 
-def episode(name: str, seed: int = 0, detector: str = "truth"):
-    key = (name, seed, detector)
+def episode(name: str, seed: int = 0, detector: str = "truth", args: Optional[dict] = None):
+    key = (name, seed, detector, tuple(sorted((args or {}).items())))
     if key not in _cache:
-        _cache[key] = run_episode(name, seed=seed, detector=detector)
+        _cache[key] = run_episode(name, seed=seed, detector=detector, args=args)
     return _cache[key]
 
 
@@ -66,18 +68,20 @@ def test_ball_behind_obstacle_is_hidden_from_every_start_heading():
             assert "ball" not in seen, f"ball visible from the start at heading {heading}"
 
 
-def test_ball_behind_obstacle_is_found_from_another_vantage_point():
-    ep = episode("ball_behind_obstacle")
+@pytest.mark.parametrize("search, leg_name", [("explore", "FollowPath"), ("vantage", "DriveToVantage")])
+def test_ball_behind_obstacle_is_found_from_another_view(search, leg_name):
+    ep = episode("ball_behind_obstacle", args={"search": search})
     assert ep.summary["outcome"] == "success"
     path = [tuple(float(v) for v in line.split()[-3:-1]) for line in ep.result.trace[1:]]
     start = path[0]
     far_from_start = max(((x - start[0]) ** 2 + (y - start[1]) ** 2) ** 0.5 for x, y in path)
-    assert far_from_start > 1.5, "the robot must have moved to another vantage point"
-    # It got there by the vantage leg: that leaf was RUNNING on some tick, and it arrived.
-    leg = [node.name for node in ep.root.iterate()].index("DriveToVantage")
+    assert far_from_start > 1.5, "the robot must have moved to another place to look from"
+    # It got there by the search's leg (to the next view, or the vantage point): that leaf was
+    # RUNNING on some tick, and it ended.
+    leg = [node.name for node in ep.root.iterate()].index(leg_name)
     statuses = [line.split(" ")[2] for line in ep.result.trace[1:]]
-    assert any(s[leg] == "R" for s in statuses), "the vantage leg never ran"
-    assert any(s[leg] == "S" for s in statuses), "the vantage leg never ended"
+    assert any(s[leg] == "R" for s in statuses), "the leg never ran"
+    assert any(s[leg] == "S" for s in statuses), "the leg never ended"
 
 
 @pytest.mark.parametrize("detector", ["truth", "yolo"])

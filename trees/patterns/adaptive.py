@@ -43,8 +43,7 @@ def build(ctx: PatternContext) -> PatternTree:
         py_trees.composites.Sequence(name="Found", memory=False, children=[HaveTarget(), then(Trigger.FOUND)]),
         py_trees.composites.Sequence(name="TowardsSighting", memory=False, children=[
             HaveSighting(), ApproachSighting(robot)]),
-        explore_step(robot, ctx.vantage_points, lazy_vlm_scan_rate(robot, s.scan_yaw_rate, s.vlm_rate_hz),
-                     ctx.explore),
+        explore_step(ctx, lazy_vlm_scan_rate(robot, s.scan_yaw_rate, s.vlm_rate_hz)),
     ])
     search_phase = py_trees.composites.Sequence(name="SearchPhase", memory=False, children=[
         InPhase(phases, Phase.SEARCH), searching])

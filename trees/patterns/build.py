@@ -8,12 +8,16 @@ mission's robot-clock budget — so that is written once, here, and returns a
 
 from __future__ import annotations
 
+import math
 from typing import Any, Optional, Sequence
 
 import py_trees
 
 from behaviours.decorators import SimTimeout
+from behaviours.map_seen import MapSeen
 from perception.detector import Detector
+from perception.exploration import ExplorePlan, SeenMap
+from perception.exploration.explorer import Explorer
 from perception.params import require_query
 from perception.vlm.client import Vlm
 from perception.vlm.opinions import OpinionLedger
@@ -29,6 +33,15 @@ def compose(tree: PatternTree, ledger: OpinionLedger, name: Optional[str] = None
     """Perception beside the body (its node named ``name`` or the pattern's), each run afresh."""
     shared = [ledger] + ([tree.phases] if tree.phases is not None else [])
     return beside_perception(continuous(list(tree.perception)), tree.body, name=name or tree.name, shared=shared)
+
+
+def make_explorer(settings: PatternSettings) -> Optional[Explorer]:
+    """The exploration state of a pattern with ``search: explore`` (None with ``vantage``): a
+    seen map at the settings' ``seen_range_m``, views planned with one scan turn's time."""
+    if settings.search != "explore":
+        return None
+    turn_s = 2.0 * math.pi / abs(settings.scan_yaw_rate)
+    return Explorer(SeenMap(seen_range_m=settings.seen_range_m), ExplorePlan(turn_s=turn_s))
 
 
 def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm: Optional[Vlm], query: Optional[str],
@@ -64,8 +77,11 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
         require_query(query)
     spec = resolve_pattern(settings.pattern, vlm, base_class, query)
     context = PatternContext(robot=robot, detector=detector, vlm=vlm, query=query, base_class=base_class,
-                             vantage_points=vantage_points, settings=settings, explore=explore)
+                             vantage_points=vantage_points, settings=settings, explore=explore,
+                             explorer=make_explorer(settings))
     tree = spec.build(context)
+    if context.explorer is not None:  # the map is kept whatever the body does, beside the other perception
+        tree.perception = [*tree.perception, MapSeen(robot, context.explorer)]
     root: py_trees.behaviour.Behaviour = compose(tree, context.ledger, name)
     if budget:
         root = SimTimeout(root, robot, settings.budget_s, name="MissionBudget")

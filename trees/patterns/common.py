@@ -7,7 +7,7 @@ how a robot looks around or drives towards a VLM sighting; those steps are writt
 from __future__ import annotations
 
 import functools
-from typing import Callable, Optional, Sequence, Union
+from typing import Callable, Sequence, Union
 
 import py_trees
 
@@ -17,17 +17,27 @@ from behaviours.have_target import HaveTarget
 from behaviours.phase import Phase
 from robot_api.robot import Robot
 from trees.approach import approach
-from trees.patterns.context import ExploreWrapper, PatternContext, PatternTree
-from trees.search import scan_and_move
+from trees.patterns.context import PatternContext, PatternTree
+from trees.search import move_to_next_view, move_to_vantage, scan_and_explore, scan_and_move
 from trees.verify import check_candidate, verify
 
 
-def explore_step(robot: Robot, vantage_points: Sequence[tuple[float, float]],
-                 scan_yaw_rate: Union[float, Callable[[], float]],
-                 explore: Optional[ExploreWrapper] = None) -> py_trees.behaviour.Behaviour:
-    """Scan a full turn and move to the nearest unvisited vantage point, as ``explore`` wraps it."""
-    own = scan_and_move(robot, vantage_points, scan_yaw_rate)
-    return own if explore is None else explore(own)
+def explore_step(ctx: PatternContext, scan_yaw_rate: Union[float, Callable[[], float]]) -> py_trees.behaviour.Behaviour:
+    """Scan a full turn and move to the next view (``search: explore``) or the nearest unvisited
+    vantage point (``search: vantage``), as the context's ``explore`` wraps it."""
+    if ctx.explorer is not None:
+        own = scan_and_explore(ctx.robot, ctx.explorer, scan_yaw_rate)
+    else:
+        own = scan_and_move(ctx.robot, ctx.vantage_points, scan_yaw_rate)
+    return ctx.exploring(own)
+
+
+def move_step(ctx: PatternContext) -> py_trees.behaviour.Behaviour:
+    """Go to the next place to look from: the next view on the seen map, or the nearest
+    unvisited vantage point (FAILURE when there is none left)."""
+    if ctx.explorer is not None:
+        return move_to_next_view(ctx.robot, ctx.explorer)
+    return move_to_vantage(ctx.robot, ctx.vantage_points)
 
 
 def vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -> float:
@@ -46,15 +56,14 @@ def lazy_vlm_scan_rate(robot: Robot, scan_yaw_rate: float, vlm_rate_hz: float) -
     return functools.partial(vlm_scan_rate, robot, scan_yaw_rate, vlm_rate_hz)
 
 
-def search_with_sightings(robot: Robot, vantage_points: Sequence[tuple[float, float]],
-                          scan_yaw_rate: Union[float, Callable[[], float]], name: str = "Search",
-                          explore: Optional[ExploreWrapper] = None) -> py_trees.behaviour.Behaviour:
+def search_with_sightings(ctx: PatternContext, scan_yaw_rate: Union[float, Callable[[], float]],
+                          name: str = "Search") -> py_trees.behaviour.Behaviour:
     """Search that drives towards a VLM sighting until the detector can judge it."""
     return py_trees.composites.Selector(name=name, memory=False, children=[
         HaveTarget(name="TargetSelected?"),
         py_trees.composites.Sequence(name="TowardsSighting", memory=False, children=[
-            HaveSighting(), ApproachSighting(robot)]),
-        explore_step(robot, vantage_points, scan_yaw_rate, explore),
+            HaveSighting(), ApproachSighting(ctx.robot)]),
+        explore_step(ctx, scan_yaw_rate),
     ])
 
 

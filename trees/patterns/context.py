@@ -15,6 +15,7 @@ import py_trees
 from behaviours.phase import MissionPhases, Phase
 from perception.control import ServoGains
 from perception.detector import Detector
+from perception.exploration.explorer import Explorer
 from perception.vlm.client import Vlm
 from perception.vlm.opinions import OpinionLedger
 from robot_api.robot import Robot
@@ -40,6 +41,8 @@ class PatternContext:
             use instead (memory-first missions add "go to the remembered place" before it,
             ``trees.memory.explore_near_first``); None: the pattern's own.
         ledger: the opinions the pattern's verify leaves share (one per built pattern).
+        explorer: the seen map and views the search's leaves share, with ``search: explore``
+            (one per built pattern; None with ``search: vantage``).
     """
 
     robot: Robot
@@ -51,6 +54,7 @@ class PatternContext:
     settings: PatternSettings
     explore: Optional[ExploreWrapper] = None
     ledger: OpinionLedger = field(default_factory=OpinionLedger)
+    explorer: Optional[Explorer] = None
 
     @property
     def gains(self) -> ServoGains:

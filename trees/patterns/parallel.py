@@ -25,9 +25,7 @@ def build(ctx: PatternContext) -> PatternTree:
     perception = [Detect(ctx.robot, ctx.detector, rate_hz=s.detect_rate_hz),
                   LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=s.vlm_rate_hz),
                   SelectTarget(ctx.base_class, min_score=s.min_score, require_sighting=True)]
-    searching = search_with_sightings(ctx.robot, ctx.vantage_points,
-                                      lazy_vlm_scan_rate(ctx.robot, s.scan_yaw_rate, s.vlm_rate_hz),
-                                      explore=ctx.explore)
+    searching = search_with_sightings(ctx, lazy_vlm_scan_rate(ctx.robot, s.scan_yaw_rate, s.vlm_rate_hz))
     return search_approach_verify(ctx, "Parallel", perception, searching)
 
 

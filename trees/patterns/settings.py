@@ -69,6 +69,10 @@ def _setting(default: float, low: float, high: float, unit: str, meaning: str, e
     return field(default=default, metadata={"range": SettingRange(low, high, unit, either_sign), "meaning": meaning})
 
 
+#: The ways a search may pick its next view (the ``search`` setting).
+SEARCHES = ("explore", "vantage")
+
+
 @dataclass(frozen=True)
 class PatternSettings:
     """How a find mission searches, approaches and verifies.
@@ -86,6 +90,14 @@ class PatternSettings:
 
     pattern: str = field(default="sequential", metadata={
         "meaning": "the hybrid pattern used with a query (how the detector and the VLM share the work)"})
+    search: str = field(default="explore", metadata={
+        "choices": SEARCHES,
+        "meaning": "how the search picks where to look from next: `explore` chooses, on the map of what the "
+                   "camera has seen, the reachable pose that shows the most unseen floor and ends when every "
+                   "reachable place is seen; `vantage` goes round the mission's fixed vantage points (a baseline)"})
+    seen_range_m: float = _setting(
+        3.0, 0.5, 8.0, "m", "explore: floor within this range of the camera counts as seen (where the object "
+        "looked for would be noticed); beyond 8 m depth is not trusted")
     budget_s: float = _setting(
         150.0, 1.0, 86400.0, "s", "robot seconds before the mission fails (robot stopped); at least a second, at "
         "most a day (a scenario's longest time limit)")
@@ -118,6 +130,8 @@ class PatternSettings:
 
     def __post_init__(self) -> None:
         check_pattern_name(self.pattern)
+        if self.search not in SEARCHES:
+            raise ValueError(f"unknown search {self.search!r} (known: {', '.join(SEARCHES)})")
         for f in fields(self):
             if "range" in f.metadata:  # a float, whatever number was given (frozen: set through object)
                 object.__setattr__(self, f.name, f.metadata["range"].check(f.name, getattr(self, f.name)))
@@ -144,7 +158,7 @@ class PatternSettings:
         kind = _types(cls).get(name)
         if kind is None:
             raise ValueError(f"unknown setting {name!r} (known: {', '.join(cls.names())})")
-        if kind is str:  # the pattern: the constructor checks it is a registered name
+        if kind is str:  # the pattern and the search: the constructor checks the name
             return value
         if isinstance(value, str):
             try:
@@ -189,7 +203,10 @@ def settings_table() -> str:
     rows = ["| setting | default | range | unit | meaning |", "|---|---|---|---|---|"]
     for f in fields(PatternSettings):
         spec: Optional[SettingRange] = f.metadata.get("range")
-        if spec is None:
+        if "choices" in f.metadata:
+            rows.append(f"| `{f.name}` | `{f.default}` | {', '.join(f'`{c}`' for c in f.metadata['choices'])} | | "
+                        f"{f.metadata['meaning']} |")
+        elif spec is None:
             rows.append(f"| `{f.name}` | `{f.default}` | {', '.join(f'`{p}`' for p in PATTERNS)} or a registered "
                         f"pattern | | {f.metadata['meaning']} |")
         else:

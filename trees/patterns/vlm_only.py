@@ -21,9 +21,9 @@ from behaviours.phase import Phase
 from behaviours.scan import Scan
 from behaviours.stop import Stop
 from behaviours.wait import SimWait
+from trees.patterns.common import move_step
 from trees.patterns.context import PatternContext, PatternTree
 from trees.patterns.registry import PatternSpec, register
-from trees.search import move_to_vantage
 from trees.verify import verify
 
 #: Its own VLM rate: it stands still while asking, so it can ask more often than a moving search.
@@ -40,7 +40,7 @@ def build(ctx: PatternContext) -> PatternTree:
         SimWait(ctx.robot, LOOK_WAIT_S, name="LookWait")])
     look_then_move = py_trees.composites.Sequence(name="LookAroundThenMove", memory=True, children=[
         py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
-        move_to_vantage(ctx.robot, ctx.vantage_points)])
+        move_step(ctx)])
     explore = ctx.exploring(py_trees.decorators.Repeat(name="Explore", num_success=-1, child=look_then_move))
     searching = py_trees.composites.Selector(name="Search", memory=False, children=[HaveSighting(), explore])
     going = py_trees.composites.Sequence(name="Approach", memory=False, children=[

@@ -14,6 +14,7 @@ from behaviours.select_target import SelectTarget
 from trees.approach import approach
 from trees.patterns.context import PatternContext, PatternTree
 from trees.patterns.registry import PatternSpec, register
+from trees.patterns.common import explore_step
 from trees.search import search
 
 
@@ -22,7 +23,8 @@ def build(ctx: PatternContext) -> PatternTree:
     s = ctx.settings
     perception = [Detect(ctx.robot, ctx.detector, rate_hz=s.detect_rate_hz),
                   SelectTarget(ctx.base_class, min_score=s.min_score)]
-    searching = search(ctx.robot, ctx.vantage_points, scan_yaw_rate=s.scan_yaw_rate)
+    searching = search(ctx.robot, ctx.vantage_points, scan_yaw_rate=s.scan_yaw_rate,
+                       explore=explore_step(ctx, s.scan_yaw_rate))
     approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains)
     body = py_trees.composites.Sequence(name="SearchThenApproach", memory=False, children=[searching, approaching])
     return PatternTree("YoloOnly", perception, body,

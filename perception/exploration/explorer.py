@@ -1,0 +1,109 @@
+"""One search's exploration state: its seen map, the views it has looked from, what it concluded.
+
+Why an object: the leaf that maps frames, the one that chooses the next view and the one
+that drives there share one map and one list of views (as the verify leaves share an
+opinion ledger); this holds them and the planner's weights, and says in words what the
+search came to for the run's summary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from scipy import ndimage
+
+from perception.exploration.next_view import (ExplorePlan, ViewGoal, choose_next_view, path_cells, path_costs,
+                                              simplify)
+from perception.exploration.seen_map import SeenMap
+from perception.exploration.view_scan import view_scan
+from perception.types import Observation
+
+#: The words a search that has seen every reachable place ends with (a summary's ``search_result``).
+SEARCHED_EVERYTHING = "searched everything"
+
+
+@dataclass(frozen=True)
+class ExplorationReport:
+    """What the exploration did so far, for the blackboard and a run's summary.
+
+    Attributes:
+        views: places looked from (the start included).
+        seen_m2: floor and faces seen within the map's ``seen_range_m``.
+        frames: camera frames mapped.
+        searched_everything: no reachable pose would show anything unseen.
+    """
+
+    views: int
+    seen_m2: float
+    frames: int
+    searched_everything: bool
+
+    def as_dict(self) -> dict:
+        return {"views": self.views, "seen_m2": round(self.seen_m2, 2), "frames": self.frames,
+                "result": SEARCHED_EVERYTHING if self.searched_everything else "searching"}
+
+
+class Explorer:
+    """The seen map of one mission and the views chosen from it.
+
+    Args:
+        seen_map: the map (default: a new one).
+        plan: the planner's weights.
+        footprint_m: radius of the robot's footprint, marked free wherever it stands.
+    """
+
+    def __init__(self, seen_map: Optional[SeenMap] = None, plan: ExplorePlan = ExplorePlan(),
+                 footprint_m: float = 0.3) -> None:
+        self.map = seen_map if seen_map is not None else SeenMap()
+        self.plan = plan
+        self.footprint_m = footprint_m
+        self.views: list[tuple[float, float]] = []
+        self.searched_everything = False
+
+    def add_frame(self, observation: Observation, base_xy: tuple[float, float]) -> None:
+        """Maps one frame, and the robot's footprint where it stands."""
+        self.map.integrate(view_scan(observation))
+        self.map.mark_free_disc(base_xy[0], base_xy[1], self.footprint_m)
+
+    def next_view(self, here: tuple[float, float]) -> Optional[ViewGoal]:
+        """Records ``here`` as looked from, and chooses the next view (None: searched everything)."""
+        self.views.append((float(here[0]), float(here[1])))
+        goal = choose_next_view(self.map, here, self.plan, self.views)
+        self.searched_everything = goal is None
+        return goal
+
+    def path_to(self, here: tuple[float, float], goal: tuple[float, float]) -> Optional[tuple[tuple[float, float], ...]]:
+        """Waypoints from ``here`` to ``goal`` on the current map, or None when it cannot be reached now."""
+        cost, pred = path_costs(self.map, here, self.plan)
+        gx, gy = self.map.cells(np.array([goal[0]]), np.array([goal[1]]))
+        if not self.map.inside(gx, gy)[0] or not np.isfinite(cost[gx[0], gy[0]]):
+            return None
+        ny = self.map.shape[1]
+        sx, sy = self.map.cells(np.array([here[0]]), np.array([here[1]]))
+        start = int(np.clip(sx[0], 0, self.map.shape[0] - 1)) * ny + int(np.clip(sy[0], 0, ny - 1))
+        cells = path_cells(pred, int(gx[0]) * ny + int(gy[0]), start, cost.size)
+        waypoints = simplify(self.map, cells, np.isfinite(cost))
+        waypoints[-1] = (float(goal[0]), float(goal[1]))
+        return tuple(waypoints)
+
+    def report(self) -> ExplorationReport:
+        return ExplorationReport(len(self.views), self.map.seen_area_m2(), self.map.frames, self.searched_everything)
+
+    def way_open(self, here: tuple[float, float], waypoints) -> bool:
+        """Whether the straight legs from ``here`` through ``waypoints`` cross no occupied cell
+        (with the robot's radius): the map has not since seen anything standing on them."""
+        if not len(waypoints) or self.map.empty:
+            return True
+        blocked = ndimage.distance_transform_edt(~self.map.occupied) * self.map.resolution < self.plan.robot_radius_m
+        points = [here, *waypoints]
+        for (ax, ay), (bx, by) in zip(points[:-1], points[1:]):
+            n = max(2, int(np.hypot(bx - ax, by - ay) / (0.5 * self.map.resolution)) + 1)
+            ix, iy = self.map.cells(np.linspace(ax, bx, n), np.linspace(ay, by, n))
+            keep = self.map.inside(ix, iy)
+            # Skip the first half-metre: the robot itself may stand close to what it is leaving.
+            near = np.hypot(np.linspace(ax, bx, n) - here[0], np.linspace(ay, by, n) - here[1]) < 0.5
+            if blocked[ix[keep & ~near], iy[keep & ~near]].any():
+                return False
+        return True
