@@ -20,6 +20,14 @@ and detour dropped): the range is then unknown, and the box area is not asked to
 for it. A box that is not one to act on (:func:`perception.control.box_in_image`) or a range
 that is not finite and positive gives the law no error, hence a zero command; a detour
 already under way, steered by depth and not by the box, runs on.
+
+A robot that cannot get closer is as close as it gets. Near the stop distance the law's
+command is a creep, and a cup beside the target (or a wheel against a crate's foot) can hold
+the base where it is, a few centimetres short, for as long as the mission lasts. So once the
+target is within :data:`BLOCKED_BAND_M` of the stop distance and the base has not moved
+:data:`BLOCKED_MOVE_M` in :data:`BLOCKED_S` while commanded forward, the leaf succeeds ("as
+close as it gets"), and keeps succeeding while the robot stands there on the same target, so
+that what follows (the close-up verification) gets its turn.
 """
 
 from __future__ import annotations
@@ -37,6 +45,12 @@ from perception.params import require_positive_finite
 from perception.types import Observation, TargetTrack, Twist
 from robot_api.mux import command_out
 from robot_api.robot import Robot
+
+#: How near the stop distance (range error, metres) a blocked approach counts as arrived.
+BLOCKED_BAND_M = 0.3
+#: Robot seconds without :data:`BLOCKED_MOVE_M` of progress, commanded forward, that mean blocked.
+BLOCKED_S = 3.0
+BLOCKED_MOVE_M = 0.02
 
 
 class ServoToTarget(py_trees.behaviour.Behaviour):
@@ -57,7 +71,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         ``monitor`` (optional): gets each tick's wall milliseconds as ``servo``.
 
     Returns:
-        RUNNING always (a ``TargetClose`` condition above it decides when it is done);
+        RUNNING while approaching (a ``TargetClose`` condition above it decides when it is
+        done); SUCCESS while blocked within ``BLOCKED_BAND_M`` of the stop distance (see the
+        module docstring);
         ``terminate()`` commands zero velocity. A track whose box is not one to act on
         (non-finite, under a pixel, larger than its frame, centred outside it, or measured
         in a frame the intrinsics do not describe), a non-finite pose or world point, or a
@@ -81,8 +97,13 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         self.watchdog_s = watchdog_s
         self._previous: Optional[ServoError] = None
         self._previous_stamp = 0.0
+        self._previous_range = 0.0
         self._command = Twist.zero()
         self.watchdog_trips = 0
+        #: Where the approach last made progress: (x, y, robot time); and where it was found
+        #: blocked: (track id, x, y), kept across runs of the leaf.
+        self._progress: Optional[tuple[float, float, float]] = None
+        self._blocked: Optional[tuple[int, float, float]] = None
         self.detour = Detour.for_limits(self.gains.max_vx, self.gains.max_wz, clearance_m, robot_half_width_m)
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
@@ -94,7 +115,34 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
     def initialise(self) -> None:
         self._previous = None
         self._command = Twist.zero()
+        self._progress = None
         self.detour.reset()
+
+    def new_run(self) -> None:
+        self._blocked = None  # a new run of the pattern has found nothing blocked yet
+
+    def _still_blocked(self, track: TargetTrack, x: float, y: float) -> bool:
+        """Whether the robot stands where it was found blocked, on the same target."""
+        if self._blocked is None:
+            return False
+        track_id, bx, by = self._blocked
+        if track_id == track.track_id and math.hypot(x - bx, y - by) <= 0.05:
+            return True
+        self._blocked = None
+        return False
+
+    def _blocked_now(self, track: TargetTrack, error: ServoError, x: float, y: float, now: float) -> bool:
+        """Tracks progress; True once blocked near the stop distance (see the module docstring)."""
+        if self._progress is None or math.hypot(x - self._progress[0], y - self._progress[1]) >= BLOCKED_MOVE_M:
+            self._progress = (x, y, now)
+            return False
+        if self._command.vx <= 0.0 or not (0.0 < error.range <= BLOCKED_BAND_M):
+            self._progress = (x, y, now)
+            return False
+        if now - self._progress[2] < BLOCKED_S:
+            return False
+        self._blocked = (track.track_id, x, y)
+        return True
 
     def _reset(self, reason: str) -> None:
         if self._previous is not None or not self._command.is_zero():
@@ -130,6 +178,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         if track.world_point is not None and not all(math.isfinite(v) for v in track.world_point):
             self._stop("servo: non-finite target point, stopped")
             return py_trees.common.Status.RUNNING
+        if self._still_blocked(track, pose.x, pose.y):
+            self._stop(f"as close as it gets: blocked {self._previous_range:+.2f} m short")
+            return py_trees.common.Status.SUCCESS
         if self._previous is None or track.stamp > self._previous_stamp:
             range_m = None
             if track.world_point is not None:
@@ -139,6 +190,10 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
             dt = track.stamp - self._previous_stamp if self._previous is not None else 0.0
             self._command = pd_law(error, self._previous, dt, self.gains)
             self._previous, self._previous_stamp = error, track.stamp
+            self._previous_range = error.range
+            if range_m is not None and self._blocked_now(track, error, pose.x, pose.y, now):
+                self._stop(f"as close as it gets: blocked {error.range:+.2f} m short")
+                return py_trees.common.Status.SUCCESS
             self.feedback_message = (f"bearing {math.degrees(error.bearing):+.1f} deg, range err "
                                      f"{error.range:+.2f} m -> vx {self._command.vx:+.2f} wz {self._command.wz:+.2f}")
         command = self._command

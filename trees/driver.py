@@ -31,6 +31,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable, Optional, Protocol, Sequence, Union, runtime_checkable
 
+import numpy as np
 import py_trees
 
 from behaviours import keys
@@ -277,9 +278,24 @@ def tree_outcome(result: RunResult) -> str:
     return "success" if result.status == py_trees.common.Status.SUCCESS else "failure"
 
 
+def distance_driven(trace: Sequence[str]) -> float:
+    """Metres the base drove (planar path length), from the poses that end each trace line."""
+    points = []
+    for line in trace:
+        parts = line.split()
+        try:
+            points.append((float(parts[-3]), float(parts[-2])))
+        except (IndexError, ValueError):  # a header line, not a tick
+            continue
+    if len(points) < 2:
+        return 0.0
+    xy = np.asarray(points)
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+
+
 def run_summary(result: RunResult, robot: Robot, mission: Optional[Mission] = None,
                 monitor: Optional[LatencyMonitor] = None) -> dict:
-    """What a run did, on any robot: time, ticks, whether the robot stopped, the detector's
+    """What a run did, on any robot: time, ticks, metres driven, whether the robot stopped, the detector's
     calls and errors, the VLM's failed requests, the mux's switches, per-stage latency and the
     trace's fingerprint.
 
@@ -307,6 +323,7 @@ def run_summary(result: RunResult, robot: Robot, mission: Optional[Mission] = No
         "vlm_error": result.first_vlm_error,
         "robot_fault": result.robot_fault,
     }
+    summary["distance_m"] = round(distance_driven(result.trace), 3)
     summary.update(mission.report() if mission is not None else tree_report())
     if isinstance(robot, VelocityMux):
         summary["mux_active_source"] = robot.active

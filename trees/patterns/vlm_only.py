@@ -1,10 +1,16 @@
-"""The ``vlm_only`` pattern (a baseline): no detector; turn, stand and ask, go to the sighting.
+"""The ``vlm_only`` pattern (a baseline): no detector; the VLM looks while the robot turns and explores.
 
 Why: the VLM alone can find what no detector class names, so this is also where every VLM
-pattern goes when the query names none of the detector's classes. It turns a field of view,
-stands still while the VLM looks, drives to a sighting, and verifies close up. Its close-up
-verification decides alone: the locate sighting that brought it there was the VLM's opinion
-from another viewpoint.
+pattern goes when the query names none of the detector's classes. It searches as the others do
+(``trees.patterns.common.explore_step``: scan, then the next view on the seen map), turning no
+faster than the VLM can look (a field of view per request), so it asks while it turns rather
+than stopping to ask. It drives to a sighting and verifies close up; a decision needs agreeing
+opinions from distinct viewpoints, as in the other patterns, except that the locate sighting
+that brought it there was already the VLM's "yes" from another viewpoint, so one close-up "yes"
+decides, while a rejection takes two "no"s. When the close-up look leaves it undecided (one
+"no", or no sighting from where it stands within :data:`LOOK_LIMIT_S` — a close-up locate
+answer rejected as implausible, say), it backs off and asks from there, so it never waits where
+it stands.
 """
 
 from __future__ import annotations
@@ -14,34 +20,39 @@ import math
 import py_trees
 
 from behaviours import keys
+from behaviours.back_off import BackOff
+from behaviours.decorators import SimTimeout
 from behaviours.drive_to import DriveTo
 from behaviours.have_sighting import HaveSighting
 from behaviours.locate import LocateWithVlm
 from behaviours.phase import Phase
-from behaviours.scan import Scan
 from behaviours.stop import Stop
-from behaviours.wait import SimWait
-from trees.patterns.common import move_step
+from behaviours.verify import VerifyTarget
+from trees.patterns.common import explore_step, lazy_vlm_scan_rate
 from trees.patterns.context import PatternContext, PatternTree
 from trees.patterns.registry import PatternSpec, register
-from trees.verify import verify
+from trees.verify import REJECT_VOTES
 
-#: Its own VLM rate: it stands still while asking, so it can ask more often than a moving search.
+#: Its own VLM rate: it asks while it turns, as often as the latency allows.
 VLM_RATE_HZ = 0.5
-#: Robot seconds it stands still at each sixth of a turn.
-LOOK_WAIT_S = 4.0
+#: Robot seconds a look from one place may take: two locate periods and the slowest answer of
+#: the realistic latency model (``../shared/VLM_FIGURES.md``), before the robot looks from elsewhere.
+LOOK_LIMIT_S = 12.0
+
+
+def _verify_here(ctx: PatternContext, name: str) -> py_trees.behaviour.Behaviour:
+    """Stop and judge the sighting from where the robot stands, within :data:`LOOK_LIMIT_S`."""
+    return SimTimeout(py_trees.composites.Sequence(name=name, memory=True, children=[
+        Stop(ctx.robot),
+        VerifyTarget(ctx.robot, ctx.vlm, ctx.query, min_confidence=0.7, votes=1, source="sighting",
+                     votes_to_reject=REJECT_VOTES, ledger=ctx.ledger, confirms=True, name=f"{name}Target")]),
+        ctx.robot, LOOK_LIMIT_S, name=f"{name}Limit")
 
 
 def build(ctx: PatternContext) -> PatternTree:
     """See the module docstring."""
     s = ctx.settings
-    look_step = py_trees.composites.Sequence(name="TurnAndLook", memory=True, children=[
-        Scan(ctx.robot, yaw_rate=s.scan_yaw_rate, sweep_rad=math.radians(60.0)),
-        SimWait(ctx.robot, LOOK_WAIT_S, name="LookWait")])
-    look_then_move = py_trees.composites.Sequence(name="LookAroundThenMove", memory=True, children=[
-        py_trees.decorators.Repeat(name="LookAround", num_success=6, child=look_step),
-        move_step(ctx)])
-    explore = ctx.exploring(py_trees.decorators.Repeat(name="Explore", num_success=-1, child=look_then_move))
+    explore = explore_step(ctx, lazy_vlm_scan_rate(ctx.robot, s.scan_yaw_rate, VLM_RATE_HZ))
     searching = py_trees.composites.Selector(name="Search", memory=False, children=[HaveSighting(), explore])
     going = py_trees.composites.Sequence(name="Approach", memory=False, children=[
         HaveSighting(),
@@ -49,7 +60,11 @@ def build(ctx: PatternContext) -> PatternTree:
                 max_speed=s.max_speed, clearance_m=0.45, goal_clear_radius_m=0.5, turn_in_place_when_close=False,
                 name="GoToSighting"),
         Stop(ctx.robot)])
-    verifying = verify(ctx.robot, ctx.vlm, ctx.query, source="sighting", votes=1, votes_to_reject=1)
+    from_farther = py_trees.composites.Sequence(name="StepBackForAnotherView", memory=True, children=[
+        BackOff(ctx.robot), _verify_here(ctx, "VerifyFromFarther")])
+    # Either look settles it (SUCCESS: confirmed); otherwise the tick re-plans from the top.
+    verifying = py_trees.decorators.FailureIsRunning(name="VerifyOrReplan", child=py_trees.composites.Selector(
+        name="Verify", memory=True, children=[_verify_here(ctx, "VerifyCloseUp"), from_farther]))
     perception = [LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=VLM_RATE_HZ, pause_while_tracking=False)]
     body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,
                                         children=[searching, going, verifying])

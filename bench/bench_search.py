@@ -1,0 +1,114 @@
+"""Benchmark of the search: exploration from the seen map beside the fixed vantage list, same worlds.
+
+Why: the exploring search must pay for itself in robot time and metres, not only in success.
+This runs one suite twice in one invocation — ``search: explore`` (the default) and
+``search: vantage`` (the ring of vantage points the simulator computes from the arena, the
+baseline) — through ``treehound eval`` (same runner, same seeds, same worlds), then prints per
+pattern and family: success, false successes, and on the worlds both searches solved the
+median robot-clock time to the goal and the median metres driven, with their ratio (explore /
+vantage, below 1 is better), side by side from this one run.
+
+Run: ``nice -n 10 .venv/bin/python bench/bench_search.py [--suite hard] [--max-worlds N]
+[--workers 2] [--out runs/search]``; a rerun resumes both halves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+import yaml
+
+SEARCHES = ("explore", "vantage")
+
+
+def suite_with_search(suite: str, search: str, folder: Path) -> Path:
+    """A copy of ``suite`` whose episodes all run with ``search`` (its ``args`` otherwise kept)."""
+    from treehound.evaluation.suite import suite_path
+
+    source = suite_path(suite)
+    data = yaml.safe_load(source.read_text())
+    data["name"] = f"{data['name']}-{search}"
+    data["args"] = {**data.get("args", {}), "search": search}
+    for item in data.get("worlds", []):  # world files named relative to the suite stay found
+        if isinstance(item, dict) and isinstance(item.get("file"), str):
+            item["file"] = str((source.parent / item["file"]).resolve())
+    out = folder / f"{data['name']}.yaml"
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
+def read_records(path: Path) -> dict[tuple, dict]:
+    """Episode records by (world, pattern, seed)."""
+    records = {}
+    for line in path.read_text().splitlines():
+        record = json.loads(line)
+        records[(record["world"], record["pattern"], record["seed"])] = record
+    return records
+
+
+def _median(values: list[float]) -> str:
+    return f"{statistics.median(values):.1f}" if values else "-"
+
+
+def compare(runs: dict[str, dict[tuple, dict]]) -> str:
+    """The side-by-side table (Markdown) of the two searches' records."""
+    groups: dict[tuple, list[tuple]] = defaultdict(list)
+    for key, record in runs["explore"].items():
+        if key in runs["vantage"]:
+            groups[(record["pattern"], record["family"])].append(key)
+    rows = ["| pattern | family | worlds | success explore / vantage | false success | time to goal s (explore / "
+            "vantage, ratio) | metres driven (explore / vantage, ratio) |", "|---|---|---|---|---|---|---|"]
+    for (pattern, family), episode_keys in sorted(groups.items()):
+        got = {s: [runs[s][k] for k in episode_keys] for s in SEARCHES}
+        wins = {s: sum(r["outcome"] == "success" for r in got[s]) for s in SEARCHES}
+        false = {s: sum(r["outcome"] == "false_success" for r in got[s]) for s in SEARCHES}
+        both = [k for k in episode_keys if all(runs[s][k]["outcome"] == "success" for s in SEARCHES)]
+        times = {s: [runs[s][k]["summary"]["sim_time_s"] for k in both] for s in SEARCHES}
+        metres = {s: [runs[s][k]["summary"].get("distance_m", 0.0) for k in both] for s in SEARCHES}
+
+        def ratio(values: dict[str, list[float]]) -> str:
+            if not both or statistics.median(values["vantage"]) <= 0:
+                return "-"
+            return f"{statistics.median(values['explore']) / statistics.median(values['vantage']):.2f}"
+
+        rows.append(f"| {pattern} | {family} | {len(episode_keys)} | {wins['explore']} / {wins['vantage']} | "
+                    f"{false['explore']} / {false['vantage']} | {_median(times['explore'])} / "
+                    f"{_median(times['vantage'])}, {ratio(times)} | {_median(metres['explore'])} / "
+                    f"{_median(metres['vantage'])}, {ratio(metres)} |")
+    return "\n".join(rows)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--suite", default="hard", help="a shipped suite or a suite .yaml file")
+    parser.add_argument("--max-worlds", type=int, default=None, metavar="N")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", default="runs/search", help="parent folder of the two run folders")
+    ns = parser.parse_args()
+
+    from treehound.cli import main as treehound
+
+    status = 0
+    runs = {}
+    with tempfile.TemporaryDirectory() as folder:
+        for search in SEARCHES:
+            suite = suite_with_search(ns.suite, search, Path(folder))
+            out = Path(ns.out) / f"{Path(ns.suite).stem}-{search}"
+            argv = ["eval", str(suite), "--out", str(out), "--workers", str(ns.workers), "--quiet", "--no-plots"]
+            if ns.max_worlds is not None:
+                argv += ["--max-worlds", str(ns.max_worlds)]
+            print(f"$ treehound {' '.join(argv)}", flush=True)
+            status = max(status, treehound(argv))
+            runs[search] = read_records(out / "episodes.jsonl")
+    print(compare(runs))
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
