@@ -4,11 +4,14 @@ Why: nine hand-placed scenarios cannot tell whether a goal radius, a stop distan
 vote count holds in general; they only tell that it holds there. A generator that draws
 hundreds of layouts, each reproducible from its seed, turns a constant into a success
 rate with an error bar. A generated world is only worth something if it is fair, so each is
-valid by construction: the goal stands in the open (never inside a crate, never touching
-a wall or another object), the robot starts clear, and a robot-sized disc can drive from
-the start to within the success radius of the goal on a 5 cm occupancy grid. A draw that
-fails any check is thrown away and the next draw of the same seeded stream is taken, so
-the world is still a function of its seed and knobs alone.
+valid by construction: the goal never stands inside a crate or touches a wall or another
+object, the robot starts clear, a robot-sized disc can drive from the start to within the
+success radius of the goal on a 5 cm occupancy grid, and from some cell it reaches the goal is
+in sight (:func:`sim.scenarios.world_geometry.goal_visible`). The ``layout`` knob picks where the
+goal stands: in the open (the default), or one of :data:`sim.scenarios.layouts.LAYOUTS`, where
+a crate, two crates, a corner or a wall with a doorway hide it. A draw that fails any check is
+thrown away and the next draw of the same seeded stream is taken, so the world is still a
+function of its seed and knobs alone.
 
 The random stream is ``numpy.random.SeedSequence([GENERATOR_STREAM, seed])``: a stream of
 its own, unrelated to ``seeded_colour_scenario`` (``10_000 + seed``) and to the robot, detector
@@ -27,6 +30,11 @@ import numpy as np
 from sim.scenario_file import quote
 from sim.scenarios import (COLORS, OBJECT_CLASSES, OBJECT_SCALE_MAX, SUCCESS_RADIUS_MAX_M, TIME_LIMIT_MAX_S,
                            ScenarioError)
+from sim.scenarios.layouts import CORNER_START_M, DISTANCE_FREE_LAYOUTS, HIDDEN_LAYOUTS, LAYOUTS, Placement
+# The geometry lived here first; callers import it from this module too.
+from sim.scenarios.world_geometry import (GRID_M, NEAR_WALL_M, ROBOT_CLEARANCE_M, SIGHT_M,  # noqa: F401
+                                          START_CLEARANCE_M, crate_distance, goal_visible, hidden_from,
+                                          object_radius, reach_grid, reachable)
 
 #: Entropy word of the generator's seed stream (keeps it apart from every other seeded stream).
 GENERATOR_STREAM = 0x7EE_4D
@@ -34,15 +42,6 @@ GENERATOR_STREAM = 0x7EE_4D
 KINDS: dict[str, str] = {"ball": "sports ball", "bottle": "bottle", "cup": "cup", "suitcase": "suitcase"}
 #: The word the query uses for each class ("find the red ball").
 NOUNS: dict[str, str] = {"sports ball": "ball", "bottle": "bottle", "cup": "cup", "suitcase": "suitcase"}
-#: Radius of the disc that must fit along the way to the goal: the 0.5 x 0.3 m base's
-#: half-diagonal (0.29 m) plus a small margin for the controller's wobble.
-ROBOT_CLEARANCE_M = 0.32
-#: Grid step of the reachability check.
-GRID_M = 0.05
-#: Closest the robot may start to a wall or crate.
-START_CLEARANCE_M = 0.6
-#: Distance from a wall to a goal placed "near a wall" (centre to wall).
-NEAR_WALL_M = (0.3, 0.5)
 #: Draws tried before the knobs are declared impossible.
 MAX_ATTEMPTS = 60
 
@@ -105,6 +104,9 @@ class WorldKnobs:
         goal_size: scale factor of the goal's default size (below 1: small, seen late).
         occluded: probability that a crate stands between the start and the goal.
         near_wall: probability that the goal stands by a wall (0.3-0.5 m from it).
+        layout: where the goal stands: ``"open"`` (drawn as above) or a name in
+            :data:`sim.scenarios.layouts.LAYOUTS`, which places the goal and its crates itself
+            (``occluded`` and ``near_wall`` then stay 0; ``obstacles`` counts further crates).
         success_radius_m: planar distance that counts as reached.
         time_limit_s: robot seconds the runner allows.
     """
@@ -120,6 +122,7 @@ class WorldKnobs:
     goal_size: Range = (1.0, 1.0)
     occluded: float = 0.0
     near_wall: float = 0.0
+    layout: str = "open"
     success_radius_m: float = 1.0
     time_limit_s: float = 180.0
 
@@ -163,96 +166,16 @@ class WorldKnobs:
                 out.append("colours: at least two (the goal's and one a distractor ball may take)")
         if not isinstance(self.goal_class, str) or self.goal_class not in OBJECT_CLASSES:
             out.append(f"goal_class: unknown {quote(self.goal_class)} (known: {', '.join(OBJECT_CLASSES)})")
+        if not isinstance(self.layout, str) or self.layout not in ("open", *LAYOUTS):
+            out.append(f"layout: unknown {quote(self.layout)} (known: open, {', '.join(LAYOUTS)})")
+        elif self.layout != "open":
+            # A layout places the goal itself; a second rule for the same goal would contradict it.
+            out += [f"{name}: only with layout open (layout {self.layout} places the goal)"
+                    for name in ("occluded", "near_wall") if _is_number(getattr(self, name)) and getattr(self, name)]
         return out
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-# --------------------------------------------------------------------------- geometry (pure)
-
-def object_radius(cls: str, size: float = 1.0) -> float:
-    """Planar radius of an object of class ``cls`` at scale ``size`` (its footprint's circumcircle)."""
-    dims = OBJECT_CLASSES[cls]["size"]
-    if OBJECT_CLASSES[cls]["shape"] == "box":
-        return size * math.hypot(dims[0], dims[1])
-    return size * dims[0]
-
-
-def crate_distance(x: float, y: float, crate: dict) -> float:
-    """Planar distance from a point to a crate's footprint (0 inside it).
-
-    Args:
-        x, y: the point (world metres).
-        crate: a scenario obstacle mapping (``x``, ``y``, ``size`` full extents, ``yaw_deg``).
-    """
-    yaw = math.radians(crate.get("yaw_deg", 0.0))
-    dx, dy = x - crate["x"], y - crate["y"]
-    lx = math.cos(yaw) * dx + math.sin(yaw) * dy
-    ly = -math.sin(yaw) * dx + math.cos(yaw) * dy
-    ox = max(abs(lx) - 0.5 * crate["size"][0], 0.0)
-    oy = max(abs(ly) - 0.5 * crate["size"][1], 0.0)
-    return math.hypot(ox, oy)
-
-
-def _free_mask(world: dict, clearance: float, skip: Optional[str] = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Cells a disc of radius ``clearance`` may stand on: clear of walls, crates and objects."""
-    width, depth = world["arena"]["width"], world["arena"]["depth"]
-    xs = np.arange(-0.5 * width + GRID_M / 2, 0.5 * width, GRID_M)
-    ys = np.arange(-0.5 * depth + GRID_M / 2, 0.5 * depth, GRID_M)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    free = (np.abs(gx) <= 0.5 * width - clearance) & (np.abs(gy) <= 0.5 * depth - clearance)
-    for crate in world.get("obstacles", []):
-        yaw = math.radians(crate.get("yaw_deg", 0.0))
-        dx, dy = gx - crate["x"], gy - crate["y"]
-        lx = math.cos(yaw) * dx + math.sin(yaw) * dy
-        ly = -math.sin(yaw) * dx + math.cos(yaw) * dy
-        ox = np.maximum(np.abs(lx) - 0.5 * crate["size"][0], 0.0)
-        oy = np.maximum(np.abs(ly) - 0.5 * crate["size"][1], 0.0)
-        free &= np.hypot(ox, oy) > clearance
-    for obj in world.get("objects", []):
-        if obj["name"] == skip:
-            continue
-        radius = object_radius(obj["class"], obj.get("size", 1.0))
-        free &= np.hypot(gx - obj["x"], gy - obj["y"]) > clearance + radius
-    return free, gx, gy
-
-
-def reachable(world: dict, target: tuple[float, float], within_m: float,
-              clearance: float = ROBOT_CLEARANCE_M) -> bool:
-    """Whether a disc of radius ``clearance`` can drive from the robot's start to within
-    ``within_m`` of ``target`` without touching a wall, a crate or another object.
-
-    Args:
-        world: a scenario mapping (as :func:`sim.scenarios.scenario_from_dict` reads it).
-        target: the point to reach (the goal object is not an obstacle to itself).
-        within_m: how close counts.
-        clearance: the disc's radius.
-    """
-    goal_name = world.get("goal")
-    free, gx, gy = _free_mask(world, clearance, skip=goal_name)
-    robot = world["robot"]
-    start = (int(np.argmin(np.abs(gx[:, 0] - robot["x"]))), int(np.argmin(np.abs(gy[0, :] - robot["y"]))))
-    if not free[start]:
-        return False
-    goal_zone = free & (np.hypot(gx - target[0], gy - target[1]) <= within_m)
-    if not goal_zone.any():
-        return False
-    reach = np.zeros_like(free)
-    reach[start] = True
-    # A flood fill by repeated 4-neighbour dilation: a few hundred numpy steps at most.
-    while True:
-        grown = reach.copy()
-        grown[1:, :] |= reach[:-1, :]
-        grown[:-1, :] |= reach[1:, :]
-        grown[:, 1:] |= reach[:, :-1]
-        grown[:, :-1] |= reach[:, 1:]
-        grown &= free
-        if (grown & goal_zone).any():
-            return True
-        if np.array_equal(grown, reach):
-            return False
-        reach = grown
 
 
 def check_world(world: dict, knobs: Optional[WorldKnobs] = None) -> list[str]:
@@ -260,9 +183,12 @@ def check_world(world: dict, knobs: Optional[WorldKnobs] = None) -> list[str]:
 
     Checks: crates inside the walls (their turned footprint); objects inside the arena and
     clear of walls, crates and each other; the robot's
-    start clear of walls, crates and objects; with a goal, the goal clear of every crate and
-    reachable to within its success radius (:func:`reachable`) and, when ``knobs`` are
-    given and the goal is not placed by a wall, at a start distance inside ``goal_distance``.
+    start clear of walls, crates and objects; with a goal, the goal clear of every crate,
+    reachable to within its success radius (:func:`reachable`) and in sight from some cell the
+    robot reaches (:func:`goal_visible`, within :data:`SIGHT_M`). When ``knobs`` are given:
+    the goal at a start distance inside ``goal_distance`` (unless its place was drawn another
+    way: by a wall, in the other room), hidden from the start in the layouts whose point that
+    is (:data:`HIDDEN_LAYOUTS`), and at least ``CORNER_START_M`` from the start in a corner.
     """
     problems: list[str] = []
     width, depth = world["arena"]["width"], world["arena"]["depth"]
@@ -296,13 +222,22 @@ def check_world(world: dict, knobs: Optional[WorldKnobs] = None) -> list[str]:
     goal_name = world.get("goal")
     if goal_name is not None:
         goal = next(o for o in objects if o["name"] == goal_name)
-        if not reachable(world, (goal["x"], goal["y"]), world.get("success_radius_m", 1.0) - 0.15):
+        grid = reach_grid(world)  # shared by both checks: the grid costs most of a check
+        if not reachable(world, (goal["x"], goal["y"]), world.get("success_radius_m", 1.0) - 0.15, grid=grid):
             problems.append("the goal cannot be reached")
-        if knobs is not None and not world.get("_near_wall", False):
-            d = math.hypot(goal["x"] - robot["x"], goal["y"] - robot["y"])
+        elif not goal_visible(world, grid=grid):
+            problems.append(f"the goal is in sight of no reachable pose within {SIGHT_M:g} m")
+        d = math.hypot(goal["x"] - robot["x"], goal["y"] - robot["y"])
+        if knobs is not None and not world.get("_near_wall", False) and knobs.layout not in DISTANCE_FREE_LAYOUTS:
             lo, hi = knobs.goal_distance
             if not lo - 1e-9 <= d <= hi + 1e-9:
                 problems.append(f"goal distance {d:.2f} m outside [{lo}, {hi}]")
+        if knobs is not None and knobs.layout in HIDDEN_LAYOUTS and not hidden_from(
+                (robot["x"], robot["y"]), (goal["x"], goal["y"]), object_radius(goal["class"], goal.get("size", 1.0)),
+                crates):
+            problems.append(f"the goal is in sight of the start (layout {knobs.layout} hides it)")
+        if knobs is not None and knobs.layout == "corner" and d < CORNER_START_M:
+            problems.append(f"the goal in its corner is {d:.2f} m from the start, under {CORNER_START_M:g} m")
     return problems
 
 
@@ -318,6 +253,8 @@ def _integer(rng: np.random.Generator, bounds: Sequence[int]) -> int:
 
 def _draw(rng: np.random.Generator, knobs: WorldKnobs, name: str) -> dict:
     """One candidate world (may be invalid; :func:`generate_world` checks it)."""
+    if knobs.layout != "open":
+        return _draw_layout(rng, knobs, name)
     width, depth = _uniform(rng, knobs.arena), _uniform(rng, knobs.arena)
     hx, hy = 0.5 * width, 0.5 * depth
     robot = {"x": float(rng.uniform(-hx + START_CLEARANCE_M, hx - START_CLEARANCE_M)),
@@ -369,11 +306,18 @@ def _draw(rng: np.random.Generator, knobs: WorldKnobs, name: str) -> dict:
         x = float(rng.uniform(-hx + radius + 0.3, hx - radius - 0.3))
         y = float(rng.uniform(-hy + radius + 0.3, hy - radius - 0.3))
         objects.append({"name": f"d{i}_{colour}_{NOUNS[cls]}", "class": cls, "color": colour, "x": x, "y": y})
+    return _mapping(name, knobs, target, has_goal, (width, depth), robot, objects, obstacles, near_wall)
+
+
+def _mapping(name: str, knobs: WorldKnobs, target: str, has_goal: bool, arena: tuple[float, float], robot: dict,
+             objects: list[dict], obstacles: list[dict], near_wall: bool) -> dict:
+    """The scenario mapping of a drawn world (``_near_wall`` is the checks' and is dropped after them)."""
     return {
         "name": name,
         "description": f"generated: find the {target} {NOUNS[knobs.goal_class]}"
-                       + ("" if has_goal else " (there is none)"),
-        "arena": {"width": width, "depth": depth},
+                       + ("" if has_goal else " (there is none)")
+                       + ("" if knobs.layout == "open" else f" (layout {knobs.layout})"),
+        "arena": {"width": arena[0], "depth": arena[1]},
         "robot": robot,
         "objects": objects,
         "obstacles": obstacles,
@@ -383,6 +327,67 @@ def _draw(rng: np.random.Generator, knobs: WorldKnobs, name: str) -> dict:
         "time_limit_s": knobs.time_limit_s,
         "_near_wall": near_wall,
     }
+
+
+#: Places tried for each further crate or distractor of a layout before the last is left to the checks.
+PLACE_TRIES = 30
+
+
+def _crate_fits(crate: dict, hx: float, hy: float) -> bool:
+    """Whether a crate's turned footprint stays 5 cm inside the walls (as :func:`check_world` asks)."""
+    yaw = math.radians(crate["yaw_deg"])
+    sx, sy = crate["size"][0], crate["size"][1]
+    reach_x = 0.5 * (abs(sx * math.cos(yaw)) + abs(sy * math.sin(yaw)))
+    reach_y = 0.5 * (abs(sx * math.sin(yaw)) + abs(sy * math.cos(yaw)))
+    return abs(crate["x"]) + reach_x <= hx - 0.05 and abs(crate["y"]) + reach_y <= hy - 0.05
+
+
+def _draw_layout(rng: np.random.Generator, knobs: WorldKnobs, name: str) -> dict:
+    """One candidate world of a named layout: the layout places the robot, the goal and its crates;
+    further crates and the distractors are placed here, each tried a few times where it breaks
+    none of :func:`check_world`'s rules (a layout's crowded arena would otherwise make most whole
+    draws fail), and never in a layout's keep-clear circles (a doorway)."""
+    width, depth = _uniform(rng, knobs.arena), _uniform(rng, knobs.arena)
+    hx, hy = 0.5 * width, 0.5 * depth
+    has_goal = bool(rng.random() < knobs.goal)
+    colours = list(knobs.colours)
+    target = colours[int(rng.integers(len(colours)))]
+    goal_size = _uniform(rng, knobs.goal_size)
+    goal_radius = object_radius(knobs.goal_class, goal_size)
+    placed: Placement = LAYOUTS[knobs.layout](rng, hx, hy, goal_radius, knobs.goal_distance)
+    robot, (gx, gy) = placed.robot, placed.goal
+    objects = [{"name": "goal", "class": knobs.goal_class, "color": target, "x": gx, "y": gy, "size": goal_size}
+               ] if has_goal else []
+    obstacles = list(placed.obstacles)
+    # Further crates keep 0.6 m off the goal: room to stand by it, and a crate never walls it in alone.
+    crate_keep = placed.keep_clear + [((gx, gy), goal_radius + 0.6), ((robot["x"], robot["y"]), START_CLEARANCE_M)]
+    for _ in range(_integer(rng, knobs.obstacles)):
+        for _ in range(PLACE_TRIES):
+            crate = {"name": f"crate{len(obstacles)}",
+                     "x": float(rng.uniform(-hx + 1.0, hx - 1.0)), "y": float(rng.uniform(-hy + 1.0, hy - 1.0)),
+                     "yaw_deg": float(rng.uniform(0.0, 180.0)),
+                     "size": [_uniform(rng, (0.6, 1.2)), _uniform(rng, (0.6, 1.6)), 0.9]}
+            if _crate_fits(crate, hx, hy) and all(crate_distance(p[0], p[1], crate) >= r for p, r in crate_keep):
+                break
+        obstacles.append(crate)
+    others = [c for c in colours if c != target]
+    kinds = list(knobs.distractor_kinds)
+    for i in range(_integer(rng, knobs.distractors)):
+        cls = KINDS[kinds[int(rng.integers(len(kinds)))]]
+        pool = others if cls == knobs.goal_class else sorted(COLORS)
+        colour = pool[int(rng.integers(len(pool)))]
+        radius = object_radius(cls)
+        for _ in range(PLACE_TRIES):
+            x = float(rng.uniform(-hx + radius + 0.3, hx - radius - 0.3))
+            y = float(rng.uniform(-hy + radius + 0.3, hy - radius - 0.3))
+            if (all(crate_distance(x, y, c) >= radius + 0.2 for c in obstacles)
+                    and math.hypot(x - robot["x"], y - robot["y"]) >= ROBOT_CLEARANCE_M + radius + 0.25
+                    and all(math.hypot(x - o["x"], y - o["y"]) >= radius + object_radius(o["class"], o.get("size", 1.0))
+                            + 0.3 for o in objects)
+                    and all(math.hypot(x - p[0], y - p[1]) >= r for p, r in placed.keep_clear)):
+                break
+        objects.append({"name": f"d{i}_{colour}_{NOUNS[cls]}", "class": cls, "color": colour, "x": x, "y": y})
+    return _mapping(name, knobs, target, has_goal, (width, depth), robot, objects, obstacles, False)
 
 
 def _rounded(world: dict) -> dict:

@@ -26,6 +26,7 @@ Schema (every field but ``name`` and ``worlds`` has a default)::
           goal_size: 1.0             # scale factor, a number or [lo, hi]
           occluded: 0.0              # probability a crate hides the goal from the start
           near_wall: 0.0             # probability the goal stands by a wall
+          layout: open               # open, behind_crate, against_wall, behind_two_crates, corner, two_room
           success_radius_m: 1.0
           time_limit_s: 180
         family: colour               # any item: the report's world family
@@ -116,7 +117,7 @@ SUITE_SCHEMA: dict[str, Any] = {
                         "seeds": _seeds, "arena": _range, "distractors": _int_range,
                         "distractor_kinds": _kinds, "colours": _strings, "obstacles": _int_range,
                         "goal_distance": _range, "goal": _probability, "goal_class": _text,
-                        "goal_size": _range, "occluded": _probability, "near_wall": _probability,
+                        "goal_size": _range, "occluded": _probability, "near_wall": _probability, "layout": _text,
                         "success_radius_m": {"type": "number", "exclusiveMinimum": 0},
                         "time_limit_s": {"type": "number", "exclusiveMinimum": 0},
                     },
@@ -278,7 +279,7 @@ def knobs_from_dict(data: dict) -> WorldKnobs:
     for name in ("goal", "occluded", "near_wall"):
         if name in data:
             kw[name] = float(data[name])
-    for name in ("goal_class", "success_radius_m", "time_limit_s"):
+    for name in ("goal_class", "layout", "success_radius_m", "time_limit_s"):
         if name in data:
             kw[name] = data[name]
     return WorldKnobs(**kw)
