@@ -10,8 +10,9 @@ again from the file alone (``treehound replay``), and the whole run turned into 
 Modules: :mod:`.topics` (channel names and schemas, the file's contract),
 :mod:`.tree_state` (a tree to JSON and back, for the renderer), :mod:`.recorder` (writes
 the file while the runner ticks; it observes and never changes the run), :mod:`.reader`
-(reads it back with the ``mcap`` reader), :mod:`.replay`, :mod:`.movie`, :mod:`.command`
-(the CLI's ``replay`` and ``movie``).
+(reads it back with the ``mcap`` reader), :mod:`.seen_grid` (the seen map as a Foxglove grid
+and as a tint, for the file, the movie and ``--save``), :mod:`.replay`, :mod:`.movie`,
+:mod:`.command` (the CLI's ``replay`` and ``movie``).
 """
 
 from __future__ import annotations

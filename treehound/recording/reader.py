@@ -220,3 +220,18 @@ def iter_frames(recording: Recording) -> Iterator[tuple[float, bytes]]:
     """The camera's JPEG frames with their robot times."""
     for record in recording.topic(topics.CAMERA):
         yield record.t, record.data.data
+
+
+def seen_grids(recording: Recording) -> list[tuple[float, Any]]:
+    """The seen map over the run: ``(robot time, SeenGrid)`` of every ``/seen_map`` grid, in order
+    (empty for a run whose search kept no map).
+
+    Raises:
+        RecordingFileError: a grid that is not one treehound wrote.
+    """
+    from treehound.recording.seen_grid import SeenGridError, from_message
+
+    try:
+        return [(record.t, from_message(record.data)) for record in recording.topic(topics.SEEN_MAP)]
+    except SeenGridError as error:
+        raise RecordingFileError(f"{recording.path}: {topics.SEEN_MAP}: {error}") from None

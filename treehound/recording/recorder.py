@@ -33,6 +33,7 @@ from behaviours import keys
 from treehound.recording import topics
 from treehound.recording.live import Sinks
 from treehound.recording.messages import answer_record, box_points, json_schema_channel, robot_transforms, stamp, world_scene
+from treehound.recording.seen_grid import GridWriter
 from treehound.recording.tree_state import feedback, statuses, structure
 
 #: JPEG quality of the camera channel: boxes and colours stay readable at a few MB per minute.
@@ -127,6 +128,7 @@ class Recorder:
         self.annotations = fxc.ImageAnnotationsChannel(topics.ANNOTATIONS, context=ctx)
         self.tf = fxc.FrameTransformsChannel(topics.TF, context=ctx)
         self.scene = fxc.SceneUpdateChannel(topics.SCENE, context=ctx)
+        self.seen_map = GridWriter(fxc.GridChannel(topics.SEEN_MAP, context=ctx), lambda: keys.peek(keys.SEEN_MAP))
         self.log_channel = fxc.LogChannel(topics.LOG, context=ctx)
         self.cmd_vel = json_schema_channel(topics.CMD_VEL, ctx, {"vx": {"type": "number"}, "wz": {"type": "number"},
                                                                   "source": {"type": ["string", "null"]}})
@@ -148,11 +150,9 @@ class Recorder:
         self.llm_channel = json_schema_channel(topics.LLM, ctx, {"sentence": {"type": "string"},
                                                                   "verdict": {"type": "object"}})
         self.summary_channel = json_schema_channel(topics.SUMMARY, ctx, {"outcome": {"type": "string"}})
-        self.robot: Any = None
-        self.mux: Any = None
-        self.vlm: Any = None
-        self.frames = 0
-        self.ticks = 0
+        self.robot: Any = None  # the robot, mux and VLM client are bound by start()
+        self.mux = self.vlm = None
+        self.frames = self.ticks = 0
         self.error: Optional[str] = None
         self._pending: list[Callable[[], None]] = []
         self._llm_exchanges: list[dict[str, Any]] = []
@@ -205,6 +205,7 @@ class Recorder:
             self.log(f"run ended: {summary.get('outcome')}")
             self._guard(self._write_scene)
             now = self.robot.now()
+            self._guard(lambda: self.seen_map.tick(now, force=True))
             self._guard(lambda: self.summary_channel.log(json.dumps(dict(summary), sort_keys=True, default=str),
                                                          log_time=topics.to_ns(now)))
         self.close()
@@ -281,6 +282,7 @@ class Recorder:
             self.log(f"mux: {source or 'none (zero)'} drives the robot")
             self._last_source = source
         self._write_tf(now, pose)
+        self.seen_map.tick(now)
         frame = self._rendered_rgb(now)
         if frame is not None:
             self._write_frame(now, *frame)

@@ -12,6 +12,7 @@ CAMERA_INFO = "/camera/calibration"        # foxglove.CameraCalibration, with ea
 ANNOTATIONS = "/camera/annotations"        # foxglove.ImageAnnotations: detector and VLM boxes
 TF = "/tf"                                 # foxglove.FrameTransforms: world->base_link->camera, per tick
 SCENE = "/world"                           # foxglove.SceneUpdate: walls, crates, objects (start and end)
+SEEN_MAP = "/seen_map"                     # foxglove.Grid: what the camera has seen, 1 Hz and at the end
 CMD_VEL = "/cmd_vel"                       # JSON: the velocity command reaching the robot, per tick
 MUX = "/mux"                               # JSON: the velocity mux's state (active source, live, locks)
 TREE = "/tree"                             # JSON: every node's status and feedback, per tick
@@ -28,6 +29,7 @@ SCHEMAS = {
     ANNOTATIONS: "foxglove.ImageAnnotations",
     TF: "foxglove.FrameTransforms",
     SCENE: "foxglove.SceneUpdate",
+    SEEN_MAP: "foxglove.Grid",
     CMD_VEL: "treehound.CmdVel",
     MUX: "treehound.MuxStatus",
     TREE: "treehound.TreeTick",
