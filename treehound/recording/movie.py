@@ -4,7 +4,8 @@ Why: a failure is often clearest as motion: the camera with the detector's (gree
 VLM's (magenta) boxes, a top-down inset with the walls, crates, objects and the path so far,
 the tree's running branch as text, and the robot time. Frames are taken on a fixed grid of
 robot time (``speed`` robot seconds per video second), each showing the latest recorded state
-at that instant. The file's extension picks the writer: ``.mp4`` is OpenCV's ``mp4v``, ``.gif``
+at that instant; the inset's seen map is the latest ``/seen_map`` grid at or before it (seen floor
+green, free but not yet seen amber, occupied dark), so what was searched grows as the run goes. The file's extension picks the writer: ``.mp4`` is OpenCV's ``mp4v``, ``.gif``
 Pillow's; any other is refused, and nothing falls back to another file.
 
 The file written is exactly the one named: the video goes to a temporary file beside it,
@@ -28,7 +29,8 @@ import cv2
 import numpy as np
 
 from treehound.recording import topics
-from treehound.recording.reader import Recording, RecordingFileError
+from treehound.recording.reader import Recording, RecordingFileError, seen_grids
+from treehound.recording.seen_grid import SeenGrid, tint
 
 #: The default: the whole run at 4x.
 DEFAULT_SPEED = 4.0
@@ -136,12 +138,22 @@ def _yaw(q: Any) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
-class _TopDown:
-    """The inset: the world from above, scaled to fit, with the path drawn over it."""
+class TopDown:
+    """The inset: the world from above, scaled to fit, the seen map of the moment and the path over it.
 
-    def __init__(self, scene: Any, size: int) -> None:
+    Args:
+        scene: the recording's first ``/world`` scene (None: no world known, a ROS 2 robot's run).
+        size: side of the inset, pixels.
+        grids: the seen map over the run, ``(robot time, SeenGrid)`` in order
+            (:func:`treehound.recording.reader.seen_grids`); the last one's known cells are
+            inside the view, so a run with no scene is framed by what its robot mapped.
+    """
+
+    def __init__(self, scene: Any, size: int, grids: Sequence[tuple[float, SeenGrid]] = ()) -> None:
         self.size = size
-        self.shapes: list[tuple[str, float, float, float, float, float, tuple[int, int, int]]] = []
+        self.grids = list(grids)
+        self.grid_t = [t for t, _ in self.grids]
+        self.shapes: list[tuple[str, float, float, float, float, float, tuple[int, int, int], bool]] = []
         xs, ys = [0.0], [0.0]
         for entity in ([] if scene is None else scene.entities):
             if entity.frame_id != topics.WORLD_FRAME:
@@ -150,25 +162,59 @@ class _TopDown:
                 for item in items:
                     p, s, c = item.pose.position, item.size, item.color
                     color = (int(255 * c.b), int(255 * c.g), int(255 * c.r))
-                    self.shapes.append((kind, p.x, p.y, s.x, s.y, _yaw(item.pose.orientation), color))
+                    self.shapes.append((kind, p.x, p.y, s.x, s.y, _yaw(item.pose.orientation), color,
+                                        entity.id.startswith("obj:")))
                     xs += [p.x - s.x / 2, p.x + s.x / 2]
                     ys += [p.y - s.y / 2, p.y + s.y / 2]
+        known = self.grids[-1][1].known_bounds() if self.grids else None
+        if known is not None:
+            xs += [known[0], known[2]]
+            ys += [known[1], known[3]]
         self.cx, self.cy = (min(xs) + max(xs)) / 2, (min(ys) + max(ys)) / 2
         self.scale = 0.92 * size / max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
-        self.base = np.full((size, size, 3), 235, dtype=np.uint8)
-        for kind, x, y, sx, sy, yaw, color in self.shapes:
+        self.base = self._shapes(np.full((size, size, 3), 235, dtype=np.uint8), objects=None)
+        self._mapped: tuple[int, np.ndarray] = (-1, self.base)
+
+    @classmethod
+    def of(cls, recording: Recording, size: int = PANEL_WIDTH) -> "TopDown":
+        """The inset of a recording: its first scene and its seen map over the run."""
+        scene = recording.first(topics.SCENE)
+        return cls(None if scene is None else scene.data, size, seen_grids(recording))
+
+    def _shapes(self, image: np.ndarray, objects: Optional[bool]) -> np.ndarray:
+        """Draws the shapes (only the objects' with ``objects=True``, all with None) onto ``image``."""
+        for kind, x, y, sx, sy, yaw, color, is_object in self.shapes:
+            if objects is not None and is_object != objects:
+                continue
             if kind == "cube":
                 rect = ((*self.px(x, y),), (sx * self.scale, sy * self.scale), -math.degrees(yaw))
-                cv2.fillPoly(self.base, [np.intp(cv2.boxPoints(rect))], color)
+                cv2.fillPoly(image, [np.intp(cv2.boxPoints(rect))], color)
             else:
-                cv2.circle(self.base, self.px(x, y), max(2, int(sx / 2 * self.scale)), color, -1)
+                cv2.circle(image, self.px(x, y), max(2, int(sx / 2 * self.scale)), color, -1)
+        return image
 
     def px(self, x: float, y: float) -> tuple[int, int]:
         return (int(round(self.size / 2 + (x - self.cx) * self.scale)),
                 int(round(self.size / 2 - (y - self.cy) * self.scale)))
 
-    def draw(self, path: Sequence[tuple[float, float, float]]) -> np.ndarray:
-        image = self.base.copy()
+    def world_of(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (a pixel's centre is ``+ 0.5``) to world ``(x, y)``: :meth:`px` undone."""
+        return self.cx + (u - self.size / 2) / self.scale, self.cy - (v - self.size / 2) / self.scale
+
+    def background(self, t: float) -> np.ndarray:
+        """The world with the seen map as it was at robot time ``t`` (the objects drawn over the map)."""
+        i = _latest(self.grid_t, t)
+        if i < 0:
+            return self.base
+        if self._mapped[0] != i:  # a grid comes once a robot second; a video frame far more often
+            image = self.base.copy()
+            tint(image, self.grids[i][1], self.world_of)
+            self._mapped = (i, self._shapes(image, objects=True))
+        return self._mapped[1]
+
+    def draw(self, path: Sequence[tuple[float, float, float]], t: float = -math.inf) -> np.ndarray:
+        """The inset at robot time ``t``: the seen map then, and ``path`` (the poses so far) over it."""
+        image = self.background(t).copy()
         if len(path) > 1:
             cv2.polylines(image, [np.array([self.px(x, y) for x, y, _ in path], dtype=np.int32)], False,
                           (200, 60, 20), 2)
@@ -287,8 +333,7 @@ def _frames(recording: Recording, shape: dict, ticks: Sequence[Any], frames: Seq
     for record in tf:
         base = record.data.transforms[0]
         poses.append((base.translation.x, base.translation.y, _yaw(base.rotation)))
-    scene = recording.first(topics.SCENE)
-    inset = _TopDown(None if scene is None else scene.data, PANEL_WIDTH)
+    inset = TopDown.of(recording)
     decoded: dict[int, Optional[np.ndarray]] = {}
     for t in times:
         i = _latest(frame_t, t)
@@ -303,7 +348,7 @@ def _frames(recording: Recording, shape: dict, ticks: Sequence[Any], frames: Seq
         k = max(_latest(tick_t, t), 0)
         data = ticks[k].data
         path = poses[:_latest(tf_t, t) + 1]
-        yield compose(camera, annotations, inset.draw(path), running_branch(shape["root"], data["statuses"]),
+        yield compose(camera, annotations, inset.draw(path, t), running_branch(shape["root"], data["statuses"]),
                       t, data["phase"], size)
 
 
