@@ -91,3 +91,37 @@ def _check_yaw_rate(yaw_rate: float) -> float:
     if not (math.isfinite(yaw_rate) and yaw_rate != 0.0):
         raise ValueError(f"Scan yaw_rate must be a non-zero number, got {yaw_rate!r}")
     return yaw_rate
+
+
+class ScanUnseen(Scan):
+    """Turns in place just far enough to show every bearing with floor not yet seen, the shorter way.
+
+    Why: a full turn at every place looked from re-looks at what the robot has seen already;
+    with a seen map the turn needed is known (``perception.exploration.next_view.turn_to_see``),
+    and on a fresh map it is most of a turn.
+
+    Blackboard:
+        none (the explorer's map is kept by ``MapSeen``).
+
+    Parameters:
+        robot: the robot (odometry yaw; its camera's field of view).
+        explorer: the mission's exploration state.
+        yaw_rate: rad/s magnitude (the direction is the shorter way), or a function returning it.
+        timeout_s: robot seconds after which the scan gives up.
+
+    Returns:
+        As :class:`Scan`: SUCCESS at once when nothing is left to see from here.
+    """
+
+    def __init__(self, robot: Robot, explorer, yaw_rate: Union[float, Callable[[], float]] = 0.6,
+                 timeout_s: float = 30.0, name: str = "ScanUnseen") -> None:
+        super().__init__(robot, yaw_rate=yaw_rate, timeout_s=timeout_s, name=name)
+        self.explorer = explorer
+
+    def initialise(self) -> None:
+        super().initialise()
+        pose = self.robot.pose()
+        fov = self.robot.observe().intrinsics.horizontal_fov  # intrinsics only: renders nothing
+        turn = self.explorer.turn_needed((pose.x, pose.y), pose.yaw, fov)
+        self.sweep_rad = abs(turn)
+        self.yaw_rate = math.copysign(abs(self.yaw_rate), turn if turn != 0.0 else 1.0)

@@ -99,7 +99,7 @@ def _vlm_only_tree():
 def test_vlm_only_asks_while_it_turns_and_explores_like_the_others():
     names = [node.name for node in _vlm_only_tree().root.iterate()]
     assert "LookWait" not in names and "TurnAndLook" not in names  # no standing still to ask
-    assert {"Scan", "ChooseNextView", "FollowPath", "MapSeen"} <= set(names)
+    assert {"ScanUnseen", "ChooseNextView", "FollowPath", "MapSeen"} <= set(names)
 
 
 def test_vlm_only_needs_two_nos_and_backs_off_for_the_second():

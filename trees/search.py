@@ -17,7 +17,7 @@ from behaviours.drive_to import DriveTo
 from behaviours.follow_path import FollowPath
 from behaviours.have_target import HaveTarget
 from behaviours.next_view import ChooseNextView
-from behaviours.scan import Scan
+from behaviours.scan import Scan, ScanUnseen
 from behaviours.vantage import NextVantage, VantageBook, VantageVisited
 from perception.exploration.explorer import Explorer
 from robot_api.robot import Robot
@@ -92,8 +92,9 @@ def move_to_next_view(robot: Robot, explorer: Explorer, max_speed: float = 0.5, 
 
 def scan_and_explore(robot: Robot, explorer: Explorer,
                      scan_yaw_rate: Union[float, Callable[[], float], None] = None) -> py_trees.behaviour.Behaviour:
-    """The exploring search step: scan a full turn, then go to the view that shows the most
-    unseen floor, and again; FAILURE once everything reachable has been seen.
+    """The exploring search step: turn until every bearing with unseen floor has been in view,
+    then go to the view that shows the most unseen floor, and again; FAILURE once everything
+    reachable has been seen.
 
     Needs the explorer's map kept by a ``MapSeen`` leaf beside the body (``trees.patterns``
     adds one with ``search: explore``)."""
@@ -102,7 +103,7 @@ def scan_and_explore(robot: Robot, explorer: Explorer,
 
         scan_yaw_rate = setting_default("scan_yaw_rate")
     return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
-        name="ScanThenMove", memory=True, children=[Scan(robot, yaw_rate=scan_yaw_rate),
+        name="ScanThenMove", memory=True, children=[ScanUnseen(robot, explorer, yaw_rate=scan_yaw_rate),
                                                     move_to_next_view(robot, explorer)]))
 
 

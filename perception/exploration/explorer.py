@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from perception.exploration.next_view import (ExplorePlan, ViewGoal, choose_next_view, path_cells, path_costs,
-                                              simplify)
+                                              simplify, turn_to_see, unseen_by_ray)
 from perception.exploration.seen_map import SeenMap
 from perception.exploration.view_scan import view_scan
 from perception.types import Observation
@@ -66,6 +66,15 @@ class Explorer:
         """Maps one frame, and the robot's footprint where it stands."""
         self.map.integrate(view_scan(observation))
         self.map.mark_free_disc(base_xy[0], base_xy[1], self.footprint_m)
+
+    def turn_needed(self, here: tuple[float, float], heading: float, fov_rad: float) -> float:
+        """The in-place turn (radians, + counter-clockwise) that shows every bearing from ``here``
+        with unseen floor (0: nothing left to see from here; a fresh map: nearly a full turn)."""
+        if self.map.empty:
+            return 2.0 * np.pi
+        unseen = unseen_by_ray(self.map, np.array([here[0]]), np.array([here[1]]), rays=72,
+                               near_m=self.plan.near_m)[0]
+        return turn_to_see(unseen, heading, fov_rad)
 
     def next_view(self, here: tuple[float, float]) -> Optional[ViewGoal]:
         """Records ``here`` as looked from, and chooses the next view (None: searched everything)."""

@@ -122,16 +122,17 @@ def path_costs(seen: SeenMap, start: tuple[float, float], plan: ExplorePlan) -> 
     return dist.reshape(seen.shape), pred
 
 
-def view_gains(seen: SeenMap, xs: np.ndarray, ys: np.ndarray, rays: int = 48, near_m: float = 0.0) -> np.ndarray:
-    """Unseen area (m^2) a full turn at each ``(xs[i], ys[i])`` would reveal, out to ``seen_range_m``.
+def unseen_by_ray(seen: SeenMap, xs: np.ndarray, ys: np.ndarray, rays: int = 48, near_m: float = 0.0) -> np.ndarray:
+    """Unseen area (m^2) along each of ``rays`` bearings from each ``(xs[i], ys[i])``, ``(len(xs), rays)``.
 
-    Rays stop at occupied cells (a cell's neighbours too: a wall seen in patches still
-    blocks); unknown cells do not stop them (what is not known to stand there is hoped not to).
-    Each sample weighs the area of its ring sector, so the figure is an area, whatever ``rays``.
-    Cells nearer than ``near_m`` stop rays but are not counted (the camera does not see them).
+    Ray ``k`` points at world angle ``2 pi k / rays``. Rays stop at occupied cells (a cell's
+    neighbours too: a wall seen in patches still blocks); unknown cells do not stop them (what
+    is not known to stand there is hoped not to). Each sample weighs the area of its ring
+    sector, so the figures are areas, whatever ``rays``. Cells nearer than ``near_m`` stop rays
+    but are not counted (the camera does not see them).
     """
     if xs.size == 0:
-        return np.zeros(0)
+        return np.zeros((0, rays))
     res = seen.resolution
     blocked = ndimage.binary_dilation(seen.occupied)
     unseen = ~seen.seen & ~seen.occupied
@@ -140,7 +141,7 @@ def view_gains(seen: SeenMap, xs: np.ndarray, ys: np.ndarray, rays: int = 48, ne
     weight = radii * (2.0 * math.pi / rays) * (0.5 * res)  # ring-sector area of a sample
     counted = np.where(radii >= near_m, weight, 0.0)
     ux, uy = np.cos(angles)[:, None] * radii[None, :], np.sin(angles)[:, None] * radii[None, :]
-    gains = np.empty(xs.size)
+    out = np.empty((xs.size, rays))
     for i0 in range(0, xs.size, 64):  # chunks bound the memory (64 x rays x samples)
         cx, cy = xs[i0:i0 + 64, None, None] + ux[None], ys[i0:i0 + 64, None, None] + uy[None]
         ix, iy = seen.cells(cx, cy)
@@ -148,8 +149,40 @@ def view_gains(seen: SeenMap, xs: np.ndarray, ys: np.ndarray, rays: int = 48, ne
         ix, iy = np.clip(ix, 0, seen.shape[0] - 1), np.clip(iy, 0, seen.shape[1] - 1)
         stop = blocked[ix, iy] | ~inside
         open_ = ~np.maximum.accumulate(stop, axis=2)  # the ray goes on until the first stop
-        gains[i0:i0 + 64] = ((unseen[ix, iy] & open_ & inside) * counted).sum(axis=(1, 2))
-    return gains
+        out[i0:i0 + 64] = ((unseen[ix, iy] & open_ & inside) * counted).sum(axis=2)
+    return out
+
+
+def view_gains(seen: SeenMap, xs: np.ndarray, ys: np.ndarray, rays: int = 48, near_m: float = 0.0) -> np.ndarray:
+    """Unseen area (m^2) a full turn at each ``(xs[i], ys[i])`` would reveal, out to ``seen_range_m``
+    (the sum of :func:`unseen_by_ray` over the turn)."""
+    return unseen_by_ray(seen, xs, ys, rays, near_m).sum(axis=1)
+
+
+def turn_to_see(unseen: np.ndarray, heading: float, fov_rad: float, min_area_m2: float = 0.05) -> float:
+    """The shortest in-place turn (radians, + counter-clockwise) that brings every bearing with
+    unseen area into the camera's view; 0 when the view already holds them or none has any.
+
+    Args:
+        unseen: unseen area per bearing, ray ``k`` at world angle ``2 pi k / len(unseen)``.
+        heading: the camera's heading now (world radians).
+        fov_rad: the camera's horizontal field of view.
+        min_area_m2: bearings with less unseen area than this are not worth turning for.
+    """
+    rays = unseen.size
+    wanted = np.nonzero(unseen >= min_area_m2)[0]
+    if wanted.size == 0:
+        return 0.0
+    rel = np.mod(2.0 * math.pi * wanted / rays - heading + math.pi, 2.0 * math.pi) - math.pi  # (-pi, pi]
+    half = 0.5 * fov_rad
+    best = math.inf
+    for sign in (1.0, -1.0):
+        # Turning by t one way shows the relative angles [-half, t + half] (mirrored the other way).
+        ahead = np.mod(sign * rel + half, 2.0 * math.pi)  # how far past the trailing edge each one is
+        need = max(0.0, float(ahead.max()) - fov_rad)
+        if need < abs(best):
+            best = sign * need
+    return best
 
 
 def path_cells(pred: np.ndarray, goal_index: int, start_index: int, limit: int) -> list[int]:
