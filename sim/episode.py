@@ -283,7 +283,8 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
                         "vlm_control_questions": client.trust.controls, "vlm_control_yes": client.trust.control_yes,
                         "vlm_distrusted": client.trust.distrusted,
                         "vlm_open_questions": client.stats.open_questions,
-                        "vlm_open_disagreed": client.stats.open_disagreed})
+                        "vlm_open_disagreed": client.stats.open_disagreed,
+                        "vlm_self_contradicted": client.stats.self_contradicted})
         # Which forward pass saw the frames: yolo-auto (and a suite's resolved choice) says what it ran.
         summary["detector_backend"] = getattr(det, "backend_name", detector)
         choice = getattr(det, "choice", None)

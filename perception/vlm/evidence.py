@@ -23,6 +23,11 @@ words:
 
 A "no" stays a "no" whatever the open answer says, and a rejected verify answer stays
 rejected: the open question can only take a "yes" away, never give one.
+
+Where the model's own verdict stands (a "no", or a "yes" the open answer agreed with), its
+own reason is read against it too (``perception.vlm.reasons``): a "no" whose reason affirms
+the query ("It looks like a red sports ball.") or a "yes" whose reason names only another
+colour or kind is unsure, like an unsure open answer: asked again, never an opinion.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from typing import Optional, Union
 from perception.vlm.answers import DescribeAnswer, VerifyAnswer, verify_rejection
 from perception.vlm.attributes import Attributes, read_query
 from perception.vlm.pending import PairedAnswer, PendingAnswer, VlmStats
+from perception.vlm.reasons import unsure_if_contradicted
 
 
 class Agreement(enum.Enum):
@@ -144,7 +150,7 @@ class EvidencedAnswer(PairedAnswer):
         described: the open question.
         query: the user's words.
         stats: counters to update (``open_questions``, ``open_disagreed``, ``open_unsure``,
-            and a rejection when a "yes" became unusable).
+            ``self_contradicted``, and a rejection when an answer became unusable).
     """
 
     def __init__(self, main: PendingAnswer, described: PendingAnswer, query: str, stats: VlmStats) -> None:
@@ -155,6 +161,12 @@ class EvidencedAnswer(PairedAnswer):
     def combine(self, main, described):
         """The verify answer weighed by the open answer."""
         answer, verdict = weigh(main, described, self._query)
+        if answer.ok and answer.match == main.match:  # the model's own verdict stands: does its own reason?
+            unsure = unsure_if_contradicted(main, self._query)
+            if unsure is not None:
+                self._stats.self_contradicted += 1
+                self._stats.reject(unsure.rejected)
+                return unsure
         if verdict is Agreement.DISAGREES:
             self._stats.open_disagreed += 1
         elif verdict is Agreement.UNSURE:

@@ -25,6 +25,8 @@ class VlmStats:
     many in a row (``perception.vlm.health``). ``open_questions`` counts the open questions
     asked beside verify questions (``perception.vlm.evidence``); ``open_disagreed`` the "yes"
     answers they turned into "no", ``open_unsure`` those they left unusable.
+    ``self_contradicted`` counts the verify answers whose own reason contradicted their verdict
+    (``perception.vlm.reasons``), left unusable.
     """
 
     calls: int = 0
@@ -35,6 +37,7 @@ class VlmStats:
     open_questions: int = 0
     open_disagreed: int = 0
     open_unsure: int = 0
+    self_contradicted: int = 0
     reasons: list[str] = field(default_factory=list)
     failures: FailureCounter = field(default_factory=FailureCounter)
 
