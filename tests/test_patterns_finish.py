@@ -4,11 +4,9 @@ needs two "no"s from distinct views to reject, and never waits where it stands."
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import py_trees
-import pytest
 
 from behaviours import keys
 from behaviours.servo import BLOCKED_S, ServoToTarget

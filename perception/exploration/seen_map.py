@@ -66,6 +66,13 @@ class SeenMap:
         #: Frames integrated so far.
         self.frames = 0
 
+    def __repr__(self) -> str:
+        # What the text view and a recording's /tree show: a summary, never an address.
+        if self.empty:
+            return "SeenMap(empty)"
+        return (f"SeenMap({self.shape[0]}x{self.shape[1]} cells of {self.resolution:g} m, "
+                f"{self.seen_area_m2():.1f} m2 seen)")
+
     # ------------------------------------------------------------------ geometry
 
     @property
