@@ -12,7 +12,8 @@ model's slip. So the reason is read with the same vocabulary the open question i
   those the query names, every word of the query's relation ("near the box"), and nothing
   that sets something against it: no negation ("not", "isn't", "no red ball"), no contrast
   ("but", "rather than", "instead of", "unlike", "different"), no look-alike ("resembles",
-  "similar to", "a drawing of") and no hedge ("too far to tell"). The rule is strict on
+  "similar to", "a drawing of"), no supposition ("might", "probably") and no hedge ("too far
+  to tell"). A leading "No," repeats the verdict and is no negation. The rule is strict on
   purpose: a "no" read as contradicted only costs a question again, but a "no" whose reason
   only *mentions* the target ("a red ball beside a blue box") is left as it was said.
 * a **"yes"** contradicts itself when its reason, negated words left out, names colours and
