@@ -15,6 +15,7 @@ sighting of the same object) is followed.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Optional
 
 import py_trees
@@ -26,6 +27,12 @@ from perception.params import require_non_negative, require_positive, require_po
 from perception.types import Pose2D, Twist
 from robot_api.mux import command_out
 from robot_api.robot import Robot
+
+#: How far beyond the arrival distance (metres) a leg held in place counts as arrived, after how
+#: many robot seconds without how much progress (as the servo's, ``behaviours.servo``).
+BLOCKED_BAND_M = 0.25
+BLOCKED_S = 3.0
+BLOCKED_MOVE_M = 0.02
 
 
 def goal_point(value: Any) -> Optional[tuple[float, float]]:
@@ -153,7 +160,9 @@ class DriveTo(PointDriving):
         RUNNING while driving or turning; SUCCESS when within ``stop_distance_m +
         arrive_tolerance_m`` (and facing the point, if asked); FAILURE without a goal;
         ``on_timeout`` once ``timeout_s`` has passed. The robot is stopped whenever the leaf
-        stops running.
+        stops running. Held short of the arrival distance by less than ``BLOCKED_BAND_M``
+        with no ``BLOCKED_MOVE_M`` of progress for ``BLOCKED_S`` (a cup against the bumper,
+        the obstacle rule holding it off a wall), it has arrived as close as it gets: SUCCESS.
     """
 
     def __init__(self, robot: Robot, goal_key: keys.Key = keys.GOAL_POINT, stop_distance_m: float = 0.0,
@@ -185,12 +194,23 @@ class DriveTo(PointDriving):
         self.on_timeout = on_timeout
         self.turn_in_place_when_close = turn_in_place_when_close
         self._started = 0.0
+        self._progress: Optional[tuple[float, float, float]] = None
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, goal_key)
 
     def initialise(self) -> None:
         super().initialise()
         self._started = self.robot.now()
+        self._progress = None
+
+    def _held_short(self, pose: Pose2D, distance: float, now: float) -> bool:
+        """Whether the robot has made no progress for ``BLOCKED_S`` while just short of arriving."""
+        short = distance - (self.stop_distance_m + self.arrive_tolerance_m)
+        if self._progress is None or math.hypot(pose.x - self._progress[0], pose.y - self._progress[1]) >= \
+                BLOCKED_MOVE_M or not 0.0 < short <= BLOCKED_BAND_M:
+            self._progress = (pose.x, pose.y, now)
+            return False
+        return now - self._progress[2] >= BLOCKED_S
 
     def update(self) -> py_trees.common.Status:
         goal = goal_point(keys.read(self.blackboard, self.goal_key))
@@ -205,6 +225,8 @@ class DriveTo(PointDriving):
         now = self.robot.now()
         if self.timeout_s is not None and now - self._started > self.timeout_s:
             return self._stop(self.on_timeout, f"gave up after {self.timeout_s:.0f} s")
+        if not close and self._held_short(pose, distance, now):
+            return self._stop(py_trees.common.Status.SUCCESS, f"as close as it gets: held {distance:.2f} m from the goal")
         if close and self.turn_in_place_when_close:
             command, note = Twist(0.0, self.drive.wanted(pose, goal).wz), ""
         else:

@@ -9,8 +9,9 @@ opinions from distinct viewpoints, as in the other patterns, except that the loc
 that brought it there was already the VLM's "yes" from another viewpoint, so one close-up "yes"
 decides, while a rejection takes two "no"s. When the close-up look leaves it undecided (one
 "no", or no sighting from where it stands within :data:`LOOK_LIMIT_S` — a close-up locate
-answer rejected as implausible, say), it backs off and asks from there, so it never waits where
-it stands.
+answer rejected as implausible, say), it backs off and asks from there (a little farther each
+round), so it never waits where it stands, and a "yes" from farther drives it back in front of
+the object.
 """
 
 from __future__ import annotations
@@ -54,20 +55,28 @@ def build(ctx: PatternContext) -> PatternTree:
     s = ctx.settings
     explore = explore_step(ctx, lazy_vlm_scan_rate(ctx.robot, s.scan_yaw_rate, VLM_RATE_HZ))
     searching = py_trees.composites.Selector(name="Search", memory=False, children=[HaveSighting(), explore])
-    going = py_trees.composites.Sequence(name="Approach", memory=False, children=[
-        HaveSighting(),
+    going = py_trees.composites.Sequence(name="Approach", memory=True, children=[
         DriveTo(ctx.robot, keys.VLM_SIGHTING, stop_distance_m=s.stop_distance_m, facing_rad=math.radians(8),
                 max_speed=s.max_speed, clearance_m=0.45, goal_clear_radius_m=0.5, turn_in_place_when_close=False,
                 name="GoToSighting"),
         Stop(ctx.robot)])
     from_farther = py_trees.composites.Sequence(name="StepBackForAnotherView", memory=True, children=[
         BackOff(ctx.robot), _verify_here(ctx, "VerifyFromFarther")])
-    # Either look settles it (SUCCESS: confirmed); otherwise the tick re-plans from the top.
+    # Either look settles it (SUCCESS: confirmed); otherwise the next round looks from here, then
+    # from farther still, never driving back in (the approach is done once per engagement).
     verifying = py_trees.decorators.FailureIsRunning(name="VerifyOrReplan", child=py_trees.composites.Selector(
         name="Verify", memory=True, children=[_verify_here(ctx, "VerifyCloseUp"), from_farther]))
+    # One engagement per sighting: drive there once, then verify; losing the sighting (rejected,
+    # expired) pre-empts it from the search above.
+    # A "yes" from farther ends back in front of the object, where a mission ends.
+    back_in = DriveTo(ctx.robot, keys.VLM_SIGHTING, stop_distance_m=s.stop_distance_m, facing_rad=math.radians(8),
+                      max_speed=s.max_speed, clearance_m=0.45, goal_clear_radius_m=0.5,
+                      turn_in_place_when_close=False, name="BackToTheObject")
+    engage = py_trees.composites.Sequence(name="ApproachThenVerify", memory=True, children=[
+        going, verifying, back_in, Stop(ctx.robot)])
     perception = [LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=VLM_RATE_HZ, pause_while_tracking=False)]
     body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,
-                                        children=[searching, going, verifying])
+                                        children=[searching, HaveSighting(name="StillASighting?"), engage])
     return PatternTree("VlmOnly", perception, body, stages={
         Phase.SEARCH: [searching], Phase.APPROACH: [going], Phase.VERIFY: [verifying.decorated]})
 
