@@ -135,6 +135,8 @@ def test_the_picture_tints_what_was_seen_and_only_that(mission):
         assert tuple(picture[v, u]) == tuple(seen_colour), (x, y)
     for state, colour in ((FREE, tinted(FLOOR, FREE)), (UNKNOWN, np.array(FLOOR, np.uint8))):
         cells = _clear_cells(final, state, avoid, scenario)
+        if state == UNKNOWN and not cells:
+            continue  # the search may have seen the whole arena from where it went: nothing unknown to sample
         assert len(cells) >= 5, state
         for x, y in cells:
             u, v = view.px(x, y)

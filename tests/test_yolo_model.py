@@ -141,8 +141,11 @@ def test_perceive_over_a_sim_bag_scores_what_the_held_out_figures_predict(held_o
     from tests.bagged_run import cli
 
     bag = tmp_path / "distractors.mcap"
+    # The vantage search: its frames span the box sizes the held-out figures are made of (the
+    # exploring search's views see the distant balls from where they are alike frame after frame,
+    # so frames stop being the independent samples the held-out rates are rates of).
     status, _ = cli(["run", "--scenario", "red_among_distractors", "--detector", "truth", "--quiet", "--json",
-                     "--bag", str(bag)])
+                     "--arg", "search=vantage", "--bag", str(bag)])
     assert status == 0
     out = tmp_path / "perceived"
     assert cli(["perceive", str(bag), "--query", "red ball", "--out", str(out)])[0] == 0
