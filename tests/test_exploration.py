@@ -91,8 +91,9 @@ def _room_map(seen_everything: bool) -> SeenMap:
     wall = ~inside & (np.abs(x) < 3.2) & (np.abs(y) < 3.2)
     seen.logodds[inside] = -2.0
     seen.logodds[wall] = LOGODDS_MAX
-    seen.seen[wall] = True
-    seen.seen[inside] = seen_everything
+    for layer in (seen.seen, seen.seen_this_pass):
+        layer[wall] = True
+        layer[inside] = seen_everything
     return seen
 
 
@@ -197,9 +198,24 @@ def test_exploration_covers_a_reachable_room_and_ends_searched_everything(empty_
     assert result.status == py_trees.common.Status.FAILURE and not result.timed_out
     assert report["search_result"] == "searched everything"
     assert report["exploration"]["views"] >= 2
+    assert report["exploration"]["passes"] == 2  # it looked everywhere twice, the second time from nearer
     # Every floor cell of the room (not under the crate) has been seen.
     xs = np.arange(-2.5 + 0.15, 2.5 - 0.1, 0.1)
     ys = np.arange(-3.0 + 0.15, 3.0 - 0.1, 0.1)
     floor = [(x, y) for x in xs for y in ys if not (abs(x - 0.4) < 0.45 and abs(y - 0.6) < 0.65)]
     share = sum(seen.is_seen(x, y) for x, y in floor) / len(floor)
     assert share >= 0.95, share
+
+
+def test_a_search_looks_again_from_nearer_before_it_has_searched_everything():
+    from perception.exploration.explorer import Explorer
+
+    explorer = Explorer(_room_map(True))
+    goal = explorer.next_view((0.0, 0.0))
+    # The first pass has nothing left to show: the second begins, with a shorter seen range.
+    assert goal is not None and explorer.passes == 2 and not explorer.searched_everything
+    assert explorer.map.seen_range_m == pytest.approx(3.0 * explorer.plan.closer)
+    assert explorer.map.seen_area_m2() > 30.0 and not explorer.map.seen_this_pass[explorer.map.free].all()  # kept
+    explorer.map.seen_this_pass[:] = True
+    assert explorer.next_view(goal.world_point) is None and explorer.searched_everything
+    assert explorer.report().passes == 2 and explorer.report().views == 2

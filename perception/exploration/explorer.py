@@ -4,6 +4,14 @@ Why an object: the leaf that maps frames, the one that chooses the next view and
 that drives there share one map and one list of views (as the verify leaves share an
 opinion ledger); this holds them and the planner's weights, and says in words what the
 search came to for the run's summary.
+
+A search looks twice before it gives up. "Seen" means looked at from within the seen range,
+and a detector or a VLM can still miss a small or far object there (or a VLM-led pattern can
+miss it at the one moment its detector saw it). So when the first pass has seen everything it
+can reach, the cells seen are forgotten by the planner (``SeenMap.seen_this_pass``; what is
+free, occupied and ever seen is kept) and a second pass
+looks again from nearer (``ExplorePlan.closer``: the seen range times 0.6, so from other
+places); only when that pass too has nothing left to show has the search "searched everything".
 """
 
 from __future__ import annotations
@@ -32,16 +40,18 @@ class ExplorationReport:
         views: places looked from (the start included).
         seen_m2: floor and faces seen within the map's ``seen_range_m``.
         frames: camera frames mapped.
-        searched_everything: no reachable pose would show anything unseen.
+        searched_everything: no reachable pose would show anything unseen, on the last pass.
+        passes: passes started (1, then 2 once the first had seen everything).
     """
 
     views: int
     seen_m2: float
     frames: int
     searched_everything: bool
+    passes: int = 1
 
     def as_dict(self) -> dict:
-        return {"views": self.views, "seen_m2": round(self.seen_m2, 2), "frames": self.frames,
+        return {"views": self.views, "passes": self.passes, "seen_m2": round(self.seen_m2, 2), "frames": self.frames,
                 "result": SEARCHED_EVERYTHING if self.searched_everything else "searching"}
 
 
@@ -61,6 +71,9 @@ class Explorer:
         self.footprint_m = footprint_m
         self.views: list[tuple[float, float]] = []
         self.searched_everything = False
+        self.passes = 1
+        #: Views looked from in passes before this one (the report counts them all).
+        self._earlier_views = 0
 
     def add_frame(self, observation: Observation, base_xy: tuple[float, float]) -> None:
         """Maps one frame, and the robot's footprint where it stands."""
@@ -80,8 +93,19 @@ class Explorer:
         """Records ``here`` as looked from, and chooses the next view (None: searched everything)."""
         self.views.append((float(here[0]), float(here[1])))
         goal = choose_next_view(self.map, here, self.plan, self.views)
+        while goal is None and self.passes < self.plan.passes:
+            self._look_again(here)
+            goal = choose_next_view(self.map, here, self.plan, self.views)
         self.searched_everything = goal is None
         return goal
+
+    def _look_again(self, here: tuple[float, float]) -> None:
+        """Starts the next pass: nothing counts as seen but the floor under the robot, from nearer."""
+        self.passes += 1
+        self._earlier_views += len(self.views) - 1  # the place it stands carries on into the new pass
+        self.views = [(float(here[0]), float(here[1]))]
+        self.map.new_pass(self.map.seen_range_m * self.plan.closer)
+        self.map.mark_free_disc(here[0], here[1], self.footprint_m)
 
     def path_to(self, here: tuple[float, float], goal: tuple[float, float]) -> Optional[tuple[tuple[float, float], ...]]:
         """Waypoints from ``here`` to ``goal`` on the current map, or None when it cannot be reached now."""
@@ -98,7 +122,8 @@ class Explorer:
         return tuple(waypoints)
 
     def report(self) -> ExplorationReport:
-        return ExplorationReport(len(self.views), self.map.seen_area_m2(), self.map.frames, self.searched_everything)
+        return ExplorationReport(self._earlier_views + len(self.views), self.map.seen_area_m2(), self.map.frames,
+                                 self.searched_everything, self.passes)
 
     def way_open(self, here: tuple[float, float], waypoints) -> bool:
         """Whether the straight legs from ``here`` through ``waypoints`` cross no occupied cell

@@ -43,6 +43,9 @@ class ExplorePlan:
         rays: rays of the full turn cast from each candidate.
         near_m: nothing nearer the robot's centre than this is in its camera's view while it
             turns (the camera's lowest ray meets the floor a little ahead of the base).
+        passes: how many times the search looks everywhere before it has searched everything
+            (see ``perception.exploration.explorer``).
+        closer: each later pass's seen range, as a fraction of the one before.
     """
 
     robot_radius_m: float = 0.3
@@ -54,6 +57,8 @@ class ExplorePlan:
     revisit_m: float = 0.8
     rays: int = 48
     near_m: float = 0.6
+    passes: int = 2
+    closer: float = 0.6
 
 
 @dataclass(frozen=True)
@@ -135,7 +140,7 @@ def unseen_by_ray(seen: SeenMap, xs: np.ndarray, ys: np.ndarray, rays: int = 48,
         return np.zeros((0, rays))
     res = seen.resolution
     blocked = ndimage.binary_dilation(seen.occupied)
-    unseen = ~seen.seen & ~seen.occupied
+    unseen = ~seen.seen_this_pass & ~seen.occupied
     radii = np.arange(0.5 * res, seen.seen_range_m, 0.5 * res)
     angles = np.linspace(0.0, 2.0 * math.pi, rays, endpoint=False)
     weight = radii * (2.0 * math.pi / rays) * (0.5 * res)  # ring-sector area of a sample

@@ -63,6 +63,9 @@ class SeenMap:
         self.origin: Optional[tuple[float, float]] = None
         self.logodds = np.zeros((0, 0), dtype=np.float32)
         self.seen = np.zeros((0, 0), dtype=bool)
+        #: Seen since the search's current pass began (``perception.exploration.explorer``):
+        #: what the next view is chosen on. ``seen`` is everything ever seen.
+        self.seen_this_pass = np.zeros((0, 0), dtype=bool)
         #: Frames integrated so far.
         self.frames = 0
 
@@ -110,6 +113,7 @@ class SeenMap:
         self.origin = (x - 0.5 * n * self.resolution, y - 0.5 * n * self.resolution)
         self.logodds = np.zeros((n, n), dtype=np.float32)
         self.seen = np.zeros((n, n), dtype=bool)
+        self.seen_this_pass = np.zeros((n, n), dtype=bool)
 
     def _cover(self, x_min: float, y_min: float, x_max: float, y_max: float) -> None:
         """Grows the grid (by :data:`GROW_M` steps, within ``max_size_m``) to hold the box."""
@@ -130,6 +134,7 @@ class SeenMap:
             pad = ((lo_x, hi_x), (lo_y, hi_y))
             self.logodds = np.pad(self.logodds, pad)
             self.seen = np.pad(self.seen, pad)
+            self.seen_this_pass = np.pad(self.seen_this_pass, pad)
             self.origin = (self.origin[0] - lo_x * res, self.origin[1] - lo_y * res)
 
     # ------------------------------------------------------------------ what the cells say
@@ -142,8 +147,13 @@ class SeenMap:
     def free(self) -> np.ndarray:
         return self.logodds < FREE_BELOW
 
+    def new_pass(self, seen_range_m: float) -> None:
+        """Starts a search's next pass: nothing is seen in it yet, and seen means within ``seen_range_m``."""
+        self.seen_this_pass[:] = False
+        self.seen_range_m = float(seen_range_m)
+
     def seen_area_m2(self) -> float:
-        """Floor and faces the camera has looked at within ``seen_range_m``."""
+        """Floor and faces the camera has looked at within ``seen_range_m`` (every pass)."""
         return float(np.count_nonzero(self.seen)) * self.resolution ** 2
 
     def is_seen(self, x: float, y: float) -> bool:
@@ -168,6 +178,7 @@ class SeenMap:
         keep = self.inside(ix, iy) & (np.hypot(wx - x, wy - y) <= radius_m)
         self.logodds[ix[keep], iy[keep]] = np.minimum(self.logodds[ix[keep], iy[keep]], LOGODDS_MIN)
         self.seen[ix[keep], iy[keep]] = True
+        self.seen_this_pass[ix[keep], iy[keep]] = True
 
     def integrate(self, scan: ViewScan) -> None:
         """Adds one frame's rays: free floor along each ray, a hit where it ended, seen cells
@@ -198,12 +209,13 @@ class SeenMap:
         lo = self.logodds.reshape(-1)
         lo[free_cells] = np.clip(lo[free_cells] + PASS_LOGODDS, LOGODDS_MIN, LOGODDS_MAX)
         lo[hit_cells] = np.clip(lo[hit_cells] + HIT_LOGODDS, LOGODDS_MIN, LOGODDS_MAX)
-        seen = self.seen.reshape(-1)
-        seen[ix[seen_mask] * flat + iy[seen_mask]] = True
+        looked = ix[seen_mask] * flat + iy[seen_mask]
         near_hits = hits.copy()
         near_hits[hits] = scan.hit_m[hits] <= self.seen_range_m
         sx, sy = self.cells(scan.x + cos[near_hits] * scan.hit_m[near_hits],
                             scan.y + sin[near_hits] * scan.hit_m[near_hits])
         keep = self.inside(sx, sy)
-        seen[sx[keep] * flat + sy[keep]] = True  # the face of what stands there was seen too
+        looked = np.concatenate([looked, sx[keep] * flat + sy[keep]])  # the face of what stands there too
+        for layer in (self.seen, self.seen_this_pass):
+            layer.reshape(-1)[looked] = True
         self.frames += 1
