@@ -24,6 +24,7 @@ from perception.vlm.families import FAMILIES
 from perception.vlm.parse_describe import parse_describe
 from perception.vlm.prompts import describe_prompt
 from perception.vlm.trust import TrustPolicy
+from tests.vlm_doubles import DoneAnswer
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 BOX = Box(100, 100, 140, 140)
@@ -121,20 +122,6 @@ def test_weigh_keeps_a_no_and_can_only_take_a_yes_away():
     assert rejected.rejected == "timed out"
 
 
-class _Done:
-    def __init__(self, text: str) -> None:
-        self._text = text
-
-    def done(self) -> bool:
-        return True
-
-    def text(self) -> str:
-        return self._text
-
-    def cancel(self) -> None:
-        pass
-
-
 class AgreeingBackend:
     """Says yes to every verify question (controls included when ``controls``), and answers
     the open question with what the crop really shows: a blue ball."""
@@ -148,9 +135,9 @@ class AgreeingBackend:
     def submit(self, kind, prompt, image, region):
         self.kinds.append(kind)
         if kind == "describe":
-            return _Done(self.shows), (40, 40), 1.0
+            return DoneAnswer(self.shows), (40, 40), 1.0
         yes = "giraffe" not in prompt and "boat" not in prompt and "cake" not in prompt
-        return _Done(json.dumps({"match": yes, "confidence": 0.95, "reason": "yes, it is"})), (40, 40), 1.0
+        return DoneAnswer(json.dumps({"match": yes, "confidence": 0.95, "reason": "yes, it is"})), (40, 40), 1.0
 
 
 def test_every_verify_question_goes_with_an_open_question_on_the_same_crop():

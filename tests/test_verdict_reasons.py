@@ -23,6 +23,7 @@ from perception.vlm.client import Vlm
 from perception.vlm.parse_verify import parse_verify
 from perception.vlm.reasons import read_reason, unsure_if_contradicted
 from perception.vlm.trust import TrustPolicy
+from tests.vlm_doubles import DoneAnswer
 
 S = py_trees.common.Status
 
@@ -139,20 +140,6 @@ def test_a_contradicted_answer_becomes_an_unsure_rejection_quoting_the_model():
 
 # ---------------------------------------------------------------- through the client and the verify leaf
 
-class _Done:
-    def __init__(self, text: str) -> None:
-        self._text = text
-
-    def done(self) -> bool:
-        return True
-
-    def text(self) -> str:
-        return self._text
-
-    def cancel(self) -> None:
-        pass
-
-
 class ScriptedBackend:
     """Answers verify questions from a script (the last answer repeats) and the open question
     with what the crop shows; records the region of every verify question."""
@@ -166,10 +153,10 @@ class ScriptedBackend:
 
     def submit(self, kind, prompt, image, region):
         if kind == "describe":
-            return _Done(self.shows), (40, 40), 1.0
+            return DoneAnswer(self.shows), (40, 40), 1.0
         self.regions.append(region)
         text = self.verify_answers.pop(0) if len(self.verify_answers) > 1 else self.verify_answers[0]
-        return _Done(text), (40, 40), 1.0
+        return DoneAnswer(text), (40, 40), 1.0
 
 
 SLIP = _json(False, "It looks like a red sports ball.")

@@ -16,23 +16,10 @@ from perception.types import Box
 from perception.vlm.client import Vlm
 from perception.vlm.pending import ControlledAnswer
 from perception.vlm.trust import CONTROL_DESCRIPTIONS, TrustPolicy, control_description
+from tests.vlm_doubles import DoneAnswer
 
 FRAME = np.full((240, 320, 3), 90, dtype=np.uint8)
 BOX = Box(100, 100, 140, 140)
-
-
-class _Done:
-    def __init__(self, text: str) -> None:
-        self._text = text
-
-    def done(self) -> bool:
-        return True
-
-    def text(self) -> str:
-        return self._text
-
-    def cancel(self) -> None:
-        pass
 
 
 class RuleBackend:
@@ -48,12 +35,12 @@ class RuleBackend:
 
     def submit(self, kind, prompt, image, region):
         if kind == "describe":
-            return _Done(self.describes), (320, 240), 1.0
+            return DoneAnswer(self.describes), (320, 240), 1.0
         description = re.search(r"in this image (.*)\? Reply", prompt).group(1)
         self.asked.append(description)
         yes = self.says_yes(description)
         text = json.dumps({"match": yes, "confidence": 0.95, "reason": "looked"}) if yes is not None else "hmm"
-        return _Done(text), (320, 240), 1.0
+        return DoneAnswer(text), (320, 240), 1.0
 
 
 def ask(vlm: Vlm, description: str = "red ball"):

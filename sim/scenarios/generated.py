@@ -251,6 +251,15 @@ def _integer(rng: np.random.Generator, bounds: Sequence[int]) -> int:
     return int(rng.integers(int(bounds[0]), int(bounds[1]) + 1))
 
 
+def _distractor_kind(rng: np.random.Generator, knobs: WorldKnobs, others: Sequence[str]) -> tuple[str, str, float]:
+    """One distractor's class, colour (a ball of the goal's class never takes the goal's) and radius."""
+    kinds = list(knobs.distractor_kinds)
+    cls = KINDS[kinds[int(rng.integers(len(kinds)))]]
+    pool = list(others) if cls == knobs.goal_class else sorted(COLORS)
+    colour = pool[int(rng.integers(len(pool)))]
+    return cls, colour, object_radius(cls)
+
+
 def _draw(rng: np.random.Generator, knobs: WorldKnobs, name: str) -> dict:
     """One candidate world (may be invalid; :func:`generate_world` checks it)."""
     if knobs.layout != "open":
@@ -297,12 +306,8 @@ def _draw(rng: np.random.Generator, knobs: WorldKnobs, name: str) -> dict:
                           "yaw_deg": float(rng.uniform(0.0, 180.0)),
                           "size": [_uniform(rng, (0.6, 1.2)), _uniform(rng, (0.6, 1.6)), 0.9]})
     others = [c for c in colours if c != target]
-    kinds = list(knobs.distractor_kinds)
     for i in range(_integer(rng, knobs.distractors)):
-        cls = KINDS[kinds[int(rng.integers(len(kinds)))]]
-        pool = others if cls == knobs.goal_class else sorted(COLORS)
-        colour = pool[int(rng.integers(len(pool)))]
-        radius = object_radius(cls)
+        cls, colour, radius = _distractor_kind(rng, knobs, others)
         x = float(rng.uniform(-hx + radius + 0.3, hx - radius - 0.3))
         y = float(rng.uniform(-hy + radius + 0.3, hy - radius - 0.3))
         objects.append({"name": f"d{i}_{colour}_{NOUNS[cls]}", "class": cls, "color": colour, "x": x, "y": y})
@@ -371,12 +376,8 @@ def _draw_layout(rng: np.random.Generator, knobs: WorldKnobs, name: str) -> dict
                 break
         obstacles.append(crate)
     others = [c for c in colours if c != target]
-    kinds = list(knobs.distractor_kinds)
     for i in range(_integer(rng, knobs.distractors)):
-        cls = KINDS[kinds[int(rng.integers(len(kinds)))]]
-        pool = others if cls == knobs.goal_class else sorted(COLORS)
-        colour = pool[int(rng.integers(len(pool)))]
-        radius = object_radius(cls)
+        cls, colour, radius = _distractor_kind(rng, knobs, others)
         for _ in range(PLACE_TRIES):
             x = float(rng.uniform(-hx + radius + 0.3, hx - radius - 0.3))
             y = float(rng.uniform(-hy + radius + 0.3, hy - radius - 0.3))
