@@ -50,6 +50,10 @@ class ExplorationReport:
     searched_everything: bool
     passes: int = 1
 
+    def __str__(self) -> str:
+        done = SEARCHED_EVERYTHING if self.searched_everything else "searching"
+        return f"{self.views} views, pass {self.passes}, {self.seen_m2:.1f} m2 seen: {done}"
+
     def as_dict(self) -> dict:
         return {"views": self.views, "passes": self.passes, "seen_m2": round(self.seen_m2, 2), "frames": self.frames,
                 "result": SEARCHED_EVERYTHING if self.searched_everything else "searching"}

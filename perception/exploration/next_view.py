@@ -77,6 +77,10 @@ class ViewGoal:
     gain_m2: float
     path_m: float
 
+    def __str__(self) -> str:
+        return (f"({self.world_point[0]:+.2f}, {self.world_point[1]:+.2f}) m, {len(self.waypoints)} legs, "
+                f"{self.path_m:.1f} m away, {self.gain_m2:.1f} m2 unseen")
+
 
 def traversable(seen: SeenMap, robot_radius_m: float) -> np.ndarray:
     """Cells the robot's centre may stand on: known free, and ``robot_radius_m`` clear of occupied cells."""
