@@ -9,7 +9,10 @@ median robot-clock time to the goal and the median metres driven, with their rat
 vantage, below 1 is better), side by side from this one run.
 
 Run: ``nice -n 10 .venv/bin/python bench/bench_search.py [--suite hard] [--max-worlds N]
-[--workers 2] [--out runs/search]``; a rerun resumes both halves.
+[--workers 2] [--out runs/search] [--explore-run DIR]``; a rerun resumes both halves.
+``--explore-run`` takes the explore half from a finished ``treehound eval`` of the same suite
+(the default search is ``explore``), so only the baseline is run; the table pairs the episodes
+both halves hold.
 """
 
 from __future__ import annotations
@@ -90,6 +93,8 @@ def main() -> int:
     parser.add_argument("--max-worlds", type=int, default=None, metavar="N")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="runs/search", help="parent folder of the two run folders")
+    parser.add_argument("--explore-run", default=None, metavar="DIR",
+                        help="an eval run of the suite with the default search, used as the explore half")
     ns = parser.parse_args()
 
     from treehound.cli import main as treehound
@@ -98,6 +103,9 @@ def main() -> int:
     runs = {}
     with tempfile.TemporaryDirectory() as folder:
         for search in SEARCHES:
+            if search == "explore" and ns.explore_run is not None:
+                runs[search] = read_records(Path(ns.explore_run) / "episodes.jsonl")
+                continue
             suite = suite_with_search(ns.suite, search, Path(folder))
             out = Path(ns.out) / f"{Path(ns.suite).stem}-{search}"
             argv = ["eval", str(suite), "--out", str(out), "--workers", str(ns.workers), "--quiet", "--no-plots"]

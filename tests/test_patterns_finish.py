@@ -117,3 +117,14 @@ def test_vlm_only_needs_two_nos_and_backs_off_for_the_second():
         while parent is not None and not isinstance(parent, SimTimeout):
             parent = parent.parent
         assert parent is not None and parent.duration_s <= 20.0
+
+
+def test_a_candidate_the_vlm_cannot_make_up_its_mind_about_is_decided_within_bounded_views():
+    from perception.vlm.opinions import MAX_OPINIONS, decide
+
+    # Yes, no, yes, no ...: never two more of one than the other, so without a bound the robot
+    # would back off for one more view after another.
+    for n in range(1, MAX_OPINIONS):
+        assert decide((n + 1) // 2, n // 2, votes=2, votes_to_reject=2) in (None, True)
+    assert decide(MAX_OPINIONS // 2, MAX_OPINIONS // 2, votes=2, votes_to_reject=2) is False
+    assert decide(3, 3, votes=2, votes_to_reject=2) is False and decide(2, 2, votes=2, votes_to_reject=2) is None

@@ -51,12 +51,22 @@ def distinct_viewpoints(a: Viewpoint, b: Viewpoint, min_move_fraction: float = 0
     return ratio >= min_size_ratio or moved >= min_move_fraction * min(a.range_m, b.range_m)
 
 
+#: Opinions from distinct viewpoints after which a candidate still undecided is not the target:
+#: a model that cannot make up its mind from this many views will not from the next, and a
+#: robot that keeps backing off for one more would never finish (it is set aside like a
+#: rejected one, and the search goes on).
+MAX_OPINIONS = 6
+
+
 def decide(yes: int, no: int, votes: int, votes_to_reject: int) -> Optional[bool]:
     """The verdict of the opinions so far: True with ``votes`` yes and more yes than no,
-    False with ``votes_to_reject`` no and more no than yes, None while undecided."""
+    False with ``votes_to_reject`` no and more no than yes, or with :data:`MAX_OPINIONS`
+    opinions and still neither; None while undecided."""
     if yes >= votes and yes > no:
         return True
     if no >= votes_to_reject and no > yes:
+        return False
+    if yes + no >= MAX_OPINIONS:
         return False
     return None
 
