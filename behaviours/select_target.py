@@ -16,7 +16,11 @@ would then be filed under the first one's place.
 Two inputs from the VLM shape the choice: candidates near a world point the VLM rejected are
 never selected again (and a track that turns out to sit on one is dropped), and with
 ``require_sighting`` a track may only start on a candidate near the VLM's latest sighting
-(the parallel and adaptive patterns, where the VLM says *which* ball). While a memory-first
+(the VLM says *which* ball); with ``prefer_sighting`` (the parallel and adaptive patterns) a
+candidate near the latest sighting is taken before any other, and without one near it the
+best candidate is taken as the sequential pattern takes it, to be judged by the VLM on the
+way in: the VLM looks at a frame every few seconds and can miss the ball in the one frame it
+saw, where the detector sees it in every frame. While a memory-first
 mission searches locally (``/local_search``), a track may only start near the remembered
 place, which stands in for a sighting: it ignores the other balls in view.
 """
@@ -60,6 +64,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         max_coast_s: robot seconds the track survives without a matching detection.
         exclusion_radius_m: candidates this close to a rejected point are ignored.
         require_sighting: only start a track near the VLM's latest sighting.
+        prefer_sighting: start a track near the VLM's latest sighting when a candidate is near
+            it, else on the best candidate (ignored with ``require_sighting``).
         sighting_radius_m: how near counts, metres.
         same_object_m: a detection farther than this from the track's world point is
             another object (the radius within which the opinion ledger and the rejected
@@ -75,7 +81,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
     """
 
     def __init__(self, target_class: str, min_score: float = 0.35, max_coast_s: float = 2.0,
-                 exclusion_radius_m: float = 0.5, require_sighting: bool = False, sighting_radius_m: float = 0.8,
+                 exclusion_radius_m: float = 0.5, require_sighting: bool = False, prefer_sighting: bool = False,
+                 sighting_radius_m: float = 0.8,
                  same_object_m: float = 0.5, max_target_speed_mps: float = 1.0, name: str = "SelectTarget") -> None:
         super().__init__(name=name)
         if not target_class:
@@ -86,6 +93,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self.tracker = BoxTracker(max_coast_s=max_coast_s)
         self.exclusion_radius_m = exclusion_radius_m
         self.require_sighting = require_sighting
+        self.prefer_sighting = prefer_sighting and not require_sighting
         self.sighting_radius_m = sighting_radius_m
         self.same_object_m = require_positive_finite("same_object_m", same_object_m, "SelectTarget")
         self.max_target_speed_mps = require_non_negative("max_target_speed_mps", max_target_speed_mps, "SelectTarget")
@@ -140,6 +148,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
                 continue
             allowed.append(det)
             points[id(det)] = point
+        if self.prefer_sighting and local is None and sighting is not None and sighting.world_point is not None:
+            near = [d for d in allowed if near_any(points[id(d)], [sighting.world_point], self.sighting_radius_m)]
+            allowed = near or allowed
         best = best_candidate(allowed, self.target_class, self.min_score)
         return (None, None) if best is None else (best, points[id(best)])
 

@@ -128,3 +128,39 @@ def test_a_candidate_the_vlm_cannot_make_up_its_mind_about_is_decided_within_bou
         assert decide((n + 1) // 2, n // 2, votes=2, votes_to_reject=2) in (None, True)
     assert decide(MAX_OPINIONS // 2, MAX_OPINIONS // 2, votes=2, votes_to_reject=2) is False
     assert decide(3, 3, votes=2, votes_to_reject=2) is False and decide(2, 2, votes=2, votes_to_reject=2) is None
+
+
+def _select(prefer: bool, sighting_at):
+    """One frame of SelectTarget with two balls in view, 2 m ahead at y = +1 and y = -1 (the
+    left one the higher score), and a VLM sighting at ``sighting_at`` (or none)."""
+    from behaviours.select_target import SelectTarget
+    from perception.types import Detection, VlmSighting
+
+    py_trees.blackboard.Blackboard.storage.clear()
+    leaf = SelectTarget("sports ball", prefer_sighting=prefer)
+    leaf.setup()
+    board = py_trees.blackboard.Client(name="test-writer")
+    for key in (keys.OBSERVATION, keys.DETECTIONS, keys.VLM_SIGHTING):
+        keys.register(board, key, write=True)
+    # A camera at the origin looking along +x (optical z forward, x right, y down), 1 m depth.
+    rotation = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    depth = np.full((240, 320), 2.0, np.float32)
+    frame = Observation(1.0, Pose3D(np.array([0.0, 0.0, 0.3]), rotation), K, np.zeros((240, 320, 3), np.uint8), depth)
+    left = Detection(Box.from_center(160 - 103.9, 150, 20, 20), "sports ball", 0.9)
+    right = Detection(Box.from_center(160 + 103.9, 150, 20, 20), "sports ball", 0.6)
+    board.set(keys.OBSERVATION.name, frame, overwrite=True)
+    board.set(keys.DETECTIONS.name, (left, right), overwrite=True)
+    sighting = None if sighting_at is None else VlmSighting("red ball", right.box, 1.0, world_point=sighting_at)
+    board.set(keys.VLM_SIGHTING.name, sighting, overwrite=True)
+    leaf.tick_once()
+    return keys.peek(keys.TARGET_TRACK)
+
+
+def test_parallel_takes_the_ball_the_vlm_sighted_first_and_another_when_it_sighted_none_in_view():
+    near_right = (2.0, -1.0, 0.1)
+    track = _select(True, near_right)
+    assert track is not None and track.world_point[1] < 0.0        # the sighted one, not the higher score
+    track = _select(True, (-3.0, 4.0, 0.1))
+    assert track is not None and track.world_point[1] > 0.0        # no candidate near it: the best one
+    assert _select(True, None) is not None                          # no sighting yet: the best one
+    assert _select(False, None).world_point[1] > 0.0

@@ -5,7 +5,9 @@ the detector at a fast, steady track to servo on, the VLM again at judging a clo
 phase is kept by a ``transitions`` state machine (``behaviours.phase``), so an illegal jump
 is refused and the history says how the mission went: VLM locate searches, YOLO approaches,
 VLM verifies. Where the VLM sights the object and the detector sees nothing there, the
-search drives towards the sighting until the detector can judge it.
+search drives towards the sighting until the detector can judge it; a detector candidate near
+the sighting is taken first, and one the VLM has not sighted is taken too, to be judged on the
+way in (``SelectTarget``'s ``prefer_sighting``).
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def build(ctx: PatternContext) -> PatternTree:
         ]),
     ])
     perception = [Detect(robot, ctx.detector, rate_hz=s.detect_rate_hz), vlm_in_search,
-                  SelectTarget(ctx.base_class, min_score=s.min_score, require_sighting=True)]
+                  SelectTarget(ctx.base_class, min_score=s.min_score, prefer_sighting=True)]
     body = py_trees.composites.Selector(name="ByPhase", memory=False, children=[
         search_phase, approach_phase, verify_phase, InPhase(phases, Phase.DONE, name="Done?")])
     return PatternTree("Adaptive", perception, body, phases=phases, stages={
