@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 
 import py_trees
 import pytest
@@ -107,7 +108,10 @@ def test_vlm_that_never_answers_ends_by_the_mission_timeout_stopped(pattern):
     # looking until its budget ran out, or five questions in a row went unanswered (each after
     # the client's 20 robot seconds) and the run ended as an error that says so.
     if s["outcome"] == "error":
-        assert s["vlm_errors"] >= 5 and "5 requests in a row" in s["error"], s
+        # Five or more: two questions in flight at once (locate and a candidate's verify) can
+        # both time out on the tick that trips the limit.
+        in_a_row = re.search(r"failed on (\d+) requests in a row", s["error"])
+        assert s["vlm_errors"] >= 5 and in_a_row and int(in_a_row.group(1)) >= 5, s
         assert "timed out" in s["vlm_error"], s
     else:
         assert s["outcome"] in ("failure", "timeout"), s
