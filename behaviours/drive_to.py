@@ -15,24 +15,21 @@ sighting of the same object) is followed.
 
 from __future__ import annotations
 
-import math
 from typing import Any, Optional
 
 import py_trees
 
 from behaviours import keys
 from perception.control import drive_to_point
-from perception.obstacles import Detour
+from perception.obstacles import Detour, HeldWatch
 from perception.params import require_non_negative, require_positive, require_positive_finite
 from perception.types import Pose2D, Twist
 from robot_api.mux import command_out
 from robot_api.robot import Robot
 
-#: How far beyond the arrival distance (metres) a leg held in place counts as arrived, after how
-#: many robot seconds without how much progress (as the servo's, ``behaviours.servo``).
+#: How far beyond the arrival distance (metres) a leg held in place (``perception.obstacles.HeldWatch``)
+#: counts as arrived.
 BLOCKED_BAND_M = 0.25
-BLOCKED_S = 3.0
-BLOCKED_MOVE_M = 0.02
 
 
 def goal_point(value: Any) -> Optional[tuple[float, float]]:
@@ -161,8 +158,8 @@ class DriveTo(PointDriving):
         arrive_tolerance_m`` (and facing the point, if asked); FAILURE without a goal;
         ``on_timeout`` once ``timeout_s`` has passed. The robot is stopped whenever the leaf
         stops running. Held short of the arrival distance by less than ``BLOCKED_BAND_M``
-        with no ``BLOCKED_MOVE_M`` of progress for ``BLOCKED_S`` (a cup against the bumper,
-        the obstacle rule holding it off a wall), it has arrived as close as it gets: SUCCESS.
+        with no progress for a while (``perception.obstacles.HeldWatch``: a cup against the
+        bumper, the obstacle rule holding it off a wall), it has arrived as close as it gets: SUCCESS.
     """
 
     def __init__(self, robot: Robot, goal_key: keys.Key = keys.GOAL_POINT, stop_distance_m: float = 0.0,
@@ -194,23 +191,19 @@ class DriveTo(PointDriving):
         self.on_timeout = on_timeout
         self.turn_in_place_when_close = turn_in_place_when_close
         self._started = 0.0
-        self._progress: Optional[tuple[float, float, float]] = None
+        self._held = HeldWatch()
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, goal_key)
 
     def initialise(self) -> None:
         super().initialise()
         self._started = self.robot.now()
-        self._progress = None
+        self._held.reset()
 
     def _held_short(self, pose: Pose2D, distance: float, now: float) -> bool:
-        """Whether the robot has made no progress for ``BLOCKED_S`` while just short of arriving."""
+        """Whether the robot has been held in place while just short of arriving."""
         short = distance - (self.stop_distance_m + self.arrive_tolerance_m)
-        if self._progress is None or math.hypot(pose.x - self._progress[0], pose.y - self._progress[1]) >= \
-                BLOCKED_MOVE_M or not 0.0 < short <= BLOCKED_BAND_M:
-            self._progress = (pose.x, pose.y, now)
-            return False
-        return now - self._progress[2] >= BLOCKED_S
+        return self._held.held(pose.x, pose.y, now, pushing=0.0 < short <= BLOCKED_BAND_M)
 
     def update(self) -> py_trees.common.Status:
         goal = goal_point(keys.read(self.blackboard, self.goal_key))

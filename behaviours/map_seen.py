@@ -54,6 +54,6 @@ class MapSeen(py_trees.behaviour.Behaviour):
                 self.explorer.add_frame(observation, (pose.x, pose.y))
                 self._last_stamp = observation.stamp
                 self.blackboard.set(keys.SEEN_MAP.name, self.explorer.map, overwrite=True)
+                self.feedback_message = f"{self.explorer.map.seen_area_m2():.1f} m2 seen"
             self._last = now
-        self.feedback_message = f"{self.explorer.map.seen_area_m2():.1f} m2 seen"
         return py_trees.common.Status.SUCCESS

@@ -25,7 +25,7 @@ A robot that cannot get closer is as close as it gets. Near the stop distance th
 command is a creep, and a cup beside the target (or a wheel against a crate's foot) can hold
 the base where it is, a few centimetres short, for as long as the mission lasts. So once the
 target is within :data:`BLOCKED_BAND_M` of the stop distance and the base has not moved
-:data:`BLOCKED_MOVE_M` in :data:`BLOCKED_S` while commanded forward, the leaf succeeds ("as
+(``perception.obstacles.HeldWatch``) in :data:`BLOCKED_S` while commanded forward, the leaf succeeds ("as
 close as it gets"), and keeps succeeding while the robot stands there on the same target, so
 that what follows (the close-up verification) gets its turn.
 """
@@ -40,7 +40,7 @@ import py_trees
 from behaviours import keys
 from perception.control import ServoError, ServoGains, pd_law, servo_error
 from perception.latency import timed
-from perception.obstacles import Detour
+from perception.obstacles import HELD_S, Detour, HeldWatch
 from perception.params import require_positive_finite
 from perception.types import Observation, TargetTrack, Twist
 from robot_api.mux import command_out
@@ -48,9 +48,8 @@ from robot_api.robot import Robot
 
 #: How near the stop distance (range error, metres) a blocked approach counts as arrived.
 BLOCKED_BAND_M = 0.3
-#: Robot seconds without :data:`BLOCKED_MOVE_M` of progress, commanded forward, that mean blocked.
-BLOCKED_S = 3.0
-BLOCKED_MOVE_M = 0.02
+#: Robot seconds without progress, commanded forward, that mean blocked (``perception.obstacles.HeldWatch``).
+BLOCKED_S = HELD_S
 
 
 class ServoToTarget(py_trees.behaviour.Behaviour):
@@ -100,9 +99,9 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
         self._previous_range = 0.0
         self._command = Twist.zero()
         self.watchdog_trips = 0
-        #: Where the approach last made progress: (x, y, robot time); and where it was found
-        #: blocked: (track id, x, y), kept across runs of the leaf.
-        self._progress: Optional[tuple[float, float, float]] = None
+        #: Whether the approach makes progress; and where it was found blocked: (track id, x, y),
+        #: kept across runs of the leaf.
+        self._held = HeldWatch()
         self._blocked: Optional[tuple[int, float, float]] = None
         self.detour = Detour.for_limits(self.gains.max_vx, self.gains.max_wz, clearance_m, robot_half_width_m)
         self.blackboard = self.attach_blackboard_client(name=name)
@@ -115,7 +114,7 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
     def initialise(self) -> None:
         self._previous = None
         self._command = Twist.zero()
-        self._progress = None
+        self._held.reset()
         self.detour.reset()
 
     def new_run(self) -> None:
@@ -133,13 +132,8 @@ class ServoToTarget(py_trees.behaviour.Behaviour):
 
     def _blocked_now(self, track: TargetTrack, error: ServoError, x: float, y: float, now: float) -> bool:
         """Tracks progress; True once blocked near the stop distance (see the module docstring)."""
-        if self._progress is None or math.hypot(x - self._progress[0], y - self._progress[1]) >= BLOCKED_MOVE_M:
-            self._progress = (x, y, now)
-            return False
-        if self._command.vx <= 0.0 or not (0.0 < error.range <= BLOCKED_BAND_M):
-            self._progress = (x, y, now)
-            return False
-        if now - self._progress[2] < BLOCKED_S:
+        pushing = self._command.vx > 0.0 and 0.0 < error.range <= BLOCKED_BAND_M
+        if not self._held.held(x, y, now, pushing):
             return False
         self._blocked = (track.track_id, x, y)
         return True

@@ -51,8 +51,9 @@ _NO_POINTS = np.empty((2, 0))
 _last_frame: list = [None, None]  # [weak reference to the observation, its obstacle points]
 
 
-def _pixel_rays(shape: tuple[int, int], intrinsics: CameraIntrinsics, stride: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(u - cx) / fx`` and ``(v - cy) / fy`` of the strided pixel grid, flat, built once per camera."""
+def pixel_rays(shape: tuple[int, int], intrinsics: CameraIntrinsics, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(u - cx) / fx`` and ``(v - cy) / fy`` of the strided pixel grid, flat, built once per camera
+    (the obstacle points and the seen map's rays, ``perception.exploration.view_scan``, share them)."""
     key = (shape, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, stride)
     rays = _rays.get(key)
     if rays is None:
@@ -88,7 +89,7 @@ def frame_obstacles(observation: Observation) -> np.ndarray:
     if cached is not None and cached() is observation:
         return points
     depth = observation.depth
-    rx, ry = _pixel_rays(depth.shape, observation.intrinsics, POINT_STRIDE)
+    rx, ry = pixel_rays(depth.shape, observation.intrinsics, POINT_STRIDE)
     z = depth[::POINT_STRIDE, ::POINT_STRIDE].ravel().astype(np.float64)
     rot, pos = observation.camera_pose.rotation, observation.camera_pose.position
     height = _world_axis(rot[2], pos[2], z, rx, ry)
@@ -278,3 +279,32 @@ class Detour:
         """
         self.state, command, note = detour_step(self.state, self.rule, now, clearance, free_side, wanted, position)
         return cap_forward(command, self.max_vx), note
+
+
+#: Robot seconds without ``HELD_MOVE_M`` of progress, while pushing on, that mean the robot is held
+#: where it stands (a cup against the bumper, the obstacle rule holding it off a wall).
+HELD_S = 3.0
+HELD_MOVE_M = 0.02
+
+
+class HeldWatch:
+    """Whether a leaf pushing towards its goal has made no progress for :data:`HELD_S`.
+
+    The servo and ``DriveTo`` share it: held just short of arriving, each counts as arrived
+    ("as close as it gets") instead of creeping at a goal it cannot reach for the rest of the
+    mission. It only measures; what "just short" means is the leaf's.
+    """
+
+    def __init__(self) -> None:
+        self._since: Optional[tuple[float, float, float]] = None
+
+    def reset(self) -> None:
+        self._since = None
+
+    def held(self, x: float, y: float, now: float, pushing: bool) -> bool:
+        """Folds in the robot's position now; True once it has not moved :data:`HELD_MOVE_M` for
+        :data:`HELD_S` robot seconds, all of them ``pushing`` (not pushing starts the clock again)."""
+        if self._since is None or not pushing or math.hypot(x - self._since[0], y - self._since[1]) >= HELD_MOVE_M:
+            self._since = (x, y, now)
+            return False
+        return now - self._since[2] >= HELD_S

@@ -20,10 +20,9 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-from scipy import ndimage
 
-from perception.exploration.next_view import (ExplorePlan, ViewGoal, choose_next_view, path_cells, path_costs,
-                                              simplify, turn_to_see, unseen_by_ray)
+from perception.exploration.next_view import (ExplorePlan, ViewGoal, choose_next_view, clearance_m, path_costs,
+                                              route, turn_to_see, unseen_by_ray)
 from perception.exploration.seen_map import SeenMap
 from perception.exploration.view_scan import view_scan
 from perception.types import Observation
@@ -117,13 +116,7 @@ class Explorer:
         gx, gy = self.map.cells(np.array([goal[0]]), np.array([goal[1]]))
         if not self.map.inside(gx, gy)[0] or not np.isfinite(cost[gx[0], gy[0]]):
             return None
-        ny = self.map.shape[1]
-        sx, sy = self.map.cells(np.array([here[0]]), np.array([here[1]]))
-        start = int(np.clip(sx[0], 0, self.map.shape[0] - 1)) * ny + int(np.clip(sy[0], 0, ny - 1))
-        cells = path_cells(pred, int(gx[0]) * ny + int(gy[0]), start, cost.size)
-        waypoints = simplify(self.map, cells, np.isfinite(cost))
-        waypoints[-1] = (float(goal[0]), float(goal[1]))
-        return tuple(waypoints)
+        return route(self.map, here, cost, pred, int(gx[0]) * self.map.shape[1] + int(gy[0]), goal)
 
     def report(self) -> ExplorationReport:
         return ExplorationReport(self._earlier_views + len(self.views), self.map.seen_area_m2(), self.map.frames,
@@ -134,7 +127,7 @@ class Explorer:
         (with the robot's radius): the map has not since seen anything standing on them."""
         if not len(waypoints) or self.map.empty:
             return True
-        blocked = ndimage.distance_transform_edt(~self.map.occupied) * self.map.resolution < self.plan.robot_radius_m
+        blocked = clearance_m(self.map) < self.plan.robot_radius_m
         points = [here, *waypoints]
         for (ax, ay), (bx, by) in zip(points[:-1], points[1:]):
             n = max(2, int(np.hypot(bx - ax, by - ay) / (0.5 * self.map.resolution)) + 1)

@@ -82,9 +82,16 @@ class ViewGoal:
                 f"{self.path_m:.1f} m away, {self.gain_m2:.1f} m2 unseen")
 
 
-def traversable(seen: SeenMap, robot_radius_m: float) -> np.ndarray:
-    """Cells the robot's centre may stand on: known free, and ``robot_radius_m`` clear of occupied cells."""
-    clearance = ndimage.distance_transform_edt(~seen.occupied) * seen.resolution
+def clearance_m(seen: SeenMap) -> np.ndarray:
+    """Each cell's distance to the nearest occupied cell, metres."""
+    return ndimage.distance_transform_edt(~seen.occupied) * seen.resolution
+
+
+def traversable(seen: SeenMap, robot_radius_m: float, clearance: Optional[np.ndarray] = None) -> np.ndarray:
+    """Cells the robot's centre may stand on: known free, and ``robot_radius_m`` clear of occupied
+    cells (``clearance``: :func:`clearance_m`, when the caller has it already)."""
+    if clearance is None:
+        clearance = clearance_m(seen)
     return seen.free & (clearance >= robot_radius_m)
 
 
@@ -118,11 +125,10 @@ def path_costs(seen: SeenMap, start: tuple[float, float], plan: ExplorePlan) -> 
         ``(cost (nx, ny), predecessors (nx*ny,))``, cost in metres weighted by closeness to
         obstacles (a straight leg in the open costs its length).
     """
-    passable = traversable(seen, plan.robot_radius_m)
-    sx, sy = seen.cells(np.array([start[0]]), np.array([start[1]]))
-    sx0, sy0 = int(np.clip(sx[0], 0, seen.shape[0] - 1)), int(np.clip(sy[0], 0, seen.shape[1] - 1))
+    clearance = clearance_m(seen)
+    passable = traversable(seen, plan.robot_radius_m, clearance)
+    sx0, sy0 = divmod(start_cell(seen, start), seen.shape[1])
     passable[max(0, sx0 - 1):sx0 + 2, max(0, sy0 - 1):sy0 + 2] = True
-    clearance = ndimage.distance_transform_edt(~seen.occupied) * seen.resolution
     cost = 1.0 + 2.0 * np.clip((plan.comfort_m - clearance) / max(plan.comfort_m - plan.robot_radius_m, 1e-6),
                                0.0, 1.0)
     graph = _grid_graph(passable, cost, seen.resolution)
@@ -232,6 +238,22 @@ def simplify(seen: SeenMap, cells: Sequence[int], passable: np.ndarray, max_leg_
     return [(float(x), float(y)) for x, y in zip(wx, wy)]
 
 
+def start_cell(seen: SeenMap, start: tuple[float, float]) -> int:
+    """The flat index of the cell holding ``start`` (clipped into the grid)."""
+    sx, sy = seen.cells(np.array([start[0]]), np.array([start[1]]))
+    return int(np.clip(sx[0], 0, seen.shape[0] - 1)) * seen.shape[1] + int(np.clip(sy[0], 0, seen.shape[1] - 1))
+
+
+def route(seen: SeenMap, start: tuple[float, float], cost: np.ndarray, pred: np.ndarray, goal_cell: int,
+          goal: tuple[float, float]) -> tuple[tuple[float, float], ...]:
+    """The waypoints from ``start`` to ``goal`` (in ``goal_cell``) along :func:`path_costs`' result,
+    simplified to straight legs (:func:`simplify`), the last one ``goal`` itself."""
+    cells = path_cells(pred, goal_cell, start_cell(seen, start), cost.size)
+    waypoints = simplify(seen, cells, np.isfinite(cost))
+    waypoints[-1] = (float(goal[0]), float(goal[1]))
+    return tuple(waypoints)
+
+
 def choose_next_view(seen: SeenMap, start: tuple[float, float], plan: ExplorePlan = ExplorePlan(),
                      visited: Sequence[tuple[float, float]] = ()) -> Optional[ViewGoal]:
     """The reachable pose with the most unseen area per robot second (see the module docstring).
@@ -268,12 +290,6 @@ def choose_next_view(seen: SeenMap, start: tuple[float, float], plan: ExplorePla
     seconds = cost[ix, iy] / plan.cruise_mps + plan.turn_s
     utility = np.where(worth, gains / seconds, -np.inf)
     best = int(np.argmax(utility))  # ties: the first in grid order, the same every run
-    ny = seen.shape[1]
-    sx, sy = seen.cells(np.array([start[0]]), np.array([start[1]]))
-    start_index = int(np.clip(sx[0], 0, seen.shape[0] - 1)) * ny + int(np.clip(sy[0], 0, seen.shape[1] - 1))
-    cells = path_cells(pred, int(ix[best]) * ny + int(iy[best]), start_index, seen.shape[0] * ny)
-    passable = np.isfinite(cost)
-    waypoints = simplify(seen, cells, passable)
     goal = (float(xs[best]), float(ys[best]))
-    waypoints[-1] = goal
-    return ViewGoal(goal, tuple(waypoints), float(gains[best]), float(cost[ix[best], iy[best]]))
+    waypoints = route(seen, start, cost, pred, int(ix[best]) * seen.shape[1] + int(iy[best]), goal)
+    return ViewGoal(goal, waypoints, float(gains[best]), float(cost[ix[best], iy[best]]))

@@ -197,7 +197,7 @@ class SeenMap:
         ix, iy = self.cells(xs, ys)
         inside = self.inside(ix, iy)
         free_mask = inside & (r < scan.free_m[:, None] - 0.5 * res)
-        seen_upto = np.minimum(np.where(np.isfinite(scan.hit_m), scan.hit_m, scan.free_m), self.seen_range_m)
+        seen_upto = np.minimum(reach, self.seen_range_m)
         seen_mask = inside & (r >= scan.near_m[:, None] - res) & (r <= seen_upto[:, None])
         flat = self.logodds.shape[1]
         free_cells = np.unique(ix[free_mask] * flat + iy[free_mask])
@@ -210,12 +210,8 @@ class SeenMap:
         lo[free_cells] = np.clip(lo[free_cells] + PASS_LOGODDS, LOGODDS_MIN, LOGODDS_MAX)
         lo[hit_cells] = np.clip(lo[hit_cells] + HIT_LOGODDS, LOGODDS_MIN, LOGODDS_MAX)
         looked = ix[seen_mask] * flat + iy[seen_mask]
-        near_hits = hits.copy()
-        near_hits[hits] = scan.hit_m[hits] <= self.seen_range_m
-        sx, sy = self.cells(scan.x + cos[near_hits] * scan.hit_m[near_hits],
-                            scan.y + sin[near_hits] * scan.hit_m[near_hits])
-        keep = self.inside(sx, sy)
-        looked = np.concatenate([looked, sx[keep] * flat + sy[keep]])  # the face of what stands there too
+        face = hit_inside & (scan.hit_m[hits] <= self.seen_range_m)  # the face of what stands there, seen too
+        looked = np.concatenate([looked, hx[face] * flat + hy[face]])
         for layer in (self.seen, self.seen_this_pass):
             layer.reshape(-1)[looked] = True
         self.frames += 1

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from perception.obstacles import pixel_rays
 from perception.types import Observation
 
 #: Pixel stride of the columns and rows read (80 x 60 samples of a 320 x 240 frame).
@@ -61,8 +62,9 @@ class ViewScan:
 def _column_rays(observation: Observation, stride: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World directions of the strided pixel grid, ``(3, rows, cols)``, before scaling by depth."""
     k = observation.intrinsics
-    v, u = np.mgrid[0:k.height:stride, 0:k.width:stride]
-    rays = np.stack([(u - k.cx) / k.fx, (v - k.cy) / k.fy, np.ones(u.shape)])  # optical frame, z = 1
+    shape = (len(range(0, k.height, stride)), len(range(0, k.width, stride)))
+    rx, ry = pixel_rays((k.height, k.width), k, stride)
+    rays = np.stack([rx.reshape(shape), ry.reshape(shape), np.ones(shape)])  # optical frame, z = 1
     world = np.tensordot(observation.camera_pose.rotation, rays, axes=1)
     return world[0], world[1], world[2]
 
