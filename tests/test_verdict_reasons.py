@@ -261,10 +261,10 @@ def test_the_summary_counts_self_contradicted_answers():
     from sim.episode import run_episode
     from sim.scenarios import get_scenario
 
-    # Seed 5 of this world: the realistic simulated VLM misses the red ball once in its words'
+    # Seed 3 of this world: the realistic simulated VLM misses the red ball once in its words'
     # favour ("It looks like a red sports ball." under a "no"), and the mission goes on to succeed.
     world = dataclasses.replace(get_scenario("red_among_distractors"), time_limit_s=90.0)
-    episode = run_episode(world, detector="truth", seed=5, args={"pattern": "sequential"},
+    episode = run_episode(world, detector="truth", seed=3, args={"pattern": "sequential"},
                           vlm_options={"profile": "realistic"})
     summary = episode.summary
     assert summary["vlm_self_contradicted"] == episode.vlm.stats.self_contradicted >= 1, summary

@@ -43,10 +43,18 @@ class Opinion:
 def distinct_viewpoints(a: Viewpoint, b: Viewpoint, min_move_fraction: float = 0.35,
                         min_size_ratio: float = 1.3) -> bool:
     """Whether two viewpoints show a candidate differently enough for independent opinions:
-    the box's side changed by ``min_size_ratio`` (the range changed by about as much), or the
-    camera moved ``min_move_fraction`` of the range (about 20 degrees around the candidate).
-    A step of a few centimetres at several metres is the same view to a model."""
-    ratio = max(a.side_px, b.side_px) / max(1e-6, min(a.side_px, b.side_px))
+    the range changed by ``min_size_ratio``, or the camera moved ``min_move_fraction`` of the
+    range (about 20 degrees around the candidate). A step of a few centimetres at several
+    metres is the same view to a model.
+
+    The range is compared where both are known; the box's side stands in for it only where
+    one is not (the side of a tracked box swells and shrinks as the detector's box jitters or
+    the object is cut by the frame's edge, with the robot standing still, and a model asked
+    from the same place answers the same)."""
+    if math.isfinite(a.range_m) and math.isfinite(b.range_m):
+        ratio = max(a.range_m, b.range_m) / max(1e-6, min(a.range_m, b.range_m))
+    else:
+        ratio = max(a.side_px, b.side_px) / max(1e-6, min(a.side_px, b.side_px))
     moved = math.hypot(a.x - b.x, a.y - b.y)
     return ratio >= min_size_ratio or moved >= min_move_fraction * min(a.range_m, b.range_m)
 
@@ -123,6 +131,19 @@ class OpinionLedger:
         if candidate.world_point is None:
             candidate.world_point = world_point
         candidate.opinions.append(opinion)
+
+    def unfinished(self, votes: int, votes_to_reject: int) -> list[tuple[tuple[float, float, float], int, int]]:
+        """Candidates the opinions have not decided yet that lean "yes" (at least as many yes as
+        no, one opinion at least), with a world point: ``(world_point, yes, no)``, first seen first.
+        Where to go back to when the robot lost sight of one before its verdict."""
+        out = []
+        for candidate in self._candidates:
+            yes, no = self.tally(candidate.opinions)
+            if candidate.world_point is None or yes + no == 0 or yes < no:
+                continue
+            if decide(yes, no, votes, votes_to_reject) is None:
+                out.append((tuple(candidate.world_point), yes, no))
+        return out
 
     def is_new(self, opinions: list[Opinion], here: Viewpoint) -> bool:
         """Whether ``here`` is distinct from every viewpoint the opinions came from."""
