@@ -19,10 +19,13 @@ from behaviours.drive_to import PointDrive, PointDriving
 from perception.exploration.explorer import Explorer
 from perception.exploration.next_view import ViewGoal
 from perception.params import require_positive_finite
+from perception.types import Twist
 from robot_api.robot import Robot
 
 #: Robot seconds between checks that the way ahead is still open on the map.
 RECHECK_S = 1.0
+#: A view with a point to face (``ViewGoal.face``) has arrived once that point is this near ahead.
+FACING_RAD = 0.15
 
 
 class FollowPath(PointDriving):
@@ -43,7 +46,8 @@ class FollowPath(PointDriving):
             their length at a third of ``max_speed`` on top.
 
     Returns:
-        RUNNING while driving; SUCCESS on arrival, when the time is up, or when the view can no
+        RUNNING while driving (and, at a view with a point to face, while turning to it);
+        SUCCESS on arrival, when the time is up, or when the view can no
         longer be reached (look from here); FAILURE without a view.
     """
 
@@ -98,9 +102,15 @@ class FollowPath(PointDriving):
             self._next += 1
         target = self._waypoints[self._next]
         distance = pose.distance_to(*target)
-        if self._next == len(self._waypoints) - 1 and distance <= self.arrive_m:
-            return self._stop(py_trees.common.Status.SUCCESS, "arrived at the view")
         now = self.robot.now()
+        if self._next == len(self._waypoints) - 1 and distance <= self.arrive_m:
+            face = self._goal.face
+            if face is None or abs(pose.bearing_to(*face)) <= FACING_RAD or now - self._started > self._timeout_s:
+                return self._stop(py_trees.common.Status.SUCCESS, "arrived at the view")
+            # A view of a candidate: turn to it, so the detector has it in the frame.
+            self._out.publish(Twist(0.0, self.drive.wanted(pose, face).wz))
+            self.feedback_message = f"arrived; turning to ({face[0]:.1f}, {face[1]:.1f})"
+            return py_trees.common.Status.RUNNING
         if now - self._started > self._timeout_s:
             return self._stop(py_trees.common.Status.SUCCESS, f"gave up after {self._timeout_s:.0f} s; looking from here")
         if now - self._checked >= RECHECK_S:

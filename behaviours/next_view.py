@@ -10,9 +10,18 @@ from __future__ import annotations
 
 import py_trees
 
+from typing import Optional
+
 from behaviours import keys
 from perception.exploration.explorer import SEARCHED_EVERYTHING, Explorer
+from perception.exploration.next_view import ViewGoal
+from perception.geometry import near_any
+from perception.params import require_count
+from perception.vlm.opinions import OpinionLedger
 from robot_api.robot import Robot
+
+#: Candidates' world points this near are the same candidate (as the opinion ledger's radius).
+RETURN_SAME_M = 0.5
 
 
 class ChooseNextView(py_trees.behaviour.Behaviour):
@@ -25,19 +34,37 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     Blackboard:
         writes ``/next_view``, ``/exploration``.
 
+    Before a view of the search, a view of a candidate: when the pattern's opinions on one are
+    undecided and lean "yes" (it was lost from sight before its verdict: the servo held
+    against the crate in front of it, the track dropped as the robot turned), the view is the
+    nearest reachable pose with the candidate in plain sight, and the robot turns to it on
+    arrival, at most ``max_returns`` times for each candidate. A robot that loses what it was
+    about to verify goes back to it rather than searching elsewhere.
+
     Parameters:
         robot: the robot (its pose).
         explorer: the mission's exploration state (shared with ``MapSeen`` and ``FollowPath``).
+        ledger: the pattern's opinions (None: never go back to a candidate).
+        votes: "yes" opinions that confirm (as the verify leaves').
+        votes_to_reject: "no" opinions that reject (as the verify leaves').
+        max_returns: times to go back to one candidate.
 
     Returns:
         SUCCESS with a view on ``/next_view``; FAILURE with "searched everything" when no
         reachable pose would show anything unseen.
     """
 
-    def __init__(self, robot: Robot, explorer: Explorer, name: str = "ChooseNextView") -> None:
+    def __init__(self, robot: Robot, explorer: Explorer, ledger: Optional[OpinionLedger] = None, votes: int = 2,
+                 votes_to_reject: int = 2, max_returns: int = 2, name: str = "ChooseNextView") -> None:
         super().__init__(name=name)
+        require_count("max_returns", max_returns, 0, name)
         self.robot = robot
         self.explorer = explorer
+        self.ledger = ledger
+        self.votes = votes
+        self.votes_to_reject = votes_to_reject
+        self.max_returns = max_returns
+        self._returns: list[list] = []  # [world point, times gone back to it]
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.NEXT_VIEW, write=True)
         keys.register(self.blackboard, keys.EXPLORATION, write=True)
@@ -46,8 +73,32 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         self.blackboard.set(keys.NEXT_VIEW.name, None, overwrite=True)
         self.blackboard.set(keys.EXPLORATION.name, None, overwrite=True)
 
+    def _back_to_candidate(self, here: tuple[float, float]) -> Optional[ViewGoal]:
+        """A view of the first unfinished candidate not gone back to ``max_returns`` times yet."""
+        if self.ledger is None:
+            return None
+        for point, yes, no in self.ledger.unfinished(self.votes, self.votes_to_reject):
+            entry = next((e for e in self._returns if near_any(point, [e[0]], RETURN_SAME_M)), None)
+            if entry is None:
+                entry = [point, 0]
+                self._returns.append(entry)
+            if entry[1] >= self.max_returns:
+                continue
+            entry[1] += 1
+            goal = self.explorer.view_of(here, (point[0], point[1]))
+            if goal is not None:
+                self.feedback_message = (f"back to the candidate at ({point[0]:.1f}, {point[1]:.1f}) "
+                                         f"({yes} yes / {no} no so far), {goal.path_m:.1f} m away")
+                return goal
+        return None
+
     def update(self) -> py_trees.common.Status:
         pose = self.robot.pose()
+        back = self._back_to_candidate((pose.x, pose.y))
+        if back is not None:
+            self.blackboard.set(keys.NEXT_VIEW.name, back, overwrite=True)
+            self.blackboard.set(keys.EXPLORATION.name, self.explorer.report(), overwrite=True)
+            return py_trees.common.Status.SUCCESS
         goal = self.explorer.next_view((pose.x, pose.y))
         self.blackboard.set(keys.NEXT_VIEW.name, goal, overwrite=True)
         self.blackboard.set(keys.EXPLORATION.name, self.explorer.report(), overwrite=True)

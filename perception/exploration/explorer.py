@@ -22,7 +22,7 @@ from typing import Optional
 import numpy as np
 
 from perception.exploration.next_view import (ExplorePlan, ViewGoal, choose_next_view, clearance_m, path_costs,
-                                              route, turn_to_see, unseen_by_ray)
+                                              route, turn_to_see, unseen_by_ray, view_of)
 from perception.exploration.seen_map import SeenMap
 from perception.exploration.view_scan import view_scan
 from perception.types import Observation
@@ -101,6 +101,11 @@ class Explorer:
             goal = choose_next_view(self.map, here, self.plan, self.views)
         self.searched_everything = goal is None
         return goal
+
+    def view_of(self, here: tuple[float, float], point: tuple[float, float]) -> Optional[ViewGoal]:
+        """The nearest reachable pose with ``point`` in plain sight, and the way there (None: none
+        is known); not a view of the search, so not recorded as looked from."""
+        return view_of(self.map, here, point, self.plan)
 
     def _look_again(self, here: tuple[float, float]) -> None:
         """Starts the next pass: nothing counts as seen but the floor under the robot, from nearer."""

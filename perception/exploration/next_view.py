@@ -70,16 +70,20 @@ class ViewGoal:
         waypoints: points to drive through, the last one ``world_point``.
         gain_m2: unseen area a full turn there is expected to reveal.
         path_m: length of the way there.
+        face: a point to turn to on arrival (a view of a candidate, :func:`view_of`), or None.
     """
 
     world_point: tuple[float, float]
     waypoints: tuple[tuple[float, float], ...]
     gain_m2: float
     path_m: float
+    face: Optional[tuple[float, float]] = None
 
     def __str__(self) -> str:
+        what = (f"facing ({self.face[0]:+.2f}, {self.face[1]:+.2f})" if self.face is not None
+                else f"{self.gain_m2:.1f} m2 unseen")
         return (f"({self.world_point[0]:+.2f}, {self.world_point[1]:+.2f}) m, {len(self.waypoints)} legs, "
-                f"{self.path_m:.1f} m away, {self.gain_m2:.1f} m2 unseen")
+                f"{self.path_m:.1f} m away, {what}")
 
 
 def clearance_m(seen: SeenMap) -> np.ndarray:
@@ -293,3 +297,50 @@ def choose_next_view(seen: SeenMap, start: tuple[float, float], plan: ExplorePla
     goal = (float(xs[best]), float(ys[best]))
     waypoints = route(seen, start, cost, pred, int(ix[best]) * seen.shape[1] + int(iy[best]), goal)
     return ViewGoal(goal, waypoints, float(gains[best]), float(cost[ix[best], iy[best]]))
+
+
+def sight_clear(seen: SeenMap, a: tuple[float, float], b: tuple[float, float], spare_m: float = 0.4) -> bool:
+    """Whether the map knows nothing standing on the line from ``a`` to ``b``, but for the last
+    ``spare_m`` (what is looked at shows on the map as occupied itself)."""
+    length = math.hypot(b[0] - a[0], b[1] - a[1])
+    if length <= spare_m:
+        return True
+    t = np.linspace(0.0, 1.0 - spare_m / length, max(2, int(length / (0.5 * seen.resolution)) + 1))
+    ix, iy = seen.cells(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
+    keep = seen.inside(ix, iy)
+    return not bool(seen.occupied[ix[keep], iy[keep]].any())
+
+
+def view_of(seen: SeenMap, start: tuple[float, float], point: tuple[float, float], plan: ExplorePlan = ExplorePlan(),
+            near_m: float = 0.8, far_m: float = 1.5) -> Optional[ViewGoal]:
+    """The nearest reachable pose from which ``point`` is in plain sight, ``near_m`` to ``far_m``
+    from it, and the way there: where to go back to a candidate the robot lost sight of
+    (behind the crate its servo was held against, say) to look at it again.
+
+    Args:
+        seen: the seen map.
+        start: the robot's ``(x, y)`` now.
+        point: what is to be looked at.
+        plan: the planner's weights (robot radius, comfort).
+        near_m: the pose keeps at least this far from ``point``.
+        far_m: and at most this far.
+
+    Returns:
+        The goal (``face`` set to ``point``, no gain), or None when no such pose can be reached.
+    """
+    if seen.empty:
+        return None
+    cost, pred = path_costs(seen, start, plan)
+    ix, iy = np.nonzero(np.isfinite(cost))
+    xs, ys = seen.centre(ix, iy)
+    ranges = np.hypot(xs - point[0], ys - point[1])
+    ring = (ranges >= near_m) & (ranges <= far_m)
+    if not ring.any():
+        return None
+    ix, iy, xs, ys = ix[ring], iy[ring], xs[ring], ys[ring]
+    for k in np.argsort(cost[ix, iy], kind="stable"):
+        pose = (float(xs[k]), float(ys[k]))
+        if sight_clear(seen, pose, point):
+            waypoints = route(seen, start, cost, pred, int(ix[k]) * seen.shape[1] + int(iy[k]), pose)
+            return ViewGoal(pose, waypoints, 0.0, float(cost[ix[k], iy[k]]), face=(float(point[0]), float(point[1])))
+    return None
