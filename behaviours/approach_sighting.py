@@ -46,6 +46,9 @@ class ApproachSighting(PointDriving):
         give_up_s: robot seconds spent on one place before giving it up unjudged (blocked).
         same_place_m: a newer sighting within this of the current one is the same place.
         clearance_m: stop this far before an obstacle ahead.
+        ledger: the pattern's opinions (``perception.vlm.opinions.OpinionLedger``, or None): a
+            candidate it is looking at again after its rejection is not held against
+            (``keys.read_judged_places``).
 
     Returns:
         RUNNING while driving or looking; FAILURE without a sighting, for a sighting at a
@@ -54,7 +57,8 @@ class ApproachSighting(PointDriving):
 
     def __init__(self, robot: Robot, stop_distance_m: float = 1.5, max_speed: float = 0.3,
                  max_yaw_rate: float = 1.0, look_s: float = 7.0, give_up_s: float = 45.0,
-                 same_place_m: float = 0.8, clearance_m: float = 0.45, name: str = "ApproachSighting") -> None:
+                 same_place_m: float = 0.8, clearance_m: float = 0.45, ledger=None,
+                 name: str = "ApproachSighting") -> None:
         require_non_negative("stop_distance_m", stop_distance_m, name)
         for label, value in (("max_speed", max_speed), ("max_yaw_rate", max_yaw_rate), ("look_s", look_s),
                              ("give_up_s", give_up_s), ("same_place_m", same_place_m), ("clearance_m", clearance_m)):
@@ -66,6 +70,7 @@ class ApproachSighting(PointDriving):
         self.look_s = look_s
         self.give_up_s = give_up_s
         self.same_place_m = same_place_m
+        self.ledger = ledger
         self._place: Optional[tuple[float, float, float]] = None
         self._since = 0.0
         self._arrived_at: Optional[float] = None
@@ -86,7 +91,7 @@ class ApproachSighting(PointDriving):
 
     def update(self) -> py_trees.common.Status:
         sighting: Optional[VlmSighting] = keys.read(self.blackboard, keys.VLM_SIGHTING)
-        rejected = keys.read_judged_places(self.blackboard)
+        rejected = keys.read_judged_places(self.blackboard, self.ledger)
         if sighting is None or sighting.world_point is None:
             return self._stop(py_trees.common.Status.FAILURE, "no sighting")
         point = sighting.world_point

@@ -118,9 +118,17 @@ def read(client, key: Key, default=None):
         return default
 
 
-def read_judged_places(client) -> tuple[tuple[float, float, float], ...]:
-    """Every place in :data:`JUDGED_PLACES`, read through ``client`` (registered for both keys)."""
-    return tuple(read(client, REJECTED_POINTS, ())) + tuple(read(client, EMPTY_SIGHTINGS, ()))
+def read_judged_places(client, ledger=None) -> tuple[tuple[float, float, float], ...]:
+    """Every place in :data:`JUDGED_PLACES`, read through ``client`` (registered for both keys),
+    but for the candidates ``ledger`` (a ``perception.vlm.opinions.OpinionLedger``, or None)
+    is looking at again after their rejection (``OpinionLedger.second_looks``)."""
+    places = tuple(read(client, REJECTED_POINTS, ())) + tuple(read(client, EMPTY_SIGHTINGS, ()))
+    if ledger is None:
+        return places
+    from perception.geometry import near_any
+
+    looks = ledger.second_looks()
+    return places if not looks else tuple(p for p in places if not near_any(p, looks, ledger.radius_m))
 
 
 def peek(key: Key, default=None):

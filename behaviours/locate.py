@@ -49,6 +49,9 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
             an approach that YOLO already serves).
         sighting_ttl_s: a sighting older than this is dropped.
         rejected_radius_m: a sighting this close to a rejected point is not published.
+        ledger: the pattern's opinions (``perception.vlm.opinions.OpinionLedger``, or None): a
+            candidate it is looking at again after its rejection is not held against
+            (``keys.read_judged_places``).
 
     Returns:
         SUCCESS every tick (it never blocks the tree); rejections are counted by the client.
@@ -56,7 +59,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
 
     def __init__(self, robot: Robot, vlm: Vlm, query: str, rate_hz: float = 0.3,
                  pause_while_tracking: bool = True, sighting_ttl_s: float = 30.0, rejected_radius_m: float = 0.5,
-                 name: str = "LocateWithVlm") -> None:
+                 ledger=None, name: str = "LocateWithVlm") -> None:
         super().__init__(name=name)
         if not query.strip():
             raise ValueError("LocateWithVlm needs a non-empty query")
@@ -69,6 +72,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         self.pause_while_tracking = pause_while_tracking
         self.sighting_ttl_s = sighting_ttl_s
         self.rejected_radius_m = rejected_radius_m
+        self.ledger = ledger
         self._pending: Optional[PendingAnswer] = None
         self._frame: Optional[Observation] = None
         self._last_submit = -math.inf
@@ -104,7 +108,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
             return
         point = box_to_world(answer.box, depth, frame.intrinsics, frame.camera_pose)
         world = None if point is None else (float(point[0]), float(point[1]), float(point[2]))
-        if near_any(world, keys.read_judged_places(self.blackboard), self.rejected_radius_m):
+        if near_any(world, keys.read_judged_places(self.blackboard, self.ledger), self.rejected_radius_m):
             self.feedback_message = "VLM sees it at a place already rejected"
             return
         self.blackboard.set(keys.VLM_SIGHTING.name, VlmSighting(self.query, answer.box, frame.stamp, world,
@@ -116,7 +120,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
         now = self.robot.now()
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         if sighting is not None and (now - sighting.stamp > self.sighting_ttl_s or near_any(
-                sighting.world_point, keys.read_judged_places(self.blackboard), self.rejected_radius_m)):
+                sighting.world_point, keys.read_judged_places(self.blackboard, self.ledger), self.rejected_radius_m)):
             self.blackboard.set(keys.VLM_SIGHTING.name, None, overwrite=True)
         if self._pending is not None:
             answer = self._pending.poll()

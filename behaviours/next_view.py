@@ -41,6 +41,12 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     arrival, at most ``max_returns`` times for each candidate. A robot that loses what it was
     about to verify goes back to it rather than searching elsewhere.
 
+    When the first pass has seen everything reachable, the candidates the VLM rejected get a
+    second look (``OpinionLedger.reopen_rejected``: their "no"s are kept, so one more rejects
+    them and only more "yes" than "no" confirms): a view of each, once, before the second pass
+    looks everywhere again. A model's consistent mistake about a few views (a red ball called
+    orange from afar) then costs a detour, not the mission.
+
     Parameters:
         robot: the robot (its pose).
         explorer: the mission's exploration state (shared with ``MapSeen`` and ``FollowPath``).
@@ -65,6 +71,7 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         self.votes_to_reject = votes_to_reject
         self.max_returns = max_returns
         self._returns: list[list] = []  # [world point, times gone back to it]
+        self._second_looks: list[tuple[float, float, float]] = []  # reopened candidates not looked at yet
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.NEXT_VIEW, write=True)
         keys.register(self.blackboard, keys.EXPLORATION, write=True)
@@ -92,14 +99,36 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
                 return goal
         return None
 
+    def _second_look(self, here: tuple[float, float]) -> Optional[ViewGoal]:
+        """A view of the next candidate reopened after its rejection, once each."""
+        while self._second_looks:
+            point = self._second_looks.pop(0)
+            goal = self.explorer.view_of(here, (point[0], point[1]))
+            if goal is not None:
+                self.feedback_message = (f"a second look at the candidate rejected at ({point[0]:.1f}, "
+                                         f"{point[1]:.1f}), {goal.path_m:.1f} m away")
+                return goal
+        return None
+
+    def _publish(self, goal: ViewGoal) -> py_trees.common.Status:
+        self.blackboard.set(keys.NEXT_VIEW.name, goal, overwrite=True)
+        self.blackboard.set(keys.EXPLORATION.name, self.explorer.report(), overwrite=True)
+        return py_trees.common.Status.SUCCESS
+
     def update(self) -> py_trees.common.Status:
         pose = self.robot.pose()
-        back = self._back_to_candidate((pose.x, pose.y))
+        here = (pose.x, pose.y)
+        back = self._back_to_candidate(here) or self._second_look(here)
         if back is not None:
-            self.blackboard.set(keys.NEXT_VIEW.name, back, overwrite=True)
-            self.blackboard.set(keys.EXPLORATION.name, self.explorer.report(), overwrite=True)
-            return py_trees.common.Status.SUCCESS
-        goal = self.explorer.next_view((pose.x, pose.y))
+            return self._publish(back)
+        passes = self.explorer.passes
+        goal = self.explorer.next_view(here)
+        if self.ledger is not None and passes == 1 < self.explorer.passes:
+            # The first pass has seen everything and found nothing better: the rejected get a second look.
+            self._second_looks = self.ledger.reopen_rejected(self.votes, self.votes_to_reject)
+            look = self._second_look(here)
+            if look is not None:
+                return self._publish(look)
         self.blackboard.set(keys.NEXT_VIEW.name, goal, overwrite=True)
         self.blackboard.set(keys.EXPLORATION.name, self.explorer.report(), overwrite=True)
         if goal is None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import py_trees
 
 from behaviours import keys
-from perception.vlm.opinions import OpinionLedger, decide
+from perception.vlm.opinions import OpinionLedger
 from perception.vlm.subject import NoSubject, current_subject
 from robot_api.robot import Robot
 
@@ -56,7 +56,7 @@ class OpinionNeeded(py_trees.behaviour.Behaviour):
         about, viewpoint = subject.about, subject.viewpoint
         opinions = self.ledger.opinions(about[0], about[2])
         yes, no = OpinionLedger.tally(opinions)
-        if decide(yes, no, self.votes, self.votes_to_reject) is not None:
+        if opinions and self.ledger.verdict(about[0], about[2], self.votes, self.votes_to_reject) is not None:
             self.feedback_message = f"decided ({yes} yes / {no} no)"
             return py_trees.common.Status.FAILURE
         new = self.ledger.is_new(opinions, viewpoint)

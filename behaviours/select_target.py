@@ -72,6 +72,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             points also take two places for one).
         max_target_speed_mps: how fast the target may move: the gate grows by this much per
             second since the track was last updated.
+        ledger: the pattern's opinions (``perception.vlm.opinions.OpinionLedger``, or None): a
+            candidate it is looking at again after its rejection is not held against
+            (``keys.read_judged_places``).
 
     Setup:
         ``monitor`` (optional): gets each tick's wall milliseconds as ``tracker``.
@@ -83,7 +86,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
     def __init__(self, target_class: str, min_score: float = 0.35, max_coast_s: float = 2.0,
                  exclusion_radius_m: float = 0.5, require_sighting: bool = False, prefer_sighting: bool = False,
                  sighting_radius_m: float = 0.8,
-                 same_object_m: float = 0.5, max_target_speed_mps: float = 1.0, name: str = "SelectTarget") -> None:
+                 same_object_m: float = 0.5, max_target_speed_mps: float = 1.0, ledger=None,
+                 name: str = "SelectTarget") -> None:
         super().__init__(name=name)
         if not target_class:
             raise ValueError("SelectTarget needs a non-empty target_class")
@@ -97,6 +101,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self.sighting_radius_m = sighting_radius_m
         self.same_object_m = require_positive_finite("same_object_m", same_object_m, "SelectTarget")
         self.max_target_speed_mps = require_non_negative("max_target_speed_mps", max_target_speed_mps, "SelectTarget")
+        self.ledger = ledger
         self._track_id = 0
         self._last_frame = -float("inf")
         self._world_point: Optional[tuple[float, float, float]] = None
@@ -130,7 +135,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         return None if point is None else (float(point[0]), float(point[1]), float(point[2]))
 
     def _new_candidate(self, detections: Sequence[Detection], observation: Observation) -> Candidate:
-        rejected = keys.read_judged_places(self.blackboard)
+        rejected = keys.read_judged_places(self.blackboard, self.ledger)
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         local = keys.read(self.blackboard, keys.LOCAL_SEARCH)
         need_sighting = self.require_sighting and local is None
@@ -182,7 +187,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.SUCCESS
         self._last_frame = observation.stamp
         detections = keys.read(self.blackboard, keys.DETECTIONS, ())
-        rejected = keys.read_judged_places(self.blackboard)
+        rejected = keys.read_judged_places(self.blackboard, self.ledger)
         if self.tracker.active and near_any(self._world_point, rejected, self.exclusion_radius_m):
             self.tracker.reset()  # the VLM rejected what we were tracking
         measurement, point = self._measurement(detections, observation)

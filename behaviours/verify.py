@@ -29,7 +29,7 @@ from perception.params import require_count, require_fraction
 from perception.types import Box, Verdict
 from perception.verdict import Judgement, judge_verify_answer
 from perception.vlm.client import Vlm
-from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint, decide
+from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint
 from perception.vlm.pending import PendingAnswer
 from perception.vlm.subject import SOURCES, Absence, NoSubject, current_subject
 from robot_api.robot import Robot
@@ -133,7 +133,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
 
     def _conclude(self, about: tuple, opinions: list[Opinion]) -> Optional[py_trees.common.Status]:
         yes, no = OpinionLedger.tally(opinions)
-        verdict = decide(yes, no, self.votes, self.votes_to_reject)
+        verdict = self.ledger.verdict(about[0], about[2], self.votes, self.votes_to_reject) if opinions else None
         if verdict is None:
             return None
         last = [o for o in opinions if o.match == verdict][-1]

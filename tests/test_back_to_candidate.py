@@ -172,3 +172,67 @@ def test_the_robot_drives_back_round_the_crate_and_faces_the_candidate():
         assert abs(pose.bearing_to(1.7, 0.0)) <= FACING_RAD + 0.05
         seen = GroundTruthDetector(robot, miss_rate=0.0).detect_observation(robot.observe())
         assert [d.object_id for d in seen] == ["goal"]  # in the frame: the detector takes it up again
+
+
+# ---------------------------------------------------------------- a second look after a rejection
+
+
+def test_a_reopened_rejection_needs_more_yes_than_no_and_one_more_no_rejects_it_again():
+    ledger = OpinionLedger()
+    ball = (2.0, 0.0, 0.1)
+    ledger.add(1, ball, _opinion(False))
+    ledger.add(1, ball, _opinion(False, x=1.0))
+    assert ledger.verdict(1, ball, 2, 2) is False and ledger.second_looks() == []
+    assert ledger.reopen_rejected(2, 2) == [ball]
+    assert ledger.reopen_rejected(2, 2) == []           # once only
+    assert ledger.verdict(1, ball, 2, 2) is None and ledger.second_looks() == [ball]
+    for k, expected in ((2, None), (3, None), (4, True)):  # three "yes" outvote two "no"
+        ledger.add(1, ball, _opinion(True, x=float(k)))
+        assert ledger.verdict(1, ball, 2, 2) is expected
+    again = OpinionLedger()
+    again.add(1, ball, _opinion(False))
+    again.add(1, ball, _opinion(False, x=1.0))
+    again.reopen_rejected(2, 2)
+    again.add(1, ball, _opinion(False, x=2.0))           # one more "no": rejected for good
+    assert again.verdict(1, ball, 2, 2) is False and again.second_looks() == []
+
+
+def test_a_candidate_set_aside_undecided_or_still_open_is_not_reopened():
+    ledger = OpinionLedger()
+    for k in range(6):  # six opinions, three each way: set aside, not rejected by its "no"s
+        ledger.add(1, (2.0, 0.0, 0.1), _opinion(k % 2 == 0, x=float(k)))
+    ledger.add(2, (-2.0, 0.0, 0.1), _opinion(False))  # one "no": still open
+    assert ledger.reopen_rejected(2, 2) == []
+
+
+def test_the_places_held_against_candidates_leave_out_the_ones_looked_at_again():
+    ledger = OpinionLedger()
+    rejected, other = (2.0, 0.0, 0.1), (-2.0, 1.0, 0.1)
+    for point in (rejected, other):
+        ledger.add(None, point, _opinion(False))
+        ledger.add(None, point, _opinion(False, x=1.0))
+    blackboard = py_trees.blackboard.Client(name="reader")
+    for key in keys.JUDGED_PLACES:
+        blackboard.register_key(key=key.name, access=py_trees.common.Access.WRITE)
+    blackboard.set(keys.REJECTED_POINTS.name, (rejected, other))
+    blackboard.set(keys.EMPTY_SIGHTINGS.name, ())
+    assert keys.read_judged_places(blackboard, ledger) == (rejected, other)
+    ledger.add(None, other, _opinion(False, x=2.0))  # more "no"s than it took to reject it: not reopened
+    ledger.reopen_rejected(2, 2)
+    assert keys.read_judged_places(blackboard, ledger) == (other,)
+    assert keys.read_judged_places(blackboard) == (rejected, other)  # without the ledger, as before
+
+
+def test_when_the_first_pass_ends_a_rejected_candidate_gets_one_view_then_the_search_goes_on():
+    seen = _room_with_crate()  # seen everywhere: the first pass has nothing left to show
+    ledger = OpinionLedger()
+    ledger.add(1, (1.7, 0.0, 0.1), _opinion(False))
+    ledger.add(1, (1.7, 0.0, 0.1), _opinion(False, x=1.0))
+    explorer = Explorer(seen)
+    leaf = ChooseNextView(_StandingRobot(-2.5, 0.0), explorer, ledger=ledger)
+    leaf.setup()
+    leaf.tick_once()
+    assert leaf.status == S.SUCCESS and explorer.passes == 2
+    assert keys.peek(keys.NEXT_VIEW).face == (1.7, 0.0) and "second look" in leaf.feedback_message
+    leaf.tick_once()  # then the second pass
+    assert leaf.status == S.SUCCESS and keys.peek(keys.NEXT_VIEW).face is None

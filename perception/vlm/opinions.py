@@ -84,6 +84,9 @@ class _Candidate:
     track_ids: set
     world_point: Optional[tuple[float, float, float]]
     opinions: list = field(default_factory=list)
+    #: For a candidate looked at again after its rejection (:meth:`OpinionLedger.reopen_rejected`):
+    #: the "no" opinions that now reject it (one more than it had).
+    reject_at: Optional[int] = None
 
 
 class OpinionLedger:
@@ -132,6 +135,53 @@ class OpinionLedger:
             candidate.world_point = world_point
         candidate.opinions.append(opinion)
 
+    def verdict(self, track_id: Optional[int], world_point, votes: int, votes_to_reject: int) -> Optional[bool]:
+        """:func:`decide` on the candidate's opinions (None: undecided, or no such candidate); a
+        candidate looked at again after its rejection is rejected by its ``reject_at`` "no"s."""
+        candidate = self._find(track_id, world_point)
+        if candidate is None:
+            return None
+        yes, no = self.tally(candidate.opinions)
+        return decide(yes, no, votes, self._reject_votes(candidate, votes_to_reject))
+
+    @staticmethod
+    def _reject_votes(candidate: _Candidate, votes_to_reject: int) -> int:
+        return votes_to_reject if candidate.reject_at is None else max(votes_to_reject, candidate.reject_at)
+
+    def reopen_rejected(self, votes: int, votes_to_reject: int) -> list[tuple[float, float, float]]:
+        """Gives each candidate rejected by its "no"s one more look; returns their world points.
+
+        Why: the search has looked everywhere once and found nothing better, and a rejection
+        may be a model's consistent mistake about a few views (a red ball called orange from
+        afar). Its opinions are kept: it is rejected by one more "no" and confirmed only by more
+        "yes" than "no" (with two "no"s, three "yes" from distinct viewpoints, none between), so a
+        look-alike is no likelier to pass than before. A candidate with more "no"s than it took
+        to reject it, set aside undecided (:data:`MAX_OPINIONS`) or already looked at again is
+        not reopened.
+        """
+        reopened = []
+        for candidate in self._candidates:
+            yes, no = self.tally(candidate.opinions)
+            if candidate.reject_at is not None or candidate.world_point is None:
+                continue
+            rejected = no == votes_to_reject and no > yes  # by just enough "no"s, not more
+            if rejected and yes + no < MAX_OPINIONS and decide(yes, no, votes, votes_to_reject) is False:
+                candidate.reject_at = no + 1
+                reopened.append(tuple(candidate.world_point))
+        return reopened
+
+    def second_looks(self) -> list[tuple[float, float, float]]:
+        """World points of candidates looked at again after a rejection and not rejected again
+        (the places :func:`behaviours.keys.read_judged_places` no longer holds against them)."""
+        out = []
+        for candidate in self._candidates:
+            if candidate.reject_at is None:
+                continue
+            yes, no = self.tally(candidate.opinions)
+            if no < candidate.reject_at and yes + no < MAX_OPINIONS:
+                out.append(tuple(candidate.world_point))
+        return out
+
     def unfinished(self, votes: int, votes_to_reject: int) -> list[tuple[tuple[float, float, float], int, int]]:
         """Candidates the opinions have not decided yet that lean "yes" (at least as many yes as
         no, one opinion at least), with a world point: ``(world_point, yes, no)``, first seen first.
@@ -141,7 +191,7 @@ class OpinionLedger:
             yes, no = self.tally(candidate.opinions)
             if candidate.world_point is None or yes + no == 0 or yes < no:
                 continue
-            if decide(yes, no, votes, votes_to_reject) is None:
+            if decide(yes, no, votes, self._reject_votes(candidate, votes_to_reject)) is None:
                 out.append((tuple(candidate.world_point), yes, no))
         return out
 

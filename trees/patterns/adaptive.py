@@ -39,12 +39,12 @@ def build(ctx: PatternContext) -> PatternTree:
 
     vlm_in_search = py_trees.composites.Selector(name="VlmWhileSearching", memory=False, children=[
         py_trees.decorators.Inverter(name="NotSearching", child=InPhase(phases, Phase.SEARCH)),
-        LocateWithVlm(robot, ctx.vlm, ctx.query, rate_hz=s.vlm_rate_hz),
+        LocateWithVlm(robot, ctx.vlm, ctx.query, rate_hz=s.vlm_rate_hz, ledger=ctx.ledger),
     ])
     searching = py_trees.composites.Selector(name="Search", memory=False, children=[
         py_trees.composites.Sequence(name="Found", memory=False, children=[HaveTarget(), then(Trigger.FOUND)]),
         py_trees.composites.Sequence(name="TowardsSighting", memory=False, children=[
-            HaveSighting(), ApproachSighting(robot)]),
+            HaveSighting(), ApproachSighting(robot, ledger=ctx.ledger)]),
         explore_step(ctx, lazy_vlm_scan_rate(robot, s.scan_yaw_rate, s.vlm_rate_hz)),
     ])
     search_phase = py_trees.composites.Sequence(name="SearchPhase", memory=False, children=[
@@ -72,7 +72,7 @@ def build(ctx: PatternContext) -> PatternTree:
         ]),
     ])
     perception = [Detect(robot, ctx.detector, rate_hz=s.detect_rate_hz), vlm_in_search,
-                  SelectTarget(ctx.base_class, min_score=s.min_score, prefer_sighting=True)]
+                  SelectTarget(ctx.base_class, min_score=s.min_score, prefer_sighting=True, ledger=ctx.ledger)]
     body = py_trees.composites.Selector(name="ByPhase", memory=False, children=[
         search_phase, approach_phase, verify_phase, InPhase(phases, Phase.DONE, name="Done?")])
     return PatternTree("Adaptive", perception, body, phases=phases, stages={

@@ -62,7 +62,7 @@ def search_with_sightings(ctx: PatternContext, scan_yaw_rate: Union[float, Calla
     return py_trees.composites.Selector(name=name, memory=False, children=[
         HaveTarget(name="TargetSelected?"),
         py_trees.composites.Sequence(name="TowardsSighting", memory=False, children=[
-            HaveSighting(), ApproachSighting(ctx.robot)]),
+            HaveSighting(), ApproachSighting(ctx.robot, ledger=ctx.ledger)]),
         explore_step(ctx, scan_yaw_rate),
     ])
 

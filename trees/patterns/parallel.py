@@ -25,8 +25,8 @@ def build(ctx: PatternContext) -> PatternTree:
     """See the module docstring."""
     s = ctx.settings
     perception = [Detect(ctx.robot, ctx.detector, rate_hz=s.detect_rate_hz),
-                  LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=s.vlm_rate_hz),
-                  SelectTarget(ctx.base_class, min_score=s.min_score, prefer_sighting=True)]
+                  LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=s.vlm_rate_hz, ledger=ctx.ledger),
+                  SelectTarget(ctx.base_class, min_score=s.min_score, prefer_sighting=True, ledger=ctx.ledger)]
     searching = search_with_sightings(ctx, lazy_vlm_scan_rate(ctx.robot, s.scan_yaw_rate, s.vlm_rate_hz))
     return search_approach_verify(ctx, "Parallel", perception, searching)
 

@@ -22,7 +22,7 @@ def build(ctx: PatternContext) -> PatternTree:
     """See the module docstring."""
     s = ctx.settings
     perception = [Detect(ctx.robot, ctx.detector, rate_hz=s.detect_rate_hz),
-                  SelectTarget(ctx.base_class, min_score=s.min_score)]
+                  SelectTarget(ctx.base_class, min_score=s.min_score, ledger=ctx.ledger)]
     searching = search(ctx.robot, ctx.vantage_points, scan_yaw_rate=s.scan_yaw_rate,
                        explore=explore_step(ctx, s.scan_yaw_rate))
     return search_approach_verify(ctx, "Sequential", perception, searching)

@@ -74,7 +74,8 @@ def build(ctx: PatternContext) -> PatternTree:
                       turn_in_place_when_close=False, name="BackToTheObject")
     engage = py_trees.composites.Sequence(name="ApproachThenVerify", memory=True, children=[
         going, verifying, back_in, Stop(ctx.robot)])
-    perception = [LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=VLM_RATE_HZ, pause_while_tracking=False)]
+    perception = [LocateWithVlm(ctx.robot, ctx.vlm, ctx.query, rate_hz=VLM_RATE_HZ, pause_while_tracking=False,
+                                ledger=ctx.ledger)]
     body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,
                                         children=[searching, HaveSighting(name="StillASighting?"), engage])
     return PatternTree("VlmOnly", perception, body, stages={
