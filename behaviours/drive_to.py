@@ -36,13 +36,15 @@ def goal_point(value: Any) -> Optional[tuple[float, float]]:
     """The planar goal in a blackboard value: its ``world_point`` if it has one, else the value.
 
     Args:
-        value: ``None``, an object with a ``world_point`` (``None`` or ``(x, y[, z])``), or a
-            point ``(x, y[, z])``.
+        value: ``None``, an object with a ``world_point`` (``None`` or ``(x, y[, z])``), a
+            point ``(x, y[, z])``, or a sequence of points (``/verified_points``: the latest).
 
     Returns:
         ``(x, y)``, or ``None`` when there is no goal.
     """
-    if value is None:
+    if isinstance(value, (tuple, list)) and value and isinstance(value[0], (tuple, list)):
+        value = value[-1]
+    if value is None or (isinstance(value, (tuple, list)) and not value):
         return None
     point = getattr(value, "world_point", value)
     if point is None:
@@ -132,7 +134,7 @@ class DriveTo(PointDriving):
     """Drives to ``stop_distance_m`` before the point in ``goal_key``, avoiding obstacles, and faces it.
 
     Blackboard:
-        reads ``goal_key`` (``/goal_point``, ``/vlm_sighting`` or ``/vantage``: see
+        reads ``goal_key`` (``/goal_point``, ``/vlm_sighting``, ``/verified_points`` or ``/vantage``: see
         :func:`goal_point`).
 
     Parameters:

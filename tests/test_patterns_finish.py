@@ -164,3 +164,29 @@ def test_parallel_takes_the_ball_the_vlm_sighted_first_and_another_when_it_sight
     assert track is not None and track.world_point[1] > 0.0        # no candidate near it: the best one
     assert _select(True, None) is not None                          # no sighting yet: the best one
     assert _select(False, None).world_point[1] > 0.0
+
+
+def test_a_goal_in_a_list_of_points_is_the_latest():
+    from behaviours.drive_to import goal_point
+
+    assert goal_point(((1.0, 2.0, 0.1), (3.0, 4.0, 0.1))) == (3.0, 4.0)  # /verified_points
+    assert goal_point(()) is None and goal_point(None) is None
+    assert goal_point((5.0, 6.0)) == (5.0, 6.0)
+
+
+def test_vlm_only_ends_in_front_of_the_object_it_verified_not_the_latest_sighting():
+    from sim.episode import run_episode
+    from treehound.evaluation.suite import load_suite
+
+    # Hard crowded 2306: a purple ball with a yellow one 0.7 m beside it. The VLM verifies the
+    # purple ball close up; its next locate answer boxes both, centred on the yellow one.
+    # The mission must end within reach of the purple ball, not wherever that box pointed.
+    world = next(w for w in load_suite("hard").worlds if w.id == "gen:crowded:2306")
+    episode = run_episode(world.scenario, tree="trees.missions:find_object", detector="yolo-int8", vlm="sim",
+                          vlm_options={"profile": "realistic"}, args={"pattern": "vlm_only"})
+    summary = episode.summary
+    assert summary["outcome"] == "success", summary
+    assert summary["final_distance_m"] <= world.scenario.success_radius_m
+    verified = keys.peek(keys.VERIFIED_POINTS)
+    goal = world.scenario.goal_object
+    assert verified and np.hypot(verified[-1][0] - goal.x, verified[-1][1] - goal.y) < 0.3

@@ -10,8 +10,9 @@ that brought it there was already the VLM's "yes" from another viewpoint, so one
 decides, while a rejection takes two "no"s. When the close-up look leaves it undecided (one
 "no", or no sighting from where it stands within :data:`LOOK_LIMIT_S` — a close-up locate
 answer rejected as implausible, say), it backs off and asks from there (a little farther each
-round), so it never waits where it stands, and a "yes" from farther drives it back in front of
-the object.
+round), so it never waits where it stands, and a "yes" drives it back in front of the object
+it was about (its place on ``/verified_points``: the VLM's latest sighting may since have boxed
+something else, a look-alike beside it).
 """
 
 from __future__ import annotations
@@ -68,8 +69,9 @@ def build(ctx: PatternContext) -> PatternTree:
         name="Verify", memory=True, children=[_verify_here(ctx, "VerifyCloseUp"), from_farther]))
     # One engagement per sighting: drive there once, then verify; losing the sighting (rejected,
     # expired) pre-empts it from the search above.
-    # A "yes" from farther ends back in front of the object, where a mission ends.
-    back_in = DriveTo(ctx.robot, keys.VLM_SIGHTING, stop_distance_m=s.stop_distance_m, facing_rad=math.radians(8),
+    # A "yes" from farther ends back in front of the object, where a mission ends: the object
+    # verified (/verified_points), not the latest sighting, which may since have boxed another.
+    back_in = DriveTo(ctx.robot, keys.VERIFIED_POINTS, stop_distance_m=s.stop_distance_m, facing_rad=math.radians(8),
                       max_speed=s.max_speed, clearance_m=0.45, goal_clear_radius_m=0.5,
                       turn_in_place_when_close=False, name="BackToTheObject")
     engage = py_trees.composites.Sequence(name="ApproachThenVerify", memory=True, children=[
