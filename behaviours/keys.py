@@ -61,9 +61,6 @@ REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...
                       "world points of candidates the VLM rejected: never selected again this mission")
 EMPTY_SIGHTINGS = Key("/empty_sightings", "tuple[tuple[float, float, float], ...]", "ApproachSighting",
                       "world points of VLM sightings found empty on arrival: never approached again this mission")
-VLM_LOOKED = Key("/vlm_looked", "perception.types.Observation | None", "LocateWithVlm",
-                 "the latest frame the VLM answered a locate question about (what a tree without a detector "
-                 "has looked at)")
 VLM_CLEARANCE = Key("/vlm_frame_clearance", "perception.obstacles.ClearanceLimit", "LocateWithVlm",
                     "/obstacle_clearance of the latest frame the VLM was asked about (what a tree without a "
                     "detector, vlm_only, knows of its frames)")
@@ -91,7 +88,7 @@ CLEARANCE_KEYS: tuple[Key, ...] = (CLEARANCE, VLM_CLEARANCE)
 ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_REUSED, DETECTOR_HEALTH, CLEARANCE,
                              TARGET_TRACK,
                              VANTAGE, VANTAGES_LEFT, SEEN_MAP, NEXT_VIEW, EXPLORATION,
-                             VLM_SIGHTING, VLM_LOOKED, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS,
+                             VLM_SIGHTING, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS,
                              MISSION_PHASE,
                              MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, LOCAL_SEARCH)
 

@@ -38,8 +38,7 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
 
     Blackboard:
         reads ``/target_track`` (with ``pause_while_tracking``), ``/rejected_points``, ``/empty_sightings``; writes
-        ``/vlm_sighting``, ``/vlm_frame_clearance`` (whether the frame asked about has depth),
-        ``/vlm_looked`` (the frame of each answer that was not rejected).
+        ``/vlm_sighting``, ``/vlm_frame_clearance`` (whether the frame asked about has depth).
 
     Parameters:
         robot: the robot (clock and camera).
@@ -84,7 +83,6 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
             keys.register(self.blackboard, key)
         keys.register(self.blackboard, keys.VLM_SIGHTING, write=True)
         keys.register(self.blackboard, keys.VLM_CLEARANCE, write=True)
-        keys.register(self.blackboard, keys.VLM_LOOKED, write=True)
 
     def new_run(self) -> None:
         # A new run of the pattern may ask at once (a request in flight was cancelled when the
@@ -93,13 +91,11 @@ class LocateWithVlm(py_trees.behaviour.Behaviour):
 
     def setup(self, **kwargs) -> None:
         self.blackboard.set(keys.VLM_SIGHTING.name, None, overwrite=True)
-        self.blackboard.set(keys.VLM_LOOKED.name, None, overwrite=True)
 
     def _handle(self, answer, frame: Observation) -> None:
         if answer.rejected:
             self.feedback_message = f"rejected: {answer.rejected}"
             return
-        self.blackboard.set(keys.VLM_LOOKED.name, frame, overwrite=True)  # it answered about this frame
         if not answer.found:
             self.feedback_message = f"VLM: no {self.query} in view"
             return

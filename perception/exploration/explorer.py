@@ -78,15 +78,10 @@ class Explorer:
         #: Views looked from in passes before this one (the report counts them all).
         self._earlier_views = 0
 
-    def add_frame(self, observation: Observation, base_xy: tuple[float, float], seen: bool = True) -> None:
-        """Maps one frame (as seen too, with ``seen``), and the robot's footprint where it stands."""
-        self.map.integrate(view_scan(observation), seen=seen)
+    def add_frame(self, observation: Observation, base_xy: tuple[float, float]) -> None:
+        """Maps one frame, and the robot's footprint where it stands."""
+        self.map.integrate(view_scan(observation))
         self.map.mark_free_disc(base_xy[0], base_xy[1], self.footprint_m)
-
-    def add_looked(self, observation: Observation) -> None:
-        """Marks what one frame the search's eyes looked at shows as seen (its occupancy is
-        mapped by :meth:`add_frame`, with the other frames)."""
-        self.map.integrate(view_scan(observation), occupancy=False)
 
     def turn_needed(self, here: tuple[float, float], heading: float, fov_rad: float) -> float:
         """The in-place turn (radians, + counter-clockwise) that shows every bearing from ``here``

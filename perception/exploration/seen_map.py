@@ -180,11 +180,9 @@ class SeenMap:
         self.seen[ix[keep], iy[keep]] = True
         self.seen_this_pass[ix[keep], iy[keep]] = True
 
-    def integrate(self, scan: ViewScan, occupancy: bool = True, seen: bool = True) -> None:
-        """Adds one frame's rays: free floor along each ray, a hit where it ended (``occupancy``),
-        seen cells from the nearest floor in view out to ``seen_range_m`` (or the hit, if nearer;
-        ``seen``). A search whose eyes look at fewer frames than the map gets (a VLM asked once
-        every few seconds) maps every frame's occupancy and only the looked-at frames as seen."""
+    def integrate(self, scan: ViewScan) -> None:
+        """Adds one frame's rays: free floor along each ray, a hit where it ended, seen cells
+        from the nearest floor in view out to ``seen_range_m`` (or the hit, if nearer)."""
         if self.empty:
             self._start(scan.x, scan.y)
         reach = np.where(np.isfinite(scan.hit_m), scan.hit_m, scan.free_m)
@@ -208,18 +206,12 @@ class SeenMap:
         hit_inside = self.inside(hx, hy)
         hit_cells = np.unique(hx[hit_inside] * flat + hy[hit_inside])
         free_cells = np.setdiff1d(free_cells, hit_cells, assume_unique=True)
-        if occupancy:
-            lo = self.logodds.reshape(-1)
-            lo[free_cells] = np.clip(lo[free_cells] + PASS_LOGODDS, LOGODDS_MIN, LOGODDS_MAX)
-            lo[hit_cells] = np.clip(lo[hit_cells] + HIT_LOGODDS, LOGODDS_MIN, LOGODDS_MAX)
-        if not seen:
-            if occupancy:
-                self.frames += 1
-            return
+        lo = self.logodds.reshape(-1)
+        lo[free_cells] = np.clip(lo[free_cells] + PASS_LOGODDS, LOGODDS_MIN, LOGODDS_MAX)
+        lo[hit_cells] = np.clip(lo[hit_cells] + HIT_LOGODDS, LOGODDS_MIN, LOGODDS_MAX)
         looked = ix[seen_mask] * flat + iy[seen_mask]
         face = hit_inside & (scan.hit_m[hits] <= self.seen_range_m)  # the face of what stands there, seen too
         looked = np.concatenate([looked, hx[face] * flat + hy[face]])
         for layer in (self.seen, self.seen_this_pass):
             layer.reshape(-1)[looked] = True
-        if occupancy:
-            self.frames += 1
+        self.frames += 1

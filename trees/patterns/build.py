@@ -13,7 +13,6 @@ from typing import Any, Optional, Sequence
 
 import py_trees
 
-from behaviours import keys
 from behaviours.decorators import SimTimeout
 from behaviours.map_seen import MapSeen
 from perception.detector import Detector
@@ -82,8 +81,7 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
                              explorer=make_explorer(settings))
     tree = spec.build(context)
     if context.explorer is not None:  # the map is kept whatever the body does, beside the other perception
-        looked = keys.VLM_LOOKED if spec.looks_with_vlm else None
-        tree.perception = [*tree.perception, MapSeen(robot, context.explorer, looked_key=looked)]
+        tree.perception = [*tree.perception, MapSeen(robot, context.explorer)]
     root: py_trees.behaviour.Behaviour = compose(tree, context.ledger, name)
     if budget:
         root = SimTimeout(root, robot, settings.budget_s, name="MissionBudget")

@@ -28,8 +28,6 @@ class PatternSpec:
         needs_class: it needs a detector class (``base_class``); a pattern that uses the VLM
             falls back to ``vlm_only`` when the query names none.
         verifies: its success is a VLM verification (memory-first needs that to remember).
-        looks_with_vlm: the VLM alone looks for the target, at the frames it is asked about (the
-            seen map counts only those as seen, ``behaviours.map_seen.MapSeen``'s ``looked_key``).
     """
 
     name: str
@@ -37,7 +35,6 @@ class PatternSpec:
     uses_vlm: bool = True
     needs_class: bool = True
     verifies: bool = True
-    looks_with_vlm: bool = False
 
 
 _REGISTRY: dict[str, PatternSpec] = {}

@@ -84,4 +84,4 @@ def build(ctx: PatternContext) -> PatternTree:
         Phase.SEARCH: [searching], Phase.APPROACH: [going], Phase.VERIFY: [verifying.decorated]})
 
 
-SPEC = register(PatternSpec("vlm_only", build, needs_class=False, looks_with_vlm=True))
+SPEC = register(PatternSpec("vlm_only", build, needs_class=False))
