@@ -92,21 +92,23 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
             if entry[1] >= self.max_returns:
                 continue
             entry[1] += 1
-            goal = self.explorer.view_of(here, (point[0], point[1]))
+            goal = self._view_of(here, point, "back to the candidate at", f" ({yes} yes / {no} no so far)")
             if goal is not None:
-                self.feedback_message = (f"back to the candidate at ({point[0]:.1f}, {point[1]:.1f}) "
-                                         f"({yes} yes / {no} no so far), {goal.path_m:.1f} m away")
                 return goal
         return None
+
+    def _view_of(self, here: tuple[float, float], point, what: str, why: str = "") -> Optional[ViewGoal]:
+        """A view of ``point`` (None: none reachable), said in the feedback."""
+        goal = self.explorer.view_of(here, (point[0], point[1]))
+        if goal is not None:
+            self.feedback_message = f"{what} ({point[0]:.1f}, {point[1]:.1f}){why}, {goal.path_m:.1f} m away"
+        return goal
 
     def _second_look(self, here: tuple[float, float]) -> Optional[ViewGoal]:
         """A view of the next candidate reopened after its rejection, once each."""
         while self._second_looks:
-            point = self._second_looks.pop(0)
-            goal = self.explorer.view_of(here, (point[0], point[1]))
+            goal = self._view_of(here, self._second_looks.pop(0), "a second look at the candidate rejected at")
             if goal is not None:
-                self.feedback_message = (f"a second look at the candidate rejected at ({point[0]:.1f}, "
-                                         f"{point[1]:.1f}), {goal.path_m:.1f} m away")
                 return goal
         return None
 
