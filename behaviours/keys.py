@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from perception.geometry import near_any
+
 
 @dataclass(frozen=True)
 class Key:
@@ -125,8 +127,6 @@ def read_judged_places(client, ledger=None) -> tuple[tuple[float, float, float],
     places = tuple(read(client, REJECTED_POINTS, ())) + tuple(read(client, EMPTY_SIGHTINGS, ()))
     if ledger is None:
         return places
-    from perception.geometry import near_any
-
     looks = ledger.second_looks()
     return places if not looks else tuple(p for p in places if not near_any(p, looks, ledger.radius_m))
 

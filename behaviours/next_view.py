@@ -20,9 +20,6 @@ from perception.params import require_count
 from perception.vlm.opinions import OpinionLedger
 from robot_api.robot import Robot
 
-#: Candidates' world points this near are the same candidate (as the opinion ledger's radius).
-RETURN_SAME_M = 0.5
-
 
 class ChooseNextView(py_trees.behaviour.Behaviour):
     """Puts the next view on ``/next_view``; FAILURE once everything reachable has been seen.
@@ -85,7 +82,7 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         if self.ledger is None:
             return None
         for point, yes, no in self.ledger.unfinished(self.votes, self.votes_to_reject):
-            entry = next((e for e in self._returns if near_any(point, [e[0]], RETURN_SAME_M)), None)
+            entry = next((e for e in self._returns if near_any(point, [e[0]], self.ledger.radius_m)), None)
             if entry is None:
                 entry = [point, 0]
                 self._returns.append(entry)
@@ -112,7 +109,8 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
                 return goal
         return None
 
-    def _publish(self, goal: ViewGoal) -> py_trees.common.Status:
+    def _publish(self, goal: Optional[ViewGoal]) -> py_trees.common.Status:
+        """Puts ``goal`` (None: none) and the exploration's report on the blackboard."""
         self.blackboard.set(keys.NEXT_VIEW.name, goal, overwrite=True)
         self.blackboard.set(keys.EXPLORATION.name, self.explorer.report(), overwrite=True)
         return py_trees.common.Status.SUCCESS
@@ -127,12 +125,11 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         goal = self.explorer.next_view(here)
         if self.ledger is not None and passes == 1 < self.explorer.passes:
             # The first pass has seen everything and found nothing better: the rejected get a second look.
-            self._second_looks = self.ledger.reopen_rejected(self.votes, self.votes_to_reject)
+            self._second_looks = self.ledger.reopen_rejected(self.votes_to_reject)
             look = self._second_look(here)
             if look is not None:
                 return self._publish(look)
-        self.blackboard.set(keys.NEXT_VIEW.name, goal, overwrite=True)
-        self.blackboard.set(keys.EXPLORATION.name, self.explorer.report(), overwrite=True)
+        self._publish(goal)
         if goal is None:
             self.feedback_message = SEARCHED_EVERYTHING
             return py_trees.common.Status.FAILURE

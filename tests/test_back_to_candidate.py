@@ -183,8 +183,8 @@ def test_a_reopened_rejection_needs_more_yes_than_no_and_one_more_no_rejects_it_
     ledger.add(1, ball, _opinion(False))
     ledger.add(1, ball, _opinion(False, x=1.0))
     assert ledger.verdict(1, ball, 2, 2) is False and ledger.second_looks() == []
-    assert ledger.reopen_rejected(2, 2) == [ball]
-    assert ledger.reopen_rejected(2, 2) == []           # once only
+    assert ledger.reopen_rejected(2) == [ball]
+    assert ledger.reopen_rejected(2) == []           # once only
     assert ledger.verdict(1, ball, 2, 2) is None and ledger.second_looks() == [ball]
     for k, expected in ((2, None), (3, None), (4, True)):  # three "yes" outvote two "no"
         ledger.add(1, ball, _opinion(True, x=float(k)))
@@ -192,7 +192,7 @@ def test_a_reopened_rejection_needs_more_yes_than_no_and_one_more_no_rejects_it_
     again = OpinionLedger()
     again.add(1, ball, _opinion(False))
     again.add(1, ball, _opinion(False, x=1.0))
-    again.reopen_rejected(2, 2)
+    again.reopen_rejected(2)
     again.add(1, ball, _opinion(False, x=2.0))           # one more "no": rejected for good
     assert again.verdict(1, ball, 2, 2) is False and again.second_looks() == []
 
@@ -202,7 +202,7 @@ def test_a_candidate_set_aside_undecided_or_still_open_is_not_reopened():
     for k in range(6):  # six opinions, three each way: set aside, not rejected by its "no"s
         ledger.add(1, (2.0, 0.0, 0.1), _opinion(k % 2 == 0, x=float(k)))
     ledger.add(2, (-2.0, 0.0, 0.1), _opinion(False))  # one "no": still open
-    assert ledger.reopen_rejected(2, 2) == []
+    assert ledger.reopen_rejected(2) == []
 
 
 def test_the_places_held_against_candidates_leave_out_the_ones_looked_at_again():
@@ -218,7 +218,7 @@ def test_the_places_held_against_candidates_leave_out_the_ones_looked_at_again()
     blackboard.set(keys.EMPTY_SIGHTINGS.name, ())
     assert keys.read_judged_places(blackboard, ledger) == (rejected, other)
     ledger.add(None, other, _opinion(False, x=2.0))  # more "no"s than it took to reject it: not reopened
-    ledger.reopen_rejected(2, 2)
+    ledger.reopen_rejected(2)
     assert keys.read_judged_places(blackboard, ledger) == (other,)
     assert keys.read_judged_places(blackboard) == (rejected, other)  # without the ledger, as before
 

@@ -148,7 +148,7 @@ class OpinionLedger:
     def _reject_votes(candidate: _Candidate, votes_to_reject: int) -> int:
         return votes_to_reject if candidate.reject_at is None else max(votes_to_reject, candidate.reject_at)
 
-    def reopen_rejected(self, votes: int, votes_to_reject: int) -> list[tuple[float, float, float]]:
+    def reopen_rejected(self, votes_to_reject: int) -> list[tuple[float, float, float]]:
         """Gives each candidate rejected by its "no"s one more look; returns their world points.
 
         Why: the search has looked everywhere once and found nothing better, and a rejection
@@ -165,7 +165,7 @@ class OpinionLedger:
             if candidate.reject_at is not None or candidate.world_point is None:
                 continue
             rejected = no == votes_to_reject and no > yes  # by just enough "no"s, not more
-            if rejected and yes + no < MAX_OPINIONS and decide(yes, no, votes, votes_to_reject) is False:
+            if rejected and yes + no < MAX_OPINIONS:
                 candidate.reject_at = no + 1
                 reopened.append(tuple(candidate.world_point))
         return reopened
