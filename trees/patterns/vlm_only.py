@@ -8,9 +8,11 @@ than stopping to ask. It drives to a sighting and verifies close up; a decision 
 opinions from distinct viewpoints, as in the other patterns, except that the locate sighting
 that brought it there was already the VLM's "yes" from another viewpoint, so one close-up "yes"
 decides, while a rejection takes two "no"s. When the close-up look leaves it undecided (one
-"no", or no sighting from where it stands within :data:`LOOK_LIMIT_S` — a close-up locate
-answer rejected as implausible, say), it backs off and asks from there (a little farther each
-round), so it never waits where it stands, and a "yes" drives it back in front of the object
+"no", or no view of the sighting from where it stands within :data:`LOOK_LIMIT_S`), it backs
+off and asks from there (a little farther each round, never twice from one place: the same
+view gives the same answer), so it never waits where it stands. Each look asks about the
+sighting's box carried into the current frame (``perception.vlm.subject.carried_box``), so it
+need not wait for a fresh locate from every pose; and a "yes" drives it back in front of the object
 it was about (its place on ``/verified_points``: the VLM's latest sighting may since have boxed
 something else, a look-alike beside it).
 """
@@ -63,10 +65,12 @@ def build(ctx: PatternContext) -> PatternTree:
         Stop(ctx.robot)])
     from_farther = py_trees.composites.Sequence(name="StepBackForAnotherView", memory=True, children=[
         BackOff(ctx.robot), _verify_here(ctx, "VerifyFromFarther")])
-    # Either look settles it (SUCCESS: confirmed); otherwise the next round looks from here, then
-    # from farther still, never driving back in (the approach is done once per engagement).
-    verifying = py_trees.decorators.FailureIsRunning(name="VerifyOrReplan", child=py_trees.composites.Selector(
-        name="Verify", memory=True, children=[_verify_here(ctx, "VerifyCloseUp"), from_farther]))
+    # The close-up look once, then each round from a little farther back, never from where the
+    # last look was (the same view gives the same answer) and never driving back in (the
+    # approach is done once per engagement); SUCCESS only when confirmed.
+    verifying = py_trees.composites.Selector(name="Verify", memory=True, children=[
+        _verify_here(ctx, "VerifyCloseUp"),
+        py_trees.decorators.FailureIsRunning(name="FartherUntilDecided", child=from_farther)])
     # One engagement per sighting: drive there once, then verify; losing the sighting (rejected,
     # expired) pre-empts it from the search above.
     # A "yes" from farther ends back in front of the object, where a mission ends: the object
@@ -81,7 +85,7 @@ def build(ctx: PatternContext) -> PatternTree:
     body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,
                                         children=[searching, HaveSighting(name="StillASighting?"), engage])
     return PatternTree("VlmOnly", perception, body, stages={
-        Phase.SEARCH: [searching], Phase.APPROACH: [going], Phase.VERIFY: [verifying.decorated]})
+        Phase.SEARCH: [searching], Phase.APPROACH: [going], Phase.VERIFY: [verifying]})
 
 
 SPEC = register(PatternSpec("vlm_only", build, needs_class=False))
