@@ -123,12 +123,15 @@ def read(client, key: Key, default=None):
 def read_judged_places(client, ledger=None) -> tuple[tuple[float, float, float], ...]:
     """Every place in :data:`JUDGED_PLACES`, read through ``client`` (registered for both keys),
     but for the candidates ``ledger`` (a ``perception.vlm.opinions.OpinionLedger``, or None)
-    is looking at again after their rejection (``OpinionLedger.second_looks``)."""
+    is looking at again after their rejection (``OpinionLedger.second_looks``), and with the
+    candidates it set aside undecided (``OpinionLedger.set_aside_points``)."""
     places = tuple(read(client, REJECTED_POINTS, ())) + tuple(read(client, EMPTY_SIGHTINGS, ()))
     if ledger is None:
         return places
     looks = ledger.second_looks()
-    return places if not looks else tuple(p for p in places if not near_any(p, looks, ledger.radius_m))
+    if looks:
+        places = tuple(p for p in places if not near_any(p, looks, ledger.radius_m))
+    return places + tuple(ledger.set_aside_points())
 
 
 def peek(key: Key, default=None):

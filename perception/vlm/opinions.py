@@ -87,6 +87,8 @@ class _Candidate:
     #: For a candidate looked at again after its rejection (:meth:`OpinionLedger.reopen_rejected`):
     #: the "no" opinions that now reject it (one more than it had).
     reject_at: Optional[int] = None
+    #: Set aside undecided after the looks a pattern allows it (:meth:`OpinionLedger.set_aside`).
+    set_aside: bool = False
 
 
 class OpinionLedger:
@@ -141,8 +143,26 @@ class OpinionLedger:
         candidate = self._find(track_id, world_point)
         if candidate is None:
             return None
+        if candidate.set_aside:
+            return False
         yes, no = self.tally(candidate.opinions)
         return decide(yes, no, votes, self._reject_votes(candidate, votes_to_reject))
+
+    def set_aside(self, track_id: Optional[int], world_point) -> None:
+        """Sets the candidate aside undecided: the pattern looked at it as many times as it
+        allows (from places that gave no new viewpoint, say: backing off into a wall), and
+        looking again would only park the robot beside it. It is not the target for the rest
+        of the run (:meth:`verdict` False), not gone back to, not looked at again, and its place
+        is one :meth:`set_aside_points` lists (created here if it had no opinion yet)."""
+        candidate = self._find(track_id, world_point)
+        if candidate is None:
+            candidate = _Candidate(set() if track_id is None else {track_id}, world_point)
+            self._candidates.append(candidate)
+        candidate.set_aside = True
+
+    def set_aside_points(self) -> list[tuple[float, float, float]]:
+        """World points of the candidates :meth:`set_aside` set aside."""
+        return [tuple(c.world_point) for c in self._candidates if c.set_aside and c.world_point is not None]
 
     @staticmethod
     def _reject_votes(candidate: _Candidate, votes_to_reject: int) -> int:
@@ -162,7 +182,7 @@ class OpinionLedger:
         reopened = []
         for candidate in self._candidates:
             yes, no = self.tally(candidate.opinions)
-            if candidate.reject_at is not None or candidate.world_point is None:
+            if candidate.reject_at is not None or candidate.world_point is None or candidate.set_aside:
                 continue
             rejected = no == votes_to_reject and no > yes  # by just enough "no"s, not more
             if rejected and yes + no < MAX_OPINIONS:
@@ -175,7 +195,7 @@ class OpinionLedger:
         (the places :func:`behaviours.keys.read_judged_places` no longer holds against them)."""
         out = []
         for candidate in self._candidates:
-            if candidate.reject_at is None:
+            if candidate.reject_at is None or candidate.set_aside:
                 continue
             yes, no = self.tally(candidate.opinions)
             if no < candidate.reject_at and yes + no < MAX_OPINIONS:
@@ -189,7 +209,7 @@ class OpinionLedger:
         out = []
         for candidate in self._candidates:
             yes, no = self.tally(candidate.opinions)
-            if candidate.world_point is None or yes + no == 0 or yes < no:
+            if candidate.world_point is None or yes + no == 0 or yes < no or candidate.set_aside:
                 continue
             if decide(yes, no, votes, self._reject_votes(candidate, votes_to_reject)) is None:
                 out.append((tuple(candidate.world_point), yes, no))

@@ -10,7 +10,8 @@ that brought it there was already the VLM's "yes" from another viewpoint, so one
 decides, while a rejection takes two "no"s. When the close-up look leaves it undecided (one
 "no", or no view of the sighting from where it stands within :data:`LOOK_LIMIT_S`), it backs
 off and asks from there (a little farther each round, never twice from one place: the same
-view gives the same answer), so it never waits where it stands. Each look asks about the
+view gives the same answer), so it never waits where it stands; after :data:`FARTHER_LOOKS`
+rounds still undecided it sets the candidate aside and searches on. Each look asks about the
 sighting's box carried into the current frame (``perception.vlm.subject.carried_box``), so it
 need not wait for a fresh locate from every pose; and a "yes" drives it back in front of the object
 it was about (its place on ``/verified_points``: the VLM's latest sighting may since have boxed
@@ -30,6 +31,7 @@ from behaviours.drive_to import DriveTo
 from behaviours.have_sighting import HaveSighting
 from behaviours.locate import LocateWithVlm
 from behaviours.phase import Phase
+from behaviours.set_aside import SetAsideSighting
 from behaviours.stop import Stop
 from behaviours.verify import VerifyTarget
 from trees.patterns.common import explore_step, lazy_vlm_scan_rate
@@ -42,6 +44,10 @@ VLM_RATE_HZ = 0.5
 #: Robot seconds a look from one place may take: two locate periods and the slowest answer of
 #: the realistic latency model (``../shared/VLM_FIGURES.md``), before the robot looks from elsewhere.
 LOOK_LIMIT_S = 12.0
+#: Rounds of backing off and looking again before a candidate still undecided is set aside:
+#: with the close-up look and the locate sighting, up to five views of it, near the ledger's
+#: six opinions that set a candidate aside anyway (``perception.vlm.opinions.MAX_OPINIONS``).
+FARTHER_LOOKS = 3
 
 
 def _verify_here(ctx: PatternContext, name: str) -> py_trees.behaviour.Behaviour:
@@ -68,9 +74,12 @@ def build(ctx: PatternContext) -> PatternTree:
     # The close-up look once, then each round from a little farther back, never from where the
     # last look was (the same view gives the same answer) and never driving back in (the
     # approach is done once per engagement); SUCCESS only when confirmed.
+    # After :data:`FARTHER_LOOKS` rounds still undecided, the candidate is set aside and the
+    # search goes on: a reached candidate is judged within a bounded number of views.
     verifying = py_trees.composites.Selector(name="Verify", memory=True, children=[
         _verify_here(ctx, "VerifyCloseUp"),
-        py_trees.decorators.FailureIsRunning(name="FartherUntilDecided", child=from_farther)])
+        py_trees.decorators.Retry(name="FartherUntilDecided", child=from_farther, num_failures=FARTHER_LOOKS),
+        SetAsideSighting(ctx.ledger)])
     # One engagement per sighting: drive there once, then verify; losing the sighting (rejected,
     # expired) pre-empts it from the search above.
     # A "yes" from farther ends back in front of the object, where a mission ends: the object
