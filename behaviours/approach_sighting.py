@@ -30,9 +30,10 @@ class ApproachSighting(PointDriving):
     sighting (avoiding obstacles, following newer sightings of the same place), then looks
     for ``look_s``: if neither the detector (a target would have pre-empted it) nor the VLM
     (a sighting of the place from a frame taken after arrival) sees anything there, the place
-    is empty and goes on ``/empty_sightings``; if only the VLM still sees it, it looks twice
-    as long before rejecting it (the detector, close up, is the judge of what can be
-    approached).
+    is empty and goes on ``/empty_sightings``; if only the VLM still sees it, it goes nearer
+    (``near_stop_m``: a small object is a few pixels to the detector from the first stop)
+    and looks from there, twice as long if the VLM still sees it, before rejecting it (the
+    detector, close up, is the judge of what can be approached).
 
     Blackboard:
         reads ``/vlm_sighting``, ``/rejected_points``, ``/empty_sightings``; writes ``/empty_sightings``.
@@ -43,6 +44,8 @@ class ApproachSighting(PointDriving):
         max_speed: m/s (reduced: the sighting's world point is only as good as its box).
         max_yaw_rate: rad/s.
         look_s: robot seconds to look from the stop before judging the place empty.
+        near_stop_m: where only the VLM still sees it from the first stop, the planar distance
+            to stop at for the second look (at most ``stop_distance_m``).
         give_up_s: robot seconds spent on one place before giving it up unjudged (blocked).
         same_place_m: a newer sighting within this of the current one is the same place.
         clearance_m: stop this far before an obstacle ahead.
@@ -56,16 +59,18 @@ class ApproachSighting(PointDriving):
     """
 
     def __init__(self, robot: Robot, stop_distance_m: float = 1.5, max_speed: float = 0.3,
-                 max_yaw_rate: float = 1.0, look_s: float = 7.0, give_up_s: float = 45.0,
+                 max_yaw_rate: float = 1.0, look_s: float = 7.0, near_stop_m: float = 0.8, give_up_s: float = 45.0,
                  same_place_m: float = 0.8, clearance_m: float = 0.45, ledger=None,
                  name: str = "ApproachSighting") -> None:
         require_non_negative("stop_distance_m", stop_distance_m, name)
+        require_non_negative("near_stop_m", near_stop_m, name)
         for label, value in (("max_speed", max_speed), ("max_yaw_rate", max_yaw_rate), ("look_s", look_s),
                              ("give_up_s", give_up_s), ("same_place_m", same_place_m), ("clearance_m", clearance_m)):
             require_positive_finite(label, value, name)
         super().__init__(name, robot, PointDrive(robot, stop_distance_m, max_speed, max_yaw_rate, clearance_m,
                                                  goal_clear_radius_m=0.5))
         self.stop_distance_m = stop_distance_m
+        self.near_stop_m = min(near_stop_m, stop_distance_m)
         self.max_yaw_rate = max_yaw_rate
         self.look_s = look_s
         self.give_up_s = give_up_s
@@ -88,6 +93,7 @@ class ApproachSighting(PointDriving):
         self._place, self._since, self._arrived_at = None, 0.0, None
         self._given_up = []
         self.drive.reset()
+        self.drive.stop_distance_m = self.stop_distance_m
 
     def update(self) -> py_trees.common.Status:
         sighting: Optional[VlmSighting] = keys.read(self.blackboard, keys.VLM_SIGHTING)
@@ -100,6 +106,7 @@ class ApproachSighting(PointDriving):
         now = self.robot.now()
         if self._place is None or not near_any(point, [self._place], self.same_place_m):
             self._since, self._arrived_at = now, None
+            self.drive.stop_distance_m = self.stop_distance_m  # a new place: the first stop again
         self._place = point
         if now - self._since > self.give_up_s:
             self._given_up.append(point)
@@ -107,12 +114,18 @@ class ApproachSighting(PointDriving):
         pose = self.robot.pose()
         gx, gy = point[0], point[1]
         distance = pose.distance_to(gx, gy)
-        if self._arrived_at is None and distance <= self.stop_distance_m + 0.1 and \
+        if self._arrived_at is None and distance <= self.drive.stop_distance_m + 0.1 and \
                 abs(pose.bearing_to(gx, gy)) <= math.radians(10):
             self._arrived_at = now
         if self._arrived_at is not None:
             seen_since = sighting.stamp >= self._arrived_at
             looked = now - self._arrived_at
+            nearer = self.drive.stop_distance_m > self.near_stop_m
+            if seen_since and nearer and looked >= self.look_s:
+                # Only the VLM still sees it: the second look is from nearer.
+                self.drive.stop_distance_m, self._arrived_at = self.near_stop_m, None
+                self.feedback_message = "only the VLM sees it: going nearer for the detector"
+                return py_trees.common.Status.RUNNING
             if looked >= (2.0 if seen_since else 1.0) * self.look_s:
                 empty = tuple(keys.read(self.blackboard, keys.EMPTY_SIGHTINGS, ()))
                 self.blackboard.set(keys.EMPTY_SIGHTINGS.name, empty + (point,), overwrite=True)

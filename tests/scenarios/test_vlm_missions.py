@@ -185,8 +185,12 @@ def test_a_sighting_the_detector_cannot_judge_is_approached_then_rejected(patter
                              arena_vantage_points(scenario), budget_s=100.0).root
         start = robot.pose().distance_to(red.x, red.y)
 
+        nearer = []
+
         def on_tick(tick, tree):
             closest.append(robot.pose().distance_to(red.x, red.y))
+            nearer.extend(len(closest) for n in tree.iterate()
+                          if isinstance(n, ApproachSighting) and n.feedback_message.startswith("only the VLM"))
 
         result = run_tree(root, robot, time_limit_s=110.0, on_tick=on_tick)
         rejected = py_trees.blackboard.Blackboard.storage["/empty_sightings"]
@@ -195,6 +199,9 @@ def test_a_sighting_the_detector_cannot_judge_is_approached_then_rejected(patter
         assert robot.last_command.is_zero()
     # It drove towards the VLM's sighting (it did not wait, facing it, from afar) ...
     assert min(closest) < 0.5 * start and min(closest) < 2.5
+    # ... where the VLM still saw it from the first stop, went nearer for the detector ...
+    assert nearer, "the VLM kept sighting the ball: the second look must be from nearer"
+    assert min(closest[nearer[0]:]) < approachers[0].near_stop_m + 0.4 < min(closest[:nearer[0]])
     # ... and, with nothing the detector could judge there, gave that place up for the mission.
     assert any(distance(p, red) < 0.8 for p in rejected), rejected
     assert any(distance(p, red) < 0.8 for n in approachers for p in n.rejected_places)
