@@ -55,7 +55,7 @@ def test_range_checks_and_unknown_names_are_the_settings_own():
     for route in (lambda: _budget(budget_s="-5"), lambda: PatternSettings.from_mapping({"budget_s": -5})):
         with pytest.raises(ValueError, match=r"^budget_s must be in \[1, 86400\] s, got -5"):
             route()
-    with pytest.raises(ValueError, match=r"^unknown setting 'max_sped' \(known: pattern, search, seen_range_m, budget_s, "):
+    with pytest.raises(ValueError, match=r"^unknown setting 'max_sped' \(known: pattern, search, seen_range_m, vlm_seen_range_m, budget_s, "):
         _budget(max_sped=0.3)
     assert PatternSettings.from_mapping({"query": "red ball"}) == PatternSettings()  # not strict: others ignored
     with pytest.raises(ValueError, match="unknown pattern 'telepathy'"):

@@ -151,9 +151,10 @@ class OpinionLedger:
     def set_aside(self, track_id: Optional[int], world_point) -> None:
         """Sets the candidate aside undecided: the pattern looked at it as many times as it
         allows (from places that gave no new viewpoint, say: backing off into a wall), and
-        looking again would only park the robot beside it. It is not the target for the rest
-        of the run (:meth:`verdict` False), not gone back to, not looked at again, and its place
-        is one :meth:`set_aside_points` lists (created here if it had no opinion yet)."""
+        looking again would only park the robot beside it. It is not the target (:meth:`verdict`
+        False), not gone back to (:meth:`unfinished`), and its place
+        is one :meth:`set_aside_points` lists (created here if it had no opinion yet), until
+        :meth:`reopen_rejected` gives it its one second look."""
         candidate = self._find(track_id, world_point)
         if candidate is None:
             candidate = _Candidate(set() if track_id is None else {track_id}, world_point)
@@ -176,17 +177,20 @@ class OpinionLedger:
         afar). Its opinions are kept: it is rejected by one more "no" and confirmed only by more
         "yes" than "no" (with two "no"s, three "yes" from distinct viewpoints, none between), so a
         look-alike is no likelier to pass than before. A candidate with more "no"s than it took
-        to reject it, set aside undecided (:data:`MAX_OPINIONS`) or already looked at again is
-        not reopened.
+        to reject it, set aside undecided by :data:`MAX_OPINIONS` or already looked at again is
+        not reopened. One :meth:`set_aside` after too few views is reopened the same way (a
+        second look from another side, where the first was blocked): its rules are its own
+        "no"s plus one to reject, more "yes" than "no" to confirm.
         """
         reopened = []
         for candidate in self._candidates:
             yes, no = self.tally(candidate.opinions)
-            if candidate.reject_at is not None or candidate.world_point is None or candidate.set_aside:
+            if candidate.reject_at is not None or candidate.world_point is None:
                 continue
             rejected = no == votes_to_reject and no > yes  # by just enough "no"s, not more
-            if rejected and yes + no < MAX_OPINIONS:
-                candidate.reject_at = no + 1
+            if (rejected or candidate.set_aside) and yes + no < MAX_OPINIONS:
+                candidate.reject_at = max(no + 1, votes_to_reject)
+                candidate.set_aside = False
                 reopened.append(tuple(candidate.world_point))
         return reopened
 

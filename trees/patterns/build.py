@@ -25,7 +25,7 @@ from robot_api.robot import Robot
 from trees.composition import PatternRun, beside_perception, continuous
 from trees.mission import Mission
 from trees.patterns.context import ExploreWrapper, PatternContext, PatternTree
-from trees.patterns.registry import resolve_pattern
+from trees.patterns.registry import PatternSpec, resolve_pattern
 from trees.patterns.settings import PatternSettings
 
 
@@ -35,13 +35,14 @@ def compose(tree: PatternTree, ledger: OpinionLedger, name: Optional[str] = None
     return beside_perception(continuous(list(tree.perception)), tree.body, name=name or tree.name, shared=shared)
 
 
-def make_explorer(settings: PatternSettings) -> Optional[Explorer]:
+def make_explorer(settings: PatternSettings, spec: PatternSpec) -> Optional[Explorer]:
     """The exploration state of a pattern with ``search: explore`` (None with ``vantage``): a
-    seen map at the settings' ``seen_range_m``, views planned with one scan turn's time."""
+    seen map at the range of the pattern's ``seen_range_setting`` (``seen_range_m``, or
+    ``vlm_seen_range_m`` where the VLM alone searches), views planned with one scan turn's time."""
     if settings.search != "explore":
         return None
     turn_s = 2.0 * math.pi / abs(settings.scan_yaw_rate)
-    return Explorer(SeenMap(seen_range_m=settings.seen_range_m), ExplorePlan(turn_s=turn_s))
+    return Explorer(SeenMap(seen_range_m=getattr(settings, spec.seen_range_setting)), ExplorePlan(turn_s=turn_s))
 
 
 def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm: Optional[Vlm], query: Optional[str],
@@ -78,7 +79,7 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
     spec = resolve_pattern(settings.pattern, vlm, base_class, query)
     context = PatternContext(robot=robot, detector=detector, vlm=vlm, query=query, base_class=base_class,
                              vantage_points=vantage_points, settings=settings, explore=explore,
-                             explorer=make_explorer(settings))
+                             explorer=make_explorer(settings, spec))
     tree = spec.build(context)
     if context.explorer is not None:  # the map is kept whatever the body does, beside the other perception
         tree.perception = [*tree.perception, MapSeen(robot, context.explorer)]

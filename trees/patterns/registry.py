@@ -28,6 +28,8 @@ class PatternSpec:
         needs_class: it needs a detector class (``base_class``); a pattern that uses the VLM
             falls back to ``vlm_only`` when the query names none.
         verifies: its success is a VLM verification (memory-first needs that to remember).
+        seen_range_setting: the setting that gives its seen map's range (``search: explore``):
+            where its searching sensor notices the object.
     """
 
     name: str
@@ -35,6 +37,7 @@ class PatternSpec:
     uses_vlm: bool = True
     needs_class: bool = True
     verifies: bool = True
+    seen_range_setting: str = "seen_range_m"
 
 
 _REGISTRY: dict[str, PatternSpec] = {}

@@ -98,6 +98,10 @@ class PatternSettings:
     seen_range_m: float = _setting(
         3.0, 0.5, 8.0, "m", "explore: floor within this range of the camera counts as seen (where the object "
         "looked for would be noticed); beyond 8 m depth is not trusted")
+    vlm_seen_range_m: float = _setting(
+        2.5, 0.5, 8.0, "m", "explore, where the VLM alone searches (`vlm_only`): the seen range; shorter than "
+        "`seen_range_m`, since the VLM looks at one frame in several and misses small, far objects more often "
+        "(a ball 0.2 m across is about 16 px at 2.5 m in a 320x240 frame)")
     budget_s: float = _setting(
         150.0, 1.0, 86400.0, "s", "robot seconds before the mission fails (robot stopped); at least a second, at "
         "most a day (a scenario's longest time limit)")

@@ -4,7 +4,9 @@ Why: the VLM alone can find what no detector class names, so this is also where 
 pattern goes when the query names none of the detector's classes. It searches as the others do
 (``trees.patterns.common.explore_step``: scan, then the next view on the seen map), turning no
 faster than the VLM can look (a field of view per request), so it asks while it turns rather
-than stopping to ask. It drives to a sighting and verifies close up; a decision needs agreeing
+than stopping to ask; its seen map counts floor as seen within ``vlm_seen_range_m``, nearer
+than the detector patterns' range (the VLM looks at one frame in several, and misses small,
+far objects more often than a detector that sees every frame). It drives to a sighting and verifies close up; a decision needs agreeing
 opinions from distinct viewpoints, as in the other patterns, except that the locate sighting
 that brought it there was already the VLM's "yes" from another viewpoint, so one close-up "yes"
 decides, while a rejection takes two "no"s. When the close-up look leaves it undecided (one
@@ -97,4 +99,4 @@ def build(ctx: PatternContext) -> PatternTree:
         Phase.SEARCH: [searching], Phase.APPROACH: [going], Phase.VERIFY: [verifying]})
 
 
-SPEC = register(PatternSpec("vlm_only", build, needs_class=False))
+SPEC = register(PatternSpec("vlm_only", build, needs_class=False, seen_range_setting="vlm_seen_range_m"))
