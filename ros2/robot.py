@@ -43,6 +43,10 @@ from ros2.qos import CLOCK, DEFAULT, SENSOR_DATA, TF_STATIC_LISTENER, domain_id 
 
 #: Seconds before a stale limit at which the watch fires (a thread's wake-up latency under load).
 WAKE_GUARD_S = 0.05
+#: When one stream passes its stale limit, the others silent for more than this share of their
+#: own limit are named with it (a live camera is silent one frame period at most: half the
+#: shortest limit its config allows).
+STALE_TOGETHER = 0.6
 
 
 class RobotLinkError(RuntimeError):
@@ -374,7 +378,11 @@ class Ros2Robot:
             # The check fires WAKE_GUARD_S early, so that zero is on the wire by the limit even
             # when a busy machine wakes this thread late.
             if last is not None and t - last > limit - WAKE_GUARD_S:
-                self._set_fault(reason)
+                # A robot that dies silences every stream at once, and which limit passes first
+                # is a matter of the last message's jitter: name each one gone silent with it.
+                together = [why for when, most, why in checks
+                            if when is not None and t - when > STALE_TOGETHER * most]
+                self._set_fault("; ".join(together))
                 return None
             if last is not None:
                 deadlines.append(last + limit - WAKE_GUARD_S)

@@ -40,6 +40,7 @@ class PlayedRobot:
         self.observer.watch("/cmd_vel", msg.Twist, DEFAULT)
         self.t, self.speed = 100.0, speed
         self.camera_on = True
+        self.dead = False  # every stream silent at once, as when the robot's process dies
         self.stop = threading.Event()
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -51,6 +52,9 @@ class PlayedRobot:
         rgb = np.zeros((48, 64, 3), np.uint8)
         depth = np.full((48, 64), 2.0, np.float32)
         while not self.stop.is_set():
+            if self.dead:
+                time.sleep(0.02)
+                continue
             self.t += 0.02
             self.clock_w.write(msg.Clock(convert.seconds_to_stamp(self.t)))
             self.odom_w.write(convert.odometry_message(self.pose_at(self.t), Twist(self.speed, 0.0), self.t))
@@ -139,6 +143,23 @@ def test_a_camera_that_stops_faults_the_robot_within_its_stale_time(played) -> N
         while robot.fault() is None and time.monotonic() - stopped < 2.0:
             time.sleep(0.005)
         assert "no camera frame" in (robot.fault() or "")
+        assert time.monotonic() - stopped <= 0.5 + 0.1
+        time.sleep(0.2)
+        assert played_robot.commands()[-1][1] == Twist()
+
+
+def test_a_robot_gone_silent_is_faulted_naming_every_stream_it_stopped(played) -> None:
+    played_robot, domain = played
+    with Ros2Robot(load_robot_config("sim"), domain=domain) as robot:
+        robot.command(Twist(0.3, 0.0))
+        time.sleep(0.2)
+        played_robot.dead = True
+        stopped = time.monotonic()
+        while robot.fault() is None and time.monotonic() - stopped < 2.0:
+            time.sleep(0.005)
+        fault = robot.fault() or ""
+        # Which limit passes first depends on the last message's jitter: both are named.
+        assert "no camera frame" in fault and "no odometry" in fault, fault
         assert time.monotonic() - stopped <= 0.5 + 0.1
         time.sleep(0.2)
         assert played_robot.commands()[-1][1] == Twist()
