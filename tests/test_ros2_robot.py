@@ -133,36 +133,33 @@ def test_a_clock_that_jumps_back_faults_the_robot_and_zero_goes_out(played) -> N
         robot.step(0.1)  # returns at once: a faulted robot does not wait for its clock
 
 
-def test_a_camera_that_stops_faults_the_robot_within_its_stale_time(played) -> None:
+def _fault_when_silenced(played, silence: str) -> str:
+    """Drives, silences the played robot's ``silence`` attribute, and returns the fault, which
+    must come within the 0.5 s stale time (and a wake-up's slack) and leave zero on the wire."""
     played_robot, domain = played
     with Ros2Robot(load_robot_config("sim"), domain=domain) as robot:
         robot.command(Twist(0.3, 0.0))
         time.sleep(0.2)
-        played_robot.camera_on = False
-        stopped = time.monotonic()
-        while robot.fault() is None and time.monotonic() - stopped < 2.0:
-            time.sleep(0.005)
-        assert "no camera frame" in (robot.fault() or "")
-        assert time.monotonic() - stopped <= 0.5 + 0.1
-        time.sleep(0.2)
-        assert played_robot.commands()[-1][1] == Twist()
-
-
-def test_a_robot_gone_silent_is_faulted_naming_every_stream_it_stopped(played) -> None:
-    played_robot, domain = played
-    with Ros2Robot(load_robot_config("sim"), domain=domain) as robot:
-        robot.command(Twist(0.3, 0.0))
-        time.sleep(0.2)
-        played_robot.dead = True
+        setattr(played_robot, silence, silence == "dead")
         stopped = time.monotonic()
         while robot.fault() is None and time.monotonic() - stopped < 2.0:
             time.sleep(0.005)
         fault = robot.fault() or ""
-        # Which limit passes first depends on the last message's jitter: both are named.
-        assert "no camera frame" in fault and "no odometry" in fault, fault
-        assert time.monotonic() - stopped <= 0.5 + 0.1
+        assert time.monotonic() - stopped <= 0.5 + 0.1, fault
         time.sleep(0.2)
         assert played_robot.commands()[-1][1] == Twist()
+    return fault
+
+
+def test_a_camera_that_stops_faults_the_robot_within_its_stale_time(played) -> None:
+    fault = _fault_when_silenced(played, "camera_on")
+    assert "no camera frame" in fault and "no odometry" not in fault, fault
+
+
+def test_a_robot_gone_silent_is_faulted_naming_every_stream_it_stopped(played) -> None:
+    # Which limit passes first depends on the last message's jitter: both are named.
+    fault = _fault_when_silenced(played, "dead")
+    assert "no camera frame" in fault and "no odometry" in fault, fault
 
 
 def test_interpolated_pose_clamped_command_and_mount_chain() -> None:
