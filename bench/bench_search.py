@@ -59,31 +59,43 @@ def _median(values: list[float]) -> str:
     return f"{statistics.median(values):.1f}" if values else "-"
 
 
+def _row(runs: dict[str, dict[tuple, dict]], labels: list[str], episode_keys: list[tuple]) -> str:
+    """One table row: successes, false successes and, on the episodes both searches solved,
+    the median time and metres of each with their ratio (explore / vantage)."""
+    got = {s: [runs[s][k] for k in episode_keys] for s in SEARCHES}
+    wins = {s: sum(r["outcome"] == "success" for r in got[s]) for s in SEARCHES}
+    false = {s: sum(r["outcome"] == "false_success" for r in got[s]) for s in SEARCHES}
+    both = [k for k in episode_keys if all(runs[s][k]["outcome"] == "success" for s in SEARCHES)]
+    times = {s: [runs[s][k]["summary"]["sim_time_s"] for k in both] for s in SEARCHES}
+    metres = {s: [runs[s][k]["summary"].get("distance_m", 0.0) for k in both] for s in SEARCHES}
+
+    def ratio(values: dict[str, list[float]]) -> str:
+        if not both or statistics.median(values["vantage"]) <= 0:
+            return "-"
+        return f"{statistics.median(values['explore']) / statistics.median(values['vantage']):.2f}"
+
+    return (f"| {' | '.join(labels)} | {len(episode_keys)} | {wins['explore']} / {wins['vantage']} | "
+            f"{false['explore']} / {false['vantage']} | {len(both)} | {_median(times['explore'])} / "
+            f"{_median(times['vantage'])}, {ratio(times)} | {_median(metres['explore'])} / "
+            f"{_median(metres['vantage'])}, {ratio(metres)} |")
+
+
 def compare(runs: dict[str, dict[tuple, dict]]) -> str:
-    """The side-by-side table (Markdown) of the two searches' records."""
-    groups: dict[tuple, list[tuple]] = defaultdict(list)
-    for key, record in runs["explore"].items():
-        if key in runs["vantage"]:
-            groups[(record["pattern"], record["family"])].append(key)
-    rows = ["| pattern | family | worlds | success explore / vantage | false success | time to goal s (explore / "
-            "vantage, ratio) | metres driven (explore / vantage, ratio) |", "|---|---|---|---|---|---|---|"]
-    for (pattern, family), episode_keys in sorted(groups.items()):
-        got = {s: [runs[s][k] for k in episode_keys] for s in SEARCHES}
-        wins = {s: sum(r["outcome"] == "success" for r in got[s]) for s in SEARCHES}
-        false = {s: sum(r["outcome"] == "false_success" for r in got[s]) for s in SEARCHES}
-        both = [k for k in episode_keys if all(runs[s][k]["outcome"] == "success" for s in SEARCHES)]
-        times = {s: [runs[s][k]["summary"]["sim_time_s"] for k in both] for s in SEARCHES}
-        metres = {s: [runs[s][k]["summary"].get("distance_m", 0.0) for k in both] for s in SEARCHES}
-
-        def ratio(values: dict[str, list[float]]) -> str:
-            if not both or statistics.median(values["vantage"]) <= 0:
-                return "-"
-            return f"{statistics.median(values['explore']) / statistics.median(values['vantage']):.2f}"
-
-        rows.append(f"| {pattern} | {family} | {len(episode_keys)} | {wins['explore']} / {wins['vantage']} | "
-                    f"{false['explore']} / {false['vantage']} | {_median(times['explore'])} / "
-                    f"{_median(times['vantage'])}, {ratio(times)} | {_median(metres['explore'])} / "
-                    f"{_median(metres['vantage'])}, {ratio(metres)} |")
+    """The side-by-side tables (Markdown) of the two searches' records: per pattern (and all
+    patterns together), then per pattern and family."""
+    paired = [key for key in runs["explore"] if key in runs["vantage"]]  # the run's own order
+    families: dict[tuple, list[tuple]] = defaultdict(list)
+    patterns: dict[str, list[tuple]] = defaultdict(list)
+    for key in paired:
+        record = runs["explore"][key]
+        families[(record["pattern"], record["family"])].append(key)
+        patterns[record["pattern"]].append(key)
+    columns = ("episodes | success explore / vantage | false success | both found | time to goal s (explore / "
+               "vantage, ratio) | metres driven (explore / vantage, ratio) |")
+    rows = [f"| pattern | {columns}", "|---|---|---|---|---|---|---|"]
+    rows += [_row(runs, [pattern], keys) for pattern, keys in patterns.items()]
+    rows += [_row(runs, ["all"], paired), "", f"| pattern | family | {columns}", "|---|---|---|---|---|---|---|---|"]
+    rows += [_row(runs, [pattern, family], keys) for (pattern, family), keys in sorted(families.items())]
     return "\n".join(rows)
 
 
