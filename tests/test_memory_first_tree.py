@@ -70,7 +70,8 @@ def test_a_memory_mission_holds_one_set_of_the_patterns_leaves(pattern, tmp_path
     assert {"Detect", "LocateWithVlm", "SelectTarget", "VerifyTarget", "PatternRun"}.isdisjoint(added), added
     assert added["LocalSearchFirst"] == added["Recall"] == added["Remember"] == added["MarkStale"] == 1
     assert set(added) <= {"MemoryFirst", "FailureIsSuccess", "Recall", "LocalSearchFirst", "Remember", "Selector",
-                          "Sequence", "SearchingLocally", "Inverter", "DriveTo", "SimWait", "MarkStale", "Failure"}
+                          "Sequence", "SearchingLocally", "Inverter", "DriveTo", "SimWait", "MarkStale", "Failure",
+                          "RecalledPlaceSeen"}
     assert memory.phases is not None if pattern == "adaptive" else memory.phases is None
 
 

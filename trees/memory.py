@@ -10,7 +10,8 @@ memory-first plan::
         <pattern>                  1. a local search at /goal_point, in its own time budget:
                                       only candidates near the place count (/local_search), and
                                       the explore step is GoThere: GoToPoint (stop short, face it)
-                                      -> look for a moment -> MarkStale -> NotHere (fail);
+                                      -> look for a moment (or the place seen on the map on the
+                                      way) -> MarkStale -> NotHere (fail);
                                    2. if that fails, the pattern afresh, exploring everywhere
       Remember                   the verified target's world point -> memory
 
@@ -41,6 +42,7 @@ import py_trees
 from behaviours import keys
 from behaviours.drive_to import DriveTo
 from behaviours.local_search_first import LocalSearchFirst
+from behaviours.place_seen import RecalledPlaceSeen
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
 from behaviours.searching_locally import SearchingLocally
@@ -122,14 +124,17 @@ class MemoryFirst(py_trees.composites.Sequence):
 
 
 def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float, go_timeout_s: float = 40.0,
-             max_speed: float = 0.5, max_yaw_rate: Optional[float] = None, look_s: float = 2.0
-             ) -> py_trees.behaviour.Behaviour:
+             max_speed: float = 0.5, max_yaw_rate: Optional[float] = None, look_s: float = 2.0,
+             seen_dwell_s: float = 0.6) -> py_trees.behaviour.Behaviour:
     """The local explore step: drive to the recalled place, look at it, mark it stale, give up.
 
     Only candidates near the place count in the local search, and from ``stop_short_m``
     away, facing it, all of them are in view: looking means standing still for ``look_s``
-    (several detector frames), not turning round. The full search that follows starts with
-    a full turn from there, which finds an object moved only a little.
+    (several detector frames), not turning round. With an exploration map the look ends
+    sooner: once the map has had the place in sight for ``seen_dwell_s`` with no candidate
+    taken up (``RecalledPlaceSeen``), on the way there. The full search that follows starts
+    with a full turn from there, which finds an object moved only a little, and keeps the map
+    of what the local search saw.
 
     Args:
         robot: the robot.
@@ -139,6 +144,8 @@ def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_
         max_speed: GoToPoint speed, m/s.
         max_yaw_rate: GoToPoint yaw rate, rad/s (default: the setting's, ``trees.patterns.PatternSettings``).
         look_s: robot seconds to look at the place.
+        seen_dwell_s: robot seconds the place must stay seen on the exploration map (a line
+            of sight within the seen range) for the look to end there, wherever the drive is.
 
     Returns:
         A sequence that never succeeds: it ends in FAILURE ("not here") unless something
@@ -148,11 +155,17 @@ def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_
         from trees.patterns.settings import setting_default
 
         max_yaw_rate = setting_default("max_yaw_rate")
-    return py_trees.composites.Sequence(name="GoThere", memory=True, children=[
+    go_and_look = py_trees.composites.Sequence(name="GoAndLook", memory=True, children=[
         DriveTo(robot, keys.GOAL_POINT, stop_distance_m=stop_short_m, facing_rad=math.radians(6),
                 max_speed=max_speed, max_yaw_rate=max_yaw_rate, goal_clear_radius_m=0.6, timeout_s=go_timeout_s,
                 name="GoToPoint"),
-        SimWait(robot, look_s, name="LookThere"),
+        SimWait(robot, look_s, name="LookThere")])
+    # The place seen on the map with nothing taken up there ends the look as soon as it is so,
+    # however far the drive has gone: the full search starts from where the robot stands.
+    looked = py_trees.composites.Selector(name="SeenOrThere", memory=False, children=[
+        RecalledPlaceSeen(robot, dwell_s=seen_dwell_s), go_and_look])
+    return py_trees.composites.Sequence(name="GoThere", memory=True, children=[
+        looked,
         MarkStale(memory, robot),
         py_trees.behaviours.Failure(name="NotHere"),
     ])

@@ -93,10 +93,46 @@ def test_a_moved_ball_is_looked_for_marked_stale_searched_for_and_remembered_ane
         assert memory.get(old.id).stale
         latest = memory.latest_verified("red ball")
         assert latest.observation.id == new["id"] and not latest.observation.stale
-    # It went to the old place first: its path came within the stop-short distance (1.5 m) of it.
+    # It went towards the old place first, until the camera had it in sight within the seen
+    # range (3 m) on the map, and no farther than the stop-short distance (1.5 m) from it.
     path_xy = [tuple(float(v) for v in line.split()[-3:-1]) for line in episode.result.trace[1:]]
     old_place = first.scenario.object("red")
-    assert min(math.hypot(x - old_place.x, y - old_place.y) for x, y in path_xy) <= 1.8
+    assert 1.3 <= min(math.hypot(x - old_place.x, y - old_place.y) for x, y in path_xy) <= 3.0
+
+
+def test_a_recalled_place_seen_empty_hands_over_to_the_full_search_within_a_second(first_visit, tmp_path):
+    from behaviours import keys
+    from behaviours.local_search_first import LocalSearchFirst
+
+    path, first = first_visit
+    copy = _copy(path, tmp_path)
+    old_place = first.scenario.object("red")
+    seen_at, handed_over_at, clock = [], [], []
+
+    def on_tick(tick, root):
+        (local,) = [n for n in root.iterate() if isinstance(n, LocalSearchFirst)]
+        now = clock[0]() if clock else None
+        seen_map = keys.peek(keys.SEEN_MAP)
+        if now is not None and not seen_at and seen_map is not None and seen_map.is_seen(old_place.x, old_place.y):
+            seen_at.append(now)
+        if now is not None and not handed_over_at and local.local_outcome is not None:
+            handed_over_at.append((now, local.local_outcome))
+
+    from sim.robot import SimRobot
+
+    def factory(scenario, seed):
+        robot = SimRobot(scenario, seed=seed)
+        clock.append(robot.now)
+        return robot
+
+    episode = run_episode(MOVED, seed=5, memory=copy, on_tick=on_tick, robot_factory=factory)
+    assert episode.summary["outcome"] == "success", episode.summary
+    assert seen_at and handed_over_at
+    (when, why), = handed_over_at
+    assert why == "not there"  # the local search ended on what it saw, not on its budget
+    assert 0.0 <= when - seen_at[0] <= 1.0, (seen_at, handed_over_at)
+    # The full search keeps the map the local search made: it does not look at the place again.
+    assert keys.peek(keys.SEEN_MAP).is_seen(old_place.x, old_place.y)
 
 
 def test_an_empty_memory_changes_nothing_but_remembering(tmp_path):
