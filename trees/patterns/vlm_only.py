@@ -6,7 +6,8 @@ pattern goes when the query names none of the detector's classes. It searches as
 faster than the VLM can look (a field of view per request), so it asks while it turns rather
 than stopping to ask; its seen map counts floor as seen within ``vlm_seen_range_m``, nearer
 than the detector patterns' range (the VLM looks at one frame in several, and misses small,
-far objects more often than a detector that sees every frame). It drives to a sighting and verifies close up; a decision needs agreeing
+far objects more often than a detector that sees every frame). It drives to a sighting and
+verifies close up; a decision needs agreeing
 opinions from distinct viewpoints, as in the other patterns, except that the locate sighting
 that brought it there was already the VLM's "yes" from another viewpoint, so one close-up "yes"
 decides, while a rejection takes two "no"s. When the close-up look leaves it undecided (one
@@ -15,8 +16,8 @@ off and asks from there (a little farther each round, never twice from one place
 view gives the same answer), so it never waits where it stands; after :data:`FARTHER_LOOKS`
 rounds still undecided it sets the candidate aside and searches on. Each look asks about the
 sighting's box carried into the current frame (``perception.vlm.subject.carried_box``), so it
-need not wait for a fresh locate from every pose; and a "yes" drives it back in front of the object
-it was about (its place on ``/verified_points``: the VLM's latest sighting may since have boxed
+need not wait for a fresh locate from every pose; and a "yes" drives it back in front of the
+object it was about (its place on ``/verified_points``: the VLM's latest sighting may since have boxed
 something else, a look-alike beside it).
 """
 
