@@ -46,8 +46,8 @@ class RecalledPlaceSeen(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.GOAL_POINT)
         keys.register(self.blackboard, keys.SEEN_MAP)
 
-    def initialise(self) -> None:
-        if self.status != py_trees.common.Status.FAILURE:  # a new look at the place, not the next tick
+    def terminate(self, new_status: py_trees.common.Status) -> None:
+        if new_status == py_trees.common.Status.INVALID:  # pre-empted or stopped: the next look starts afresh
             self._seen_since = math.inf
 
     def update(self) -> py_trees.common.Status:

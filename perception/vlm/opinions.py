@@ -122,6 +122,13 @@ class OpinionLedger:
                 return candidate
         return None
 
+    def _find_or_add(self, track_id: Optional[int], world_point) -> _Candidate:
+        candidate = self._find(track_id, world_point)
+        if candidate is None:
+            candidate = _Candidate(set() if track_id is None else {track_id}, world_point)
+            self._candidates.append(candidate)
+        return candidate
+
     def opinions(self, track_id: Optional[int], world_point) -> list[Opinion]:
         """The opinions on the candidate with this track id or near this world point."""
         candidate = self._find(track_id, world_point)
@@ -129,10 +136,7 @@ class OpinionLedger:
 
     def add(self, track_id: Optional[int], world_point, opinion: Opinion) -> None:
         """Records an opinion on the candidate (created on first sight)."""
-        candidate = self._find(track_id, world_point)
-        if candidate is None:
-            candidate = _Candidate(set() if track_id is None else {track_id}, world_point)
-            self._candidates.append(candidate)
+        candidate = self._find_or_add(track_id, world_point)
         if candidate.world_point is None:
             candidate.world_point = world_point
         candidate.opinions.append(opinion)
@@ -155,11 +159,7 @@ class OpinionLedger:
         False), not gone back to (:meth:`unfinished`), and its place
         is one :meth:`set_aside_points` lists (created here if it had no opinion yet), until
         :meth:`reopen_rejected` gives it its one second look."""
-        candidate = self._find(track_id, world_point)
-        if candidate is None:
-            candidate = _Candidate(set() if track_id is None else {track_id}, world_point)
-            self._candidates.append(candidate)
-        candidate.set_aside = True
+        self._find_or_add(track_id, world_point).set_aside = True
 
     def set_aside_points(self) -> list[tuple[float, float, float]]:
         """World points of the candidates :meth:`set_aside` set aside."""
