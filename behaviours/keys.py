@@ -61,6 +61,8 @@ VERIFIED_POINTS = Key("/verified_points", "tuple[tuple[float, float, float], ...
                       "world points of targets the VLM confirmed")
 REJECTED_POINTS = Key("/rejected_points", "tuple[tuple[float, float, float], ...]", "VerifyTarget",
                       "world points of candidates the VLM rejected: never selected again this mission")
+VLM_NAMED = Key("/vlm_named", "tuple[perception.types.NamedSighting, ...]", "VerifyTarget",
+                "what the VLM named each candidate it was asked about, where it was (what a memory keeps)")
 EMPTY_SIGHTINGS = Key("/empty_sightings", "tuple[tuple[float, float, float], ...]", "ApproachSighting",
                       "world points of VLM sightings found empty on arrival: never approached again this mission")
 VLM_CLEARANCE = Key("/vlm_frame_clearance", "perception.obstacles.ClearanceLimit", "LocateWithVlm",
@@ -77,6 +79,11 @@ MEMORY_MARKED_STALE = Key("/memory_marked_stale", "tuple[int, ...]", "MarkStale"
                           "ids of remembered sightings found gone and marked stale this mission")
 MEMORY_REMEMBERED = Key("/memory_remembered", "tuple[perception.memory.MemoryRecord, ...]", "Remember",
                         "the observations this mission wrote to memory")
+MEMORY_NOTED = Key("/memory_noted", "tuple[perception.memory.MemoryRecord, ...]", "NoteSightings",
+                   "what this mission remembered of what it saw on the way: detector tracks that lasted, the VLM's "
+                   "names for candidates")
+ASKING_AHEAD = Key("/asking_ahead", "bool", "AskAhead",
+                   "a question about the candidate at a recalled place is out, asked without stopping")
 LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | None", "LocalSearchFirst",
                    "while a memory-first mission searches at the recalled place: that place and how near it a "
                    "candidate must be (None otherwise)")
@@ -90,9 +97,11 @@ CLEARANCE_KEYS: tuple[Key, ...] = (CLEARANCE, VLM_CLEARANCE)
 ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_REUSED, DETECTOR_HEALTH, CLEARANCE,
                              TARGET_TRACK,
                              VANTAGE, VANTAGES_LEFT, SEEN_MAP, NEXT_VIEW, EXPLORATION,
-                             VLM_SIGHTING, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, EMPTY_SIGHTINGS,
+                             VLM_SIGHTING, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, VLM_NAMED,
+                             EMPTY_SIGHTINGS,
                              MISSION_PHASE,
-                             MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, LOCAL_SEARCH)
+                             MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED, ASKING_AHEAD,
+                             LOCAL_SEARCH)
 
 
 def register(client, key: Key, write: bool = False) -> None:

@@ -6,8 +6,11 @@ pattern twice instead: first as a local search — only candidates near the plac
 recalled count, and exploring means going there and looking — within its own robot-clock
 budget; when that run fails (the object is not there) or its budget is spent, the pattern
 is stopped (its leaves stop the robot) and started again, in the same tick, as the plain
-search. The pattern's root starts each run afresh (``trees.run_state``); what is
-searched, and where, is told to its leaves through ``/local_search``.
+search. The plain search then has the mission's whole budget of its own
+(``full_budget_s``): what the local search spent is never the reason a mission fails, so a
+memory never makes a mission fail that would have succeeded without it. The pattern's root
+starts each run afresh (``trees.run_state``); what is searched, and where, is told to its
+leaves through ``/local_search``.
 """
 
 from __future__ import annotations
@@ -48,21 +51,32 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
         robot: the robot (its clock bounds the local search).
         local_budget_s: robot seconds the local search may take.
         radius_m: during the local search, only candidates this near the place count.
+        full_budget_s: robot seconds the full search may take, counted from its start (None:
+            unbounded here, the caller bounds it).
 
     Returns:
         The child's status; a local search that fails or runs out of time is not a failure
-        but the start of the full search, whose result is the decorator's.
+        but the start of the full search, whose result is the decorator's (FAILURE once
+        ``full_budget_s`` is spent, after stopping the child).
     """
 
     def __init__(self, child: py_trees.behaviour.Behaviour, robot: Robot, local_budget_s: float,
-                 radius_m: float, name: str = "LocalThenFullSearch") -> None:
+                 radius_m: float, full_budget_s: Optional[float] = None, name: str = "LocalThenFullSearch") -> None:
         super().__init__(name=name, child=child)
         require_positive_finite("local_budget_s", local_budget_s, name)
         require_positive_finite("radius_m", radius_m, name)
+        if full_budget_s is not None:
+            require_positive_finite("full_budget_s", full_budget_s, name)
         self.robot = robot
         self.local_budget_s = local_budget_s
         self.radius_m = radius_m
+        self.full_budget_s = full_budget_s
         self.deadline = math.inf
+        self.full_deadline = math.inf
+        #: Robot seconds the last local search took (0 while none ran).
+        self.local_spent_s = 0.0
+        self.timed_out = False
+        self._started_at = 0.0
         #: Why the last local search ended ("not there", "timed out"); None while none ended.
         self.local_outcome: Optional[str] = None
         self.blackboard = self.attach_blackboard_client(name=name)
@@ -80,8 +94,16 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
         goal = keys.read(self.blackboard, keys.GOAL_POINT)
         area = None if goal is None else LocalArea((float(goal[0]), float(goal[1])), self.radius_m)
         self.blackboard.set(keys.LOCAL_SEARCH.name, area, overwrite=True)
-        self.deadline = self.robot.now() + self.local_budget_s
+        now = self.robot.now()
+        self.deadline = now + self.local_budget_s
         self.local_outcome = None
+        self.local_spent_s = 0.0
+        self.timed_out = False
+        self._started_at = now
+        self.full_deadline = math.inf if area is not None else self._full_deadline_from(now)
+
+    def _full_deadline_from(self, now: float) -> float:
+        return math.inf if self.full_budget_s is None else now + self.full_budget_s
 
     def _local_search_over(self) -> Optional[str]:
         status = self.decorated.status
@@ -102,6 +124,9 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
             if self.decorated.status == py_trees.common.Status.RUNNING:
                 self.decorated.stop(py_trees.common.Status.INVALID)
             self.local_outcome = ended
+            now = self.robot.now()
+            self.local_spent_s = now - self._started_at
+            self.full_deadline = self._full_deadline_from(now)
             self.blackboard.set(keys.LOCAL_SEARCH.name, None, overwrite=True)
             yield from self.decorated.tick()
         new_status = self.update()
@@ -112,6 +137,12 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
 
     def update(self) -> py_trees.common.Status:
         status = self.decorated.status
+        if (status == py_trees.common.Status.RUNNING and not self.searching_locally
+                and self.robot.now() >= self.full_deadline):
+            self.timed_out = True
+            self.decorated.stop(py_trees.common.Status.INVALID)
+            self.feedback_message = f"the full search timed out after {self.full_budget_s:.0f}s of robot time"
+            return py_trees.common.Status.FAILURE
         if self.searching_locally:
             self.feedback_message = f"searching at the remembered place, {self.deadline - self.robot.now():.1f}s left"
         else:

@@ -1,7 +1,8 @@
 """Recall and MarkStale: ask spatial memory where the object was, and forget a place it left.
 
-Why: a memory-first mission starts with the last verified sighting of what it is asked for
-(``perception.memory``), goes there, and looks. When it looked and the object is gone, the
+Why: a memory-first mission starts with the best remembered place of what it is asked for
+(``perception.memory``: a verified sighting, else the VLM's words for one, else a detector
+track of its class), goes there, and looks. When it looked and the object is gone, the
 sighting is marked stale so no later mission goes back for nothing; the observation stays
 in the file as history.
 
@@ -23,7 +24,11 @@ from robot_api.robot import Robot
 
 
 class Recall(py_trees.behaviour.Behaviour):
-    """Looks up the latest verified, not-stale sighting of ``query``.
+    """Looks up the best remembered place of ``query`` (``SpatialMemory.recall``).
+
+    A hit of any tier becomes the place to look first; only a verified one was an answer
+    before, and none is one now: whatever is found there is verified by the VLM before the
+    mission succeeds or remembers it.
 
     Blackboard:
         writes ``/memory_hit`` and ``/goal_point``.
@@ -31,8 +36,9 @@ class Recall(py_trees.behaviour.Behaviour):
     Parameters:
         memory: the spatial memory.
         query: the user's words ("red ball").
-        label: only sightings of this detector class (None: any).
+        label: only sightings of this detector class (None: any, and no detector-only tier).
         min_similarity: the least text similarity that counts (default: the embedder's).
+        robot: its clock dates the sightings (None: ages count from the newest sighting).
 
     Returns:
         SUCCESS with a hit (its position becomes the goal point); FAILURE when memory holds
@@ -40,7 +46,7 @@ class Recall(py_trees.behaviour.Behaviour):
     """
 
     def __init__(self, memory: SpatialMemory, query: str, label: Optional[str] = None,
-                 min_similarity: Optional[float] = None, name: str = "Recall") -> None:
+                 min_similarity: Optional[float] = None, robot: Optional[Robot] = None, name: str = "Recall") -> None:
         super().__init__(name=name)
         if not query.strip():
             raise ValueError("Recall needs a non-empty query")
@@ -48,6 +54,7 @@ class Recall(py_trees.behaviour.Behaviour):
         self.query = query
         self.label = label
         self.min_similarity = min_similarity
+        self.robot = robot
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.MEMORY_HIT, write=True)
         keys.register(self.blackboard, keys.GOAL_POINT, write=True)
@@ -59,8 +66,8 @@ class Recall(py_trees.behaviour.Behaviour):
     def update(self) -> py_trees.common.Status:
         why_not = f"nothing remembered for {self.query!r}"
         try:
-            hit = self.memory.latest_verified(self.query, min_similarity=self.min_similarity,
-                                              label=self.label)
+            now = self.robot.now() if self.robot is not None else self.memory.latest_stamp()
+            hit = self.memory.recall(self.query, now, label=self.label, min_similarity=self.min_similarity)
         except MemoryFileError as error:
             hit, why_not = None, f"memory unreadable ({error}); searching instead"
         self.blackboard.set(keys.MEMORY_HIT.name, hit, overwrite=True)
@@ -70,8 +77,8 @@ class Recall(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.FAILURE
         x, y = hit.observation.xy
         self.blackboard.set(keys.GOAL_POINT.name, (x, y), overwrite=True)
-        self.feedback_message = (f"{hit.observation.description!r} seen at ({x:+.2f}, {y:+.2f}), "
-                                 f"similarity {hit.similarity:.2f}")
+        self.feedback_message = (f"{hit.observation.description!r} ({hit.observation.source}) seen at "
+                                 f"({x:+.2f}, {y:+.2f}), similarity {hit.similarity:.2f}")
         return py_trees.common.Status.SUCCESS
 
 

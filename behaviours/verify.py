@@ -26,7 +26,7 @@ import py_trees
 from behaviours import keys
 from perception.geometry import near_any
 from perception.params import require_count, require_fraction
-from perception.types import Box, Verdict
+from perception.types import Box, NamedSighting, Verdict
 from perception.verdict import Judgement, judge_verify_answer
 from perception.vlm.client import Vlm
 from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint
@@ -40,7 +40,8 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
 
     Blackboard:
         reads ``/target_track`` (or ``/vlm_sighting``); writes ``/verdict``, ``/verified_points``,
-        ``/rejected_points``.
+        ``/rejected_points``, and ``/vlm_named`` (what the model named each candidate it was
+        asked about, whatever its verdict: the words a memory keeps).
 
     Parameters:
         robot: the robot (its current frame is cropped).
@@ -101,11 +102,12 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.TARGET_TRACK)
         keys.register(self.blackboard, keys.VLM_SIGHTING)
-        for key in (keys.VERDICT, keys.VERIFIED_POINTS, keys.REJECTED_POINTS):
+        for key in (keys.VERDICT, keys.VERIFIED_POINTS, keys.REJECTED_POINTS, keys.VLM_NAMED):
             keys.register(self.blackboard, key, write=True)
 
     def setup(self, **kwargs) -> None:
-        for key, value in ((keys.VERDICT, None), (keys.VERIFIED_POINTS, ()), (keys.REJECTED_POINTS, ())):
+        for key, value in ((keys.VERDICT, None), (keys.VERIFIED_POINTS, ()), (keys.REJECTED_POINTS, ()),
+                           (keys.VLM_NAMED, ())):
             if not self.blackboard.exists(key.name):
                 self.blackboard.set(key.name, value, overwrite=True)
 
@@ -177,6 +179,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         """Folds one answer in; returns the leaf's final status once the opinions decide."""
         about, viewpoint = self._asked_about, self._viewpoint
         assert about is not None and viewpoint is not None
+        self._note_named(answer, about)
         verdict = judge_verify_answer(answer, self.min_confidence)
         if verdict.judgement is Judgement.UNUSABLE:
             self._failures += 1
@@ -194,6 +197,17 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         yes, no = OpinionLedger.tally(opinions)
         self.feedback_message = f"VLM: {verdict.judgement.value}; {yes} yes / {no} no so far, undecided"
         return py_trees.common.Status.FAILURE
+
+    def _note_named(self, answer, about: tuple) -> None:
+        """Keeps what the model named the candidate (``/vlm_named``), whatever its verdict."""
+        named = getattr(answer, "named", "")
+        _, stamp, world_point = about
+        if not named or world_point is None:
+            return
+        sighting = NamedSighting(named, tuple(float(v) for v in world_point), float(stamp),
+                                 float(max(0.0, min(1.0, answer.confidence))))
+        self.blackboard.set(keys.VLM_NAMED.name, tuple(keys.read(self.blackboard, keys.VLM_NAMED, ())) + (sighting,),
+                            overwrite=True)
 
     def update(self) -> py_trees.common.Status:
         if self._pending is None:

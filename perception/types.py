@@ -323,3 +323,20 @@ class Verdict:
     track_id: int
     stamp: float
     world_point: Optional[tuple[float, float, float]] = None
+
+
+@dataclass(frozen=True)
+class NamedSighting:
+    """What the VLM named an object it was asked about, and where that object was.
+
+    Args:
+        words: the model's words for it, in a few ("blue sports ball").
+        world_point: the object's world point when it was asked about, metres.
+        stamp: robot-clock time of the frame the crop came from.
+        confidence: the model's confidence in its verdict on that crop.
+    """
+
+    words: str
+    world_point: tuple[float, float, float]
+    stamp: float
+    confidence: float

@@ -274,8 +274,9 @@ def run_episode(scenario: "Scenario | str", tree: str = DEFAULT_TREE, seed: int 
         mission.mux = mux  # the text view shows its active source
         if mission.vlm is None:  # a tree of the user's own asks this client too: the driver watches its health
             mission.vlm = client
-        result = run_tree(root, mux, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s, on_tick=on_tick,
-                          monitor=monitor, inputs=ScriptedInputs(scenario.teleop, scenario.estop))
+        # The mission's budget is sized for the time limit; a memory-first mission's local search is on top.
+        result = run_tree(root, mux, tick_hz=tick_hz, time_limit_s=scenario.time_limit_s + mission.grace_s,
+                          on_tick=on_tick, monitor=monitor, inputs=ScriptedInputs(scenario.teleop, scenario.estop))
         summary = summarise(result, mux, scenario, monitor, mission)
         summary.update({"tree": tree, "seed": seed, "detector": detector,
                         "pattern": mission.pattern,

@@ -68,10 +68,14 @@ def test_a_memory_mission_holds_one_set_of_the_patterns_leaves(pattern, tmp_path
     assert not plain_counts - memory_counts  # every node of the plain pattern is there ...
     added = memory_counts - plain_counts  # ... once: what memory adds is the memory plan alone
     assert {"Detect", "LocateWithVlm", "SelectTarget", "VerifyTarget", "PatternRun"}.isdisjoint(added), added
-    assert added["LocalSearchFirst"] == added["Recall"] == added["Remember"] == added["MarkStale"] == 1
+    assert (added["LocalSearchFirst"] == added["Recall"] == added["Remember"] == added["MarkStale"]
+            == added["NoteSightings"] == added["SetAsideRemembered"] == 1)
+    # AskAhead is a VerifyTarget of its own kind: it asks without stopping, beside perception
+    assert added["AskAhead"] == added["AskingAhead"] == (0 if pattern == "vlm_only" else 1)
     assert set(added) <= {"MemoryFirst", "FailureIsSuccess", "Recall", "LocalSearchFirst", "Remember", "Selector",
                           "Sequence", "SearchingLocally", "Inverter", "DriveTo", "SimWait", "MarkStale", "Failure",
-                          "RecalledPlaceSeen"}
+                          "RecalledPlaceSeen", "Parallel", "NoteSightings", "SetAsideRemembered", "SuccessIsRunning",
+                          "AskAhead", "AskingAhead"}
     assert memory.phases is not None if pattern == "adaptive" else memory.phases is None
 
 
@@ -105,10 +109,10 @@ def test_a_pattern_run_starts_afresh_only_when_it_starts_not_every_tick():
     assert (perception.runs, body.runs) == (2, 2)
 
 
-def _local_first(script: list[S], budget_s: float = 10.0, goal=(2.0, 1.0)):
+def _local_first(script: list[S], budget_s: float = 10.0, goal=(2.0, 1.0), full_budget_s=None):
     clock = Clock()
     child = beside_perception(continuous([Scripted([], "perceive")]), Scripted(script, "body"), name="Pattern")
-    node = LocalSearchFirst(child, clock, local_budget_s=budget_s, radius_m=0.7)
+    node = LocalSearchFirst(child, clock, local_budget_s=budget_s, radius_m=0.7, full_budget_s=full_budget_s)
     writer = py_trees.blackboard.Client(name="test")
     writer.register_key(keys.GOAL_POINT.name, access=py_trees.common.Access.WRITE)
     writer.set(keys.GOAL_POINT.name, goal, overwrite=True)
@@ -145,6 +149,38 @@ def test_a_local_search_out_of_time_is_stopped_and_the_full_search_starts():
     clock.t = 100.0
     node.tick_once()  # the full search has no budget of its own: the mission's bounds it
     assert node.status == S.RUNNING
+
+
+def test_the_full_search_has_its_whole_budget_from_its_start_whatever_the_local_search_spent():
+    clock, node, body = _local_first([S.RUNNING] * 50, budget_s=10.0, full_budget_s=30.0)
+    node.tick_once()
+    clock.t = 10.0
+    node.tick_once()  # the local search ran out of time at t=10: the full search's 30 s start now
+    assert _local() is None and node.local_spent_s == pytest.approx(10.0)
+    clock.t = 39.9  # a budget counted from the mission's start would have ended at t=30
+    node.tick_once()
+    assert node.status == S.RUNNING and not node.timed_out
+    clock.t = 40.0
+    node.tick_once()
+    assert node.status == S.FAILURE and node.timed_out and body.status == S.INVALID
+    assert "full search timed out after 30s" in node.feedback_message
+
+
+def test_without_a_recalled_place_the_full_budget_counts_from_the_start():
+    clock, node, body = _local_first([S.RUNNING] * 50, goal=None, full_budget_s=30.0)
+    node.tick_once()
+    clock.t = 30.0
+    node.tick_once()
+    assert node.status == S.FAILURE and node.timed_out
+
+
+def test_a_memory_mission_is_bounded_by_its_budget_plus_the_local_search(tmp_path):
+    robot = BlindRobot()
+    mission = find_object(robot, Detector(), query="red ball", vlm=object(), memory=tmp_path / "m.db", budget_s=40.0,
+                          memory_local_budget_s=15.0)
+    assert mission.grace_s == 15.0 and mission.root.duration_s == 55.0
+    inner = next(n for n in mission.root.iterate() if isinstance(n, LocalSearchFirst))
+    assert inner.full_budget_s == 40.0 and inner.local_budget_s == 15.0
 
 
 def test_without_a_recalled_place_there_is_no_local_search_and_a_failure_is_final():

@@ -135,5 +135,7 @@ def test_a_refused_write_in_a_mission_is_reported_on_stderr_and_in_the_summary(t
     assert status == 0
     summary = json.loads(captured.out.strip().splitlines()[-1])
     assert summary["outcome"] == "success" and summary["memory_remembered"] == []
-    assert len(summary["memory_errors"]) == 1 and "could not write" in summary["memory_errors"][0]
+    # the sightings noted on the way (then noting stops) and the verified target: both refused, both reported
+    assert len(summary["memory_errors"]) == 2
+    assert all("could not write" in error for error in summary["memory_errors"])
     assert "treehound: warning: memory write failed" in captured.err

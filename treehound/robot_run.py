@@ -166,8 +166,8 @@ def run_on_robot(config: Any, tree: str, args: Mapping[str, Any], detector: str 
                 recorder.start(robot, mux, client, metadata={"robot": "ros2", "robot_config": config.name,
                                                              "tree": tree, "detector": detector, "tick_hz": tick_hz})
                 ticker = recorder.chain(ticker)
-            result = run_tree(mission, mux, tick_hz=tick_hz, time_limit_s=time_limit_s, on_tick=ticker,
-                              monitor=monitor)
+            result = run_tree(mission, mux, tick_hz=tick_hz, time_limit_s=time_limit_s + mission.grace_s,
+                              on_tick=ticker, monitor=monitor)
             summary = {"robot": "ros2", "robot_config": config.name, "domain_id": robot.domain_id,
                        "outcome": tree_outcome(result), "detector": detector, "pattern": mission.pattern,
                        "vlm": vlm, "commands_published": robot.commands_published,

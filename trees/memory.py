@@ -5,14 +5,21 @@ module wraps any verifying mission pattern (``trees.patterns``), built once, in 
 memory-first plan::
 
     MemoryFirst (sequence)
-      Recall (failure is fine)   latest verified, not-stale sighting of the query -> /goal_point
-      LocalThenFullSearch        runs the pattern twice at most (behaviours.local_search_first):
-        <pattern>                  1. a local search at /goal_point, in its own time budget:
+      Recall (failure is fine)   the best remembered place of the query, from any evidence tier
+                                 (perception.memory: verified > the VLM's words > a detector
+                                 track of its class, by recency too) -> /goal_point
+      SearchAndNote (parallel: ends as the search does)
+       LocalThenFullSearch       runs the pattern twice at most (behaviours.local_search_first):
+        <pattern>                  1. a local search at /goal_point, in its own time budget
+                                      (the mission's budget starts after it):
                                       only candidates near the place count (/local_search), and
                                       the explore step is GoThere: GoToPoint (stop short, face it)
                                       -> look for a moment (or the place seen on the map on the
                                       way) -> MarkStale -> NotHere (fail);
-                                   2. if that fails, the pattern afresh, exploring everywhere
+                                   2. if that fails, the pattern afresh, exploring everywhere,
+                                      with the mission's whole budget from its start
+       NoteSightings             every detector track that lasted, and what the VLM named each
+                                 candidate -> memory, with its tier (behaviours.note_sightings)
       Remember                   the verified target's world point -> memory
 
 The pattern's explore step holds both ways of exploring (:func:`explore_near_first`)::
@@ -23,8 +30,9 @@ The pattern's explore step holds both ways of exploring (:func:`explore_near_fir
 
 Perception runs all the way, so the object is checked and approached as soon as it comes
 into view. When memory holds nothing for the query there is no local search: the mission is
-the plain pattern (plus Remember). Every success is verified by the VLM before it is
-remembered.
+the plain pattern (plus NoteSightings and Remember). Every success is verified by the VLM
+before it is remembered as verified: a recalled detector track or VLM name is a place to
+look first, never an answer.
 
 A sighting is marked stale only when the robot got there and looked at the place without
 finding it (and the VLM rejected nothing there, see ``behaviours.recall``): a leg that timed
@@ -40,17 +48,21 @@ from typing import TYPE_CHECKING, Any, Callable, Optional, Union
 import py_trees
 
 from behaviours import keys
+from behaviours.ask_ahead import AskAhead
 from behaviours.drive_to import DriveTo
 from behaviours.local_search_first import LocalSearchFirst
+from behaviours.note_sightings import NoteSightings
 from behaviours.place_seen import RecalledPlaceSeen
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
+from behaviours.set_aside_remembered import SetAsideRemembered
 from behaviours.searching_locally import SearchingLocally
 from behaviours.wait import SimWait
 from robot_api.robot import Robot
 
 if TYPE_CHECKING:  # a type only: importing the store loads the text embedder's dependencies
     from perception.memory import SpatialMemory
+    from trees.patterns.context import PatternContext
 
 
 class DeferredMemory:
@@ -171,6 +183,33 @@ def go_there(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_
     ])
 
 
+def memory_perception(robot: Robot, memory: "SpatialMemory | DeferredMemory", query: str, label: str,
+                      vlm: Any) -> Callable[["PatternContext"], list[py_trees.behaviour.Behaviour]]:
+    """The leaves a memory-first mission keeps beside its pattern's perception (``build_pattern(beside=...)``).
+
+    * :class:`behaviours.set_aside_remembered.SetAsideRemembered`: the places where memory
+      knows the VLM named something else are looked at last;
+    * :class:`behaviours.ask_ahead.AskAhead` (patterns whose candidates are a detector's): at the
+      recalled place the mid-range question is asked without stopping.
+
+    Args:
+        robot: the robot.
+        memory: the spatial memory.
+        query: the user's words.
+        label: the detector class of the object.
+        vlm: the VLM client.
+
+    Returns:
+        A function from the pattern's context (its ledger) to the leaves.
+    """
+    def leaves(context: "PatternContext") -> list[py_trees.behaviour.Behaviour]:
+        out: list[py_trees.behaviour.Behaviour] = [SetAsideRemembered(memory, context.ledger, query, label)]
+        if context.ask_on_the_way and vlm is not None:  # the pattern's candidate check lets it ask ahead
+            out.append(AskAhead(robot, vlm, query, context.ledger))
+        return out
+    return leaves
+
+
 def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float,
                        max_yaw_rate: Optional[float] = None
                        ) -> Callable[[py_trees.behaviour.Behaviour], py_trees.behaviour.Behaviour]:
@@ -198,7 +237,7 @@ def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", s
 
 def memory_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", query: str, label: str,
                  pattern: py_trees.behaviour.Behaviour, local_budget_s: float,
-                 local_radius_m: float) -> py_trees.behaviour.Behaviour:
+                 local_radius_m: float, full_budget_s: Optional[float] = None) -> py_trees.behaviour.Behaviour:
     """Builds the memory-first plan around one pattern.
 
     Args:
@@ -211,10 +250,18 @@ def memory_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", query: 
             :func:`explore_near_first` as its explore wrapper.
         local_budget_s: robot seconds the local search may take.
         local_radius_m: during the local search only candidates this near the place count.
+        full_budget_s: robot seconds the full search may take from its start (the mission's
+            budget: the local search's time is never counted against it).
 
     Returns:
-        The plan's root (without a mission budget; the caller adds one).
+        The plan's root (without an overall ceiling; the caller adds one).
     """
-    recall = py_trees.decorators.FailureIsSuccess(name="RecallIfAny", child=Recall(memory, query, label=label))
-    find = LocalSearchFirst(pattern, robot, local_budget_s, local_radius_m)
-    return MemoryFirst(children=[recall, find, Remember(memory, robot, query, label)], store=memory)
+    recall = py_trees.decorators.FailureIsSuccess(name="RecallIfAny", child=Recall(memory, query, label=label,
+                                                                                   robot=robot))
+    find = LocalSearchFirst(pattern, robot, local_budget_s, local_radius_m, full_budget_s=full_budget_s)
+    # Ticked after the search in the same tick, the watcher sees that tick's frame and answers;
+    # the search alone decides how the pair ends.
+    search_and_note = py_trees.composites.Parallel(
+        name="SearchAndNote", policy=py_trees.common.ParallelPolicy.SuccessOnSelected(children=[find]),
+        children=[find, NoteSightings(memory, robot, label)])
+    return MemoryFirst(children=[recall, search_and_note, Remember(memory, robot, query, label)], store=memory)

@@ -50,6 +50,9 @@ class Mission:
             view shows who drives); None when not known.
         vlm: the VLM client the mission's leaves ask (``perception.vlm.client.Vlm``), or None;
             the driver reads its ``health`` and ends the run when the VLM is down.
+        grace_s: robot seconds the mission may run beyond its ``budget_s`` setting: a memory-first
+            mission's local search, whose time is not counted against the budget. A runner's
+            time limit sized for the budget adds it.
     """
 
     root: py_trees.behaviour.Behaviour
@@ -61,6 +64,7 @@ class Mission:
     command_verdict: Any = None
     mux: Any = None
     vlm: Any = None
+    grace_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.root, py_trees.behaviour.Behaviour):
@@ -76,7 +80,7 @@ class Mission:
         """The same mission under a new root (e.g. wrapped in a budget), optionally renamed."""
         return Mission(root=root, pattern=self.pattern if pattern is None else pattern, phases=self.phases,
                        stages=self.stages, memory=self.memory, command=self.command,
-                       command_verdict=self.command_verdict, mux=self.mux, vlm=self.vlm)
+                       command_verdict=self.command_verdict, mux=self.mux, vlm=self.vlm, grace_s=self.grace_s)
 
 
 def as_mission(tree: Union[Mission, py_trees.behaviour.Behaviour]) -> Mission:
@@ -106,8 +110,10 @@ def tree_report(with_memory: bool = False) -> dict:
     classes a tree holds; the keys are the tree's published contract (``behaviours.keys``).
 
     Args:
-        with_memory: add ``memory_recalled`` (the recalled sighting, or None),
-            ``memory_marked_stale`` (ids) and ``memory_remembered`` (ids and positions).
+        with_memory: add ``memory_recalled`` (the recalled sighting with its evidence tier,
+            or None), ``memory_marked_stale`` (ids), ``memory_remembered`` (the verified target:
+            ids and positions) and ``memory_noted`` (what was remembered of what the robot saw
+            on the way, counted by tier).
 
     Returns:
         ``detector_calls`` and ``detector_frames_reused`` (of those, identical frames that
@@ -130,8 +136,11 @@ def tree_report(with_memory: bool = False) -> dict:
         hit = keys.peek(keys.MEMORY_HIT)
         report["memory_recalled"] = None if hit is None else {
             "id": hit.observation.id, "description": hit.observation.description,
-            "position": [round(v, 3) for v in hit.observation.position], "similarity": round(hit.similarity, 3)}
+            "position": [round(v, 3) for v in hit.observation.position], "similarity": round(hit.similarity, 3),
+            "source": hit.observation.source}
         report["memory_marked_stale"] = list(keys.peek(keys.MEMORY_MARKED_STALE, ()))
         report["memory_remembered"] = [{"id": o.id, "position": [round(v, 3) for v in o.position]}
                                        for o in keys.peek(keys.MEMORY_REMEMBERED, ())]
+        noted = keys.peek(keys.MEMORY_NOTED, ())
+        report["memory_noted"] = {tier: sum(o.source == tier for o in noted) for tier in ("yolo", "vlm_named")}
     return report

@@ -23,7 +23,7 @@ from perception.vlm.client import Vlm
 from perception.vocabulary import detector_class_for
 from robot_api.robot import Robot
 from trees.composition import continuous
-from trees.memory import explore_near_first, memory_first, open_later
+from trees.memory import explore_near_first, memory_first, memory_perception, open_later
 from trees.mission import Mission
 from trees.patterns import PatternSettings, build_pattern, get_pattern
 from trees.search import vantage_ring
@@ -131,12 +131,17 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
     explore = explore_near_first(robot, store, stop_short_m=settings.memory_stop_short_m,
                                  max_yaw_rate=settings.max_yaw_rate)
     search = build_pattern(settings.pattern, robot, detector, vlm, query, detector_class, vantage_points, settings,
-                           explore=explore, budget=False)
+                           explore=explore, ask_on_the_way=True, budget=False,
+                           beside=memory_perception(robot, store, query, detector_class or "object", vlm))
     plan = memory_first(robot, store, query, detector_class or "object", search.root,
-                        local_budget_s=settings.memory_local_budget_s, local_radius_m=settings.memory_goal_radius_m)
-    return Mission(root=SimTimeout(plan, robot, settings.budget_s, name="MissionBudget"),
+                        local_budget_s=settings.memory_local_budget_s, local_radius_m=settings.memory_goal_radius_m,
+                        full_budget_s=settings.budget_s)
+    # The full search has the whole budget from its start (LocalThenFullSearch bounds it); this
+    # ceiling adds the local search's own, so a memory never takes time a blind search would have.
+    grace_s = settings.memory_local_budget_s
+    return Mission(root=SimTimeout(plan, robot, settings.budget_s + grace_s, name="MissionBudget"),
                    pattern=f"{search.pattern}+memory", phases=search.phases, stages=search.stages, memory=store,
-                   vlm=vlm)
+                   vlm=vlm, grace_s=grace_s)
 
 
 # The loader passes the context's ``budget_s`` and the user's settings to ``**overrides``, and no other names.

@@ -12,13 +12,18 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from perception.memory.records import SOURCES, MemoryHit
+from perception.memory.records import SOURCES, TIER_WEIGHT, MemoryHit
 from perception.params import require_positive_finite
 
 
 def recency_weight(age_s: float, half_life_s: float) -> float:
     """``0.5 ** (age / half_life)``; an age below zero (a clock reset) counts as zero."""
     return 0.5 ** (max(0.0, age_s) / half_life_s)
+
+
+def tier_score(source: str, age_s: float, half_life_s: float) -> float:
+    """How a sighting ranks in recall across tiers: ``TIER_WEIGHT[source] * recency_weight(age)``."""
+    return TIER_WEIGHT[source] * recency_weight(age_s, half_life_s)
 
 
 def best_descriptions(similarities: np.ndarray, min_similarity: float, margin: Optional[float],

@@ -10,7 +10,12 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-SOURCES = ("yolo", "vlm_verified")
+#: The evidence tiers, weakest first: a detector track that lasted (its class only), the VLM's
+#: own words for what it saw (asked what the object is), a target the VLM verified.
+SOURCES = ("yolo", "vlm_named", "vlm_verified")
+#: How much a tier counts in recall (``SpatialMemory.recall``): a verified answer beats the VLM's
+#: passing words, which beat a detector class that says nothing of colour.
+TIER_WEIGHT = {"yolo": 0.25, "vlm_named": 0.6, "vlm_verified": 1.0}
 
 
 @dataclass(frozen=True)
@@ -23,7 +28,7 @@ class MemoryRecord:
         description: the words it was found by (``"red ball"``).
         position: ``(x, y, z)`` in ``frame``, metres.
         stamp: robot-clock seconds when it was seen.
-        source: ``"yolo"`` or ``"vlm_verified"``.
+        source: the evidence tier, one of :data:`SOURCES`.
         confidence: in [0, 1].
         stale: True once someone looked there and it was gone.
         frame: the position's frame.
@@ -42,6 +47,11 @@ class MemoryRecord:
     @property
     def xy(self) -> tuple[float, float]:
         return self.position[0], self.position[1]
+
+    @property
+    def verified(self) -> bool:
+        """Whether the VLM verified it: only then is it an answer, else a place to look first."""
+        return self.source == "vlm_verified"
 
 
 @dataclass(frozen=True)

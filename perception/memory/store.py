@@ -7,7 +7,6 @@ records and the ranking it uses live in their own modules.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import sqlite3
@@ -20,43 +19,22 @@ from perception.memory.attributes import agreeing
 from perception.memory.files import MemoryFileError, MemoryWriteError, check_memory_file
 from perception.memory.ranking import best_descriptions, best_hits, check_query, recency_weight
 from perception.memory.records import MemoryHit, MemoryRecord, validated
+from perception.memory.rows import CELL_M, OBS_COLUMNS as _OBS_COLUMNS, cell as _cell, reads as _reads
+from perception.memory.rows import row_to_observation as _row_to_observation
 from perception.memory.schema import APPLICATION_ID, SCHEMA_VERSION, migrate
+from perception.memory.tiers import TieredRecall
 from perception.params import require_positive_finite
 from perception.text_similarity import TextEmbedder, default_embedder
 
-CELL_M = 1.0
 #: Seconds a write waits for another process's write transaction before giving up.
 BUSY_TIMEOUT_S = 10.0
 
 _log = logging.getLogger(__name__)
 
-
-def _reads(method):
-    """Turns SQLite's errors of a read (file corrupted or removed under us, store closed) into
-    :class:`MemoryFileError`, so callers handle one documented error."""
-    @functools.wraps(method)
-    def wrapper(self, *args, **kwargs):
-        try:
-            return method(self, *args, **kwargs)
-        except sqlite3.Error as error:
-            raise MemoryFileError(f"could not read {self.path}: {error}") from error
-    return wrapper
+__all__ = ["BUSY_TIMEOUT_S", "CELL_M", "SpatialMemory"]
 
 
-def _cell(value: float) -> int:
-    return int(math.floor(value / CELL_M))
-
-
-_OBS_COLUMNS = ("o.id, o.label, d.text, o.x, o.y, o.z, o.stamp, o.source, o.confidence, o.stale, o.frame")
-
-
-def _row_to_observation(row: Sequence) -> MemoryRecord:
-    return MemoryRecord(id=int(row[0]), label=row[1], description=row[2], position=(row[3], row[4], row[5]),
-                       stamp=float(row[6]), source=row[7], confidence=float(row[8]), stale=bool(row[9]),
-                       frame=row[10])
-
-
-class SpatialMemory:
+class SpatialMemory(TieredRecall):
     """The SQLite spatial memory (see the module docstring).
 
     Args:
@@ -224,7 +202,7 @@ class SpatialMemory:
             description: the words it was found by (stripped; lower case is kept as given).
             position: ``(x, y, z)`` metres in ``frame``.
             stamp: robot-clock seconds.
-            source: ``"yolo"`` or ``"vlm_verified"``.
+            source: the evidence tier, one of ``perception.memory.SOURCES``.
             confidence: in [0, 1].
             frame: the position's frame.
 
@@ -286,6 +264,7 @@ class SpatialMemory:
     def __len__(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM observations").fetchone()[0])
 
+    @_reads
     def latest_stamp(self) -> float:
         """The newest stamp in the store (0 when it is empty)."""
         value = self._db.execute("SELECT MAX(stamp) FROM observations").fetchone()[0]
@@ -370,6 +349,15 @@ class SpatialMemory:
                 hits.append(MemoryHit(observation, similarity, score))
         return best_hits(hits, k)
 
+    def _latest_of_source(self, description: str, source: str, min_similarity: Optional[float],
+                          margin: Optional[float], label: Optional[str]) -> Optional[MemoryHit]:
+        best: Optional[MemoryHit] = None
+        for description_id, similarity in self._candidates(description, min_similarity, margin, 32):
+            for observation in self._latest_of(description_id, 1, source, label, False):
+                if best is None or (observation.stamp, observation.id) > (best.observation.stamp, best.observation.id):
+                    best = MemoryHit(observation, similarity, similarity)
+        return best
+
     @_reads
     def latest_verified(self, description: str, min_similarity: Optional[float] = None, margin: float = 0.05,
                         label: Optional[str] = None) -> Optional[MemoryHit]:
@@ -386,12 +374,7 @@ class SpatialMemory:
             label: only this detector class.
         """
         check_query(description, 1, 1.0, None)
-        best: Optional[MemoryHit] = None
-        for description_id, similarity in self._candidates(description, min_similarity, margin, 32):
-            for observation in self._latest_of(description_id, 1, "vlm_verified", label, False):
-                if best is None or (observation.stamp, observation.id) > (best.observation.stamp, best.observation.id):
-                    best = MemoryHit(observation, similarity, similarity)
-        return best
+        return self._latest_of_source(description, "vlm_verified", min_similarity, margin, label)
 
     @_reads
     def query_near(self, x: float, y: float, radius_m: float, include_stale: bool = False,

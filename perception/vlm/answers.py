@@ -47,6 +47,9 @@ class VerifyAnswer:
         reason: the model's words about why.
         rejected: why the answer was rejected ("" when it was accepted).
         text: the raw text.
+        named: what the model named the object, in a few words, when asked what it is beside
+            the question ("blue sports ball"; ``perception.vlm.evidence``), else "". It is the
+            model's words for what it saw, whatever its verdict: what a memory keeps.
     """
 
     match: bool
@@ -54,6 +57,7 @@ class VerifyAnswer:
     reason: str = ""
     rejected: str = ""
     text: str = ""
+    named: str = ""
 
     @property
     def ok(self) -> bool:

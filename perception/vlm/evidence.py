@@ -33,7 +33,7 @@ colour or kind is unsure, like an unsure open answer: asked again, never an opin
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional, Union
 
 from perception.vlm.answers import DescribeAnswer, VerifyAnswer, verify_rejection
@@ -112,6 +112,15 @@ def agreement(query: Union[str, Attributes], said: Attributes) -> Evidence:
     return Evidence(Agreement.AGREES, "")
 
 
+def named_words(described: DescribeAnswer) -> str:
+    """What an open answer named, in a few words ("blue sports ball"), or "" when it named no
+    kind or hedged: words a memory can keep (a colour without a kind says what of nothing)."""
+    said = described.said
+    if described.rejected or said.hedged or said.kind is None:
+        return ""
+    return said.summary()
+
+
 def weigh(answer: VerifyAnswer, described: DescribeAnswer, query: str
           ) -> tuple[VerifyAnswer, Optional[Agreement]]:
     """The verify answer once the open answer is weighed in (see the module rule).
@@ -159,7 +168,12 @@ class EvidencedAnswer(PairedAnswer):
         self._stats = stats
 
     def combine(self, main, described):
-        """The verify answer weighed by the open answer."""
+        """The verify answer weighed by the open answer, carrying what the open answer named."""
+        named = named_words(described)
+        answer = self._weighed(main, described)
+        return replace(answer, named=named) if named else answer
+
+    def _weighed(self, main, described):
         answer, verdict = weigh(main, described, self._query)
         if answer.ok and answer.match == main.match:  # the model's own verdict stands: does its own reason?
             unsure = unsure_if_contradicted(main, self._query)

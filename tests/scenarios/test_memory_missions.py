@@ -45,10 +45,16 @@ def test_episode_one_finds_the_ball_and_writes_memory(first_visit):
     assert s["outcome"] == "success" and s["stopped"], s
     assert s["memory_recalled"] is None and s["memory_marked_stale"] == []
     with SpatialMemory(path, embedder=LexicalEmbedder()) as memory:
-        (observation,) = memory.all()
-    assert observation.source == "vlm_verified" and observation.description == "red ball"
-    assert observation.label == "sports ball"
+        records = memory.all()
+    (observation,) = [o for o in records if o.verified]
+    assert observation.description == "red ball" and observation.label == "sports ball"
     assert _near(observation.position, episode.scenario.object("red"), 0.5)
+    # What it saw on the way is remembered too, each where an object of its class is, never as verified
+    tracks = [o for o in records if o.source == "yolo"]
+    assert len(tracks) >= 2 and {o.label for o in tracks} >= {"sports ball"}
+    for track in tracks:
+        assert any(o.cls == track.label and _near(track.position, o, 0.5) for o in episode.scenario.objects), track
+    assert all(o.source in ("yolo", "vlm_named") for o in records if o is not observation)
 
 
 def test_episode_two_goes_straight_back_and_beats_a_blind_search(first_visit, tmp_path):
@@ -79,7 +85,7 @@ def test_a_moved_ball_is_looked_for_marked_stale_searched_for_and_remembered_ane
     path, first = first_visit
     copy = _copy(path, tmp_path)
     with SpatialMemory(copy, embedder=LexicalEmbedder()) as memory:
-        (old,) = memory.all()
+        (old,) = [o for o in memory.all() if o.verified]
     episode = run_episode(MOVED, seed=5, memory=copy)
     s = episode.summary
     assert s["outcome"] == "success" and s["stopped"], s

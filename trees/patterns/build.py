@@ -9,7 +9,7 @@ mission's robot-clock budget — so that is written once, here, and returns a
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 import py_trees
 
@@ -48,6 +48,8 @@ def make_explorer(settings: PatternSettings, spec: PatternSpec) -> Optional[Expl
 def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm: Optional[Vlm], query: Optional[str],
                   base_class: Optional[str], vantage_points: Sequence[tuple[float, float]],
                   settings: Optional[PatternSettings] = None, *, explore: Optional[ExploreWrapper] = None,
+                  ask_on_the_way: bool = False,
+                  beside: Optional[Callable[[PatternContext], Sequence[py_trees.behaviour.Behaviour]]] = None,
                   name: Optional[str] = None, budget: bool = True, **overrides: Any) -> Mission:
     """Builds a registered pattern, by default inside the mission's robot-clock budget.
 
@@ -57,6 +59,9 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
         settings: the mission's settings (default: the defaults).
         explore: see :class:`PatternContext` (memory-first missions pass
             ``trees.memory.explore_near_first``).
+        ask_on_the_way: see :class:`PatternContext` (memory-first missions pass True).
+        beside: more leaves kept running beside the pattern's perception, built from its
+            context (its ledger): a memory-first mission's (``trees.memory.memory_perception``).
         name: the name of the pattern's node (default: the pattern's own).
         budget: wrap the pattern in a ``MissionBudget`` of ``settings.budget_s`` (a caller
             that wraps the pattern further adds its own).
@@ -79,10 +84,13 @@ def build_pattern(pattern: str, robot: Robot, detector: Optional[Detector], vlm:
     spec = resolve_pattern(settings.pattern, vlm, base_class, query)
     context = PatternContext(robot=robot, detector=detector, vlm=vlm, query=query, base_class=base_class,
                              vantage_points=vantage_points, settings=settings, explore=explore,
+                             ask_on_the_way=ask_on_the_way and spec.needs_class,  # detector candidates to ask about
                              explorer=make_explorer(settings, spec))
     tree = spec.build(context)
     if context.explorer is not None:  # the map is kept whatever the body does, beside the other perception
         tree.perception = [*tree.perception, MapSeen(robot, context.explorer)]
+    if beside is not None:
+        tree.perception = [*tree.perception, *beside(context)]
     root: py_trees.behaviour.Behaviour = compose(tree, context.ledger, name)
     if budget:
         root = SimTimeout(root, robot, settings.budget_s, name="MissionBudget")

@@ -81,7 +81,8 @@ def search_approach_verify(ctx: PatternContext, name: str, perception: Sequence[
         searching: the search subtree.
     """
     s = ctx.settings
-    check = check_candidate(ctx.robot, ctx.vlm, ctx.query, ctx.ledger, stop_distance_m=s.stop_distance_m)
+    check = check_candidate(ctx.robot, ctx.vlm, ctx.query, ctx.ledger, stop_distance_m=s.stop_distance_m,
+                            ask_on_the_way=ctx.ask_on_the_way)
     approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains, check=check)
     verifying = verify(ctx.robot, ctx.vlm, ctx.query, ledger=ctx.ledger)
     body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,

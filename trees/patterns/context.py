@@ -40,6 +40,8 @@ class PatternContext:
         explore: given what the pattern does while it has found nothing, returns the step to
             use instead (memory-first missions add "go to the remembered place" before it,
             ``trees.memory.explore_near_first``); None: the pattern's own.
+        ask_on_the_way: the candidate check asks without stopping while a memory-first
+            mission searches at the recalled place (``trees.verify.check_candidate``).
         ledger: the opinions the pattern's verify leaves share (one per built pattern).
         explorer: the seen map and views the search's leaves share, with ``search: explore``
             (one per built pattern; None with ``search: vantage``).
@@ -53,6 +55,7 @@ class PatternContext:
     vantage_points: Sequence[tuple[float, float]]
     settings: PatternSettings
     explore: Optional[ExploreWrapper] = None
+    ask_on_the_way: bool = False
     ledger: OpinionLedger = field(default_factory=OpinionLedger)
     explorer: Optional[Explorer] = None
 

@@ -124,7 +124,8 @@ class PatternSettings:
         "takes over a minute, 2 rad/s is the simulated base's own limit", either_sign=True)
     min_score: float = _setting(0.35, 0.0, 1.0, "", "detections below this score are ignored")
     memory_local_budget_s: float = _setting(
-        60.0, 1.0, 86400.0, "s", "memory-first: robot seconds for going to and looking at the recalled place")
+        60.0, 1.0, 86400.0, "s", "memory-first: robot seconds for going to and looking at the recalled place, on "
+        "top of `budget_s` (the full search has the whole budget from its start)")
     memory_stop_short_m: float = _setting(
         1.5, 0.5, 5.0, "m", "memory-first: how far from the recalled point the robot stops, so that what is "
         "near it is in view (not on it, not so far that a small object is a few pixels)")
