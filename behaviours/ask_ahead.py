@@ -20,6 +20,7 @@ import py_trees
 
 from behaviours import keys
 from behaviours.verify import VerifyTarget
+from perception.geometry import near_any
 from perception.types import TargetTrack
 from perception.vlm.client import Vlm
 from perception.vlm.opinions import OpinionLedger
@@ -43,8 +44,9 @@ class AskAhead(VerifyTarget):
         min_side_px: the box's shorter side before asking (a handful of pixels is a guess).
 
     Returns:
-        RUNNING always (a watcher beside perception); it asks only during a local search, once
-        per viewpoint, until the candidate leans "yes" or is rejected.
+        RUNNING always (a watcher beside perception); it asks only during a local search, about
+        a track within the local radius of the remembered place, once per viewpoint, until the
+        candidate leans "yes" or is rejected.
     """
 
     def __init__(self, robot: Robot, vlm: Vlm, query: str, ledger: OpinionLedger, min_confidence: float = 0.6,
@@ -61,8 +63,11 @@ class AskAhead(VerifyTarget):
 
     def _worth_asking(self) -> bool:
         track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)
-        return (keys.read(self.blackboard, keys.LOCAL_SEARCH) is not None and track is not None
-                and min(track.box.width, track.box.height) >= self.min_side_px)
+        local = keys.read(self.blackboard, keys.LOCAL_SEARCH)
+        if local is None or track is None or min(track.box.width, track.box.height) < self.min_side_px:
+            return False
+        # Only the candidate at the remembered place is a good bet; one elsewhere is asked about standing.
+        return track.world_point is not None and near_any(track.world_point, [local.point], local.radius_m)
 
     def update(self) -> py_trees.common.Status:
         if self._pending is None and not self._worth_asking():

@@ -82,6 +82,11 @@ MEMORY_REMEMBERED = Key("/memory_remembered", "tuple[perception.memory.MemoryRec
 MEMORY_NOTED = Key("/memory_noted", "tuple[perception.memory.MemoryRecord, ...]", "NoteSightings",
                    "what this mission remembered of what it saw on the way: detector tracks that lasted, the VLM's "
                    "names for candidates")
+MEMORY_LOCAL_SEARCH = Key("/memory_local_search", "behaviours.local_search_first.LocalSearchReport | None",
+                          "LocalSearchFirst", "how the search at the recalled place ended and how long it took "
+                          "(None: there was none, or it is still on)")
+DOUBTED_PLACES = Key("/doubted_places", "tuple[tuple[float, float, float], ...]", "RememberedDoubt",
+                     "places memory knows hold something else than the query: candidates there are taken up last")
 ASKING_AHEAD = Key("/asking_ahead", "bool", "AskAhead",
                    "a question about the candidate at a recalled place is out, asked without stopping")
 LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | None", "LocalSearchFirst",
@@ -100,7 +105,8 @@ ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_R
                              VLM_SIGHTING, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, VLM_NAMED,
                              EMPTY_SIGHTINGS,
                              MISSION_PHASE,
-                             MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED, ASKING_AHEAD,
+                             MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED, MEMORY_LOCAL_SEARCH,
+                             DOUBTED_PLACES, ASKING_AHEAD,
                              LOCAL_SEARCH)
 
 

@@ -22,8 +22,24 @@ from typing import Iterator, Optional
 import py_trees
 
 from behaviours import keys
+from perception.geometry import near_any
 from perception.params import require_positive_finite
 from robot_api.robot import Robot
+
+
+@dataclass(frozen=True)
+class LocalSearchReport:
+    """How the local search at the recalled place ended.
+
+    Attributes:
+        outcome: ``"found there"`` (the pattern succeeded during it, at the place),
+            ``"found elsewhere"`` (during it, away from the place: moved to where the robot saw
+            it on the way), ``"not there"`` (it looked and handed over), or ``"timed out"``.
+        spent_s: robot seconds it took.
+    """
+
+    outcome: str
+    spent_s: float
 
 
 @dataclass(frozen=True)
@@ -44,7 +60,7 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
 
     Blackboard:
         reads ``/goal_point`` (Recall's: None when memory had nothing, and then there is no
-        local search); writes ``/local_search``.
+        local search); writes ``/local_search`` and ``/memory_local_search`` (how it ended).
 
     Parameters:
         child: the pattern (a ``trees.composition.PatternRun``: it starts each run afresh).
@@ -81,10 +97,17 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
         self.local_outcome: Optional[str] = None
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.GOAL_POINT)
+        keys.register(self.blackboard, keys.VERIFIED_POINTS)
         keys.register(self.blackboard, keys.LOCAL_SEARCH, write=True)
+        keys.register(self.blackboard, keys.MEMORY_LOCAL_SEARCH, write=True)
 
     def setup(self, **kwargs) -> None:
         self.blackboard.set(keys.LOCAL_SEARCH.name, None, overwrite=True)
+        self.blackboard.set(keys.MEMORY_LOCAL_SEARCH.name, None, overwrite=True)
+
+    def _report(self, outcome: str, spent_s: float) -> None:
+        self.blackboard.set(keys.MEMORY_LOCAL_SEARCH.name, LocalSearchReport(outcome, round(spent_s, 3)),
+                            overwrite=True)
 
     @property
     def searching_locally(self) -> bool:
@@ -126,6 +149,7 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
             self.local_outcome = ended
             now = self.robot.now()
             self.local_spent_s = now - self._started_at
+            self._report("not there" if ended == "not there" else "timed out", self.local_spent_s)
             self.full_deadline = self._full_deadline_from(now)
             self.blackboard.set(keys.LOCAL_SEARCH.name, None, overwrite=True)
             yield from self.decorated.tick()
@@ -137,6 +161,12 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
 
     def update(self) -> py_trees.common.Status:
         status = self.decorated.status
+        if status == py_trees.common.Status.SUCCESS and self.searching_locally:
+            self.local_spent_s = self.robot.now() - self._started_at
+            area = keys.read(self.blackboard, keys.LOCAL_SEARCH)
+            verified = tuple(keys.read(self.blackboard, keys.VERIFIED_POINTS, ()))
+            there = bool(verified) and near_any(verified[-1], [area.point], area.radius_m)
+            self._report("found there" if there else "found elsewhere", self.local_spent_s)
         if (status == py_trees.common.Status.RUNNING and not self.searching_locally
                 and self.robot.now() >= self.full_deadline):
             self.timed_out = True

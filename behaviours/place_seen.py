@@ -5,7 +5,9 @@ at it spent its local budget after the answer was in. The seen map says when the
 had a line of sight to the place within the range at which the object would be noticed;
 if by then no candidate was taken up (a target selected pre-empts the local search's
 explore step, and with it this leaf), the place is empty and the full search can start
-from where the robot stands.
+from where the robot stands. The place must be in the camera's view while the dwell runs,
+not merely seen on the map once: a place the camera passed while the tracker was busy with
+another candidate (a distractor on the way) was not looked at for the object.
 """
 
 from __future__ import annotations
@@ -19,12 +21,33 @@ from perception.params import require_non_negative
 from robot_api.robot import Robot
 
 
+def half_fov_rad(intrinsics) -> float:
+    """Half the camera's horizontal field of view, from its intrinsics."""
+    return math.atan2(0.5 * intrinsics.width, intrinsics.fx)
+
+
+def in_view(pose: tuple[float, float, float], point: tuple[float, float], half_fov: float, range_m: float,
+            margin_rad: float = math.radians(3.0)) -> bool:
+    """Whether ``point`` is within ``range_m`` of the camera at ``pose`` (x, y, yaw) and inside
+    its field of view, ``margin_rad`` in from the edges (an object cut by the frame's edge is
+    not looked at)."""
+    dx, dy = point[0] - pose[0], point[1] - pose[1]
+    if math.hypot(dx, dy) > range_m:
+        return False
+    bearing = math.atan2(dy, dx) - pose[2]
+    bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+    return abs(bearing) <= half_fov - margin_rad
+
+
 class RecalledPlaceSeen(py_trees.behaviour.Behaviour):
-    """SUCCESS once the recalled point has been seen on the seen map for ``dwell_s``.
+    """SUCCESS once the recalled point, seen on the seen map, has been in view for ``dwell_s``.
+
+    In view: within the seen map's range and inside the camera's horizontal field of view
+    (from the latest frame's intrinsics), the base's heading being the camera's.
 
     Blackboard:
-        reads ``/goal_point`` (Recall's) and ``/seen_map`` (MapSeen's; absent with the
-        vantage search, and then this leaf never succeeds).
+        reads ``/goal_point`` (Recall's), ``/seen_map`` (MapSeen's; absent with the vantage
+        search, and then this leaf never succeeds) and ``/observation`` (the camera's intrinsics).
 
     Parameters:
         robot: the robot (its clock).
@@ -45,6 +68,7 @@ class RecalledPlaceSeen(py_trees.behaviour.Behaviour):
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.GOAL_POINT)
         keys.register(self.blackboard, keys.SEEN_MAP)
+        keys.register(self.blackboard, keys.OBSERVATION)
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
         if new_status == py_trees.common.Status.INVALID:  # pre-empted or stopped: the next look starts afresh
@@ -57,6 +81,13 @@ class RecalledPlaceSeen(py_trees.behaviour.Behaviour):
         if goal is None or seen_map is None or not seen_map.is_seen(float(goal[0]), float(goal[1])):
             self._seen_since = math.inf
             self.feedback_message = "the remembered place not seen yet"
+            return py_trees.common.Status.FAILURE
+        observation = keys.read(self.blackboard, keys.OBSERVATION)
+        pose = self.robot.pose()
+        if observation is None or not in_view((pose.x, pose.y, pose.yaw), (float(goal[0]), float(goal[1])),
+                                              half_fov_rad(observation.intrinsics), seen_map.seen_range_m):
+            self._seen_since = math.inf
+            self.feedback_message = "the remembered place seen, but not in view now"
             return py_trees.common.Status.FAILURE
         self._seen_since = min(self._seen_since, now)
         looked = now - self._seen_since

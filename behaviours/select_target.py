@@ -22,7 +22,9 @@ best candidate is taken as the sequential pattern takes it, to be judged by the 
 way in: the VLM looks at a frame every few seconds and can miss the ball in the one frame it
 saw, where the detector sees it in every frame. While a memory-first
 mission searches locally (``/local_search``), a track may only start near the remembered
-place, which stands in for a sighting: it ignores the other balls in view.
+place, which stands in for a sighting: it ignores the other balls in view. Afterwards, a
+candidate at a place memory knows holds something else (``/doubted_places``:
+``behaviours.remembered_doubt``) is taken up only when no other is in view.
 """
 
 from __future__ import annotations
@@ -56,7 +58,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
 
     Blackboard:
         reads ``/observation``, ``/detections``, ``/rejected_points``, ``/empty_sightings``, ``/vlm_sighting``,
-        ``/local_search``; writes ``/target_track``.
+        ``/local_search``, ``/doubted_places``; writes ``/target_track``.
 
     Parameters:
         target_class: the detector class of the target (e.g. ``"sports ball"``).
@@ -113,6 +115,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             keys.register(self.blackboard, key)
         keys.register(self.blackboard, keys.VLM_SIGHTING)
         keys.register(self.blackboard, keys.LOCAL_SEARCH)
+        keys.register(self.blackboard, keys.DOUBTED_PLACES)
         keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
 
     def new_run(self) -> None:
@@ -138,6 +141,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         rejected = keys.read_judged_places(self.blackboard, self.ledger)
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         local = keys.read(self.blackboard, keys.LOCAL_SEARCH)
+        doubted = tuple(keys.read(self.blackboard, keys.DOUBTED_PLACES, ()))
         need_sighting = self.require_sighting and local is None
         if need_sighting and (sighting is None or sighting.world_point is None):
             return None, None
@@ -153,6 +157,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
                 continue
             allowed.append(det)
             points[id(det)] = point
+        if doubted and local is None:  # any other candidate before one memory knows is something else
+            allowed = [d for d in allowed if not near_any(points[id(d)], doubted, self.exclusion_radius_m)] or allowed
         if self.prefer_sighting and local is None and sighting is not None and sighting.world_point is not None:
             near = [d for d in allowed if near_any(points[id(d)], [sighting.world_point], self.sighting_radius_m)]
             allowed = near or allowed

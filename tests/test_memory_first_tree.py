@@ -15,7 +15,7 @@ import py_trees
 import pytest
 
 from behaviours import keys
-from behaviours.local_search_first import LocalArea, LocalSearchFirst
+from behaviours.local_search_first import LocalArea, LocalSearchFirst, LocalSearchReport
 from behaviours.phase import MissionPhases, Phase, Trigger
 from behaviours.select_target import SelectTarget
 from perception.types import Box, CameraIntrinsics, Detection, Observation, Pose3D
@@ -69,12 +69,12 @@ def test_a_memory_mission_holds_one_set_of_the_patterns_leaves(pattern, tmp_path
     added = memory_counts - plain_counts  # ... once: what memory adds is the memory plan alone
     assert {"Detect", "LocateWithVlm", "SelectTarget", "VerifyTarget", "PatternRun"}.isdisjoint(added), added
     assert (added["LocalSearchFirst"] == added["Recall"] == added["Remember"] == added["MarkStale"]
-            == added["NoteSightings"] == added["SetAsideRemembered"] == 1)
+            == added["NoteSightings"] == added["RememberedDoubt"] == 1)
     # AskAhead is a VerifyTarget of its own kind: it asks without stopping, beside perception
     assert added["AskAhead"] == added["AskingAhead"] == (0 if pattern == "vlm_only" else 1)
     assert set(added) <= {"MemoryFirst", "FailureIsSuccess", "Recall", "LocalSearchFirst", "Remember", "Selector",
                           "Sequence", "SearchingLocally", "Inverter", "DriveTo", "SimWait", "MarkStale", "Failure",
-                          "RecalledPlaceSeen", "Parallel", "NoteSightings", "SetAsideRemembered", "SuccessIsRunning",
+                          "RecalledPlaceSeen", "Parallel", "NoteSightings", "RememberedDoubt", "SuccessIsRunning",
                           "AskAhead", "AskingAhead"}
     assert memory.phases is not None if pattern == "adaptive" else memory.phases is None
 
@@ -131,6 +131,7 @@ def test_a_failed_local_search_becomes_the_full_search_in_the_same_tick():
     clock.t = 1.0
     node.tick_once()  # the local run fails; the full run starts and is ticked at once
     assert _local() is None and node.local_outcome == "not there"
+    assert py_trees.blackboard.Blackboard.storage[keys.MEMORY_LOCAL_SEARCH.name] == LocalSearchReport("not there", 1.0)
     assert (body.runs, body.ticks, node.status) == (2, 3, S.RUNNING)
     node.tick_once()
     assert node.status == S.SUCCESS
@@ -183,6 +184,33 @@ def test_a_memory_mission_is_bounded_by_its_budget_plus_the_local_search(tmp_pat
     assert inner.full_budget_s == 40.0 and inner.local_budget_s == 15.0
 
 
+def test_a_local_search_that_finds_it_reports_so_and_memory_effect_says_what_memory_did():
+    from trees.mission import memory_effect
+
+    clock, node, body = _local_first([S.RUNNING, S.SUCCESS, S.RUNNING, S.SUCCESS])
+    verified = py_trees.blackboard.Client(name="verifier")
+    verified.register_key(keys.VERIFIED_POINTS.name, access=py_trees.common.Access.WRITE)
+    verified.set(keys.VERIFIED_POINTS.name, ((2.3, 1.2, 0.1),), overwrite=True)  # 0.36 m from the place
+    node.tick_once()
+    clock.t = 4.5
+    node.tick_once()
+    report = py_trees.blackboard.Blackboard.storage[keys.MEMORY_LOCAL_SEARCH.name]
+    assert node.status == S.SUCCESS and report == LocalSearchReport("found there", 4.5)
+    verified.set(keys.VERIFIED_POINTS.name, ((5.0, -1.0, 0.1),), overwrite=True)  # seen on the way, moved
+    node.tick_once()
+    clock.t = 9.0
+    node.tick_once()
+    assert py_trees.blackboard.Blackboard.storage[keys.MEMORY_LOCAL_SEARCH.name].outcome == "found elsewhere"
+    hit = type("Hit", (), {"observation": type("Record", (), {"source": "vlm_named"})()})()
+    found = memory_effect(hit, report, [], [{"id": 3}], {"yolo": 4, "vlm_named": 1})
+    assert found == {"recalled": "vlm_named", "local_search": "found there", "local_search_s": 4.5,
+                     "confirmed": True, "found_stale": False, "time_lost_s": 0.0,
+                     "records_written": {"vlm_verified": 1, "yolo": 4, "vlm_named": 1}}
+    gone = memory_effect(hit, LocalSearchReport("not there", 7.25), [9], [], {"yolo": 0, "vlm_named": 0})
+    assert gone["found_stale"] and gone["time_lost_s"] == 7.25 and not gone["confirmed"]
+    assert memory_effect(None, None, [], [], {})["local_search"] == "nothing recalled"
+
+
 def test_without_a_recalled_place_there_is_no_local_search_and_a_failure_is_final():
     clock, node, body = _local_first([S.FAILURE], goal=None)
     node.tick_once()
@@ -222,6 +250,30 @@ def test_select_target_takes_up_only_candidates_near_the_local_place_and_needs_n
     assert near is not None and near.label == "sports ball"
 
 
+def test_a_candidate_where_memory_knows_something_else_is_taken_up_only_when_no_other_is_in_view():
+    select = SelectTarget("sports ball")  # the sequential pattern's: no sighting needed
+    select.setup()
+    board = py_trees.blackboard.Client(name="test")
+    for key in (keys.OBSERVATION, keys.DETECTIONS, keys.LOCAL_SEARCH, keys.VLM_SIGHTING, keys.DOUBTED_PLACES):
+        board.register_key(key.name, access=py_trees.common.Access.WRITE)
+    board.set(keys.VLM_SIGHTING.name, None, overwrite=True)
+    board.set(keys.LOCAL_SEARCH.name, None, overwrite=True)
+    left = Detection(Box(4.0, 20.0, 12.0, 28.0), "sports ball", 0.95)
+    right = Detection(Box(50.0, 20.0, 58.0, 28.0), "sports ball", 0.6)
+    board.set(keys.DOUBTED_PLACES.name, (select._point_of(left, _observation(1.0)),), overwrite=True)
+
+    def track_after(detections, stamp):
+        select.new_run()
+        board.set(keys.DETECTIONS.name, tuple(detections), overwrite=True)
+        board.set(keys.OBSERVATION.name, _observation(stamp), overwrite=True)
+        select.tick_once()
+        return py_trees.blackboard.Blackboard.storage[keys.TARGET_TRACK.name]
+
+    assert track_after([left, right], 1.0).box.center[0] > 32  # the weaker one: the other is doubted
+    alone = track_after([left], 2.0)  # alone in view, a doubted candidate is judged as always
+    assert alone is not None and alone.box.center[0] < 32
+
+
 def test_new_runs_forget_the_track_the_opinions_and_the_phase_but_not_the_track_ids():
     select = SelectTarget("sports ball")
     select.tracker.step(0.0, Box(0.0, 0.0, 10.0, 10.0))
@@ -252,3 +304,17 @@ def test_the_memory_mission_tree_text_names_the_local_then_full_search(tmp_path)
                  "Everywhere", "Remember"):
         assert name in names, name
     assert "LocalSearch" not in names and "FullSearch" not in names
+
+
+def test_a_recalled_place_counts_as_looked_at_only_while_in_the_cameras_view():
+    import math
+
+    from behaviours.place_seen import half_fov_rad, in_view
+
+    intrinsics = CameraIntrinsics(width=320, height=240, fx=277.0, fy=277.0, cx=160.0, cy=120.0)
+    half = half_fov_rad(intrinsics)
+    assert math.degrees(half) == pytest.approx(30.0, abs=0.1)
+    assert in_view((0.0, 0.0, 0.0), (2.0, 0.5), half, 3.0)            # ahead, 14 deg off the axis
+    assert not in_view((0.0, 0.0, math.pi), (2.0, 0.5), half, 3.0)    # behind the camera
+    assert not in_view((0.0, 0.0, 0.0), (2.0, 1.4), half, 3.0)        # 35 deg: outside the frame
+    assert not in_view((0.0, 0.0, 0.0), (3.5, 0.0), half, 3.0)        # beyond the seen range

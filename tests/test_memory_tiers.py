@@ -87,7 +87,7 @@ def test_known_others_are_the_places_named_as_something_else_only(store):
     store.remember("sports ball", "purple sports ball", (5, 5, 0), 10.0, "vlm_named", 0.9)
     store.remember("sports ball", "red ball", (5.1, 5.0, 0), 11.0, "vlm_verified", 0.9)     # also called red
     store.remember("cup", "white cup", (-3, 0, 0), 10.0, "vlm_named", 0.9)                  # another class
-    assert store.known_others("red ball", "sports ball") == [(3.0, 0.0, 0.0)]
+    assert [o.position for o in store.known_others("red ball", "sports ball")] == [(3.0, 0.0, 0.0)]
 
 
 # -------------------------------------------------------------------- NoteSightings
@@ -165,3 +165,16 @@ def test_a_recalled_detector_only_sighting_is_a_place_to_look_never_an_answer(st
     assert recall.status == py_trees.common.Status.SUCCESS and hit.observation.source == "yolo"
     assert not hit.observation.verified and "(yolo)" in recall.feedback_message
     assert keys.peek(keys.GOAL_POINT) == (1.0, 1.0)
+
+
+def test_a_place_is_what_its_surest_latest_sighting_says_it_is(store):
+    # The model called the blue ball green once, then blue; then it was verified blue.
+    store.remember("sports ball", "green sports ball", (1.38, -2.62, 0.1), 13.0, "vlm_named", 0.8)
+    store.remember("sports ball", "blue sports ball", (1.38, -2.62, 0.1), 18.0, "vlm_named", 0.8)
+    store.remember("sports ball", "blue ball", (1.38, -2.63, 0.15), 33.0, "vlm_verified", 0.9)
+    green_track = store.remember("sports ball", "sports ball", (3.77, -2.11, 0.1), 7.0, "yolo", 0.8)
+    hit = store.recall("green ball", now=40.0, label="sports ball")
+    assert hit.observation.id == green_track.id  # not the blue ball's place, whatever was said there once
+    (blue,) = store.known_others("green ball", "sports ball")
+    assert blue.description == "blue ball" and blue.verified
+    assert store.known_others("blue ball", "sports ball") == []

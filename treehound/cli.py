@@ -320,6 +320,12 @@ def _cmd_run(ns: argparse.Namespace) -> int:
                                     if recalled else "nothing recalled")
                   + f"; marked stale {summary['memory_marked_stale'] or 'none'}; "
                   f"remembered {[o['position'][:2] for o in summary['memory_remembered']] or 'nothing'}")
+            effect = summary.get("memory_effect")
+            if effect:
+                print(f"    memory did: {effect['local_search']}"
+                      + (f" after {effect['local_search_s']:.1f}s (lost at most {effect['time_lost_s']:.1f}s)"
+                         if effect["time_lost_s"] else "")
+                      + f"; records written {effect['records_written']}")
         for message in summary.get("memory_errors", []):
             print(f"    memory: WRITE FAILED: {message}")
     for message in summary.get("memory_errors", []):

@@ -55,7 +55,7 @@ from behaviours.note_sightings import NoteSightings
 from behaviours.place_seen import RecalledPlaceSeen
 from behaviours.recall import MarkStale, Recall
 from behaviours.remember import Remember
-from behaviours.set_aside_remembered import SetAsideRemembered
+from behaviours.remembered_doubt import RememberedDoubt
 from behaviours.searching_locally import SearchingLocally
 from behaviours.wait import SimWait
 from robot_api.robot import Robot
@@ -187,8 +187,8 @@ def memory_perception(robot: Robot, memory: "SpatialMemory | DeferredMemory", qu
                       vlm: Any) -> Callable[["PatternContext"], list[py_trees.behaviour.Behaviour]]:
     """The leaves a memory-first mission keeps beside its pattern's perception (``build_pattern(beside=...)``).
 
-    * :class:`behaviours.set_aside_remembered.SetAsideRemembered`: the places where memory
-      knows the VLM named something else are looked at last;
+    * :class:`behaviours.remembered_doubt.RememberedDoubt`: the places where memory knows the
+      VLM named something else, whose candidates are taken up last;
     * :class:`behaviours.ask_ahead.AskAhead` (patterns whose candidates are a detector's): at the
       recalled place the mid-range question is asked without stopping.
 
@@ -203,7 +203,7 @@ def memory_perception(robot: Robot, memory: "SpatialMemory | DeferredMemory", qu
         A function from the pattern's context (its ledger) to the leaves.
     """
     def leaves(context: "PatternContext") -> list[py_trees.behaviour.Behaviour]:
-        out: list[py_trees.behaviour.Behaviour] = [SetAsideRemembered(memory, context.ledger, query, label)]
+        out: list[py_trees.behaviour.Behaviour] = [RememberedDoubt(memory, query, label)]
         if context.ask_on_the_way and vlm is not None:  # the pattern's candidate check lets it ask ahead
             out.append(AskAhead(robot, vlm, query, context.ledger))
         return out

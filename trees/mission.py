@@ -112,8 +112,8 @@ def tree_report(with_memory: bool = False) -> dict:
     Args:
         with_memory: add ``memory_recalled`` (the recalled sighting with its evidence tier,
             or None), ``memory_marked_stale`` (ids), ``memory_remembered`` (the verified target:
-            ids and positions) and ``memory_noted`` (what was remembered of what the robot saw
-            on the way, counted by tier).
+            ids and positions), ``memory_noted`` (what was remembered of what the robot saw
+            on the way, counted by tier) and ``memory_effect`` (:func:`memory_effect`).
 
     Returns:
         ``detector_calls`` and ``detector_frames_reused`` (of those, identical frames that
@@ -143,4 +143,25 @@ def tree_report(with_memory: bool = False) -> dict:
                                        for o in keys.peek(keys.MEMORY_REMEMBERED, ())]
         noted = keys.peek(keys.MEMORY_NOTED, ())
         report["memory_noted"] = {tier: sum(o.source == tier for o in noted) for tier in ("yolo", "vlm_named")}
+        report["memory_effect"] = memory_effect(hit, keys.peek(keys.MEMORY_LOCAL_SEARCH),
+                                                report["memory_marked_stale"], report["memory_remembered"],
+                                                report["memory_noted"])
     return report
+
+
+def memory_effect(hit: Any, local: Any, marked_stale: list, remembered: list, noted: dict) -> dict:
+    """What memory did in one mission, in a few fields (``memory_effect`` of the summary).
+
+    ``time_lost_s`` is the time the search at the recalled place took when the object was not
+    found there (or found elsewhere on the way): what memory cost against the plan without it,
+    at most (the full search starts with the map that search made, so some of it was not lost). When it was found there, the
+    time it saved is not estimated here: what a blind search would have taken depends on the
+    world; ``bench/bench_memory.py`` measures it side by side.
+    """
+    outcome = "nothing recalled" if hit is None else ("search still on" if local is None else local.outcome)
+    spent = 0.0 if local is None else float(local.spent_s)
+    return {"recalled": None if hit is None else hit.observation.source,
+            "local_search": outcome, "local_search_s": round(spent, 3),
+            "confirmed": outcome == "found there", "found_stale": bool(marked_stale),
+            "time_lost_s": round(spent, 3) if outcome in ("not there", "timed out", "found elsewhere") else 0.0,
+            "records_written": {"vlm_verified": len(remembered), **noted}}

@@ -65,6 +65,7 @@ def test_episode_two_goes_straight_back_and_beats_a_blind_search(first_visit, tm
     assert recall["stopped"] and recall["final_distance_m"] <= 1.0
     assert recall["memory_recalled"]["description"] == "red ball"
     assert recall["memory_marked_stale"] == []
+    assert recall["memory_effect"]["local_search"] == "found there" and recall["memory_effect"]["confirmed"]
     ratio = blind["sim_time_s"] / recall["sim_time_s"]  # sim time is deterministic: so is the ratio
     assert ratio >= 1.2, (blind["sim_time_s"], recall["sim_time_s"])  # measured 48.9 s / 36.8 s
     assert len(recall["memory_remembered"]) == 1
@@ -91,6 +92,8 @@ def test_a_moved_ball_is_looked_for_marked_stale_searched_for_and_remembered_ane
     assert s["outcome"] == "success" and s["stopped"], s
     assert s["memory_recalled"]["id"] == old.id
     assert s["memory_marked_stale"] == [old.id]
+    effect = s["memory_effect"]
+    assert effect["local_search"] == "not there" and effect["found_stale"] and 0 < effect["time_lost_s"] < 60
     (new,) = s["memory_remembered"]
     moved_ball = episode.scenario.object("red")
     assert _near(new["position"], moved_ball, 0.5)

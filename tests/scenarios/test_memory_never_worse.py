@@ -3,8 +3,9 @@
 Over 20 generated worlds (seeds no constant was tuned on), ground-truth detector, simulated
 VLM: each world is run blind and memory-first, the memory holding what an earlier visit
 would have left — the goal verified where it is, or where it was before someone moved it, or
-where it is but named another colour by the VLM once (so the search looks there last), and
-the other balls as detector tracks and the VLM's names for them. What is asserted: wherever
+never verified and named another colour by the VLM (memory's worst case: the search sets its
+place aside and looks there last), and the other balls as detector tracks and the VLM's
+names for them. What is asserted: wherever
 the blind mission succeeds, the memory-first one succeeds too, and every success of either
 stops in front of the goal.
 """
@@ -28,9 +29,11 @@ def _remembered(world, case: str, seed: int, path) -> object:
     """Writes what an earlier visit of ``world`` left to ``path``; returns the world as it is now."""
     goal = world.goal_object
     now_world = goal_moved(world, seed) if case == "moved" else world
-    rows = [("sports ball", world.query, (goal.x, goal.y, 0.15), 10.0, "vlm_verified", 0.9)]
-    if case == "misnamed":  # the VLM called the goal another colour once, from afar
-        rows.append(("sports ball", "purple sports ball", (goal.x + 0.1, goal.y, 0.12), 12.0, "vlm_named", 0.7))
+    if case == "misnamed":  # never verified, and the VLM called the goal another colour from afar
+        wrong = "purple" if goal.name != "purple" else "orange"  # a generated ball is named by its colour
+        rows = [("sports ball", f"{wrong} sports ball", (goal.x + 0.1, goal.y, 0.12), 12.0, "vlm_named", 0.7)]
+    else:
+        rows = [("sports ball", world.query, (goal.x, goal.y, 0.15), 10.0, "vlm_verified", 0.9)]
     for obj in world.objects:
         rows.append((obj.cls, obj.cls, (obj.x, obj.y, 0.1), 11.0, "yolo", 0.8))
         if obj.cls == "sports ball" and obj.name != goal.name:
@@ -70,9 +73,18 @@ def test_every_success_stops_in_front_of_the_goal_and_memory_was_used(runs):
     for seed, (case, blind, recall) in runs.items():
         for summary in (blind, recall):
             assert summary["outcome"] != "success" or _stopped_at_goal(summary), (seed, case, summary)
-        assert recall["memory_recalled"] is not None and recall["memory_recalled"]["source"] == "vlm_verified"
-        if case == "moved" and recall["outcome"] == "success":
-            assert recall["memory_marked_stale"] == [recall["memory_recalled"]["id"]], (seed, recall)
+        recalled = recall["memory_recalled"]
+        if case == "misnamed":  # the goal's place is known as something else; every other ball by its colour
+            assert recalled is None, (seed, recalled)
+        else:
+            assert recalled is not None and recalled["source"] == "vlm_verified", (seed, recalled)
+        effect = recall["memory_effect"]
+        if case == "moved" and recall["outcome"] == "success":  # seen on the way, or looked for and marked stale
+            assert effect["local_search"] in ("found elsewhere", "not there"), (seed, effect)
+            if effect["local_search"] == "not there":
+                assert recall["memory_marked_stale"] == [recall["memory_recalled"]["id"]], (seed, recall)
+        if case == "same" and recall["outcome"] == "success":
+            assert effect["local_search"] == "found there" and effect["confirmed"], (seed, effect)
 
 
 def test_where_the_goal_stayed_memory_is_faster_than_searching_blind(runs):
