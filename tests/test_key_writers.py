@@ -2,7 +2,9 @@
 
 Why: the blackboard is the only channel between leaves, and a key with two writers makes the
 data flow depend on tick order. The check reads what every leaf of every built tree actually
-registered with py_trees (a client's ``writes``), so it cannot drift from the code.
+registered with py_trees (a client's ``writes``), so it cannot drift from the code. A
+subclass of the declared writer is that writer (``AskAhead`` is a ``VerifyTarget`` that asks
+without stopping), since it writes through the same code.
 """
 
 from __future__ import annotations
@@ -21,6 +23,12 @@ from trees.patterns import PATTERNS, build_pattern
 from tests.test_patterns import BlindRobot, Detector
 
 
+def _declared_class(cls: type, key_name: str) -> str:
+    """The name of ``cls``, or of its base that is the key's declared writer (one code path writes it)."""
+    declared = {key.name: key.writer for key in keys.ALL_KEYS}.get(key_name)
+    return declared if declared in {base.__name__ for base in cls.__mro__} else cls.__name__
+
+
 def _writers(*roots: py_trees.behaviour.Behaviour) -> dict[str, set[str]]:
     found: dict[str, set[str]] = defaultdict(set)
     for root in roots:
@@ -28,7 +36,7 @@ def _writers(*roots: py_trees.behaviour.Behaviour) -> dict[str, set[str]]:
             for client in vars(node).values():
                 if isinstance(client, py_trees.blackboard.Client):
                     for name in client.write | client.exclusive:
-                        found[name].add(type(node).__name__)
+                        found[name].add(_declared_class(type(node), name))
     return found
 
 
