@@ -67,7 +67,10 @@ class AskAhead(VerifyTarget):
         if local is None or track is None or min(track.box.width, track.box.height) < self.min_side_px:
             return False
         # Only the candidate at the remembered place is a good bet; one elsewhere is asked about standing.
-        return track.world_point is not None and near_any(track.world_point, [local.point], local.radius_m)
+        if track.world_point is None or not near_any(track.world_point, [local.point], local.radius_m):
+            return False
+        # Decided (it leans "yes", or is rejected): nothing left to ask ahead, nothing to record again.
+        return self.ledger.verdict(track.track_id, track.world_point, self.votes, self.votes_to_reject) is None
 
     def update(self) -> py_trees.common.Status:
         if self._pending is None and not self._worth_asking():

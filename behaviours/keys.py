@@ -105,9 +105,8 @@ ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_R
                              VLM_SIGHTING, VLM_CLEARANCE, VERDICT, VERIFIED_POINTS, REJECTED_POINTS, VLM_NAMED,
                              EMPTY_SIGHTINGS,
                              MISSION_PHASE,
-                             MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED, MEMORY_LOCAL_SEARCH,
-                             DOUBTED_PLACES, ASKING_AHEAD,
-                             LOCAL_SEARCH)
+                             MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED,
+                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, ASKING_AHEAD, LOCAL_SEARCH)
 
 
 def register(client, key: Key, write: bool = False) -> None:

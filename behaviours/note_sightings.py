@@ -25,7 +25,7 @@ from typing import Optional
 import py_trees
 
 from behaviours import keys
-from perception.geometry import box_to_world
+from perception.geometry import box_to_world, near_any
 from perception.memory import MemoryRecord, MemoryWriteError, SpatialMemory
 from perception.params import require_count, require_fraction, require_non_negative, require_positive_finite
 from perception.types import NamedSighting, Observation
@@ -142,9 +142,8 @@ class NoteSightings(py_trees.behaviour.Behaviour):
                 place.add(point, detection.score, observation.stamp)
 
     def _already_named(self, sighting: NamedSighting, others: list[NamedSighting]) -> bool:
-        return any(s.words == sighting.words and math.hypot(s.world_point[0] - sighting.world_point[0],
-                                                            s.world_point[1] - sighting.world_point[1])
-                   <= self.same_place_m for s in others)
+        same_words = [s.world_point for s in others if s.words == sighting.words]
+        return near_any(sighting.world_point, same_words, self.same_place_m)
 
     def _new_rows(self) -> tuple[list[tuple], list[object], int]:
         rows, owners = [], []
@@ -172,7 +171,6 @@ class NoteSightings(py_trees.behaviour.Behaviour):
             self._frame_seen = calls
             self._count_frame(observation, keys.read(self.blackboard, keys.DETECTIONS, ()))
         rows, owners, named_seen = self._new_rows()
-        self._named_seen = named_seen if not rows else self._named_seen
         if rows:
             try:
                 stored = self.memory.remember_many(rows)
@@ -185,9 +183,9 @@ class NoteSightings(py_trees.behaviour.Behaviour):
                     owner.written = True
                 else:
                     self._named_written.append(owner)
-            self._named_seen = named_seen
             self.noted.extend(stored)
             self.blackboard.set(keys.MEMORY_NOTED.name, tuple(self.noted), overwrite=True)
-        tiers = {source: sum(r.source == source for r in self.noted) for source in ("yolo", "vlm_named")}
-        self.feedback_message = f"noted {tiers['yolo']} tracks, {tiers['vlm_named']} named by the VLM"
+            tiers = {source: sum(r.source == source for r in self.noted) for source in ("yolo", "vlm_named")}
+            self.feedback_message = f"noted {tiers['yolo']} tracks, {tiers['vlm_named']} named by the VLM"
+        self._named_seen = named_seen  # after a refused write the method returned above: nothing is skipped
         return py_trees.common.Status.RUNNING

@@ -18,25 +18,15 @@ import py_trees
 
 from behaviours import keys
 from perception.params import require_non_negative
+from perception.types import Pose2D
 from robot_api.robot import Robot
 
 
-def half_fov_rad(intrinsics) -> float:
-    """Half the camera's horizontal field of view, from its intrinsics."""
-    return math.atan2(0.5 * intrinsics.width, intrinsics.fx)
-
-
-def in_view(pose: tuple[float, float, float], point: tuple[float, float], half_fov: float, range_m: float,
+def in_view(pose: Pose2D, point: tuple[float, float], half_fov: float, range_m: float,
             margin_rad: float = math.radians(3.0)) -> bool:
-    """Whether ``point`` is within ``range_m`` of the camera at ``pose`` (x, y, yaw) and inside
-    its field of view, ``margin_rad`` in from the edges (an object cut by the frame's edge is
-    not looked at)."""
-    dx, dy = point[0] - pose[0], point[1] - pose[1]
-    if math.hypot(dx, dy) > range_m:
-        return False
-    bearing = math.atan2(dy, dx) - pose[2]
-    bearing = math.atan2(math.sin(bearing), math.cos(bearing))
-    return abs(bearing) <= half_fov - margin_rad
+    """Whether ``point`` is within ``range_m`` of the camera at ``pose`` and inside its field of
+    view, ``margin_rad`` in from the edges (an object cut by the frame's edge is not looked at)."""
+    return pose.distance_to(*point) <= range_m and abs(pose.bearing_to(*point)) <= half_fov - margin_rad
 
 
 class RecalledPlaceSeen(py_trees.behaviour.Behaviour):
@@ -83,9 +73,8 @@ class RecalledPlaceSeen(py_trees.behaviour.Behaviour):
             self.feedback_message = "the remembered place not seen yet"
             return py_trees.common.Status.FAILURE
         observation = keys.read(self.blackboard, keys.OBSERVATION)
-        pose = self.robot.pose()
-        if observation is None or not in_view((pose.x, pose.y, pose.yaw), (float(goal[0]), float(goal[1])),
-                                              half_fov_rad(observation.intrinsics), seen_map.seen_range_m):
+        if observation is None or not in_view(self.robot.pose(), (float(goal[0]), float(goal[1])),
+                                              0.5 * observation.intrinsics.horizontal_fov, seen_map.seen_range_m):
             self._seen_since = math.inf
             self.feedback_message = "the remembered place seen, but not in view now"
             return py_trees.common.Status.FAILURE

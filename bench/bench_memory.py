@@ -193,8 +193,7 @@ def mission_bench(worlds: int, moved: int, seen: int, detector: str, jobs: int, 
         if both:
             blind_median = statistics.median(r["blind_t"] for r in both)
             memory_median = statistics.median(r["memory_t"] for r in both)
-            print(f"  median sim time to success: blind {statistics.median(r['blind_t'] for r in both):.1f} s, "
-                  f"memory-first {statistics.median(r['memory_t'] for r in both):.1f} s; "
+            print(f"  median sim time to success: blind {blind_median:.1f} s, memory-first {memory_median:.1f} s; "
                   f"ratio blind/memory median {statistics.median(ratios):.2f}x "
                   f"(min {min(ratios):.2f}, max {max(ratios):.2f}; ratio of medians "
                   f"{blind_median / memory_median:.2f}x)")

@@ -309,12 +309,13 @@ def test_the_memory_mission_tree_text_names_the_local_then_full_search(tmp_path)
 def test_a_recalled_place_counts_as_looked_at_only_while_in_the_cameras_view():
     import math
 
-    from behaviours.place_seen import half_fov_rad, in_view
+    from behaviours.place_seen import in_view
+    from perception.types import Pose2D
 
     intrinsics = CameraIntrinsics(width=320, height=240, fx=277.0, fy=277.0, cx=160.0, cy=120.0)
-    half = half_fov_rad(intrinsics)
+    half = 0.5 * intrinsics.horizontal_fov
     assert math.degrees(half) == pytest.approx(30.0, abs=0.1)
-    assert in_view((0.0, 0.0, 0.0), (2.0, 0.5), half, 3.0)            # ahead, 14 deg off the axis
-    assert not in_view((0.0, 0.0, math.pi), (2.0, 0.5), half, 3.0)    # behind the camera
-    assert not in_view((0.0, 0.0, 0.0), (2.0, 1.4), half, 3.0)        # 35 deg: outside the frame
-    assert not in_view((0.0, 0.0, 0.0), (3.5, 0.0), half, 3.0)        # beyond the seen range
+    assert in_view(Pose2D(0.0, 0.0, 0.0), (2.0, 0.5), half, 3.0)            # ahead, 14 deg off the axis
+    assert not in_view(Pose2D(0.0, 0.0, math.pi), (2.0, 0.5), half, 3.0)    # behind the camera
+    assert not in_view(Pose2D(0.0, 0.0, 0.0), (2.0, 1.4), half, 3.0)        # 35 deg: outside the frame
+    assert not in_view(Pose2D(0.0, 0.0, 0.0), (3.5, 0.0), half, 3.0)        # beyond the seen range

@@ -154,9 +154,10 @@ def memory_effect(hit: Any, local: Any, marked_stale: list, remembered: list, no
 
     ``time_lost_s`` is the time the search at the recalled place took when the object was not
     found there (or found elsewhere on the way): what memory cost against the plan without it,
-    at most (the full search starts with the map that search made, so some of it was not lost). When it was found there, the
-    time it saved is not estimated here: what a blind search would have taken depends on the
-    world; ``bench/bench_memory.py`` measures it side by side.
+    at most (the full search starts with the map that search made, so some of it was not
+    lost). When it was found there, the time it saved is not estimated here: what a blind
+    search would have taken depends on the world; ``bench/bench_memory.py`` measures it side
+    by side.
     """
     outcome = "nothing recalled" if hit is None else ("search still on" if local is None else local.outcome)
     spent = 0.0 if local is None else float(local.spent_s)

@@ -349,14 +349,14 @@ class SpatialMemory(TieredRecall):
                 hits.append(MemoryHit(observation, similarity, score))
         return best_hits(hits, k)
 
-    def _latest_of_source(self, description: str, source: str, min_similarity: Optional[float],
-                          margin: Optional[float], label: Optional[str]) -> Optional[MemoryHit]:
-        best: Optional[MemoryHit] = None
-        for description_id, similarity in self._candidates(description, min_similarity, margin, 32):
-            for observation in self._latest_of(description_id, 1, source, label, False):
-                if best is None or (observation.stamp, observation.id) > (best.observation.stamp, best.observation.id):
-                    best = MemoryHit(observation, similarity, similarity)
-        return best
+    def _agreeing_of_source(self, query: str, source: str, min_similarity: Optional[float], margin: Optional[float],
+                            label: Optional[str], limit: int = 16) -> list[MemoryHit]:
+        """Not-stale sightings of one tier whose words agree with the query, newest first
+        (``limit`` per description)."""
+        hits = [MemoryHit(o, similarity, similarity)
+                for description_id, similarity in self._candidates(query, min_similarity, margin, 32)
+                for o in self._latest_of(description_id, limit, source, label, False)]
+        return sorted(hits, key=lambda h: (-h.observation.stamp, -h.observation.id))
 
     @_reads
     def latest_verified(self, description: str, min_similarity: Optional[float] = None, margin: float = 0.05,
@@ -374,7 +374,8 @@ class SpatialMemory(TieredRecall):
             label: only this detector class.
         """
         check_query(description, 1, 1.0, None)
-        return self._latest_of_source(description, "vlm_verified", min_similarity, margin, label)
+        hits = self._agreeing_of_source(description, "vlm_verified", min_similarity, margin, label, limit=1)
+        return hits[0] if hits else None
 
     @_reads
     def query_near(self, x: float, y: float, radius_m: float, include_stale: bool = False,

@@ -9,13 +9,13 @@ but is not how they are stored. :class:`TieredRecall` is a base of
 
 from __future__ import annotations
 
-import math
 from typing import Optional
 
 from perception.memory.attributes import attribute_conflict
 from perception.memory.ranking import check_query, tier_score
 from perception.memory.records import SOURCES, MemoryHit, MemoryRecord
 from perception.memory.rows import OBS_COLUMNS, reads, row_to_observation
+from perception.geometry import near_any
 from perception.params import require_positive_finite
 
 
@@ -75,14 +75,6 @@ class TieredRecall:
                                                                     half_life_s)) for h in offers]
         return max(ranked, key=lambda h: (h.score, SOURCES.index(h.observation.source), h.observation.stamp))
 
-    def _agreeing_of_source(self, query: str, source: str, min_similarity: Optional[float], margin: Optional[float],
-                            label: Optional[str], limit: int = 16) -> list[MemoryHit]:
-        """Sightings of one tier whose words agree with the query, newest first."""
-        hits = [MemoryHit(o, similarity, similarity)
-                for description_id, similarity in self._candidates(query, min_similarity, margin, 32)
-                for o in self._latest_of(description_id, limit, source, label, False)]
-        return sorted(hits, key=lambda h: (-h.observation.stamp, -h.observation.id))
-
     def _authority(self, x: float, y: float, same_place_m: float) -> Optional[MemoryRecord]:
         """The surest, then latest, not-stale named or verified sighting within ``same_place_m``."""
         words = [o for o in self.query_near(x, y, same_place_m) if o.source != "yolo"]
@@ -113,8 +105,7 @@ class TieredRecall:
                "ORDER BY o.stamp DESC, o.id DESC")
         places: list[MemoryRecord] = []
         for record in (row_to_observation(r) for r in self._db.execute(sql, (label,)).fetchall()):
-            if any(math.hypot(p.position[0] - record.position[0], p.position[1] - record.position[1]) <= same_place_m
-                   for p in places):
+            if near_any(record.position, [p.position for p in places], same_place_m):
                 continue
             authority = self._authority(record.position[0], record.position[1], same_place_m)
             if authority is not None and attribute_conflict(authority.description, query):
