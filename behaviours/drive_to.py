@@ -3,7 +3,7 @@
 Why one leaf: exploring to a vantage point, going to a VLM sighting and going back to a
 remembered place are the same job: a point on the blackboard, a pose controller towards it
 (``perception.control.drive_to_point``), the shared obstacle rule on the way
-(``perception.control.detour_step``, fed by the depth image through
+(``perception.obstacles.detour_step``, fed by the depth image through
 ``perception.obstacles``; without depth, a capped forward speed instead), a stop distance,
 maybe a final turn to face it, and a robot-clock limit. What differs between them is
 parameters, not code, so they are parameters here.

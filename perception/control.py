@@ -20,11 +20,11 @@ has a positive range error and asks for forward speed.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Optional
 
 from perception.geometry import box_bearing
-from perception.params import require_finite, require_non_negative, require_positive, require_positive_finite
+from perception.params import require_finite, require_non_negative, require_positive
 from perception.types import Box, CameraIntrinsics, Twist
 
 
@@ -57,6 +57,12 @@ class ServoGains:
         max_wz: clamp on |yaw rate|, rad/s.
         turn_first_rad: forward speed fades to zero as |bearing| grows to this, so the robot
             turns towards a target before driving at it.
+        cruise_vx: 0 (the default) leaves the PD law alone. Above ``max_vx``, the forward
+            speed may rise to this where braking at ``brake_decel`` still stops the robot at
+            the stop distance (:func:`braking_speed`): a fast approach from afar that slows
+            on a deceleration curve, not on the PD law's exponential creep.
+        brake_decel: the deceleration, m/s^2, that ``cruise_vx``'s curve assumes (required
+            with it).
     """
 
     kp_yaw: float = 1.5
@@ -68,13 +74,22 @@ class ServoGains:
     max_vx: float = 0.4
     max_wz: float = 1.0
     turn_first_rad: float = 0.6
+    cruise_vx: float = 0.0
+    brake_decel: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("kp_yaw", "kd_yaw", "kp_range", "kd_range", "yaw_deadzone_rad",
-                     "range_deadzone_m", "max_vx", "max_wz", "turn_first_rad"):
+                     "range_deadzone_m", "max_vx", "max_wz", "turn_first_rad", "cruise_vx", "brake_decel"):
             require_finite(name, getattr(self, name), "ServoGains")
             require_non_negative(name, getattr(self, name), "ServoGains")
         require_positive("turn_first_rad", self.turn_first_rad, "ServoGains")
+        if self.cruise_vx > 0.0:
+            require_positive("brake_decel", self.brake_decel, "ServoGains (with cruise_vx)")
+
+    @property
+    def top_vx(self) -> float:
+        """The highest forward speed the law ever commands."""
+        return max(self.max_vx, self.cruise_vx)
 
 
 @dataclass(frozen=True)
@@ -257,10 +272,27 @@ def pd_law(error: ServoError, previous: Optional[ServoError], dt: float, gains: 
 
     wz = gains.kp_yaw * bearing + gains.kd_yaw * d_bearing
     vx = gains.kp_range * rng + gains.kd_range * d_range
+    max_vx = gains.max_vx
+    if gains.cruise_vx > 0.0 and rng > 0.0:
+        max_vx = gains.top_vx
+        vx = max(vx, min(gains.cruise_vx, braking_speed(rng, gains.brake_decel)))
     if vx > 0.0:
         # Turn towards the target before driving at it.
         vx *= max(0.0, 1.0 - abs(error.bearing) / gains.turn_first_rad)
-    return clamp_twist(Twist(vx=vx, wz=wz), gains.max_vx, gains.max_wz)
+    return clamp_twist(Twist(vx=vx, wz=wz), max_vx, gains.max_wz)
+
+
+def braking_speed(distance_m: float, decel: float) -> float:
+    """The speed from which braking at ``decel`` stops in ``distance_m``: ``sqrt(2 a d)``.
+
+    Args:
+        distance_m: distance left to the stop, metres (none left, or negative: 0).
+        decel: the deceleration, m/s^2.
+
+    Returns:
+        The speed, m/s.
+    """
+    return math.sqrt(2.0 * decel * max(0.0, distance_m))
 
 
 def drive_to_point(x: float, y: float, yaw: float, goal_x: float, goal_y: float, max_speed: float,
@@ -306,136 +338,3 @@ def drive_to_point(x: float, y: float, yaw: float, goal_x: float, goal_y: float,
     elif math.isfinite(clearance_m):
         vx = min(vx, max(0.0, clearance_m - min_clearance_m))
     return clamp_twist(Twist(vx=vx, wz=wz), max_speed, max_yaw_rate)
-
-
-@dataclass(frozen=True)
-class DetourRule:
-    """The settings of the obstacle rule (see :func:`detour_step`).
-
-    Args:
-        clearance_m: an obstacle nearer than this ahead blocks the way.
-        turn_rate: yaw rate while turning away, rad/s.
-        detour_speed: forward speed of the detour, m/s.
-        detour_s: how long the detour drives, robot seconds.
-        half_width_m: half the robot's swept corridor.
-        stuck_s: robot seconds of forward command without 3 cm of progress that count as stuck.
-        backup_s: how long a stuck robot backs up, then turns, robot seconds.
-    """
-
-    clearance_m: float = 0.55
-    turn_rate: float = 0.6
-    detour_speed: float = 0.25
-    detour_s: float = 1.5
-    half_width_m: float = 0.3
-    stuck_s: float = 2.0
-    backup_s: float = 1.0
-
-    #: The detour of a driving leaf turns and drives at this share of the leaf's own limits.
-    SHARE_OF_LIMITS = 0.6
-
-    def __post_init__(self) -> None:
-        require_positive_finite("clearance_m", self.clearance_m, "DetourRule")
-
-    @classmethod
-    def for_limits(cls, max_speed: float, max_yaw_rate: float, clearance_m: float,
-                   half_width_m: float = 0.3) -> "DetourRule":
-        """The rule a driving leaf with these speed limits uses: its detour turns and drives at
-        ``SHARE_OF_LIMITS`` of them (slow enough to see round a corner, fast enough to get past)."""
-        return cls(clearance_m=clearance_m, turn_rate=cls.SHARE_OF_LIMITS * max_yaw_rate,
-                   detour_speed=cls.SHARE_OF_LIMITS * max_speed, half_width_m=half_width_m)
-
-
-@dataclass(frozen=True)
-class DetourState:
-    """What the obstacle rule remembers between ticks (robot-clock times; ``-inf``: not set).
-
-    Args:
-        blocked: turning in place away from an obstacle.
-        until: end of the straight detour.
-        backup_until: end of the stuck robot's backing up.
-        turn_until: end of the stuck robot's turn after backing up.
-        turn_side: +1 left, -1 right: where the stuck robot turns.
-        progress: ``(time, x, y)`` of the last 3 cm of progress while driving forward.
-        recoveries: how many times the robot was found stuck.
-    """
-
-    blocked: bool = False
-    until: float = -math.inf
-    backup_until: float = -math.inf
-    turn_until: float = -math.inf
-    turn_side: float = 1.0
-    progress: Optional[tuple[float, float, float]] = None
-    recoveries: int = 0
-
-    def engaged(self, now: float) -> bool:
-        """Whether the rule is steering now (backing up, turning away, or on its detour)."""
-        return self.blocked or now < self.until or now < self.backup_until or now < self.turn_until
-
-
-def _progress(state: DetourState, rule: DetourRule, now: float, position: Optional[tuple[float, float]],
-              driving: bool) -> tuple[Optional[tuple[float, float, float]], bool]:
-    """``(progress, stuck)``: the updated progress mark and whether the robot is stuck."""
-    if position is None or not driving:
-        return None, False
-    mark = state.progress
-    if mark is None or math.hypot(position[0] - mark[1], position[1] - mark[2]) > 0.03:
-        return (now, position[0], position[1]), False
-    return mark, now - mark[0] > rule.stuck_s
-
-
-def detour_step(state: DetourState, rule: DetourRule, now: float, clearance: float, free_side: float,
-                wanted: Twist, position: Optional[tuple[float, float]] = None
-                ) -> tuple[DetourState, Twist, str]:
-    """The obstacle rule for one tick: ``wanted`` unless an obstacle is in the way.
-
-    If an obstacle is nearer than ``rule.clearance_m`` ahead, turn in place towards the freer
-    side until the corridor is clear, then drive straight for ``detour_s``; otherwise the
-    command goes through, its forward speed capped so the robot stops ``clearance_m`` short of
-    what is ahead. A robot told to drive forward that has not moved 3 cm for ``stuck_s`` backs
-    up for ``backup_s`` (like Nav2's back-up recovery), turns towards the freer side for as
-    long, and drives its detour.
-
-    Args:
-        state: what the rule remembered from the last tick (``DetourState()`` to start).
-        rule: the settings.
-        now: robot time.
-        clearance: free distance ahead (``inf`` when clear).
-        free_side: +1 to turn left around the obstacle, -1 right.
-        wanted: the leaf's own command.
-        position: the robot's odometry ``(x, y)``, for stuck detection (None: off).
-
-    Returns:
-        ``(state, command, note)``: the state for the next tick, the command to send, and a
-        note for people (empty when ``wanted`` went through).
-    """
-    backing_up = Twist(-0.5 * rule.detour_speed, 0.0)
-    if now < state.backup_until:
-        # What backing up revealed decides the turn.
-        return replace(state, turn_side=free_side), backing_up, "stuck: backing up"
-    if state.backup_until > -math.inf:
-        state = replace(state, backup_until=-math.inf, turn_until=now + rule.backup_s)
-    if now < state.turn_until:
-        return state, Twist(0.0, state.turn_side * rule.turn_rate), "stuck: turning away"
-    if state.turn_until > -math.inf:
-        state = replace(state, turn_until=-math.inf, until=now + rule.detour_s)
-    driving = wanted.vx > 0.05 or (now < state.until and not state.blocked)
-    progress, stuck = _progress(state, rule, now, position, driving)
-    state = replace(state, progress=progress)
-    if stuck:
-        state = replace(state, recoveries=state.recoveries + 1, progress=None, until=-math.inf,
-                        backup_until=now + rule.backup_s)
-        return state, backing_up, "stuck: backing up"
-    if now < state.until:
-        if clearance < rule.clearance_m:
-            state = replace(state, until=-math.inf)  # blocked again mid-detour: turn again
-        else:
-            return state, Twist(rule.detour_speed, 0.0), "detour around an obstacle"
-    if (wanted.vx > 0.0 or state.blocked) and clearance < rule.clearance_m:
-        return (replace(state, blocked=True), Twist(0.0, free_side * rule.turn_rate),
-                f"obstacle {clearance:.2f} m ahead, turning away")
-    if state.blocked:
-        return (replace(state, blocked=False, until=now + rule.detour_s), Twist(rule.detour_speed, 0.0),
-                "detour around an obstacle")
-    if math.isfinite(clearance) and wanted.vx > 0.0:
-        wanted = Twist(min(wanted.vx, max(0.0, clearance - rule.clearance_m)), wanted.wz)
-    return state, wanted, ""

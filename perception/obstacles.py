@@ -2,9 +2,8 @@
 
 Why one place: driving to a vantage point, servoing on a target and going to a VLM sighting
 all meet the same crates and suitcases. The rule itself (turn away while blocked, then
-detour; back up when stuck) is a pure function beside the PD law,
-:func:`perception.control.detour_step`, so it can be tested without a robot. This module
-feeds it: the depth image becomes obstacle points (5-60 cm above the floor) and a corridor
+detour; back up when stuck) is a pure function, :func:`detour_step`, so it can be tested
+without a robot. The rest of this module feeds it: the depth image becomes obstacle points (5-60 cm above the floor) and a corridor
 clearance, and :class:`Detour` keeps the rule's state between one leaf's ticks.
 
 Cost: the depth image of a frame is read and turned into obstacle points once, whichever
@@ -23,12 +22,12 @@ from __future__ import annotations
 
 import math
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Optional, Protocol
 
 import numpy as np
 
-from perception.control import DetourRule, DetourState, detour_step
+from perception.params import require_positive_finite
 from perception.types import CameraIntrinsics, Observation, Pose2D, Twist
 
 #: Pixel stride of the obstacle points, the range beyond which depth is not trusted, and the
@@ -45,6 +44,139 @@ MAX_HEIGHT_M = 0.6
 #: servo's and DriveTo's own limits it bumps rather than rams, and a mission process that dies
 #: leaves it 0.125 m before a 500 ms command timeout (the Pupper's mux) stops it.
 MONOCULAR_MAX_VX = 0.25
+
+@dataclass(frozen=True)
+class DetourRule:
+    """The settings of the obstacle rule (see :func:`detour_step`).
+
+    Args:
+        clearance_m: an obstacle nearer than this ahead blocks the way.
+        turn_rate: yaw rate while turning away, rad/s.
+        detour_speed: forward speed of the detour, m/s.
+        detour_s: how long the detour drives, robot seconds.
+        half_width_m: half the robot's swept corridor.
+        stuck_s: robot seconds of forward command without 3 cm of progress that count as stuck.
+        backup_s: how long a stuck robot backs up, then turns, robot seconds.
+    """
+
+    clearance_m: float = 0.55
+    turn_rate: float = 0.6
+    detour_speed: float = 0.25
+    detour_s: float = 1.5
+    half_width_m: float = 0.3
+    stuck_s: float = 2.0
+    backup_s: float = 1.0
+
+    #: The detour of a driving leaf turns and drives at this share of the leaf's own limits.
+    SHARE_OF_LIMITS = 0.6
+
+    def __post_init__(self) -> None:
+        require_positive_finite("clearance_m", self.clearance_m, "DetourRule")
+
+    @classmethod
+    def for_limits(cls, max_speed: float, max_yaw_rate: float, clearance_m: float,
+                   half_width_m: float = 0.3) -> "DetourRule":
+        """The rule a driving leaf with these speed limits uses: its detour turns and drives at
+        ``SHARE_OF_LIMITS`` of them (slow enough to see round a corner, fast enough to get past)."""
+        return cls(clearance_m=clearance_m, turn_rate=cls.SHARE_OF_LIMITS * max_yaw_rate,
+                   detour_speed=cls.SHARE_OF_LIMITS * max_speed, half_width_m=half_width_m)
+
+
+@dataclass(frozen=True)
+class DetourState:
+    """What the obstacle rule remembers between ticks (robot-clock times; ``-inf``: not set).
+
+    Args:
+        blocked: turning in place away from an obstacle.
+        until: end of the straight detour.
+        backup_until: end of the stuck robot's backing up.
+        turn_until: end of the stuck robot's turn after backing up.
+        turn_side: +1 left, -1 right: where the stuck robot turns.
+        progress: ``(time, x, y)`` of the last 3 cm of progress while driving forward.
+        recoveries: how many times the robot was found stuck.
+    """
+
+    blocked: bool = False
+    until: float = -math.inf
+    backup_until: float = -math.inf
+    turn_until: float = -math.inf
+    turn_side: float = 1.0
+    progress: Optional[tuple[float, float, float]] = None
+    recoveries: int = 0
+
+    def engaged(self, now: float) -> bool:
+        """Whether the rule is steering now (backing up, turning away, or on its detour)."""
+        return self.blocked or now < self.until or now < self.backup_until or now < self.turn_until
+
+
+def _progress(state: DetourState, rule: DetourRule, now: float, position: Optional[tuple[float, float]],
+              driving: bool) -> tuple[Optional[tuple[float, float, float]], bool]:
+    """``(progress, stuck)``: the updated progress mark and whether the robot is stuck."""
+    if position is None or not driving:
+        return None, False
+    mark = state.progress
+    if mark is None or math.hypot(position[0] - mark[1], position[1] - mark[2]) > 0.03:
+        return (now, position[0], position[1]), False
+    return mark, now - mark[0] > rule.stuck_s
+
+
+def detour_step(state: DetourState, rule: DetourRule, now: float, clearance: float, free_side: float,
+                wanted: Twist, position: Optional[tuple[float, float]] = None
+                ) -> tuple[DetourState, Twist, str]:
+    """The obstacle rule for one tick: ``wanted`` unless an obstacle is in the way.
+
+    If an obstacle is nearer than ``rule.clearance_m`` ahead, turn in place towards the freer
+    side until the corridor is clear, then drive straight for ``detour_s``; otherwise the
+    command goes through, its forward speed capped so the robot stops ``clearance_m`` short of
+    what is ahead. A robot told to drive forward that has not moved 3 cm for ``stuck_s`` backs
+    up for ``backup_s`` (like Nav2's back-up recovery), turns towards the freer side for as
+    long, and drives its detour.
+
+    Args:
+        state: what the rule remembered from the last tick (``DetourState()`` to start).
+        rule: the settings.
+        now: robot time.
+        clearance: free distance ahead (``inf`` when clear).
+        free_side: +1 to turn left around the obstacle, -1 right.
+        wanted: the leaf's own command.
+        position: the robot's odometry ``(x, y)``, for stuck detection (None: off).
+
+    Returns:
+        ``(state, command, note)``: the state for the next tick, the command to send, and a
+        note for people (empty when ``wanted`` went through).
+    """
+    backing_up = Twist(-0.5 * rule.detour_speed, 0.0)
+    if now < state.backup_until:
+        # What backing up revealed decides the turn.
+        return replace(state, turn_side=free_side), backing_up, "stuck: backing up"
+    if state.backup_until > -math.inf:
+        state = replace(state, backup_until=-math.inf, turn_until=now + rule.backup_s)
+    if now < state.turn_until:
+        return state, Twist(0.0, state.turn_side * rule.turn_rate), "stuck: turning away"
+    if state.turn_until > -math.inf:
+        state = replace(state, turn_until=-math.inf, until=now + rule.detour_s)
+    driving = wanted.vx > 0.05 or (now < state.until and not state.blocked)
+    progress, stuck = _progress(state, rule, now, position, driving)
+    state = replace(state, progress=progress)
+    if stuck:
+        state = replace(state, recoveries=state.recoveries + 1, progress=None, until=-math.inf,
+                        backup_until=now + rule.backup_s)
+        return state, backing_up, "stuck: backing up"
+    if now < state.until:
+        if clearance < rule.clearance_m:
+            state = replace(state, until=-math.inf)  # blocked again mid-detour: turn again
+        else:
+            return state, Twist(rule.detour_speed, 0.0), "detour around an obstacle"
+    if (wanted.vx > 0.0 or state.blocked) and clearance < rule.clearance_m:
+        return (replace(state, blocked=True), Twist(0.0, free_side * rule.turn_rate),
+                f"obstacle {clearance:.2f} m ahead, turning away")
+    if state.blocked:
+        return (replace(state, blocked=False, until=now + rule.detour_s), Twist(rule.detour_speed, 0.0),
+                "detour around an obstacle")
+    if math.isfinite(clearance) and wanted.vx > 0.0:
+        wanted = Twist(min(wanted.vx, max(0.0, clearance - rule.clearance_m)), wanted.wz)
+    return state, wanted, ""
+
 
 _rays: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 _NO_POINTS = np.empty((2, 0))
@@ -192,7 +324,7 @@ class Sensing(Protocol):
 
 
 class Detour:
-    """The obstacle rule of :func:`perception.control.detour_step`, with its small state, for one leaf.
+    """The obstacle rule of :func:`detour_step`, with its small state, for one leaf.
 
     The rule itself is pure (``perception.control``); this holder keeps its state between a
     leaf's ticks and reads the clearance from the robot's depth image.

@@ -58,7 +58,7 @@ def test_moving_robot_is_not_stuck():
 
 
 def test_the_rule_is_a_pure_function_of_its_state():
-    from perception.control import DetourRule, DetourState, detour_step
+    from perception.obstacles import DetourRule, DetourState, detour_step
 
     rule = DetourRule(clearance_m=0.5, turn_rate=0.6, detour_speed=0.25, detour_s=1.5)
     start = DetourState()
@@ -71,7 +71,7 @@ def test_the_rule_is_a_pure_function_of_its_state():
 
 
 def test_a_driving_leaf_detours_at_a_share_of_its_own_limits():
-    from perception.control import DetourRule
+    from perception.obstacles import DetourRule
 
     rule = DetourRule.for_limits(max_speed=0.5, max_yaw_rate=1.0, clearance_m=0.55, half_width_m=0.3)
     assert (rule.detour_speed, rule.turn_rate) == (0.6 * 0.5, 0.6 * 1.0)

@@ -11,7 +11,8 @@ import pytest
 from behaviours import keys
 from behaviours.drive_to import DriveTo, goal_point
 from behaviours.vantage import NextVantage, VantageBook, VantageGoal, VantageVisited
-from perception.control import DetourState, drive_to_point
+from perception.control import drive_to_point
+from perception.obstacles import DetourState
 from perception.types import Pose2D, Twist, VlmSighting
 from sim.robot import SimRobot
 from sim.scenarios import get_scenario
