@@ -87,8 +87,6 @@ MEMORY_LOCAL_SEARCH = Key("/memory_local_search", "behaviours.local_search_first
                           "(None: there was none, or it is still on)")
 DOUBTED_PLACES = Key("/doubted_places", "tuple[tuple[float, float, float], ...]", "RememberedDoubt",
                      "places memory knows hold something else than the query: candidates there are taken up last")
-ASKING_AHEAD = Key("/asking_ahead", "bool", "AskAhead",
-                   "a question about the candidate at a recalled place is out, asked without stopping")
 LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | None", "LocalSearchFirst",
                    "while a memory-first mission searches at the recalled place: that place and how near it a "
                    "candidate must be (None otherwise)")
@@ -106,7 +104,7 @@ ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_R
                              EMPTY_SIGHTINGS,
                              MISSION_PHASE,
                              MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED,
-                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, ASKING_AHEAD, LOCAL_SEARCH)
+                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, LOCAL_SEARCH)
 
 
 def register(client, key: Key, write: bool = False) -> None:

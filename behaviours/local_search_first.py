@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterator, Optional
+from typing import Iterator, Optional, Sequence
 
 import py_trees
 
@@ -53,6 +53,10 @@ class LocalArea:
 
     point: tuple[float, float]
     radius_m: float
+
+    def holds(self, point: Optional[Sequence[float]]) -> bool:
+        """Whether ``point`` (world ``(x, y[, z])``; None: no) lies in the area."""
+        return near_any(point, [self.point], self.radius_m)
 
 
 class LocalSearchFirst(py_trees.decorators.Decorator):
@@ -165,7 +169,7 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
             self.local_spent_s = self.robot.now() - self._started_at
             area = keys.read(self.blackboard, keys.LOCAL_SEARCH)
             verified = tuple(keys.read(self.blackboard, keys.VERIFIED_POINTS, ()))
-            there = bool(verified) and near_any(verified[-1], [area.point], area.radius_m)
+            there = bool(verified) and area.holds(verified[-1])
             self._report("found there" if there else "found elsewhere", self.local_spent_s)
         if (status == py_trees.common.Status.RUNNING and not self.searching_locally
                 and self.robot.now() >= self.full_deadline):

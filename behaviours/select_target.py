@@ -153,7 +153,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
                 continue
             if need_sighting and not near_any(point, [sighting.world_point], self.sighting_radius_m):
                 continue
-            if local is not None and not near_any(point, [local.point], local.radius_m):
+            if local is not None and not local.holds(point):
                 continue
             allowed.append(det)
             points[id(det)] = point

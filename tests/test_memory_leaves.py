@@ -108,3 +108,27 @@ def test_an_unreadable_store_makes_recall_fail_so_the_mission_searches(tmp_path)
     recall = Recall(memory, "red ball")
     assert _tick(recall) == S.FAILURE and "memory unreadable" in recall.feedback_message
     assert py_trees.blackboard.Blackboard.storage[keys.GOAL_POINT.name] is None
+
+
+def test_at_recalled_place_holds_only_for_a_track_in_the_local_search_area():
+    from behaviours.at_recalled_place import AtRecalledPlace
+    from behaviours.local_search_first import LocalArea
+    from perception.types import Box, TargetTrack
+
+    board = py_trees.blackboard.Client(name="test")
+    for key in (keys.LOCAL_SEARCH, keys.TARGET_TRACK):
+        board.register_key(key.name, access=py_trees.common.Access.WRITE)
+
+    def status(local, world_point, tracked=True):
+        track = TargetTrack(label="sports ball", box=Box(10, 10, 40, 40), stamp=0.0, last_seen=0.0, hits=5,
+                            image_size=(320, 240), track_id=1, world_point=world_point) if tracked else None
+        board.set(keys.LOCAL_SEARCH.name, local, overwrite=True)
+        board.set(keys.TARGET_TRACK.name, track, overwrite=True)
+        return _tick(AtRecalledPlace())
+
+    area = LocalArea((2.0, 1.0), 0.8)
+    assert status(area, (2.5, 1.3, 0.1)) == S.SUCCESS  # 0.58 m from the recalled point
+    assert status(area, (3.0, 1.0, 0.1)) == S.FAILURE  # a candidate 1 m off is another one
+    assert status(area, None) == S.FAILURE  # no world point: nothing says where it is
+    assert status(area, None, tracked=False) == S.FAILURE
+    assert status(None, (2.0, 1.0, 0.1)) == S.FAILURE  # the full search: no recalled place

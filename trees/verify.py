@@ -12,8 +12,8 @@ kept in one :class:`behaviours.verify.OpinionLedger` that a mission's verify lea
 * close up (``verify``), one more opinion: the mission succeeds on two "yes" from distinct
   viewpoints (the mid-range one and the close-up one) with more "yes" than "no";
 * in a memory-first mission's local search (``ask_on_the_way``), the candidate is where memory
-  saw the object, so the approach does not stop for the mid-range question: it is asked on
-  the way in (``behaviours.ask_ahead``), and the robot stops and asks only if that answer is
+  saw the object, so the approach to it does not stop for the mid-range question: it is asked
+  on the way in (``behaviours.ask_ahead``), again from each new viewpoint while the answer is
   not a "yes". The votes needed are the same: memory saves the stop, never an opinion;
 * when the close-up opinion leaves it undecided (one "yes", one "no"), the robot backs off
   for a third viewpoint (``check_candidate``'s step-back branch, which runs before the servo
@@ -33,7 +33,7 @@ import py_trees
 
 from behaviours.back_off import BackOff
 from behaviours.opinion_needed import OpinionNeeded
-from behaviours.asking_ahead import AskingAhead
+from behaviours.at_recalled_place import AtRecalledPlace
 from behaviours.stop import Stop
 from behaviours.target_close import TargetClose
 from behaviours.target_large_enough import TargetLargeEnough
@@ -57,10 +57,10 @@ def check_candidate(robot: Robot, vlm: Vlm, query: str, ledger: OpinionLedger, s
     When the final close-up check left the target undecided, this subtree (not the servo)
     owns the robot: it backs off, stops and asks from there.
 
-    With ``ask_on_the_way``, the check lets the approach go on while a question asked ahead
+    With ``ask_on_the_way``, the check lets the approach to the candidate at a recalled place
+    go on (``AtRecalledPlace?``): its questions are asked on the way in
     (``behaviours.ask_ahead.AskAhead``, beside perception in a memory-first mission's local
-    search) is out; its answer is in the shared ledger, so after a "yes" there is nothing to
-    ask here, and after anything else the check stops and asks as usual.
+    search), into the shared ledger. Any other candidate is stopped for and asked about as usual.
     """
     step_back = py_trees.composites.Sequence(name="StepBackForAnotherView", memory=True, children=[
         TargetClose(robot, stop_distance_m=stop_distance_m, max_bearing_rad=math.radians(max_bearing_deg),
@@ -76,8 +76,8 @@ def check_candidate(robot: Robot, vlm: Vlm, query: str, ledger: OpinionLedger, s
         VerifyTarget(robot, vlm, query, min_confidence=min_confidence, votes=1,
                      votes_to_reject=REJECT_VOTES, ledger=ledger, name="VerifyCandidate"),
     ])
-    # With a question already out about the candidate (behaviours.ask_ahead), the approach goes on.
-    asked_ahead = [AskingAhead()] if ask_on_the_way else []
+    # At the recalled place the questions are asked on the way (behaviours.ask_ahead): the approach goes on.
+    asked_ahead = [AtRecalledPlace(name="AskedOnTheWay")] if ask_on_the_way else []
     return py_trees.composites.Selector(name=name, memory=False, children=[
         py_trees.decorators.Inverter(name="TooSmallToJudge", child=TargetLargeEnough(min_side_px)),
         py_trees.decorators.SuccessIsRunning(name="ThenReplan", child=step_back),

@@ -11,12 +11,14 @@ from __future__ import annotations
 import math
 import shutil
 
+import py_trees
 import pytest
 
 from perception.memory import SpatialMemory
 from perception.text_similarity import LexicalEmbedder
 from sim.episode import run_episode
 from sim.scenarios import get_scenario
+from trees.patterns.settings import PatternSettings
 
 FIRST, REVISIT, MOVED = "red_among_distractors", "red_among_distractors_revisit", "red_ball_moved"
 
@@ -57,17 +59,46 @@ def test_episode_one_finds_the_ball_and_writes_memory(first_visit):
     assert all(o.source in ("yolo", "vlm_named") for o in records if o is not observation)
 
 
+def _servo_speeds(servo_name: str):
+    """An episode's ``robot_factory`` and ``on_tick`` that record the base's planar speed (m/s,
+    from its pose tick to tick) while the servo leaf called ``servo_name`` is running."""
+    from sim.robot import SimRobot
+
+    robots, last, speeds = [], {}, []
+
+    def factory(scenario, seed):
+        robots.append(SimRobot(scenario, seed=seed))
+        return robots[-1]
+
+    def on_tick(tick, root):
+        pose, now = robots[0].pose(), robots[0].now()
+        running = any(n.name == servo_name and n.status == py_trees.common.Status.RUNNING for n in root.iterate())
+        if running and last and now > last["t"]:
+            speeds.append(math.hypot(pose.x - last["x"], pose.y - last["y"]) / (now - last["t"]))
+        last.update(t=now, x=pose.x, y=pose.y)
+
+    return factory, on_tick, speeds
+
+
 def test_episode_two_goes_straight_back_and_beats_a_blind_search(first_visit, tmp_path):
     path, _ = first_visit
-    blind = run_episode(REVISIT, seed=4).summary
-    recall = run_episode(REVISIT, seed=4, memory=_copy(path, tmp_path)).summary
+    blind_factory, blind_tick, blind_speeds = _servo_speeds("ServoToTarget")
+    blind = run_episode(REVISIT, seed=4, robot_factory=blind_factory, on_tick=blind_tick).summary
+    recall_factory, recall_tick, recall_speeds = _servo_speeds("ServoToRecalled")
+    recall = run_episode(REVISIT, seed=4, memory=_copy(path, tmp_path), robot_factory=recall_factory,
+                         on_tick=recall_tick).summary
+    # The candidate where memory saw the ball is approached at cruise speed (memory_approach_speed,
+    # 0.8 m/s); a blind approach keeps to max_speed (0.4 m/s).
+    max_speed = PatternSettings().max_speed
+    assert blind_speeds and max(blind_speeds) <= max_speed + 0.05, max(blind_speeds)
+    assert recall_speeds and max(recall_speeds) > max_speed + 0.2, max(recall_speeds)
     assert blind["outcome"] == "success" and recall["outcome"] == "success", (blind, recall)
     assert recall["stopped"] and recall["final_distance_m"] <= 1.0
     assert recall["memory_recalled"]["description"] == "red ball"
     assert recall["memory_marked_stale"] == []
     assert recall["memory_effect"]["local_search"] == "found there" and recall["memory_effect"]["confirmed"]
     ratio = blind["sim_time_s"] / recall["sim_time_s"]  # sim time is deterministic: so is the ratio
-    assert ratio >= 1.2, (blind["sim_time_s"], recall["sim_time_s"])  # measured 48.9 s / 36.8 s
+    assert ratio >= 1.2, (blind["sim_time_s"], recall["sim_time_s"])  # measured 48.9 s / 26.6 s
     assert len(recall["memory_remembered"]) == 1
 
 

@@ -52,7 +52,8 @@ def build(ctx: PatternContext) -> PatternTree:
     approaching = approach(robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains,
                            check=check_candidate(robot, ctx.vlm, ctx.query, ctx.ledger,
                                                  stop_distance_m=s.stop_distance_m,
-                                                 ask_on_the_way=ctx.ask_on_the_way))
+                                                 ask_on_the_way=ctx.ask_on_the_way),
+                           recalled_gains=ctx.recalled_gains)
     approach_phase = py_trees.composites.Sequence(name="ApproachPhase", memory=False, children=[
         InPhase(phases, Phase.APPROACH),
         py_trees.composites.Selector(name="ApproachOrLost", memory=False, children=[

@@ -83,7 +83,8 @@ def search_approach_verify(ctx: PatternContext, name: str, perception: Sequence[
     s = ctx.settings
     check = check_candidate(ctx.robot, ctx.vlm, ctx.query, ctx.ledger, stop_distance_m=s.stop_distance_m,
                             ask_on_the_way=ctx.ask_on_the_way)
-    approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains, check=check)
+    approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains, check=check,
+                           recalled_gains=ctx.recalled_gains)
     verifying = verify(ctx.robot, ctx.vlm, ctx.query, ledger=ctx.ledger)
     body = py_trees.composites.Sequence(name="SearchApproachVerify", memory=False,
                                         children=[searching, approaching, verifying])

@@ -63,6 +63,12 @@ class PatternContext:
     def gains(self) -> ServoGains:
         return self.settings.gains()
 
+    @property
+    def recalled_gains(self) -> Optional[ServoGains]:
+        """The clamps towards the candidate at a recalled place: a memory-first mission's
+        (``ask_on_the_way``) only; None otherwise."""
+        return self.settings.recalled_gains() if self.ask_on_the_way else None
+
     def exploring(self, own: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
         """The explore step to use, given the pattern's ``own``."""
         return own if self.explore is None else self.explore(own)

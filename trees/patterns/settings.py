@@ -28,6 +28,11 @@ from perception.params import require_between, require_number, short_repr, span
 from trees.patterns.registry import check_pattern_name
 
 
+#: m/s^2 the approach to a recalled place brakes at: about a twentieth of g, a gentle stop for
+#: an indoor base (and well inside what a differential drive's wheels hold without slipping).
+RECALLED_BRAKE_DECEL = 0.4
+
+
 @dataclass(frozen=True)
 class SettingRange:
     """The documented range of one numeric setting: a closed interval.
@@ -132,6 +137,9 @@ class PatternSettings:
     memory_goal_radius_m: float = _setting(
         0.8, 0.2, 5.0, "m", "memory-first: at the recalled place, only candidates this near it count (wider "
         "than a depth error, narrower than a room)")
+    memory_approach_speed: float = _setting(
+        0.8, 0.05, 1.5, "m/s", "memory-first: top forward speed towards the candidate at the recalled place, "
+        "braking on a deceleration curve to the stop (never below `max_speed`; the base clamps to its own limit)")
 
     def __post_init__(self) -> None:
         check_pattern_name(self.pattern)
@@ -189,6 +197,18 @@ class PatternSettings:
     def gains(self) -> ServoGains:
         """The servo's clamps."""
         return ServoGains(max_vx=self.max_speed, max_wz=self.max_yaw_rate)
+
+    def recalled_gains(self) -> ServoGains:
+        """The servo's clamps towards the candidate at a memory-first mission's recalled place.
+
+        Why faster there: the blind approach keeps to ``max_speed`` because its candidate is
+        a guess that the mid-range question may turn down, and a slow approach costs little
+        while the VLM answers. A candidate where memory saw the object is a good bet, so the
+        robot cruises in and brakes on a curve (``perception.control.braking_speed``) that
+        still stops it at the stop distance. The obstacle rule's detour keeps ``max_speed``.
+        """
+        return ServoGains(max_vx=self.max_speed, max_wz=self.max_yaw_rate,
+                          cruise_vx=max(self.max_speed, self.memory_approach_speed), brake_decel=RECALLED_BRAKE_DECEL)
 
 
 def setting_default(name: str) -> Any:
