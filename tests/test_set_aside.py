@@ -56,8 +56,25 @@ def test_a_candidate_set_aside_is_not_the_target_nor_gone_back_to_until_its_seco
     assert ledger.verdict(None, leaning_no, 1, 2) is False  # 1 yes / 2 no
     ledger.set_aside(None, fresh)  # set aside again on its second look: for good
     assert ledger.reopen_rejected(2) == [] and fresh in ledger.set_aside_points()
-    ledger.new_run()  # a new run judges every candidate afresh
-    assert ledger.set_aside_points() == [] and ledger.verdict(None, leaning_yes, 1, 2) is None
+    ledger.new_run()  # a new run judges afresh all but the rejected and the set aside
+    assert ledger.set_aside_points() == [fresh] and ledger.verdict(None, leaning_yes, 1, 2) is None
+    assert ledger.verdict(None, leaning_no, 1, 2) is False
+
+
+def test_a_candidate_rejected_in_one_run_keeps_its_opinions_and_gets_the_next_runs_second_look():
+    # A memory-first mission's local search rejects the candidate at the recalled place on two
+    # wrong "no"s; the full search that follows is a new run of the pattern.
+    ledger = OpinionLedger()
+    rejected, undecided = (1.0, -3.0, 0.1), (-2.0, 1.0, 0.1)
+    ledger.add(None, rejected, _opinion(False))
+    ledger.add(None, rejected, _opinion(False, x=1.0))
+    ledger.add(None, undecided, _opinion(True))
+    assert ledger.verdict(None, rejected, 2, 2) is False
+    ledger.new_run()
+    assert ledger.verdict(None, rejected, 2, 2) is False  # still rejected, as /rejected_points says
+    assert ledger.verdict(None, undecided, 2, 2) is None and ledger.opinions(None, undecided) == []  # afresh
+    assert ledger.reopen_rejected(2) == [rejected]  # the new run's second look covers it
+    assert ledger.second_looks() == [rejected]
 
 
 def test_the_judged_places_include_the_candidates_set_aside():

@@ -89,6 +89,8 @@ class _Candidate:
     reject_at: Optional[int] = None
     #: Set aside undecided after the looks a pattern allows it (:meth:`OpinionLedger.set_aside`).
     set_aside: bool = False
+    #: A verdict on it came out "not the target" (:meth:`OpinionLedger.verdict`).
+    rejected: bool = False
 
 
 class OpinionLedger:
@@ -107,9 +109,16 @@ class OpinionLedger:
         self._candidates: list[_Candidate] = []
 
     def new_run(self) -> None:
-        """Forgets every opinion: a new run of the pattern judges each candidate afresh (what the
-        VLM rejected stays rejected through ``/rejected_points``)."""
-        self._candidates = []
+        """Forgets the opinions on every candidate not rejected or set aside: a new run of the
+        pattern judges the others afresh.
+
+        The rejected and the set aside keep theirs, as they stay rejected through
+        ``/rejected_points``: so that the run's second look (:meth:`reopen_rejected`, once it
+        has searched everywhere) covers them as it covers its own. Otherwise a candidate
+        rejected in a memory-first mission's local search (two wrong "no"s, from the views on
+        the way in) would never be looked at again, where a blind search looks at it twice.
+        """
+        self._candidates = [c for c in self._candidates if c.rejected or c.set_aside]
 
     def _find(self, track_id: Optional[int], world_point) -> Optional[_Candidate]:
         for candidate in self._candidates:
@@ -150,7 +159,9 @@ class OpinionLedger:
         if candidate.set_aside:
             return False
         yes, no = self.tally(candidate.opinions)
-        return decide(yes, no, votes, self._reject_votes(candidate, votes_to_reject))
+        verdict = decide(yes, no, votes, self._reject_votes(candidate, votes_to_reject))
+        candidate.rejected = verdict is False
+        return verdict
 
     def set_aside(self, track_id: Optional[int], world_point) -> None:
         """Sets the candidate aside undecided: the pattern looked at it as many times as it
