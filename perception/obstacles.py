@@ -3,8 +3,9 @@
 Why one place: driving to a vantage point, servoing on a target and going to a VLM sighting
 all meet the same crates and suitcases. The rule itself (turn away while blocked, then
 detour; back up when stuck) is a pure function, :func:`detour_step`, so it can be tested
-without a robot. The rest of this module feeds it: the depth image becomes obstacle points (5-60 cm above the floor) and a corridor
-clearance, and :class:`Detour` keeps the rule's state between one leaf's ticks.
+without a robot. The rest of this module feeds it: the depth image becomes obstacle points
+(5-60 cm above the floor) and a corridor clearance, and :class:`Detour` keeps the rule's
+state between one leaf's ticks.
 
 Cost: the depth image of a frame is read and turned into obstacle points once, whichever
 leaves ask (servo, DriveTo: see :func:`frame_obstacles`), through pixel rays computed once

@@ -31,10 +31,11 @@ The pattern's explore step holds both ways of exploring (:func:`explore_near_fir
 Perception runs all the way, so the object is checked and approached as soon as it comes
 into view. The candidate at the recalled place is approached faster than a blind one
 (``AtRecalledPlace?`` picks ``ServoToRecalled``, at ``memory_approach_speed`` on a braking
-curve) and asked about on the way in (``AskAhead``), never with fewer opinions. When memory holds nothing for the query there is no local search: the mission is
-the plain pattern (plus NoteSightings and Remember). Every success is verified by the VLM
-before it is remembered as verified: a recalled detector track or VLM name is a place to
-look first, never an answer.
+curve) and asked about on the way in (``AskAhead``), never with fewer opinions. When memory
+holds nothing for the query there is no local search: the mission is the plain pattern
+(plus NoteSightings and Remember). Every success is verified by the VLM before it is
+remembered as verified: a recalled detector track or VLM name is a place to look first,
+never an answer.
 
 A sighting is marked stale only when the robot got there and looked at the place without
 finding it (and the VLM rejected nothing there, see ``behaviours.recall``): a leg that timed

@@ -25,8 +25,7 @@ def build(ctx: PatternContext) -> PatternTree:
                   SelectTarget(ctx.base_class, min_score=s.min_score)]
     searching = search(ctx.robot, ctx.vantage_points, scan_yaw_rate=s.scan_yaw_rate,
                        explore=explore_step(ctx, s.scan_yaw_rate))
-    approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains,
-                           recalled_gains=ctx.recalled_gains)
+    approaching = approach(ctx.robot, stop_distance_m=s.stop_distance_m, gains=ctx.gains)
     body = py_trees.composites.Sequence(name="SearchThenApproach", memory=False, children=[searching, approaching])
     return PatternTree("YoloOnly", perception, body,
                        stages={Phase.SEARCH: [searching], Phase.APPROACH: [approaching]})
