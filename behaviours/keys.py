@@ -87,6 +87,9 @@ MEMORY_LOCAL_SEARCH = Key("/memory_local_search", "behaviours.local_search_first
                           "(None: there was none, or it is still on)")
 DOUBTED_PLACES = Key("/doubted_places", "tuple[tuple[float, float, float], ...]", "RememberedDoubt",
                      "places memory knows hold something else than the query: candidates there are taken up last")
+PASSED_CANDIDATES = Key("/passed_candidates", "tuple[tuple[float, float, float], ...]", "SelectTarget",
+                        "candidates of the target class a memory-first mission's local search saw away from the "
+                        "recalled place and passed by: the full search looks at them first")
 LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | None", "LocalSearchFirst",
                    "while a memory-first mission searches at the recalled place: that place and how near it a "
                    "candidate must be (None otherwise)")
@@ -104,7 +107,7 @@ ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_R
                              EMPTY_SIGHTINGS,
                              MISSION_PHASE,
                              MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED,
-                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, LOCAL_SEARCH)
+                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, PASSED_CANDIDATES, LOCAL_SEARCH)
 
 
 def register(client, key: Key, write: bool = False) -> None:
@@ -132,15 +135,16 @@ def read(client, key: Key, default=None):
         return default
 
 
-def read_judged_places(client, ledger=None) -> tuple[tuple[float, float, float], ...]:
+def read_judged_places(client, ledger=None, camera_xy=None) -> tuple[tuple[float, float, float], ...]:
     """Every place in :data:`JUDGED_PLACES`, read through ``client`` (registered for both keys),
     but for the candidates ``ledger`` (a ``perception.vlm.opinions.OpinionLedger``, or None)
-    is looking at again after their rejection (``OpinionLedger.second_looks``), and with the
-    candidates it set aside undecided (``OpinionLedger.set_aside_points``)."""
+    is looking at again after their rejection (``OpinionLedger.second_looks``; with
+    ``camera_xy``, the camera's planar position, only those it now sees from another side),
+    and with the candidates it set aside undecided (``OpinionLedger.set_aside_points``)."""
     places = tuple(read(client, REJECTED_POINTS, ())) + tuple(read(client, EMPTY_SIGHTINGS, ()))
     if ledger is None:
         return places
-    looks = ledger.second_looks()
+    looks = ledger.second_looks(camera_xy)
     if looks:
         places = tuple(p for p in places if not near_any(p, looks, ledger.radius_m))
     return places + tuple(ledger.set_aside_points())

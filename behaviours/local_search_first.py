@@ -36,10 +36,12 @@ class LocalSearchReport:
             ``"found elsewhere"`` (during it, away from the place: moved to where the robot saw
             it on the way), ``"not there"`` (it looked and handed over), or ``"timed out"``.
         spent_s: robot seconds it took.
+        area: where it searched (None: not known).
     """
 
     outcome: str
     spent_s: float
+    area: Optional["LocalArea"] = None
 
 
 @dataclass(frozen=True)
@@ -110,7 +112,8 @@ class LocalSearchFirst(py_trees.decorators.Decorator):
         self.blackboard.set(keys.MEMORY_LOCAL_SEARCH.name, None, overwrite=True)
 
     def _report(self, outcome: str, spent_s: float) -> None:
-        self.blackboard.set(keys.MEMORY_LOCAL_SEARCH.name, LocalSearchReport(outcome, round(spent_s, 3)),
+        area = keys.read(self.blackboard, keys.LOCAL_SEARCH)
+        self.blackboard.set(keys.MEMORY_LOCAL_SEARCH.name, LocalSearchReport(outcome, round(spent_s, 3), area),
                             overwrite=True)
 
     @property

@@ -17,7 +17,7 @@ from perception.exploration.explorer import SEARCHED_EVERYTHING, Explorer
 from perception.exploration.next_view import ViewGoal
 from perception.geometry import near_any
 from perception.params import require_count
-from perception.vlm.opinions import OpinionLedger
+from perception.vlm.opinions import OpinionLedger, from_another_side
 from robot_api.robot import Robot
 
 
@@ -29,7 +29,8 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     scan before this leaf turned there).
 
     Blackboard:
-        writes ``/next_view``, ``/exploration``.
+        reads ``/memory_local_search``, ``/passed_candidates``, ``/rejected_points``,
+        ``/empty_sightings``; writes ``/next_view``, ``/exploration``.
 
     Before a view of the search, a view of a candidate: when the pattern's opinions on one are
     undecided and lean "yes" (it was lost from sight before its verdict: the servo held
@@ -43,6 +44,13 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     them and only more "yes" than "no" confirms): a view of each, once, before the second pass
     looks everywhere again. A model's consistent mistake about a few views (a red ball called
     orange from afar) then costs a detour, not the mission.
+
+    After a memory-first mission's local search (``/memory_local_search`` says it handed
+    over), two looks come first: at a candidate the VLM rejected at the recalled place (its
+    second look, now, not after the whole search: a rejection there goes against what was
+    verified there), then at each candidate the local search passed by on the way
+    (``/passed_candidates``), nearest first. A second look is from another side
+    (``OpinionLedger.reopen_rejected``), where one can be reached.
 
     Parameters:
         robot: the robot (its pose).
@@ -69,9 +77,14 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         self.max_returns = max_returns
         self._returns: list[list] = []  # [world point, times gone back to it]
         self._second_looks: list[tuple[float, float, float]] = []  # reopened candidates not looked at yet
+        self._handed_over = None  # the local search report whose first looks were queued
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.NEXT_VIEW, write=True)
         keys.register(self.blackboard, keys.EXPLORATION, write=True)
+        keys.register(self.blackboard, keys.MEMORY_LOCAL_SEARCH)
+        keys.register(self.blackboard, keys.PASSED_CANDIDATES)
+        for key in keys.JUDGED_PLACES:
+            keys.register(self.blackboard, key)
 
     def setup(self, **kwargs) -> None:
         self.blackboard.set(keys.NEXT_VIEW.name, None, overwrite=True)
@@ -102,12 +115,49 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         return goal
 
     def _second_look(self, here: tuple[float, float]) -> Optional[ViewGoal]:
-        """A view of the next candidate reopened after its rejection, once each."""
+        """A view of the next candidate reopened after its rejection (or passed by), once each."""
         while self._second_looks:
-            goal = self._view_of(here, self._second_looks.pop(0), "a second look at the candidate rejected at")
+            point = self._second_looks.pop(0)
+            if self.ledger is None:
+                goal = self._view_of(here, point, "a look at the candidate at")
+                if goal is not None:
+                    return goal
+                continue
+            if near_any(point, keys.read_judged_places(self.blackboard, self.ledger), self.ledger.radius_m):
+                continue  # judged since it was queued
+            earlier = self.ledger.earlier_views(point)
+            goal = None
+            if earlier:
+                goal = self.explorer.view_of(here, (point[0], point[1]),
+                                             accept=lambda pose: from_another_side(point, pose, earlier))
+                if goal is None:
+                    self.ledger.any_side(point)  # no other side within reach: from where it can
+                else:
+                    self.feedback_message = (f"a second look from another side at the candidate rejected at "
+                                             f"({point[0]:.1f}, {point[1]:.1f}), {goal.path_m:.1f} m away")
+            if goal is None:
+                what = "a second look at the candidate rejected at" if earlier else "a look at the candidate passed at"
+                goal = self._view_of(here, point, what)
             if goal is not None:
                 return goal
         return None
+
+    def _after_hand_over(self, here: tuple[float, float]) -> None:
+        """Queues the first looks of a full search that follows a local search, once."""
+        report = keys.read(self.blackboard, keys.MEMORY_LOCAL_SEARCH)
+        if (report is None or report is self._handed_over or report.area is None
+                or report.outcome not in ("not there", "timed out")):
+            return
+        self._handed_over = report
+        area = report.area
+        reopened = [] if self.ledger is None else self.ledger.reopen_near(area.point, area.radius_m,
+                                                                          self.votes_to_reject)
+        judged = keys.read_judged_places(self.blackboard, self.ledger)
+        radius = 0.5 if self.ledger is None else self.ledger.radius_m
+        passed = [p for p in keys.read(self.blackboard, keys.PASSED_CANDIDATES, ())
+                  if not near_any(p, judged, radius) and not area.holds(p)]
+        passed.sort(key=lambda p: (p[0] - here[0]) ** 2 + (p[1] - here[1]) ** 2)
+        self._second_looks = reopened + passed + self._second_looks
 
     def _publish(self, goal: Optional[ViewGoal]) -> py_trees.common.Status:
         """Puts ``goal`` (None: none) and the exploration's report on the blackboard."""
@@ -118,6 +168,7 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     def update(self) -> py_trees.common.Status:
         pose = self.robot.pose()
         here = (pose.x, pose.y)
+        self._after_hand_over(here)
         back = self._back_to_candidate(here) or self._second_look(here)
         if back is not None:
             return self._publish(back)

@@ -22,7 +22,9 @@ best candidate is taken as the sequential pattern takes it, to be judged by the 
 way in: the VLM looks at a frame every few seconds and can miss the ball in the one frame it
 saw, where the detector sees it in every frame. While a memory-first
 mission searches locally (``/local_search``), a track may only start near the remembered
-place, which stands in for a sighting: it ignores the other balls in view. Afterwards, a
+place, which stands in for a sighting: it ignores the other balls in view, but notes where
+they were (``/passed_candidates``, once seen in :data:`PASSED_FRAMES` frames), so that the full
+search, if the place turns out empty, looks at them first. Afterwards, a
 candidate at a place memory knows holds something else (``/doubted_places``:
 ``behaviours.remembered_doubt``) is taken up only when no other is in view.
 """
@@ -49,8 +51,30 @@ def best_candidate(detections: Sequence[Detection], label: str, min_score: float
     return max(candidates, key=lambda d: (d.score, d.box.area))
 
 
+#: Frames a candidate passed by during a local search must be seen in to be noted: one frame's
+#: box may be a detector's false positive.
+PASSED_FRAMES = 3
+
+
+def note_passed(passed: list[list], point: Sequence[float], same_m: float) -> None:
+    """Counts one more frame of the candidate at ``point`` in ``passed`` (``[point, frames]``
+    entries, one per place: a point within ``same_m`` of an entry's is that entry's, and moves it)."""
+    for entry in passed:
+        if near_any(point, [entry[0]], same_m):
+            entry[0] = tuple(float(v) for v in point)
+            entry[1] += 1
+            return
+    passed.append([tuple(float(v) for v in point), 1])
+
+
 #: A detection and its world point (None where the box has no valid depth), or ``(None, None)``.
 Candidate = tuple[Optional[Detection], Optional[tuple[float, float, float]]]
+
+
+def camera_xy(observation: Observation) -> Optional[tuple[float, float]]:
+    """The camera's planar position for a frame (None where the frame has no camera pose)."""
+    pose = observation.camera_pose
+    return None if pose is None else (float(pose.position[0]), float(pose.position[1]))
 
 
 class SelectTarget(py_trees.behaviour.Behaviour):
@@ -58,7 +82,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
 
     Blackboard:
         reads ``/observation``, ``/detections``, ``/rejected_points``, ``/empty_sightings``, ``/vlm_sighting``,
-        ``/local_search``, ``/doubted_places``; writes ``/target_track``.
+        ``/local_search``, ``/doubted_places``; writes ``/target_track``, ``/passed_candidates``.
 
     Parameters:
         target_class: the detector class of the target (e.g. ``"sports ball"``).
@@ -108,6 +132,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self._last_frame = -float("inf")
         self._world_point: Optional[tuple[float, float, float]] = None
         self._object_id = ""
+        self._passed: list[list] = []  # [world point, frames] of candidates a local search passed by
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.OBSERVATION)
         keys.register(self.blackboard, keys.DETECTIONS)
@@ -117,6 +142,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.LOCAL_SEARCH)
         keys.register(self.blackboard, keys.DOUBTED_PLACES)
         keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
+        keys.register(self.blackboard, keys.PASSED_CANDIDATES, write=True)
 
     def new_run(self) -> None:
         # No track survives into a new run of the pattern; track ids go on counting, so a
@@ -129,6 +155,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
     def setup(self, **kwargs) -> None:
         self.monitor = kwargs.get("monitor")
         self.blackboard.set(keys.TARGET_TRACK.name, None, overwrite=True)
+        self.blackboard.set(keys.PASSED_CANDIDATES.name, (), overwrite=True)
+        self._passed = []
 
     def _point_of(self, detection: Detection, observation: Observation) -> Optional[tuple[float, float, float]]:
         # Without depth (observation.depth is None) the point is the ground plane's, checked
@@ -138,7 +166,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         return None if point is None else (float(point[0]), float(point[1]), float(point[2]))
 
     def _new_candidate(self, detections: Sequence[Detection], observation: Observation) -> Candidate:
-        rejected = keys.read_judged_places(self.blackboard, self.ledger)
+        rejected = keys.read_judged_places(self.blackboard, self.ledger, camera_xy(observation))
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         local = keys.read(self.blackboard, keys.LOCAL_SEARCH)
         doubted = tuple(keys.read(self.blackboard, keys.DOUBTED_PLACES, ()))
@@ -154,6 +182,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             if need_sighting and not near_any(point, [sighting.world_point], self.sighting_radius_m):
                 continue
             if local is not None and not local.holds(point):
+                if point is not None:
+                    self._note_passed(point)
                 continue
             allowed.append(det)
             points[id(det)] = point
@@ -164,6 +194,12 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             allowed = near or allowed
         best = best_candidate(allowed, self.target_class, self.min_score)
         return (None, None) if best is None else (best, points[id(best)])
+
+    def _note_passed(self, point: Sequence[float]) -> None:
+        note_passed(self._passed, point, self.same_object_m)
+        noted = tuple(p for p, frames in self._passed if frames >= PASSED_FRAMES)
+        if noted:
+            self.blackboard.set(keys.PASSED_CANDIDATES.name, noted, overwrite=True)
 
     def _measurement(self, detections: Sequence[Detection], observation: Observation) -> Candidate:
         """The detection that continues the track (or starts one), with its world point."""
@@ -193,7 +229,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
             return py_trees.common.Status.SUCCESS
         self._last_frame = observation.stamp
         detections = keys.read(self.blackboard, keys.DETECTIONS, ())
-        rejected = keys.read_judged_places(self.blackboard, self.ledger)
+        rejected = keys.read_judged_places(self.blackboard, self.ledger, camera_xy(observation))
         if self.tracker.active and near_any(self._world_point, rejected, self.exclusion_radius_m):
             self.tracker.reset()  # the VLM rejected what we were tracking
         measurement, point = self._measurement(detections, observation)

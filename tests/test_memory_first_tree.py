@@ -135,7 +135,8 @@ def test_a_failed_local_search_becomes_the_full_search_in_the_same_tick():
     clock.t = 1.0
     node.tick_once()  # the local run fails; the full run starts and is ticked at once
     assert _local() is None and node.local_outcome == "not there"
-    assert py_trees.blackboard.Blackboard.storage[keys.MEMORY_LOCAL_SEARCH.name] == LocalSearchReport("not there", 1.0)
+    assert py_trees.blackboard.Blackboard.storage[keys.MEMORY_LOCAL_SEARCH.name] == LocalSearchReport(
+        "not there", 1.0, LocalArea((2.0, 1.0), 0.7))  # the area: the full search's first looks are there
     assert (body.runs, body.ticks, node.status) == (2, 3, S.RUNNING)
     node.tick_once()
     assert node.status == S.SUCCESS
@@ -199,7 +200,7 @@ def test_a_local_search_that_finds_it_reports_so_and_memory_effect_says_what_mem
     clock.t = 4.5
     node.tick_once()
     report = py_trees.blackboard.Blackboard.storage[keys.MEMORY_LOCAL_SEARCH.name]
-    assert node.status == S.SUCCESS and report == LocalSearchReport("found there", 4.5)
+    assert node.status == S.SUCCESS and report == LocalSearchReport("found there", 4.5, LocalArea((2.0, 1.0), 0.7))
     verified.set(keys.VERIFIED_POINTS.name, ((5.0, -1.0, 0.1),), overwrite=True)  # seen on the way, moved
     node.tick_once()
     clock.t = 9.0

@@ -17,7 +17,7 @@ places); only when that pass too has nothing left to show has the search "search
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -102,10 +102,12 @@ class Explorer:
         self.searched_everything = goal is None
         return goal
 
-    def view_of(self, here: tuple[float, float], point: tuple[float, float]) -> Optional[ViewGoal]:
-        """The nearest reachable pose with ``point`` in plain sight, and the way there (None: none
-        is known); not a view of the search, so not recorded as looked from."""
-        return view_of(self.map, here, point, self.plan)
+    def view_of(self, here: tuple[float, float], point: tuple[float, float],
+                accept: Optional[Callable[[tuple[float, float]], bool]] = None) -> Optional[ViewGoal]:
+        """The nearest reachable pose with ``point`` in plain sight (and that ``accept`` accepts,
+        None: any), and the way there (None: none is known); not a view of the search, so not
+        recorded as looked from."""
+        return view_of(self.map, here, point, self.plan, accept=accept)
 
     def _look_again(self, here: tuple[float, float]) -> None:
         """Starts the next pass: nothing counts as seen but the floor under the robot, from nearer."""

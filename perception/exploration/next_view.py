@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -312,7 +312,8 @@ def sight_clear(seen: SeenMap, a: tuple[float, float], b: tuple[float, float], s
 
 
 def view_of(seen: SeenMap, start: tuple[float, float], point: tuple[float, float], plan: ExplorePlan = ExplorePlan(),
-            near_m: float = 0.8, far_m: float = 1.5) -> Optional[ViewGoal]:
+            near_m: float = 0.8, far_m: float = 1.5,
+            accept: Optional[Callable[[tuple[float, float]], bool]] = None) -> Optional[ViewGoal]:
     """The nearest reachable pose from which ``point`` is in plain sight, ``near_m`` to ``far_m``
     from it, and the way there: where to go back to a candidate the robot lost sight of
     (behind the crate its servo was held against, say) to look at it again.
@@ -324,6 +325,7 @@ def view_of(seen: SeenMap, start: tuple[float, float], point: tuple[float, float
         plan: the planner's weights (robot radius, comfort).
         near_m: the pose keeps at least this far from ``point``.
         far_m: and at most this far.
+        accept: only poses ``(x, y)`` it accepts (None: any); a second look from another side, say.
 
     Returns:
         The goal (``face`` set to ``point``, no gain), or None when no such pose can be reached.
@@ -340,7 +342,7 @@ def view_of(seen: SeenMap, start: tuple[float, float], point: tuple[float, float
     ix, iy, xs, ys = ix[ring], iy[ring], xs[ring], ys[ring]
     for k in np.argsort(cost[ix, iy], kind="stable"):
         pose = (float(xs[k]), float(ys[k]))
-        if sight_clear(seen, pose, point):
+        if (accept is None or accept(pose)) and sight_clear(seen, pose, point):
             waypoints = route(seen, start, cost, pred, int(ix[k]) * seen.shape[1] + int(iy[k]), pose)
             return ViewGoal(pose, waypoints, 0.0, float(cost[ix[k], iy[k]]), face=(float(point[0]), float(point[1])))
     return None

@@ -65,6 +65,25 @@ def distinct_viewpoints(a: Viewpoint, b: Viewpoint, min_move_fraction: float = 0
 #: rejected one, and the search goes on).
 MAX_OPINIONS = 6
 
+#: A second look at a rejected candidate comes from another side: a camera bearing round the
+#: candidate at least this far from the bearing of every opinion it already has. The views
+#: along one line of approach share their light and background, and a model wrong about one
+#: of them tends to be wrong about the others.
+SECOND_LOOK_SIDE_RAD = math.radians(45.0)
+
+
+def bearing_apart(centre, a, b) -> float:
+    """The angle, radians in [0, pi], between the bearings of ``a`` and ``b`` seen from ``centre`` (planar)."""
+    da = math.atan2(a[1] - centre[1], a[0] - centre[0])
+    db = math.atan2(b[1] - centre[1], b[0] - centre[0])
+    return abs((da - db + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+def from_another_side(point, here, earlier, min_rad: float = SECOND_LOOK_SIDE_RAD) -> bool:
+    """Whether the camera at ``here`` sees ``point`` from a bearing at least ``min_rad`` from each
+    of the ``earlier`` camera positions' (planar ``(x, y)``; True when there are none)."""
+    return all(bearing_apart(point, here, e) >= min_rad for e in earlier)
+
 
 def decide(yes: int, no: int, votes: int, votes_to_reject: int) -> Optional[bool]:
     """The verdict of the opinions so far: True with ``votes`` yes and more yes than no,
@@ -91,6 +110,9 @@ class _Candidate:
     set_aside: bool = False
     #: A verdict on it came out "not the target" (:meth:`OpinionLedger.verdict`).
     rejected: bool = False
+    #: Reopened, and to be taken up again only from another side (:data:`SECOND_LOOK_SIDE_RAD`)
+    #: until its first opinion since: the opinions it had when reopened.
+    side_pending: Optional[int] = None
 
 
 class OpinionLedger:
@@ -192,9 +214,26 @@ class OpinionLedger:
         not reopened. One :meth:`set_aside` after too few views is reopened the same way (a
         second look from another side, where the first was blocked): its rules are its own
         "no"s plus one to reject, more "yes" than "no" to confirm.
+
+        A reopened candidate is taken up again only from another side
+        (:meth:`second_looks` with ``camera_xy``) until its first opinion since, or until
+        :meth:`any_side` lifts that.
         """
+        return self._reopen(self._candidates, votes_to_reject)
+
+    def reopen_near(self, point, radius_m: float, votes_to_reject: int) -> list[tuple[float, float, float]]:
+        """:meth:`reopen_rejected` for the candidates within ``radius_m`` of ``point`` only (planar).
+
+        Why: where memory recalled the object, a rejection from the views on the way in goes
+        against what was verified there before; the second look at it is worth taking first,
+        not after the whole search.
+        """
+        near = [c for c in self._candidates if c.world_point is not None and near_any(c.world_point, [point], radius_m)]
+        return self._reopen(near, votes_to_reject)
+
+    def _reopen(self, candidates: list[_Candidate], votes_to_reject: int) -> list[tuple[float, float, float]]:
         reopened = []
-        for candidate in self._candidates:
+        for candidate in candidates:
             yes, no = self.tally(candidate.opinions)
             if candidate.reject_at is not None or candidate.world_point is None:
                 continue
@@ -202,15 +241,44 @@ class OpinionLedger:
             if (rejected or candidate.set_aside) and yes + no < MAX_OPINIONS:
                 candidate.reject_at = max(no + 1, votes_to_reject)
                 candidate.set_aside = False
+                candidate.side_pending = len(candidate.opinions) if candidate.opinions else None
                 reopened.append(tuple(candidate.world_point))
         return reopened
 
-    def second_looks(self) -> list[tuple[float, float, float]]:
+    def earlier_views(self, world_point) -> list[tuple[float, float]]:
+        """The camera positions ``(x, y)`` the candidate near ``world_point`` was judged from."""
+        candidate = self._find(None, world_point)
+        return [] if candidate is None else [(o.viewpoint.x, o.viewpoint.y) for o in candidate.opinions]
+
+    def any_side(self, world_point) -> None:
+        """Lets the reopened candidate near ``world_point`` be taken up from any side (no view
+        from another side can be reached)."""
+        candidate = self._find(None, world_point)
+        if candidate is not None:
+            candidate.side_pending = None
+
+    def _waiting_for_a_side(self, candidate: _Candidate, camera_xy) -> bool:
+        if camera_xy is None or candidate.side_pending is None:
+            return False
+        if len(candidate.opinions) > candidate.side_pending:
+            candidate.side_pending = None  # judged from somewhere since: the look is under way
+            return False
+        earlier = [(o.viewpoint.x, o.viewpoint.y) for o in candidate.opinions]
+        return not from_another_side(candidate.world_point, camera_xy, earlier)
+
+    def second_looks(self, camera_xy=None) -> list[tuple[float, float, float]]:
         """World points of candidates looked at again after a rejection and not rejected again
-        (the places :func:`behaviours.keys.read_judged_places` no longer holds against them)."""
+        (the places :func:`behaviours.keys.read_judged_places` no longer holds against them).
+
+        Args:
+            camera_xy: where the camera is (planar); with it, a reopened candidate not judged
+                since is left out while the camera sees it from a side it was judged from.
+        """
         out = []
         for candidate in self._candidates:
             if candidate.reject_at is None or candidate.set_aside:
+                continue
+            if self._waiting_for_a_side(candidate, camera_xy):
                 continue
             yes, no = self.tally(candidate.opinions)
             if no < candidate.reject_at and yes + no < MAX_OPINIONS:

@@ -1,0 +1,214 @@
+"""What a full search looks at first after a memory-first mission's local search.
+
+Two ways memory lost to a blind search: the VLM said "no" twice about the right ball at the
+recalled place, from the straight line in, and the rejection's second look came only after the
+whole search; and a ball of the target class in view on the way to the (empty) recalled place
+was passed by, and the full search, starting far from it, found it last. These tests hold the
+pieces that mend both: a second look from another side, the candidates the local search passed
+by, and ChooseNextView queueing both when the local search hands over.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import py_trees
+
+from behaviours import keys
+from behaviours.local_search_first import LocalArea, LocalSearchReport
+from behaviours.next_view import ChooseNextView
+from behaviours.select_target import PASSED_FRAMES, SelectTarget, note_passed
+from perception.exploration import SeenMap
+from perception.exploration.explorer import Explorer
+from perception.exploration.next_view import sight_clear, view_of
+from perception.types import Box, CameraIntrinsics, Detection, Observation, Pose2D, Pose3D
+from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint, bearing_apart, from_another_side
+
+S = py_trees.common.Status
+
+
+def _no(x: float, y: float) -> Opinion:
+    return Opinion(False, 0.9, "", Viewpoint(x, y, 20.0, math.hypot(x - 2.0, y)))
+
+
+def _rejected_from_the_west(ledger: OpinionLedger, ball=(2.0, 0.0, 0.1)) -> None:
+    """Two "no"s from the straight line in from the west: at 3 m and at 1 m."""
+    ledger.add(1, ball, _no(-1.0, 0.0))
+    ledger.add(1, ball, _no(1.0, 0.0))
+    assert ledger.verdict(1, ball, 2, 2) is False
+
+
+# ---------------------------------------------------------------- another side
+
+
+def test_bearings_round_a_point_and_what_counts_as_another_side():
+    centre = (2.0, 0.0)
+    assert math.isclose(bearing_apart(centre, (1.0, 0.0), (3.0, 0.0)), math.pi)
+    assert math.isclose(bearing_apart(centre, (1.0, 0.0), (0.0, 0.0)), 0.0, abs_tol=1e-12)
+    assert math.isclose(bearing_apart(centre, (2.0, 1.0), (1.0, 0.0)), math.pi / 2)
+    west = [(-1.0, 0.0), (1.0, 0.0)]
+    assert not from_another_side(centre, (0.0, 0.5), west)     # 14 degrees off the line in
+    assert from_another_side(centre, (2.0, 1.5), west)         # 90 degrees round
+    assert from_another_side(centre, (0.0, 0.0), [])           # nothing to differ from
+
+
+def test_reopen_near_gives_a_second_look_only_to_the_rejections_at_the_place():
+    ledger = OpinionLedger()
+    _rejected_from_the_west(ledger)
+    far = (-3.0, 2.0, 0.1)
+    ledger.add(2, far, _no(-3.0, 0.0))
+    ledger.add(2, far, _no(-3.0, 1.0))
+    assert ledger.reopen_near((2.2, 0.1), 0.7, 2) == [(2.0, 0.0, 0.1)]
+    assert ledger.reopen_near((2.2, 0.1), 0.7, 2) == []         # once only
+    assert ledger.second_looks() == [(2.0, 0.0, 0.1)]
+    assert ledger.reopen_rejected(2) == [far]                   # the rest get theirs after the search
+
+
+def test_a_second_look_is_taken_only_from_another_side_until_its_first_new_opinion():
+    ledger = OpinionLedger()
+    ball = (2.0, 0.0, 0.1)
+    _rejected_from_the_west(ledger)
+    ledger.reopen_rejected(2)
+    assert ledger.second_looks(camera_xy=(0.5, 0.1)) == []      # where it was judged from: still held
+    assert ledger.second_looks(camera_xy=(2.0, 1.5)) == [ball]  # from the side
+    assert ledger.earlier_views(ball) == [(-1.0, 0.0), (1.0, 0.0)]
+    ledger.add(1, ball, Opinion(True, 0.9, "", Viewpoint(2.0, 1.5, 20.0, 1.5)))
+    assert ledger.second_looks(camera_xy=(0.5, 0.1)) == [ball]  # judged since: the look is under way
+    other = OpinionLedger()
+    _rejected_from_the_west(other)
+    other.reopen_rejected(2)
+    other.any_side(ball)                                        # no other side within reach
+    assert other.second_looks(camera_xy=(0.5, 0.1)) == [ball]
+
+
+def _open_room() -> SeenMap:
+    """An 8 m room, seen everywhere and empty."""
+    seen = SeenMap(resolution_m=0.1, seen_range_m=3.0, initial_size_m=10.0)
+    seen.mark_free_disc(0.0, 0.0, 0.3)
+    n = seen.shape[0]
+    ix, iy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    x, y = seen.centre(ix, iy)
+    inside = (np.abs(x) < 4.0) & (np.abs(y) < 4.0)
+    seen.logodds[inside] = -2.0
+    for layer in (seen.seen, seen.seen_this_pass):
+        layer[inside] = True
+    return seen
+
+
+def test_the_view_for_a_second_look_comes_from_another_side_of_the_candidate():
+    seen, here, ball = _open_room(), (0.9, 0.0), (2.0, 0.0)
+    nearest = view_of(seen, here, ball)
+    assert nearest is not None and bearing_apart(ball, nearest.world_point, here) < math.radians(10)
+    west = [(-1.0, 0.0), (1.0, 0.0)]
+    side = view_of(seen, here, ball, accept=lambda pose: from_another_side(ball, pose, west))
+    assert side is not None and side.face == ball and sight_clear(seen, side.world_point, ball)
+    assert all(bearing_apart(ball, side.world_point, w) >= math.radians(45) for w in west)
+    assert 0.8 <= math.hypot(side.world_point[0] - ball[0], side.world_point[1] - ball[1]) <= 1.5
+    assert view_of(seen, here, ball, accept=lambda pose: False) is None
+
+
+# ---------------------------------------------------------------- candidates passed by
+
+K = CameraIntrinsics.from_vertical_fov(320, 240, 60.0)
+CAMERA = Pose3D(np.zeros(3), np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]))  # looks along +x
+LEFT = Box.from_center(80, 120, 20, 20)    # world y > 0, 3 m ahead
+RIGHT = Box.from_center(240, 120, 20, 20)  # world y < 0
+
+
+def _frame(stamp: float, detections, local) -> None:
+    writer = py_trees.blackboard.Client(name="test")
+    for key in (keys.OBSERVATION, keys.DETECTIONS, keys.REJECTED_POINTS, keys.LOCAL_SEARCH):
+        keys.register(writer, key, write=True)
+    depth = np.full((240, 320), 3.0, np.float32)
+    writer.set(keys.OBSERVATION.name, Observation(stamp, CAMERA, K, np.zeros((240, 320, 3), np.uint8), depth),
+               overwrite=True)
+    writer.set(keys.DETECTIONS.name, tuple(detections), overwrite=True)
+    writer.set(keys.REJECTED_POINTS.name, (), overwrite=True)
+    writer.set(keys.LOCAL_SEARCH.name, local, overwrite=True)
+
+
+def test_note_passed_counts_frames_per_place():
+    passed: list[list] = []
+    for point in ((1.0, 1.0, 0.1), (1.1, 1.0, 0.1), (-2.0, 0.0, 0.1)):
+        note_passed(passed, point, 0.5)
+    assert [(round(p[0], 1), n) for p, n in passed] == [(1.1, 2), (-2.0, 1)]
+
+
+def test_a_local_search_notes_the_candidates_it_passes_by_once_seen_in_a_few_frames():
+    leaf = SelectTarget("sports ball")
+    leaf.setup()
+    area = LocalArea((6.0, -1.0), 0.7)  # the recalled place, far to the right of both balls
+    for k in range(PASSED_FRAMES):
+        assert keys.peek(keys.PASSED_CANDIDATES) == ()
+        _frame(0.1 * (k + 1), [Detection(LEFT, "sports ball", 0.8), Detection(RIGHT, "cup", 0.9)], area)
+        leaf.tick_once()
+        assert keys.peek(keys.TARGET_TRACK) is None  # away from the place: not taken up
+    (point,) = keys.peek(keys.PASSED_CANDIDATES)
+    assert point[0] > 2.5 and point[1] > 0.5           # the ball, not the cup
+    _frame(1.0, [Detection(LEFT, "sports ball", 0.8)], None)  # the full search takes it up
+    leaf.tick_once()
+    assert keys.peek(keys.TARGET_TRACK) is not None
+
+
+# ---------------------------------------------------------------- the full search's first looks
+
+
+class _StandingRobot:
+    def __init__(self, x: float, y: float) -> None:
+        self._pose = Pose2D(x, y, 0.0)
+
+    def pose(self) -> Pose2D:
+        return self._pose
+
+
+def _hand_over(rejected=(), passed=()) -> None:
+    writer = py_trees.blackboard.Client(name="local")
+    for key in (keys.MEMORY_LOCAL_SEARCH, keys.PASSED_CANDIDATES, keys.REJECTED_POINTS, keys.EMPTY_SIGHTINGS):
+        keys.register(writer, key, write=True)
+    writer.set(keys.MEMORY_LOCAL_SEARCH.name, LocalSearchReport("not there", 9.0, LocalArea((2.0, 0.0), 0.7)),
+               overwrite=True)
+    writer.set(keys.PASSED_CANDIDATES.name, tuple(passed), overwrite=True)
+    writer.set(keys.REJECTED_POINTS.name, tuple(rejected), overwrite=True)
+    writer.set(keys.EMPTY_SIGHTINGS.name, (), overwrite=True)
+
+
+def test_after_a_hand_over_the_search_looks_again_at_the_recalled_place_from_the_side_then_at_what_it_passed():
+    seen = _open_room()
+    seen.seen_this_pass[:] = False  # something left to explore
+    ledger = OpinionLedger()
+    ball = (2.0, 0.0, 0.1)
+    _rejected_from_the_west(ledger)
+    far, near = (-3.0, 3.0, 0.1), (-1.0, -2.5, 0.1)
+    leaf = ChooseNextView(_StandingRobot(1.0, 0.0), Explorer(seen), ledger=ledger)
+    leaf.setup()
+    _hand_over(rejected=[ball], passed=[far, near, (2.3, 0.2, 0.1)])  # the last lies in the area: not passed
+    faces = []
+    for _ in range(4):
+        leaf.tick_once()
+        assert leaf.status == S.SUCCESS
+        goal = keys.peek(keys.NEXT_VIEW)
+        faces.append(goal.face)
+        if len(faces) == 1:
+            assert "another side" in leaf.feedback_message
+            assert from_another_side(ball, goal.world_point, ledger.earlier_views(ball))
+    assert faces[:3] == [ball[:2], near[:2], far[:2]] and faces[3] is None  # then the search's own views
+    assert ledger.second_looks(camera_xy=(1.0, 0.0)) == []  # still held against from the line in
+
+
+def test_without_a_hand_over_or_after_a_local_success_there_are_no_first_looks():
+    seen = _open_room()
+    seen.seen_this_pass[:] = False
+    ledger = OpinionLedger()
+    _rejected_from_the_west(ledger)
+    leaf = ChooseNextView(_StandingRobot(1.0, 0.0), Explorer(seen), ledger=ledger)
+    leaf.setup()
+    writer = py_trees.blackboard.Client(name="local")
+    for key in (keys.MEMORY_LOCAL_SEARCH, keys.PASSED_CANDIDATES):
+        keys.register(writer, key, write=True)
+    writer.set(keys.PASSED_CANDIDATES.name, ((-3.0, 3.0, 0.1),), overwrite=True)
+    for report in (None, LocalSearchReport("found elsewhere", 4.0, LocalArea((2.0, 0.0), 0.7))):
+        writer.set(keys.MEMORY_LOCAL_SEARCH.name, report, overwrite=True)
+        leaf.tick_once()
+        assert keys.peek(keys.NEXT_VIEW).face is None
+    assert ledger.second_looks() == []  # the rejection keeps waiting for the search's end
