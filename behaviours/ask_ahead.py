@@ -28,12 +28,17 @@ from perception.vlm.client import Vlm
 from perception.vlm.opinions import OpinionLedger
 from robot_api.robot import Robot
 
+#: Planar metres from the candidate within which :class:`AskAhead` asks no more (see its
+#: ``min_range_m``); ``behaviours.asked_ahead`` stops and asks there if no opinion came.
+ASK_AHEAD_MIN_RANGE_M = 1.5
+
 
 class AskAhead(VerifyTarget):
     """Asks the VLM about the target track at the recalled place while the robot drives on.
 
     Blackboard:
-        reads ``/local_search`` and ``/target_track``; writes what :class:`VerifyTarget` writes.
+        reads ``/local_search`` and ``/target_track``; writes what :class:`VerifyTarget` writes, and
+        ``/asking_ahead`` (the track id its question is out about).
 
     Parameters:
         robot: the robot (its current frame is cropped).
@@ -54,7 +59,7 @@ class AskAhead(VerifyTarget):
     """
 
     def __init__(self, robot: Robot, vlm: Vlm, query: str, ledger: OpinionLedger, min_confidence: float = 0.6,
-                 min_side_px: float = 20.0, min_range_m: float = 1.5, votes_to_reject: int = 2,
+                 min_side_px: float = 20.0, min_range_m: float = ASK_AHEAD_MIN_RANGE_M, votes_to_reject: int = 2,
                  name: str = "AskAhead") -> None:
         super().__init__(robot, vlm, query, min_confidence=min_confidence, votes=1, votes_to_reject=votes_to_reject,
                          ledger=ledger, confirms=False, name=name)
@@ -62,6 +67,11 @@ class AskAhead(VerifyTarget):
         self.min_side_px = min_side_px
         self.min_range_m = min_range_m
         keys.register(self.blackboard, keys.LOCAL_SEARCH)
+        keys.register(self.blackboard, keys.ASKING_AHEAD, write=True)
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.blackboard.set(keys.ASKING_AHEAD.name, None, overwrite=True)
 
     def _worth_asking(self) -> bool:
         track: Optional[TargetTrack] = keys.read(self.blackboard, keys.TARGET_TRACK)
@@ -82,4 +92,11 @@ class AskAhead(VerifyTarget):
             self.feedback_message = "nothing to ask ahead"
         else:
             super().update()  # asks, polls or concludes; its own status is the candidate check's business
+        out = self._asked_about[0] if self._pending is not None and self._asked_about is not None else None
+        if keys.read(self.blackboard, keys.ASKING_AHEAD) != out:
+            self.blackboard.set(keys.ASKING_AHEAD.name, out, overwrite=True)
         return py_trees.common.Status.RUNNING
+
+    def terminate(self, new_status: py_trees.common.Status) -> None:
+        super().terminate(new_status)
+        self.blackboard.set(keys.ASKING_AHEAD.name, None, overwrite=True)

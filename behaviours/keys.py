@@ -90,6 +90,8 @@ DOUBTED_PLACES = Key("/doubted_places", "tuple[tuple[float, float, float], ...]"
 PASSED_CANDIDATES = Key("/passed_candidates", "tuple[tuple[float, float, float], ...]", "SelectTarget",
                         "candidates of the target class a memory-first mission's local search saw away from the "
                         "recalled place and passed by: the full search looks at them first")
+ASKING_AHEAD = Key("/asking_ahead", "int | None", "AskAhead",
+                   "the track id of the candidate a question asked on the way in is out about (None: none is out)")
 LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | None", "LocalSearchFirst",
                    "while a memory-first mission searches at the recalled place: that place and how near it a "
                    "candidate must be (None otherwise)")
@@ -107,7 +109,8 @@ ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_R
                              EMPTY_SIGHTINGS,
                              MISSION_PHASE,
                              MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED,
-                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, PASSED_CANDIDATES, LOCAL_SEARCH)
+                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, PASSED_CANDIDATES, ASKING_AHEAD,
+                             LOCAL_SEARCH)
 
 
 def register(client, key: Key, write: bool = False) -> None:

@@ -189,6 +189,11 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
                                      f"attempt {self._failures}/{self.max_attempts}")
             return py_trees.common.Status.FAILURE if self._failures >= self.max_attempts else None
         self._failures = 0
+        if not self.ledger.is_new(self.ledger.opinions(about[0], about[2]), viewpoint):
+            # Another leaf's answer from this viewpoint came in while this one was out (a question
+            # asked on the way in, and one asked standing): one viewpoint, one opinion.
+            self.feedback_message = "an opinion from this viewpoint came in meanwhile; this answer is not counted"
+            return self._conclude(about, self.ledger.opinions(about[0], about[2])) or py_trees.common.Status.FAILURE
         self.ledger.add(about[0], about[2], Opinion(verdict.match, verdict.confidence, verdict.reason, viewpoint))
         opinions = self.ledger.opinions(about[0], about[2])
         decided = self._conclude(about, opinions)

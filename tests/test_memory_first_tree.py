@@ -72,14 +72,14 @@ def test_a_memory_mission_holds_one_set_of_the_patterns_leaves(pattern, tmp_path
             == added["NoteSightings"] == added["RememberedDoubt"] == 1)
     # AskAhead is a VerifyTarget of its own kind: it asks without stopping, beside perception; the
     # candidate at the recalled place has a servo of its own (faster), picked by AtRecalledPlace?,
-    # which also lets the candidate check leave the questions to AskAhead
+    # and AskedAhead? lets the candidate check leave the questions to AskAhead
     detector_candidates = pattern != "vlm_only"
-    assert added["AskAhead"] == added["ServoToTarget"] == (1 if detector_candidates else 0)
-    assert added["AtRecalledPlace"] == (2 if detector_candidates else 0)
+    assert (added["AskAhead"] == added["ServoToTarget"] == added["AtRecalledPlace"] == added["AskedAhead"]
+            == (1 if detector_candidates else 0))
     assert set(added) <= {"MemoryFirst", "FailureIsSuccess", "Recall", "LocalSearchFirst", "Remember", "Selector",
                           "Sequence", "SearchingLocally", "Inverter", "DriveTo", "SimWait", "MarkStale", "Failure",
                           "RecalledPlaceSeen", "Parallel", "NoteSightings", "RememberedDoubt", "SuccessIsRunning",
-                          "AskAhead", "AtRecalledPlace", "ServoToTarget"}
+                          "AskAhead", "AtRecalledPlace", "AskedAhead", "ServoToTarget"}
     assert memory.phases is not None if pattern == "adaptive" else memory.phases is None
 
 

@@ -132,3 +132,38 @@ def test_at_recalled_place_holds_only_for_a_track_in_the_local_search_area():
     assert status(area, None) == S.FAILURE  # no world point: nothing says where it is
     assert status(area, None, tracked=False) == S.FAILURE
     assert status(None, (2.0, 1.0, 0.1)) == S.FAILURE  # the full search: no recalled place
+
+
+def test_asked_ahead_leaves_the_candidate_to_ask_ahead_until_the_robot_is_near_with_no_opinion():
+    from behaviours.asked_ahead import AskedAhead
+    from behaviours.local_search_first import LocalArea
+    from perception.types import Box, Pose2D, TargetTrack
+    from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint
+
+    class Standing:
+        def __init__(self) -> None:
+            self.at = Pose2D(0.0, 1.0, 0.0)
+
+        def pose(self) -> Pose2D:
+            return self.at
+
+    board = py_trees.blackboard.Client(name="test")
+    for key in (keys.LOCAL_SEARCH, keys.TARGET_TRACK, keys.ASKING_AHEAD):
+        board.register_key(key.name, access=py_trees.common.Access.WRITE)
+    ball = (2.0, 1.0, 0.1)
+    board.set(keys.LOCAL_SEARCH.name, LocalArea((2.0, 1.0), 0.8), overwrite=True)
+    board.set(keys.TARGET_TRACK.name, TargetTrack(label="sports ball", box=Box(10, 10, 40, 40), stamp=0.0,
+                                                  last_seen=0.0, hits=5, image_size=(320, 240), track_id=1,
+                                                  world_point=ball), overwrite=True)
+    robot, ledger = Standing(), OpinionLedger()
+    leaf = AskedAhead(robot, ledger)
+    assert _tick(leaf) == S.SUCCESS                        # 2 m away: AskAhead asks
+    robot.at = Pose2D(0.8, 1.0, 0.0)
+    board.set(keys.ASKING_AHEAD.name, 1, overwrite=True)
+    assert _tick(leaf) == S.SUCCESS                        # 1.2 m, its question still out: wait for it
+    board.set(keys.ASKING_AHEAD.name, None, overwrite=True)
+    assert _tick(leaf) == S.FAILURE and "stop and ask" in leaf.feedback_message  # answered unusable: ask
+    ledger.add(1, ball, Opinion(True, 0.9, "", Viewpoint(0.0, 1.0, 20.0, 2.0)))
+    assert _tick(leaf) == S.SUCCESS                        # an opinion came: the approach goes on
+    board.set(keys.LOCAL_SEARCH.name, None, overwrite=True)
+    assert _tick(leaf) == S.FAILURE                        # the full search: asked standing, as ever

@@ -127,3 +127,36 @@ def test_current_subject_is_typed():
     assert isinstance(subject, Subject) and subject.track_id == 7
     assert subject.viewpoint.range_m == pytest.approx(2.0) and subject.viewpoint.side_px == 40.0
     assert current_subject(*_track_and_sighting(client), robot.observe(), "sighting").absence is Absence.NONE
+
+
+class Later:
+    """A pending answer that arrives when the test says so."""
+
+    def __init__(self, answer: VerifyAnswer) -> None:
+        self.answer, self.ready = answer, False
+
+    def poll(self):
+        return self.answer if self.ready else None
+
+    def cancel(self) -> None:
+        pass
+
+
+def test_an_answer_from_a_viewpoint_another_leaf_answered_from_meanwhile_is_not_counted():
+    # Two leaves asked about one candidate from one place (a question asked on the way in, one
+    # asked standing): the answer that comes back second is the same view's, not a second opinion.
+    from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint
+
+    robot, ledger = Robot(), OpinionLedger()
+    pending = Later(VerifyAnswer(False, 0.9, "It looks like a blue ball."))
+    vlm = Vlm(VerifyAnswer(False, 0.9, "unused"))
+    vlm.verify = lambda image, box, description: pending
+    _track(robot)
+    leaf = VerifyTarget(robot, vlm, "red ball", votes=1, ledger=ledger)
+    leaf.setup()
+    assert _tick(leaf) == S.RUNNING  # asked
+    ledger.add(7, (2.0, 0.0, 0.1), Opinion(False, 0.9, "other leaf", Viewpoint(0.02, 0.0, 40.0, 1.98)))
+    pending.ready = True
+    _tick(leaf)
+    assert [o.reason for o in ledger.opinions(7, (2.0, 0.0, 0.1))] == ["other leaf"]
+    assert "not counted" in leaf.feedback_message

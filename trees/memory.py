@@ -214,7 +214,7 @@ def memory_perception(robot: Robot, memory: "SpatialMemory | DeferredMemory", qu
 
 
 def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", stop_short_m: float,
-                       max_yaw_rate: Optional[float] = None
+                       max_yaw_rate: Optional[float] = None, max_speed: float = 0.5
                        ) -> Callable[[py_trees.behaviour.Behaviour], py_trees.behaviour.Behaviour]:
     """The explore wrapper of a memory-first pattern (``PatternContext.explore``).
 
@@ -223,6 +223,7 @@ def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", s
         memory: the spatial memory (MarkStale writes it).
         stop_short_m: see :func:`go_there`.
         max_yaw_rate: see :func:`go_there`.
+        max_speed: the drive to the recalled place, m/s (see :func:`go_there`).
 
     Returns:
         A function from the pattern's own explore step to a selector that goes to the
@@ -231,7 +232,8 @@ def explore_near_first(robot: Robot, memory: "SpatialMemory | DeferredMemory", s
     def wrap(own: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviour:
         return py_trees.composites.Selector(name="ExploreNearFirst", memory=False, children=[
             py_trees.composites.Sequence(name="NearRecalled", memory=False, children=[
-                SearchingLocally(), go_there(robot, memory, stop_short_m=stop_short_m, max_yaw_rate=max_yaw_rate)]),
+                SearchingLocally(), go_there(robot, memory, stop_short_m=stop_short_m, max_speed=max_speed,
+                                             max_yaw_rate=max_yaw_rate)]),
             py_trees.composites.Sequence(name="Everywhere", memory=False, children=[
                 py_trees.decorators.Inverter(name="NotLocally", child=SearchingLocally()), own]),
         ])

@@ -128,8 +128,11 @@ def find_object(robot: Robot, detector: Optional[Detector], target_class: str = 
     if not get_pattern(settings.pattern).verifies:
         raise ValueError(f"memory needs a verifying pattern: {settings.pattern} never verifies, so it cannot remember")
     store = open_later(memory)
+    # The drive to the recalled place goes at the recalled approach's speed: it is a known point
+    # on the way to the likeliest place, not a guess to creep up on (its detours scale with it).
     explore = explore_near_first(robot, store, stop_short_m=settings.memory_stop_short_m,
-                                 max_yaw_rate=settings.max_yaw_rate)
+                                 max_yaw_rate=settings.max_yaw_rate,
+                                 max_speed=max(settings.max_speed, settings.memory_approach_speed))
     search = build_pattern(settings.pattern, robot, detector, vlm, query, detector_class, vantage_points, settings,
                            explore=explore, ask_on_the_way=True, budget=False,
                            beside=memory_perception(robot, store, query, detector_class or "object", vlm))

@@ -33,7 +33,7 @@ import py_trees
 
 from behaviours.back_off import BackOff
 from behaviours.opinion_needed import OpinionNeeded
-from behaviours.at_recalled_place import AtRecalledPlace
+from behaviours.asked_ahead import AskedAhead
 from behaviours.stop import Stop
 from behaviours.target_close import TargetClose
 from behaviours.target_large_enough import TargetLargeEnough
@@ -58,9 +58,11 @@ def check_candidate(robot: Robot, vlm: Vlm, query: str, ledger: OpinionLedger, s
     owns the robot: it backs off, stops and asks from there.
 
     With ``ask_on_the_way``, the check lets the approach to the candidate at a recalled place
-    go on (``AtRecalledPlace?``): its questions are asked on the way in
+    go on (``AskedAhead?``): its questions are asked on the way in
     (``behaviours.ask_ahead.AskAhead``, beside perception in a memory-first mission's local
-    search), into the shared ledger. Any other candidate is stopped for and asked about as usual.
+    search), into the shared ledger; if the robot comes within AskAhead's floor with no
+    opinion yet, it stops and asks there. Any other candidate is stopped for and asked about
+    as usual.
     """
     step_back = py_trees.composites.Sequence(name="StepBackForAnotherView", memory=True, children=[
         TargetClose(robot, stop_distance_m=stop_distance_m, max_bearing_rad=math.radians(max_bearing_deg),
@@ -77,7 +79,7 @@ def check_candidate(robot: Robot, vlm: Vlm, query: str, ledger: OpinionLedger, s
                      votes_to_reject=REJECT_VOTES, ledger=ledger, name="VerifyCandidate"),
     ])
     # At the recalled place the questions are asked on the way (behaviours.ask_ahead): the approach goes on.
-    asked_ahead = [AtRecalledPlace(name="AskedOnTheWay")] if ask_on_the_way else []
+    asked_ahead = [AskedAhead(robot, ledger, name="AskedOnTheWay")] if ask_on_the_way else []
     return py_trees.composites.Selector(name=name, memory=False, children=[
         py_trees.decorators.Inverter(name="TooSmallToJudge", child=TargetLargeEnough(min_side_px)),
         py_trees.decorators.SuccessIsRunning(name="ThenReplan", child=step_back),

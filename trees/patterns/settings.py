@@ -138,8 +138,9 @@ class PatternSettings:
         0.8, 0.2, 5.0, "m", "memory-first: at the recalled place, only candidates this near it count (wider "
         "than a depth error, narrower than a room)")
     memory_approach_speed: float = _setting(
-        0.8, 0.05, 1.5, "m/s", "memory-first: top forward speed towards the candidate at the recalled place, "
-        "braking on a deceleration curve to the stop (never below `max_speed`; the base clamps to its own limit)")
+        0.8, 0.05, 1.5, "m/s", "memory-first: top forward speed of the drive to the recalled place and towards "
+        "the candidate there, braking on a deceleration curve to the stop (never below `max_speed`; the base "
+        "clamps to its own limit)")
 
     def __post_init__(self) -> None:
         check_pattern_name(self.pattern)
