@@ -13,7 +13,8 @@ memory-first plan::
         <pattern>                  1. a local search at /goal_point, in its own time budget
                                       (the mission's budget starts after it):
                                       only candidates near the place count (/local_search), and
-                                      the explore step is GoThere: GoToPoint (stop short, face it)
+                                      the explore step is GoThere: GoToPoint (at the recalled
+                                      approach's speed, stop short, face it)
                                       -> look for a moment (or the place seen on the map on the
                                       way) -> MarkStale -> NotHere (fail);
                                    2. if that fails, the pattern afresh, exploring everywhere,
@@ -31,11 +32,14 @@ The pattern's explore step holds both ways of exploring (:func:`explore_near_fir
 Perception runs all the way, so the object is checked and approached as soon as it comes
 into view. The candidate at the recalled place is approached faster than a blind one
 (``AtRecalledPlace?`` picks ``ServoToRecalled``, at ``memory_approach_speed`` on a braking
-curve) and asked about on the way in (``AskAhead``), never with fewer opinions. When memory
-holds nothing for the query there is no local search: the mission is the plain pattern
-(plus NoteSightings and Remember). Every success is verified by the VLM before it is
-remembered as verified: a recalled detector track or VLM name is a place to look first,
-never an answer.
+curve) and asked about on the way in (``AskAhead``; ``AskedAhead?`` stops and asks at 1.5 m if
+no opinion came), never with fewer opinions. If the local search hands over, the full search
+looks first where it left doubt (``behaviours.next_view``): a second look, from another side,
+at a candidate the VLM rejected at the recalled place, then the candidates it passed by on the
+way (``/passed_candidates``). When memory holds nothing for the query there is no local
+search: the mission is the plain pattern (plus NoteSightings and Remember). Every success
+is verified by the VLM before it is remembered as verified: a recalled detector track or VLM
+name is a place to look first, never an answer.
 
 A sighting is marked stale only when the robot got there and looked at the place without
 finding it (and the VLM rejected nothing there, see ``behaviours.recall``): a leg that timed

@@ -14,7 +14,8 @@ kept in one :class:`behaviours.verify.OpinionLedger` that a mission's verify lea
 * in a memory-first mission's local search (``ask_on_the_way``), the candidate is where memory
   saw the object, so the approach to it does not stop for the mid-range question: it is asked
   on the way in (``behaviours.ask_ahead``), again from each new viewpoint while the answer is
-  not a "yes". The votes needed are the same: memory saves the stop, never an opinion;
+  not a "yes", and stopped for at 1.5 m if no opinion came (``behaviours.asked_ahead``). The
+  votes needed are the same: memory saves the stop, never an opinion;
 * when the close-up opinion leaves it undecided (one "yes", one "no"), the robot backs off
   for a third viewpoint (``check_candidate``'s step-back branch, which runs before the servo
   so that the approach does not fight it), then drives in again.
@@ -68,7 +69,7 @@ def check_candidate(robot: Robot, vlm: Vlm, query: str, ledger: OpinionLedger, s
         TargetClose(robot, stop_distance_m=stop_distance_m, max_bearing_rad=math.radians(max_bearing_deg),
                     name="AtTheTarget?"),
         OpinionNeeded(robot, ledger, votes=CONFIRM_VOTES, votes_to_reject=REJECT_VOTES, here=False),
-        BackOff(robot),
+        BackOff(robot, ledger=ledger),
         Stop(robot),
         VerifyTarget(robot, vlm, query, min_confidence=final_min_confidence, votes=CONFIRM_VOTES,
                      votes_to_reject=REJECT_VOTES, ledger=ledger, name="VerifyFromFarther"),
