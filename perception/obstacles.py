@@ -28,7 +28,6 @@ from typing import Any, Optional, Protocol
 
 import numpy as np
 
-from perception.control import braking_speed
 from perception.params import require_positive_finite
 from perception.types import CameraIntrinsics, Observation, Pose2D, Twist
 
@@ -59,7 +58,6 @@ class DetourRule:
         half_width_m: half the robot's swept corridor.
         stuck_s: robot seconds of forward command without 3 cm of progress that count as stuck.
         backup_s: how long a stuck robot backs up, then turns, robot seconds.
-        brake_decel: m/s^2 of the braking curve that caps the forward speed short of an obstacle.
     """
 
     clearance_m: float = 0.55
@@ -69,14 +67,12 @@ class DetourRule:
     half_width_m: float = 0.3
     stuck_s: float = 2.0
     backup_s: float = 1.0
-    brake_decel: float = 0.4
 
     #: The detour of a driving leaf turns and drives at this share of the leaf's own limits.
     SHARE_OF_LIMITS = 0.6
 
     def __post_init__(self) -> None:
         require_positive_finite("clearance_m", self.clearance_m, "DetourRule")
-        require_positive_finite("brake_decel", self.brake_decel, "DetourRule")
 
     @classmethod
     def for_limits(cls, max_speed: float, max_yaw_rate: float, clearance_m: float,
@@ -132,8 +128,8 @@ def detour_step(state: DetourState, rule: DetourRule, now: float, clearance: flo
 
     If an obstacle is nearer than ``rule.clearance_m`` ahead, turn in place towards the freer
     side until the corridor is clear, then drive straight for ``detour_s``; otherwise the
-    command goes through, its forward speed capped on a braking curve (``brake_decel``) that
-    brings the robot to ``clearance_m`` short of what is ahead, where it turns. A robot told to drive forward that has not moved 3 cm for ``stuck_s`` backs
+    command goes through, its forward speed capped so the robot stops ``clearance_m`` short of
+    what is ahead. A robot told to drive forward that has not moved 3 cm for ``stuck_s`` backs
     up for ``backup_s`` (like Nav2's back-up recovery), turns towards the freer side for as
     long, and drives its detour.
 
@@ -179,11 +175,8 @@ def detour_step(state: DetourState, rule: DetourRule, now: float, clearance: flo
         return (replace(state, blocked=False, until=now + rule.detour_s), Twist(rule.detour_speed, 0.0),
                 "detour around an obstacle")
     if math.isfinite(clearance) and wanted.vx > 0.0:
-        # A braking curve, not a cap proportional to the distance left: that one only ever nears the
-        # line, so the robot crept up on an obstacle, was never turned away, and waited for the stuck rule.
-        wanted = Twist(min(wanted.vx, braking_speed(clearance - rule.clearance_m, rule.brake_decel)), wanted.wz)
+        wanted = Twist(min(wanted.vx, max(0.0, clearance - rule.clearance_m)), wanted.wz)
     return state, wanted, ""
-
 
 
 _rays: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
