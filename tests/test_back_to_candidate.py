@@ -27,6 +27,7 @@ from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint, distinct_
 from sim.robot import SimRobot
 from sim.scenarios.validate import scenario_from_dict
 from sim.truth_detector import GroundTruthDetector
+from tests.seen_rooms import square_room
 
 S = py_trees.common.Status
 
@@ -70,21 +71,12 @@ def test_the_ledger_lists_undecided_candidates_that_lean_yes():
 def _room_with_crate() -> SeenMap:
     """An 8 m room seen everywhere, a 0.6 x 1.6 m crate at x 0.5, and a small closed box round
     (-2.5, 2.5) that nothing reaches."""
-    seen = SeenMap(resolution_m=0.1, seen_range_m=3.0, initial_size_m=10.0)
-    seen.mark_free_disc(0.0, 0.0, 0.3)
-    n = seen.shape[0]
-    ix, iy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    x, y = seen.centre(ix, iy)
-    inside = (np.abs(x) < 4.0) & (np.abs(y) < 4.0)
-    wall = ~inside & (np.abs(x) < 4.2) & (np.abs(y) < 4.2)
+    seen, x, y, _ = square_room(4.0, 10.0)
     crate = (np.abs(x - 0.5) <= 0.3) & (np.abs(y) <= 0.8)
     box = (np.abs(np.abs(x + 2.5) - 0.6) < 0.1) & (np.abs(y - 2.5) < 0.7) | \
           (np.abs(np.abs(y - 2.5) - 0.6) < 0.1) & (np.abs(x + 2.5) < 0.7)
-    seen.logodds[inside] = -2.0
-    for solid in (wall, crate, box):
+    for solid in (crate, box):
         seen.logodds[solid] = LOGODDS_MAX
-    for layer in (seen.seen, seen.seen_this_pass):
-        layer[inside | wall] = True
     return seen
 
 

@@ -16,13 +16,13 @@ import pytest
 from behaviours import keys
 from perception.exploration import ExplorePlan, SeenMap, choose_next_view, view_scan
 from perception.exploration.next_view import traversable, view_gains
-from perception.exploration.seen_map import LOGODDS_MAX
 from perception.types import Observation
 from sim.robot import SimRobot
 from sim.scenarios.validate import scenario_from_dict
 from trees.driver import run_tree
 from trees.missions import find_object
 from sim.truth_detector import GroundTruthDetector
+from tests.seen_rooms import square_room
 
 #: A crate (x 0.5, 0.6 m by 1.6 m, taller than the camera) between the start (-2.5, 0) and the
 #: cell at (2.0, 0); nothing else in an 8 m room.
@@ -82,19 +82,7 @@ def test_the_next_view_reveals_the_occluded_region_first(crate_robot):
 
 def _room_map(seen_everything: bool) -> SeenMap:
     """A 6 m room on a fresh map: walls occupied, the floor free, seen or not."""
-    seen = SeenMap(resolution_m=0.1, seen_range_m=3.0, initial_size_m=8.0)
-    seen.mark_free_disc(0.0, 0.0, 0.3)
-    n = seen.shape[0]
-    ix, iy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    x, y = seen.centre(ix, iy)
-    inside = (np.abs(x) < 3.0) & (np.abs(y) < 3.0)
-    wall = ~inside & (np.abs(x) < 3.2) & (np.abs(y) < 3.2)
-    seen.logodds[inside] = -2.0
-    seen.logodds[wall] = LOGODDS_MAX
-    for layer in (seen.seen, seen.seen_this_pass):
-        layer[wall] = True
-        layer[inside] = seen_everything
-    return seen
+    return square_room(3.0, 8.0, seen_floor=seen_everything)[0]
 
 
 def test_nothing_to_reveal_in_a_room_seen_everywhere():

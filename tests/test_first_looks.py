@@ -24,6 +24,7 @@ from perception.exploration.explorer import Explorer
 from perception.exploration.next_view import sight_clear, view_of
 from perception.types import Box, CameraIntrinsics, Detection, Observation, Pose2D, Pose3D
 from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint, bearing_apart, from_another_side
+from tests.seen_rooms import square_room
 
 S = py_trees.common.Status
 
@@ -84,16 +85,7 @@ def test_a_second_look_is_taken_only_from_another_side_until_its_first_new_opini
 
 def _open_room() -> SeenMap:
     """An 8 m room, seen everywhere and empty."""
-    seen = SeenMap(resolution_m=0.1, seen_range_m=3.0, initial_size_m=10.0)
-    seen.mark_free_disc(0.0, 0.0, 0.3)
-    n = seen.shape[0]
-    ix, iy = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    x, y = seen.centre(ix, iy)
-    inside = (np.abs(x) < 4.0) & (np.abs(y) < 4.0)
-    seen.logodds[inside] = -2.0
-    for layer in (seen.seen, seen.seen_this_pass):
-        layer[inside] = True
-    return seen
+    return square_room(4.0, 10.0)[0]
 
 
 def test_the_view_for_a_second_look_comes_from_another_side_of_the_candidate():
