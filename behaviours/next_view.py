@@ -118,14 +118,10 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         """A view of the next candidate reopened after its rejection (or passed by), once each."""
         while self._second_looks:
             point = self._second_looks.pop(0)
-            if self.ledger is None:
-                goal = self._view_of(here, point, "a look at the candidate at")
-                if goal is not None:
-                    return goal
-                continue
-            if near_any(point, keys.read_judged_places(self.blackboard, self.ledger), self.ledger.radius_m):
+            if self.ledger is not None and near_any(point, keys.read_judged_places(self.blackboard, self.ledger),
+                                                    self.ledger.radius_m):
                 continue  # judged since it was queued
-            earlier = self.ledger.earlier_views(point)
+            earlier = [] if self.ledger is None else self.ledger.earlier_views(point)
             goal = None
             if earlier:
                 goal = self.explorer.view_of(here, (point[0], point[1]),
