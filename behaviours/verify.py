@@ -165,7 +165,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         decided = self._conclude(about, opinions)
         if decided is not None:
             return decided
-        if not self.ledger.is_new(opinions, viewpoint):
+        if not self._is_new_view(opinions, viewpoint):
             yes, no = OpinionLedger.tally(opinions)
             self.feedback_message = f"undecided ({yes} yes / {no} no); needs another viewpoint"
             return py_trees.common.Status.FAILURE
@@ -174,6 +174,10 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         self._pending = self.vlm.verify(observation.rgb, self._crop(box, width, height), self.query)
         self.feedback_message = f"asked: is it {self.query}?"
         return py_trees.common.Status.RUNNING
+
+    def _is_new_view(self, opinions: list[Opinion], viewpoint: Viewpoint) -> bool:
+        """Whether an opinion from ``viewpoint`` would be a new one (distinct from every earlier's)."""
+        return self.ledger.is_new(opinions, viewpoint)
 
     def _count(self, answer) -> Optional[py_trees.common.Status]:
         """Folds one answer in; returns the leaf's final status once the opinions decide."""
@@ -219,10 +223,23 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
             return self._ask()
         answer = self._pending.poll()
         if answer is None:
-            return py_trees.common.Status.RUNNING
+            return self._decided_meanwhile()
         self._pending = None
         decided = self._count(answer)
         return py_trees.common.Status.RUNNING if decided is None else decided
+
+    def _decided_meanwhile(self) -> py_trees.common.Status:
+        """RUNNING while this leaf's question is out, unless answers another leaf asked (on the
+        way in, beside this one) decided the candidate meanwhile: then this answer is not waited for."""
+        about = self._asked_about
+        if about is None:
+            return py_trees.common.Status.RUNNING
+        decided = self._conclude(about, self.ledger.opinions(about[0], about[2]))
+        if decided is None:
+            return py_trees.common.Status.RUNNING
+        self._pending.cancel()
+        self._pending = None
+        return decided
 
     def terminate(self, new_status: py_trees.common.Status) -> None:
         if self._pending is not None:

@@ -66,6 +66,7 @@ from behaviours.remembered_doubt import RememberedDoubt
 from behaviours.searching_locally import SearchingLocally
 from behaviours.wait import SimWait
 from robot_api.robot import Robot
+from trees.verify import CONFIRM_VOTES, REJECT_VOTES
 
 if TYPE_CHECKING:  # a type only: importing the store loads the text embedder's dependencies
     from perception.memory import SpatialMemory
@@ -212,7 +213,7 @@ def memory_perception(robot: Robot, memory: "SpatialMemory | DeferredMemory", qu
     def leaves(context: "PatternContext") -> list[py_trees.behaviour.Behaviour]:
         out: list[py_trees.behaviour.Behaviour] = [RememberedDoubt(memory, query, label)]
         if context.ask_on_the_way and vlm is not None:  # the pattern's candidate check lets it ask ahead
-            out.append(AskAhead(robot, vlm, query, context.ledger))
+            out.append(AskAhead(robot, vlm, query, context.ledger, votes=CONFIRM_VOTES, votes_to_reject=REJECT_VOTES))
         return out
     return leaves
 
