@@ -13,9 +13,10 @@ kept in one :class:`behaviours.verify.OpinionLedger` that a mission's verify lea
   viewpoints (the mid-range one and the close-up one) with more "yes" than "no";
 * in a memory-first mission's local search (``ask_on_the_way``), the candidate is where memory
   saw the object, so the approach to it does not stop for the mid-range question: it is asked
-  on the way in (``behaviours.ask_ahead``), again from each new viewpoint while the answer is
-  not a "yes", and stopped for at 1.5 m if no opinion came (``behaviours.asked_ahead``). The
-  votes needed are the same: memory saves the stop, never an opinion;
+  on the way in (``behaviours.ask_ahead``), from each new viewpoint with up to two questions
+  out at once, until the opinions decide at the close-up check's votes, and stopped for at
+  1.5 m if no opinion came (``behaviours.asked_ahead``). The votes needed are the same: memory
+  saves the stops, never an opinion;
 * when the close-up opinion leaves it undecided (one "yes", one "no"), the robot backs off
   for a third viewpoint (``check_candidate``'s step-back branch, which runs before the servo
   so that the approach does not fight it), then drives in again.
