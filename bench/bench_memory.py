@@ -163,6 +163,7 @@ def world(job: tuple[int, str, str]) -> dict:
             "recalled": hit is not None, "tier": None if hit is None else hit["source"],
             "stale": len(recall["memory_marked_stale"]), "remembered": len(recall["memory_remembered"]),
             "noted": sum(recall.get("memory_noted", {}).values()), "query": second.query,
+            "local_s": recall.get("memory_effect", {}).get("local_search_s", 0.0),
             "wall_s": e1["wall_s"] + blind["wall_s"] + recall["wall_s"]}
 
 
@@ -200,11 +201,12 @@ def mission_bench(worlds: int, moved: int, seen: int, detector: str, jobs: int, 
         tiers = {t: sum(r["tier"] == t for r in subset) for t in ("vlm_verified", "vlm_named", "yolo")}
         print(f"  recalled {sum(r['recalled'] for r in subset)} (by tier {tiers}), marked stale "
               f"{sum(r['stale'] for r in subset)}, remembered {sum(r['remembered'] for r in subset)}, "
-              f"noted on the way {sum(r['noted'] for r in subset)}")
+              f"noted on the way {sum(r['noted'] for r in subset)}; the search at the recalled place took "
+              f"{statistics.median(r['local_s'] for r in subset):.1f} s (median)")
         for r in subset:
             print(f"    seed {r['seed']:3d} {r['query']!r:16s}: ep1 {r['first']:8s} blind {r['blind']:8s} "
                   f"{r['blind_t']:6.1f} s  memory {r['memory']:8s} {r['memory_t']:6.1f} s  recalled {r['tier']}  "
-                  f"stale {r['stale']}")
+                  f"stale {r['stale']}  local search {r['local_s']:5.1f} s")
 
 
 def main() -> None:
