@@ -58,8 +58,6 @@ class DetourRule:
         half_width_m: half the robot's swept corridor.
         stuck_s: robot seconds of forward command without 3 cm of progress that count as stuck.
         backup_s: how long a stuck robot backs up, then turns, robot seconds.
-        creep_speed: the least forward speed short of the line, m/s: so that the robot reaches
-            it and turns away (at the cap alone it only nears it, and waits for the stuck rule).
     """
 
     clearance_m: float = 0.55
@@ -69,7 +67,6 @@ class DetourRule:
     half_width_m: float = 0.3
     stuck_s: float = 2.0
     backup_s: float = 1.0
-    creep_speed: float = 0.05
 
     #: The detour of a driving leaf turns and drives at this share of the leaf's own limits.
     SHARE_OF_LIMITS = 0.6
@@ -131,10 +128,10 @@ def detour_step(state: DetourState, rule: DetourRule, now: float, clearance: flo
 
     If an obstacle is nearer than ``rule.clearance_m`` ahead, turn in place towards the freer
     side until the corridor is clear, then drive straight for ``detour_s``; otherwise the
-    command goes through, its forward speed capped (down to ``creep_speed``) so that the robot
-    slows to ``clearance_m`` short of what is ahead, and turns there. A robot told to drive
-    forward that has not moved 3 cm for ``stuck_s`` backs up for ``backup_s`` (like Nav2's
-    back-up recovery), turns towards the freer side for as long, and drives its detour.
+    command goes through, its forward speed capped so the robot stops ``clearance_m`` short of
+    what is ahead. A robot told to drive forward that has not moved 3 cm for ``stuck_s`` backs
+    up for ``backup_s`` (like Nav2's back-up recovery), turns towards the freer side for as
+    long, and drives its detour.
 
     Args:
         state: what the rule remembered from the last tick (``DetourState()`` to start).
@@ -178,7 +175,7 @@ def detour_step(state: DetourState, rule: DetourRule, now: float, clearance: flo
         return (replace(state, blocked=False, until=now + rule.detour_s), Twist(rule.detour_speed, 0.0),
                 "detour around an obstacle")
     if math.isfinite(clearance) and wanted.vx > 0.0:
-        wanted = Twist(min(wanted.vx, max(rule.creep_speed, clearance - rule.clearance_m)), wanted.wz)
+        wanted = Twist(min(wanted.vx, max(0.0, clearance - rule.clearance_m)), wanted.wz)
     return state, wanted, ""
 
 

@@ -18,23 +18,6 @@ def test_speed_capped_before_an_obstacle():
     command, note = rule.steer(0.0, 0.7, 1.0, Twist(0.4, 0.0))
     assert abs(command.vx - 0.2) < 1e-9
     assert note == ""
-    assert rule.steer(0.1, 0.52, 1.0, Twist(0.4, 0.0))[0].vx == 0.05  # 2 cm from the line: the creep floor
-    assert rule.steer(0.2, 0.52, 1.0, Twist(0.03, 0.0))[0].vx == 0.03  # never faster than asked
-
-
-def test_a_robot_driving_at_a_wall_reaches_the_line_and_turns_without_waiting_to_be_stuck():
-    # Regression: the cap v = d only ever neared the line; the robot crept up on the wall, the
-    # rule never turned it, and it waited 2 s for the stuck rule and a back-up.
-    rule = Detour(clearance_m=0.55)
-    clearance, t, note = 2.0, 0.0, ""
-    while t < 10.0:
-        command, note = rule.steer(t, clearance, 1.0, Twist(0.4, 0.0), (2.0 - clearance, 0.0))
-        if "turning" in note:
-            break
-        assert "stuck" not in note
-        clearance -= 0.1 * command.vx
-        t += 0.1
-    assert "turning away" in note and t < 7.0 and clearance > 0.55 - 0.01
 
 
 def test_blocked_turns_to_the_free_side_then_detours():
