@@ -119,7 +119,9 @@ class AskAhead(VerifyTarget):
             distinct_viewpoints(viewpoint, out.viewpoint, self.ledger.min_move_fraction, self.ledger.min_size_ratio)
             for out in self._out)
 
-    def _take_answers(self) -> None:
+    def _take_answers(self) -> bool:
+        """Folds in the answers that came; whether any did."""
+        came = False
         for out in list(self._out):
             answer = out.pending.poll()
             if answer is None:
@@ -127,17 +129,22 @@ class AskAhead(VerifyTarget):
             self._out.remove(out)
             self._asked_about, self._viewpoint = out.about, out.viewpoint
             self._count(answer)
+            came = True
+        return came
 
     def update(self) -> py_trees.common.Status:
-        self._take_answers()
+        answered = self._take_answers()  # then the feedback says what the answer counted as
+        note = self.feedback_message
         if len(self._out) < self.max_out and self._worth_asking():
             self._ask()  # asks if this viewpoint is new; its status is the candidate check's business
             if self._pending is not None:
                 self._out.append(_Question(self._pending, self._asked_about, self._viewpoint))
                 self._pending = None
+            elif answered:
+                self.feedback_message = note
             elif self._out:
                 self.feedback_message = f"{len(self._out)} out; the next question waits for a new viewpoint"
-        elif not self._out:
+        elif not self._out and not answered:
             self.feedback_message = "nothing to ask ahead"
         out = self._out[-1].about[0] if self._out else None
         if keys.read(self.blackboard, keys.ASKING_AHEAD) != out:

@@ -106,6 +106,7 @@ def test_ask_ahead_asks_from_each_new_viewpoint_without_waiting_and_stops_once_d
         answer.ready = True
     _frame(board, robot, 36.0)
     _tick(leaf)
+    assert leaf.feedback_message.startswith("VLM: yes (2 yes / 0 no")  # what the answers counted as
     opinions = ledger.opinions(3, BALL)
     assert [o.match for o in opinions] == [True, True]
     assert sorted(round(o.viewpoint.range_m, 1) for o in opinions) == [2.0, 3.0]  # each from its own place
