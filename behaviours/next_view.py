@@ -16,9 +16,15 @@ from behaviours import keys
 from perception.exploration.explorer import SEARCHED_EVERYTHING, Explorer
 from perception.exploration.next_view import ViewGoal
 from perception.geometry import near_any
-from perception.params import require_count
+from perception.params import require_count, require_positive_finite
 from perception.vlm.opinions import OpinionLedger, from_another_side
 from robot_api.robot import Robot
+
+
+#: Share of a run's ``budget_s`` after which the rejected candidates get their second look,
+#: whether or not the first pass has seen everything: half the budget is left for the looks and
+#: for the rest of the first pass.
+LATE_LOOKS_SHARE = 0.5
 
 
 class ChooseNextView(py_trees.behaviour.Behaviour):
@@ -43,7 +49,10 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     second look (``OpinionLedger.reopen_rejected``: their "no"s are kept, so one more rejects
     them and only more "yes" than "no" confirms): a view of each, once, before the second pass
     looks everywhere again. A model's consistent mistake about a few views (a red ball called
-    orange from afar) then costs a detour, not the mission.
+    orange from afar) then costs a detour, not the mission. With a ``budget_s``, the second
+    looks come halfway through it at the latest (:data:`LATE_LOOKS_SHARE`), the first pass
+    going on after them: in a large place the first pass can outlast the budget, and a true
+    target the model called another colour from its first two views then never got its look.
 
     After a memory-first mission's local search (``/memory_local_search`` says it handed
     over), two looks come first: at a candidate the VLM rejected at the recalled place (its
@@ -59,6 +68,8 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         votes: "yes" opinions that confirm (as the verify leaves').
         votes_to_reject: "no" opinions that reject (as the verify leaves').
         max_returns: times to go back to one candidate.
+        budget_s: robot seconds one run of the search has (None: no bound; the second looks
+            come only once the first pass has seen everything).
 
     Returns:
         SUCCESS with a view on ``/next_view``; FAILURE with "searched everything" when no
@@ -66,9 +77,15 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     """
 
     def __init__(self, robot: Robot, explorer: Explorer, ledger: Optional[OpinionLedger] = None, votes: int = 2,
-                 votes_to_reject: int = 2, max_returns: int = 2, name: str = "ChooseNextView") -> None:
+                 votes_to_reject: int = 2, max_returns: int = 2, budget_s: Optional[float] = None,
+                 name: str = "ChooseNextView") -> None:
         super().__init__(name=name)
         require_count("max_returns", max_returns, 0, name)
+        if budget_s is not None:
+            require_positive_finite("budget_s", budget_s, name)
+        self.budget_s = budget_s
+        self._run_started: Optional[float] = None  # robot time this run of the search started
+        self._late_looks_taken = False
         self.robot = robot
         self.explorer = explorer
         self.ledger = ledger
@@ -85,6 +102,20 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.PASSED_CANDIDATES)
         for key in keys.JUDGED_PLACES:
             keys.register(self.blackboard, key)
+
+    def new_run(self) -> None:
+        # A run of the pattern (the full search after a local one) has its budget from its start.
+        self._run_started = self.robot.now()
+        self._late_looks_taken = False
+
+    def _late(self) -> bool:
+        """Whether this run is past :data:`LATE_LOOKS_SHARE` of its budget."""
+        if self.budget_s is None:
+            return False
+        now = self.robot.now()
+        if self._run_started is None:
+            self._run_started = now
+        return now - self._run_started >= LATE_LOOKS_SHARE * self.budget_s
 
     def setup(self, **kwargs) -> None:
         self.blackboard.set(keys.NEXT_VIEW.name, None, overwrite=True)
@@ -169,6 +200,14 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         if back is not None:
             return self._publish(back)
         passes = self.explorer.passes
+        if self.ledger is not None and passes == 1 and not self._late_looks_taken and self._late():
+            # Half the budget gone and the first pass not done: the rejected get their look now.
+            self._late_looks_taken = True
+            self._second_looks = self.ledger.reopen_rejected(self.votes_to_reject)
+            look = self._second_look(here)
+            if look is not None:
+                self.feedback_message += " (half the budget gone)"
+                return self._publish(look)
         goal = self.explorer.next_view(here)
         if self.ledger is not None and passes == 1 < self.explorer.passes:
             # The first pass has seen everything and found nothing better: the rejected get a second look.

@@ -204,3 +204,64 @@ def test_without_a_hand_over_or_after_a_local_success_there_are_no_first_looks()
         leaf.tick_once()
         assert keys.peek(keys.NEXT_VIEW).face is None
     assert ledger.second_looks() == []  # the rejection keeps waiting for the search's end
+
+
+# ---------------------------------------------------------------- second looks halfway through the budget
+
+
+class _ClockedRobot(_StandingRobot):
+    def __init__(self, x: float, y: float) -> None:
+        super().__init__(x, y)
+        self.t = 100.0
+
+    def now(self) -> float:
+        return self.t
+
+
+def _rejected_elsewhere() -> None:
+    writer = py_trees.blackboard.Client(name="verify")
+    for key in (keys.REJECTED_POINTS, keys.EMPTY_SIGHTINGS, keys.MEMORY_LOCAL_SEARCH, keys.PASSED_CANDIDATES):
+        keys.register(writer, key, write=True)
+    writer.set(keys.REJECTED_POINTS.name, ((2.0, 0.0, 0.1),), overwrite=True)
+    writer.set(keys.EMPTY_SIGHTINGS.name, (), overwrite=True)
+
+
+def test_halfway_through_its_budget_the_search_gives_the_rejected_their_second_look_though_not_done():
+    # 1103 (moved, a dev world): the true ball called grey from both views was rejected at 27 s,
+    # the first pass went on exploring till 153 s, and its second look came 9 s before the end.
+    seen = _open_room()
+    seen.seen_this_pass[:] = False  # much left to explore: the first pass is far from done
+    ledger = OpinionLedger()
+    ball = (2.0, 0.0, 0.1)
+    _rejected_from_the_west(ledger)
+    _rejected_elsewhere()
+    robot = _ClockedRobot(1.0, 0.0)
+    leaf = ChooseNextView(robot, Explorer(seen), ledger=ledger, budget_s=100.0)
+    leaf.setup()
+    leaf.new_run()                    # the run starts at t = 100
+    robot.t = 149.0
+    leaf.tick_once()
+    assert keys.peek(keys.NEXT_VIEW).face is None and ledger.second_looks() == []  # 49 s in: explore on
+    robot.t = 150.0
+    leaf.tick_once()
+    goal = keys.peek(keys.NEXT_VIEW)
+    assert goal.face == ball[:2] and "half the budget gone" in leaf.feedback_message
+    assert from_another_side(ball, goal.world_point, ledger.earlier_views(ball))
+    assert ledger.verdict(1, ball, 2, 2) is None  # reopened: one more "no" rejects it, as ever
+    robot.t = 151.0
+    leaf.tick_once()
+    assert keys.peek(keys.NEXT_VIEW).face is None  # once: then the first pass goes on
+
+
+def test_without_a_budget_the_second_looks_wait_for_the_first_pass():
+    seen = _open_room()
+    seen.seen_this_pass[:] = False
+    ledger = OpinionLedger()
+    _rejected_from_the_west(ledger)
+    _rejected_elsewhere()
+    robot = _ClockedRobot(1.0, 0.0)
+    leaf = ChooseNextView(robot, Explorer(seen), ledger=ledger)
+    leaf.setup()
+    robot.t = 1e6
+    leaf.tick_once()
+    assert keys.peek(keys.NEXT_VIEW).face is None and ledger.second_looks() == []

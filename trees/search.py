@@ -81,36 +81,40 @@ def scan_and_move(robot: Robot, vantage_points: Sequence[tuple[float, float]],
 
 def move_to_next_view(robot: Robot, explorer: Explorer, max_speed: float = 0.5, max_yaw_rate: float = 1.0,
                       clearance_m: float = 0.55, robot_half_width_m: float = 0.3,
-                      ledger: Optional[OpinionLedger] = None,
+                      ledger: Optional[OpinionLedger] = None, budget_s: Optional[float] = None,
                       name: str = "MoveToNextView") -> py_trees.behaviour.Behaviour:
     """Choose the next view on the seen map and drive there round what is in the way.
 
     With ``ledger``, a candidate lost from sight before its verdict is gone back to first
     (``ChooseNextView``). FAILURE ("searched everything") once no reachable pose would show
-    anything unseen.
+    anything unseen. With ``budget_s`` (a run's), the candidates the VLM rejected get their
+    second look halfway through it at the latest.
     """
     return py_trees.composites.Sequence(name=name, memory=True, children=[
-        ChooseNextView(robot, explorer, ledger=ledger, votes=CONFIRM_VOTES, votes_to_reject=REJECT_VOTES),
+        ChooseNextView(robot, explorer, ledger=ledger, votes=CONFIRM_VOTES, votes_to_reject=REJECT_VOTES,
+                       budget_s=budget_s),
         FollowPath(robot, explorer, max_speed=max_speed, max_yaw_rate=max_yaw_rate, clearance_m=clearance_m,
                    half_width_m=robot_half_width_m)])
 
 
 def scan_and_explore(robot: Robot, explorer: Explorer,
                      scan_yaw_rate: Union[float, Callable[[], float], None] = None,
-                     ledger: Optional[OpinionLedger] = None) -> py_trees.behaviour.Behaviour:
+                     ledger: Optional[OpinionLedger] = None,
+                     budget_s: Optional[float] = None) -> py_trees.behaviour.Behaviour:
     """The exploring search step: turn until every bearing with unseen floor has been in view,
     then go to the view that shows the most unseen floor, and again; FAILURE once everything
     reachable has been seen.
 
     Needs the explorer's map kept by a ``MapSeen`` leaf beside the body (``trees.patterns``
-    adds one with ``search: explore``). ``ledger``: see :func:`move_to_next_view`."""
+    adds one with ``search: explore``). ``ledger``, ``budget_s``: see :func:`move_to_next_view`."""
     if scan_yaw_rate is None:
         from trees.patterns.settings import setting_default
 
         scan_yaw_rate = setting_default("scan_yaw_rate")
     return py_trees.decorators.Repeat(name="Explore", num_success=-1, child=py_trees.composites.Sequence(
         name="ScanThenMove", memory=True, children=[ScanUnseen(robot, explorer, yaw_rate=scan_yaw_rate),
-                                                    move_to_next_view(robot, explorer, ledger=ledger)]))
+                                                    move_to_next_view(robot, explorer, ledger=ledger,
+                                                                      budget_s=budget_s)]))
 
 
 def search(robot: Robot, vantage_points: Sequence[tuple[float, float]], scan_yaw_rate: Optional[float] = None,

@@ -26,7 +26,8 @@ def explore_step(ctx: PatternContext, scan_yaw_rate: Union[float, Callable[[], f
     """Scan a full turn and move to the next view (``search: explore``) or the nearest unvisited
     vantage point (``search: vantage``), as the context's ``explore`` wraps it."""
     if ctx.explorer is not None:
-        own = scan_and_explore(ctx.robot, ctx.explorer, scan_yaw_rate, ledger=ctx.ledger)
+        own = scan_and_explore(ctx.robot, ctx.explorer, scan_yaw_rate, ledger=ctx.ledger,
+                               budget_s=ctx.settings.budget_s)
     else:
         own = scan_and_move(ctx.robot, ctx.vantage_points, scan_yaw_rate)
     return ctx.exploring(own)
@@ -36,7 +37,7 @@ def move_step(ctx: PatternContext) -> py_trees.behaviour.Behaviour:
     """Go to the next place to look from: the next view on the seen map, or the nearest
     unvisited vantage point (FAILURE when there is none left)."""
     if ctx.explorer is not None:
-        return move_to_next_view(ctx.robot, ctx.explorer, ledger=ctx.ledger)
+        return move_to_next_view(ctx.robot, ctx.explorer, ledger=ctx.ledger, budget_s=ctx.settings.budget_s)
     return move_to_vantage(ctx.robot, ctx.vantage_points)
 
 
