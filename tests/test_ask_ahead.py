@@ -119,13 +119,20 @@ def test_ask_ahead_asks_from_each_new_viewpoint_without_waiting_and_stops_once_d
     assert keys.read(leaf.blackboard, keys.VERIFIED_POINTS) == ()
 
 
-def test_ask_ahead_answers_below_the_close_up_bar_are_not_opinions():
+def _asked_once(answer: VerifyAnswer):
+    """AskAhead 3 m from the ball, one question out; ``(board, robot, ledger, vlm, leaf)``."""
     board, robot, ledger = _board(), Driving(-1.0), OpinionLedger()
-    vlm = Vlm(VerifyAnswer(True, 0.65, "Probably a red ball."))
+    vlm = Vlm(answer)
     leaf = AskAhead(robot, vlm, "red ball", ledger, votes=2)
     leaf.setup()
     _frame(board, robot, 22.0)
     _tick(leaf)
+    assert len(vlm.asked) == 1
+    return board, robot, ledger, vlm, leaf
+
+
+def test_ask_ahead_answers_below_the_close_up_bar_are_not_opinions():
+    board, robot, ledger, vlm, leaf = _asked_once(VerifyAnswer(True, 0.65, "Probably a red ball."))
     vlm.asked[0].ready = True
     _frame(board, robot, 22.0)
     _tick(leaf)
@@ -133,12 +140,7 @@ def test_ask_ahead_answers_below_the_close_up_bar_are_not_opinions():
 
 
 def test_ask_ahead_cancels_what_is_out_when_it_stops():
-    board, robot, ledger = _board(), Driving(-1.0), OpinionLedger()
-    vlm = Vlm(VerifyAnswer(True, 0.9, "red"))
-    leaf = AskAhead(robot, vlm, "red ball", ledger, votes=2)
-    leaf.setup()
-    _frame(board, robot, 22.0)
-    _tick(leaf)
+    _, _, _, vlm, leaf = _asked_once(VerifyAnswer(True, 0.9, "red"))
     leaf.stop(S.INVALID)
     assert vlm.asked[0].cancelled and keys.read(leaf.blackboard, keys.ASKING_AHEAD) is None
 
