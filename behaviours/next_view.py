@@ -169,6 +169,11 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
                 return goal
         return None
 
+    def _reopened_look(self, here: tuple[float, float]) -> Optional[ViewGoal]:
+        """Reopens the rejected for their second look and returns the view of the first (None: none)."""
+        self._second_looks = self.ledger.reopen_rejected(self.votes_to_reject)
+        return self._second_look(here)
+
     def _after_hand_over(self, here: tuple[float, float]) -> None:
         """Queues the first looks of a full search that follows a local search, once."""
         report = keys.read(self.blackboard, keys.MEMORY_LOCAL_SEARCH)
@@ -203,16 +208,14 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         if self.ledger is not None and passes == 1 and not self._late_looks_taken and self._late():
             # Half the budget gone and the first pass not done: the rejected get their look now.
             self._late_looks_taken = True
-            self._second_looks = self.ledger.reopen_rejected(self.votes_to_reject)
-            look = self._second_look(here)
+            look = self._reopened_look(here)
             if look is not None:
                 self.feedback_message += " (half the budget gone)"
                 return self._publish(look)
         goal = self.explorer.next_view(here)
         if self.ledger is not None and passes == 1 < self.explorer.passes:
             # The first pass has seen everything and found nothing better: the rejected get a second look.
-            self._second_looks = self.ledger.reopen_rejected(self.votes_to_reject)
-            look = self._second_look(here)
+            look = self._reopened_look(here)
             if look is not None:
                 return self._publish(look)
         self._publish(goal)
