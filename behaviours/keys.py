@@ -90,6 +90,16 @@ DOUBTED_PLACES = Key("/doubted_places", "tuple[tuple[float, float, float], ...]"
 PASSED_CANDIDATES = Key("/passed_candidates", "tuple[tuple[float, float, float], ...]", "SelectTarget",
                         "candidates of the target class a memory-first mission's local search saw away from the "
                         "recalled place and passed by: the full search looks at them first")
+FIRM_DOUBTS = Key("/firm_doubts", "tuple[tuple[float, float, float], ...]", "RememberedDoubt",
+                  "the doubted places memory has firm evidence on: something else named there from two viewpoints, "
+                  "or verified: while doubts are deferred, candidates there are passed by")
+DOUBTS_DEFERRED = Key("/doubts_deferred", "bool", "ChooseNextView",
+                      "while True, the full search passes by candidates at firmly doubted places (the first pass "
+                      "of its views, at most half its budget): a known distractor costs no questions while the "
+                      "rest is unseen")
+DEFERRED_CANDIDATES = Key("/deferred_candidates", "tuple[tuple[float, float, float], ...]", "SelectTarget",
+                          "candidates at firmly doubted places the full search passed by while doubts were deferred: "
+                          "looked at once they are released")
 ASKING_AHEAD = Key("/asking_ahead", "int | None", "AskAhead",
                    "the track id of the candidate a question asked on the way in is out about (None: none is out)")
 LOCAL_SEARCH = Key("/local_search", "behaviours.local_search_first.LocalArea | None", "LocalSearchFirst",
@@ -109,8 +119,8 @@ ALL_KEYS: tuple[Key, ...] = (OBSERVATION, DETECTIONS, DETECTOR_CALLS, DETECTOR_R
                              EMPTY_SIGHTINGS,
                              MISSION_PHASE,
                              MEMORY_HIT, GOAL_POINT, MEMORY_MARKED_STALE, MEMORY_REMEMBERED, MEMORY_NOTED,
-                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, PASSED_CANDIDATES, ASKING_AHEAD,
-                             LOCAL_SEARCH)
+                             MEMORY_LOCAL_SEARCH, DOUBTED_PLACES, FIRM_DOUBTS, PASSED_CANDIDATES, DOUBTS_DEFERRED,
+                             DEFERRED_CANDIDATES, ASKING_AHEAD, LOCAL_SEARCH)
 
 
 def register(client, key: Key, write: bool = False) -> None:

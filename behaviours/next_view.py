@@ -35,8 +35,9 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     scan before this leaf turned there).
 
     Blackboard:
-        reads ``/memory_local_search``, ``/passed_candidates``, ``/rejected_points``,
-        ``/empty_sightings``; writes ``/next_view``, ``/exploration``.
+        reads ``/memory_local_search``, ``/passed_candidates``, ``/deferred_candidates``,
+        ``/rejected_points``, ``/empty_sightings``; writes ``/next_view``, ``/exploration``,
+        ``/doubts_deferred``.
 
     Before a view of the search, a view of a candidate: when the pattern's opinions on one are
     undecided and lean "yes" (it was lost from sight before its verdict: the servo held
@@ -60,6 +61,13 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     verified there), then at each candidate the local search passed by on the way
     (``/passed_candidates``), nearest first. A second look is from another side
     (``OpinionLedger.reopen_rejected``), where one can be reached.
+
+    Each run defers doubts (``/doubts_deferred``): candidates at places memory knows hold
+    something else (``behaviours.remembered_doubt``) are passed by until the second looks'
+    moment (the first pass done, or half the budget gone), or until nothing is left to see;
+    then a look at each one passed by (``/deferred_candidates``), nearest first, follows the
+    rejected ones'. Memory's words may be wrong (the target misnamed once), so a doubted place
+    is looked at later, never left out.
 
     Parameters:
         robot: the robot (its pose).
@@ -100,6 +108,8 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.EXPLORATION, write=True)
         keys.register(self.blackboard, keys.MEMORY_LOCAL_SEARCH)
         keys.register(self.blackboard, keys.PASSED_CANDIDATES)
+        keys.register(self.blackboard, keys.DEFERRED_CANDIDATES)
+        keys.register(self.blackboard, keys.DOUBTS_DEFERRED, write=True)
         for key in keys.JUDGED_PLACES:
             keys.register(self.blackboard, key)
 
@@ -107,6 +117,7 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         # A run of the pattern (the full search after a local one) has its budget from its start.
         self._run_started = self.robot.now()
         self._late_looks_taken = False
+        self.blackboard.set(keys.DOUBTS_DEFERRED.name, True, overwrite=True)
 
     def _late(self) -> bool:
         """Whether this run is past :data:`LATE_LOOKS_SHARE` of its budget."""
@@ -120,6 +131,7 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
     def setup(self, **kwargs) -> None:
         self.blackboard.set(keys.NEXT_VIEW.name, None, overwrite=True)
         self.blackboard.set(keys.EXPLORATION.name, None, overwrite=True)
+        self.blackboard.set(keys.DOUBTS_DEFERRED.name, False, overwrite=True)
 
     def _back_to_candidate(self, here: tuple[float, float]) -> Optional[ViewGoal]:
         """A view of the first unfinished candidate not gone back to ``max_returns`` times yet."""
@@ -170,9 +182,22 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         return None
 
     def _reopened_look(self, here: tuple[float, float]) -> Optional[ViewGoal]:
-        """Reopens the rejected for their second look and returns the view of the first (None: none)."""
-        self._second_looks = self.ledger.reopen_rejected(self.votes_to_reject)
+        """Reopens the rejected for their second look, releases the doubts, and returns the
+        view of the first candidate queued (None: none)."""
+        self._second_looks = [] if self.ledger is None else self.ledger.reopen_rejected(self.votes_to_reject)
+        self._second_looks += self._released_doubts(here)
         return self._second_look(here)
+
+    def _released_doubts(self, here: tuple[float, float]) -> list[tuple[float, float, float]]:
+        """Ends the deferral of doubts; returns the doubted candidates passed by meanwhile, nearest first."""
+        if not keys.read(self.blackboard, keys.DOUBTS_DEFERRED, False):
+            return []
+        self.blackboard.set(keys.DOUBTS_DEFERRED.name, False, overwrite=True)
+        judged = keys.read_judged_places(self.blackboard, self.ledger)
+        radius = 0.5 if self.ledger is None else self.ledger.radius_m
+        deferred = [p for p in keys.read(self.blackboard, keys.DEFERRED_CANDIDATES, ())
+                    if not near_any(p, judged, radius)]
+        return sorted(deferred, key=lambda p: (p[0] - here[0]) ** 2 + (p[1] - here[1]) ** 2)
 
     def _after_hand_over(self, here: tuple[float, float]) -> None:
         """Queues the first looks of a full search that follows a local search, once."""
@@ -205,7 +230,7 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         if back is not None:
             return self._publish(back)
         passes = self.explorer.passes
-        if self.ledger is not None and passes == 1 and not self._late_looks_taken and self._late():
+        if passes == 1 and not self._late_looks_taken and self._late():
             # Half the budget gone and the first pass not done: the rejected get their look now.
             self._late_looks_taken = True
             look = self._reopened_look(here)
@@ -213,9 +238,14 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
                 self.feedback_message += " (half the budget gone)"
                 return self._publish(look)
         goal = self.explorer.next_view(here)
-        if self.ledger is not None and passes == 1 < self.explorer.passes:
+        if passes == 1 < self.explorer.passes:
             # The first pass has seen everything and found nothing better: the rejected get a second look.
             look = self._reopened_look(here)
+            if look is not None:
+                return self._publish(look)
+        if goal is None:  # nothing left to see: what was deferred is looked at before giving up
+            self._second_looks = self._released_doubts(here)
+            look = self._second_look(here)
             if look is not None:
                 return self._publish(look)
         self._publish(goal)

@@ -10,9 +10,13 @@ start from nothing. This leaf runs beside the search and writes, with its eviden
   class and mean world point. A class says nothing of colour: recall treats it as a place to
   look first, never an answer.
 * ``vlm_named``: what the VLM named a candidate it was asked about (``/vlm_named``: "blue
-  sports ball", its own words, whatever its verdict on the user's).
+  sports ball", its own words, whatever its verdict on the user's), once per viewpoint: the
+  same words from a camera :data:`DISTINCT_VIEW_M` or more from every earlier one's are
+  written again, since two views agreeing are firmer evidence than one
+  (``SpatialMemory.known_others(min_views=2)``); from one viewpoint they are one piece of
+  evidence, however often asked.
 
-Each place is written once a mission, as soon as it has the evidence (a mission cut short
+Each detector place is written once a mission, as soon as it has the evidence (a mission cut short
 keeps what it saw so far); the verified target is still written by ``Remember``.
 """
 
@@ -55,6 +59,10 @@ class _Place:
         self.hits += 1
         self.score += score
         self.last = stamp
+
+
+#: Camera positions this far apart (planar, metres) are two viewpoints of a named candidate.
+DISTINCT_VIEW_M = 0.5
 
 
 def lasted(place: _Place, min_hits: int, min_span_s: float) -> bool:
@@ -142,8 +150,16 @@ class NoteSightings(py_trees.behaviour.Behaviour):
                 place.add(point, detection.score, observation.stamp)
 
     def _already_named(self, sighting: NamedSighting, others: list[NamedSighting]) -> bool:
-        same_words = [s.world_point for s in others if s.words == sighting.words]
-        return near_any(sighting.world_point, same_words, self.same_place_m)
+        """Whether ``others`` hold the same words for the same place from the same viewpoint (or
+        one not known)."""
+        for other in others:
+            if other.words != sighting.words or not near_any(sighting.world_point, [other.world_point],
+                                                             self.same_place_m):
+                continue
+            if (sighting.viewpoint is None or other.viewpoint is None
+                    or near_any(sighting.viewpoint, [other.viewpoint], DISTINCT_VIEW_M)):
+                return True
+        return False
 
     def _new_rows(self) -> tuple[list[tuple], list[object], int]:
         rows, owners = [], []

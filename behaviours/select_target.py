@@ -26,7 +26,12 @@ place, which stands in for a sighting: it ignores the other balls in view, but n
 they were (``/passed_candidates``, once seen in :data:`PASSED_FRAMES` frames), so that the full
 search, if the place turns out empty, looks at them first. Afterwards, a
 candidate at a place memory knows holds something else (``/doubted_places``:
-``behaviours.remembered_doubt``) is taken up only when no other is in view.
+``behaviours.remembered_doubt``) is taken up only when no other is in view, and while the
+search defers doubts (``/doubts_deferred``: its first pass, at most half its budget) not at
+all where the doubt is firm (``/firm_doubts``): it is noted (``/deferred_candidates``) and
+looked at once they are released, unless the VLM's latest sighting is there. Without that,
+a known distractor alone in view cost two questions and an approach while the moved target
+stood unseen elsewhere.
 """
 
 from __future__ import annotations
@@ -82,7 +87,8 @@ class SelectTarget(py_trees.behaviour.Behaviour):
 
     Blackboard:
         reads ``/observation``, ``/detections``, ``/rejected_points``, ``/empty_sightings``, ``/vlm_sighting``,
-        ``/local_search``, ``/doubted_places``; writes ``/target_track``, ``/passed_candidates``.
+        ``/local_search``, ``/doubted_places``, ``/firm_doubts``, ``/doubts_deferred``; writes ``/target_track``,
+        ``/passed_candidates``, ``/deferred_candidates``.
 
     Parameters:
         target_class: the detector class of the target (e.g. ``"sports ball"``).
@@ -133,6 +139,7 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self._world_point: Optional[tuple[float, float, float]] = None
         self._object_id = ""
         self._passed: list[list] = []  # [world point, frames] of candidates a local search passed by
+        self._deferred: list[list] = []  # [world point, frames] of doubted candidates passed by meanwhile
         self.blackboard = self.attach_blackboard_client(name=name)
         keys.register(self.blackboard, keys.OBSERVATION)
         keys.register(self.blackboard, keys.DETECTIONS)
@@ -142,7 +149,10 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         keys.register(self.blackboard, keys.LOCAL_SEARCH)
         keys.register(self.blackboard, keys.DOUBTED_PLACES)
         keys.register(self.blackboard, keys.TARGET_TRACK, write=True)
+        keys.register(self.blackboard, keys.DOUBTS_DEFERRED)
+        keys.register(self.blackboard, keys.FIRM_DOUBTS)
         keys.register(self.blackboard, keys.PASSED_CANDIDATES, write=True)
+        keys.register(self.blackboard, keys.DEFERRED_CANDIDATES, write=True)
 
     def new_run(self) -> None:
         # No track survives into a new run of the pattern; track ids go on counting, so a
@@ -156,7 +166,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         self.monitor = kwargs.get("monitor")
         self.blackboard.set(keys.TARGET_TRACK.name, None, overwrite=True)
         self.blackboard.set(keys.PASSED_CANDIDATES.name, (), overwrite=True)
+        self.blackboard.set(keys.DEFERRED_CANDIDATES.name, (), overwrite=True)
         self._passed = []
+        self._deferred = []
 
     def _point_of(self, detection: Detection, observation: Observation) -> Optional[tuple[float, float, float]]:
         # Without depth (observation.depth is None) the point is the ground plane's, checked
@@ -170,6 +182,9 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         sighting = keys.read(self.blackboard, keys.VLM_SIGHTING)
         local = keys.read(self.blackboard, keys.LOCAL_SEARCH)
         doubted = tuple(keys.read(self.blackboard, keys.DOUBTED_PLACES, ()))
+        sighted = () if sighting is None or sighting.world_point is None else (sighting.world_point,)
+        firm = tuple(keys.read(self.blackboard, keys.FIRM_DOUBTS, ()))
+        deferring = bool(firm) and local is None and bool(keys.read(self.blackboard, keys.DOUBTS_DEFERRED, False))
         need_sighting = self.require_sighting and local is None
         if need_sighting and (sighting is None or sighting.world_point is None):
             return None, None
@@ -183,7 +198,11 @@ class SelectTarget(py_trees.behaviour.Behaviour):
                 continue
             if local is not None and not local.holds(point):
                 if point is not None:
-                    self._note_passed(point)
+                    self._note(self._passed, keys.PASSED_CANDIDATES, point)
+                continue
+            if (deferring and near_any(point, firm, self.exclusion_radius_m)
+                    and not near_any(point, sighted, self.sighting_radius_m)):
+                self._note(self._deferred, keys.DEFERRED_CANDIDATES, point)
                 continue
             allowed.append(det)
             points[id(det)] = point
@@ -195,11 +214,12 @@ class SelectTarget(py_trees.behaviour.Behaviour):
         best = best_candidate(allowed, self.target_class, self.min_score)
         return (None, None) if best is None else (best, points[id(best)])
 
-    def _note_passed(self, point: Sequence[float]) -> None:
-        note_passed(self._passed, point, self.same_object_m)
-        noted = tuple(p for p, frames in self._passed if frames >= PASSED_FRAMES)
+    def _note(self, entries: list[list], key: keys.Key, point: Sequence[float]) -> None:
+        """Counts a frame of the candidate at ``point`` passed by, and publishes on ``key`` those seen enough."""
+        note_passed(entries, point, self.same_object_m)
+        noted = tuple(p for p, frames in entries if frames >= PASSED_FRAMES)
         if noted:
-            self.blackboard.set(keys.PASSED_CANDIDATES.name, noted, overwrite=True)
+            self.blackboard.set(key.name, noted, overwrite=True)
 
     def _measurement(self, detections: Sequence[Detection], observation: Observation) -> Candidate:
         """The detection that continues the track (or starts one), with its world point."""

@@ -183,7 +183,7 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         """Folds one answer in; returns the leaf's final status once the opinions decide."""
         about, viewpoint = self._asked_about, self._viewpoint
         assert about is not None and viewpoint is not None
-        self._note_named(answer, about)
+        self._note_named(answer, about, viewpoint)
         verdict = judge_verify_answer(answer, self.min_confidence)
         if verdict.judgement is Judgement.UNUSABLE:
             self._failures += 1
@@ -207,14 +207,15 @@ class VerifyTarget(py_trees.behaviour.Behaviour):
         self.feedback_message = f"VLM: {verdict.judgement.value}; {yes} yes / {no} no so far, undecided"
         return py_trees.common.Status.FAILURE
 
-    def _note_named(self, answer, about: tuple) -> None:
+    def _note_named(self, answer, about: tuple, viewpoint: Viewpoint) -> None:
         """Keeps what the model named the candidate (``/vlm_named``), whatever its verdict."""
         named = getattr(answer, "named", "")
         _, stamp, world_point = about
         if not named or world_point is None:
             return
         sighting = NamedSighting(named, tuple(float(v) for v in world_point), float(stamp),
-                                 float(max(0.0, min(1.0, answer.confidence))))
+                                 float(max(0.0, min(1.0, answer.confidence))),
+                                 viewpoint=(float(viewpoint.x), float(viewpoint.y)))
         self.blackboard.set(keys.VLM_NAMED.name, tuple(keys.read(self.blackboard, keys.VLM_NAMED, ())) + (sighting,),
                             overwrite=True)
 

@@ -334,9 +334,12 @@ class NamedSighting:
         world_point: the object's world point when it was asked about, metres.
         stamp: robot-clock time of the frame the crop came from.
         confidence: the model's confidence in its verdict on that crop.
+        viewpoint: the camera's planar position for that frame (None: not known). Two
+            answers from viewpoints apart are two pieces of evidence; two from one are one.
     """
 
     words: str
     world_point: tuple[float, float, float]
     stamp: float
     confidence: float
+    viewpoint: Optional[tuple[float, float]] = None

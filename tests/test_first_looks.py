@@ -22,7 +22,7 @@ from behaviours.select_target import PASSED_FRAMES, SelectTarget, note_passed
 from perception.exploration import SeenMap
 from perception.exploration.explorer import Explorer
 from perception.exploration.next_view import sight_clear, view_of
-from perception.types import Box, CameraIntrinsics, Detection, Observation, Pose2D, Pose3D
+from perception.types import Box, CameraIntrinsics, Detection, Observation, Pose2D, Pose3D, VlmSighting
 from perception.vlm.opinions import Opinion, OpinionLedger, Viewpoint, bearing_apart, from_another_side
 from tests.seen_rooms import square_room
 
@@ -265,3 +265,104 @@ def test_without_a_budget_the_second_looks_wait_for_the_first_pass():
     robot.t = 1e6
     leaf.tick_once()
     assert keys.peek(keys.NEXT_VIEW).face is None and ledger.second_looks() == []
+
+
+# ---------------------------------------------------------------- doubts deferred to the second looks
+
+
+def _doubts(doubted, deferred: bool, sighting=None, soft=()) -> None:
+    writer = py_trees.blackboard.Client(name="doubts")
+    for key in (keys.DOUBTED_PLACES, keys.FIRM_DOUBTS, keys.DOUBTS_DEFERRED, keys.VLM_SIGHTING):
+        keys.register(writer, key, write=True)
+    writer.set(keys.DOUBTED_PLACES.name, tuple(doubted) + tuple(soft), overwrite=True)
+    writer.set(keys.FIRM_DOUBTS.name, tuple(doubted), overwrite=True)
+    writer.set(keys.DOUBTS_DEFERRED.name, deferred, overwrite=True)
+    writer.set(keys.VLM_SIGHTING.name, sighting, overwrite=True)
+
+
+def test_while_doubts_are_deferred_a_doubted_candidate_alone_in_view_is_noted_not_taken_up():
+    # 1507 (moved, a dev world): the purple and blue balls episode 1 had named were judged again,
+    # two questions each, before the yellow one was looked for: 48 s where blind took 10.5 s.
+    leaf = SelectTarget("sports ball")
+    leaf.setup()
+    ball = leaf._point_of(Detection(LEFT, "sports ball", 0.8), Observation(0.0, CAMERA, K, None,
+                                                                           np.full((240, 320), 3.0, np.float32)))
+    _doubts([ball], deferred=True)
+    for k in range(PASSED_FRAMES):
+        _frame(0.1 * (k + 1), [Detection(LEFT, "sports ball", 0.8)], None)
+        leaf.tick_once()
+        assert keys.peek(keys.TARGET_TRACK) is None
+    (noted,) = keys.peek(keys.DEFERRED_CANDIDATES)
+    assert math.dist(noted[:2], ball[:2]) < 0.1
+    assert keys.peek(keys.PASSED_CANDIDATES) == ()  # passed by for the doubt, not by a local search
+    _frame(0.5, [Detection(LEFT, "sports ball", 0.8), Detection(RIGHT, "sports ball", 0.5)], None)
+    leaf.tick_once()
+    assert keys.peek(keys.TARGET_TRACK).box.center[0] > 160  # any other candidate is taken up
+
+
+def test_a_doubted_candidate_is_taken_up_where_the_vlm_now_sees_the_target_or_once_doubts_are_released():
+    for deferred, sighted in ((True, True), (False, False)):
+        leaf = SelectTarget("sports ball", prefer_sighting=True)
+        leaf.setup()
+        ball = leaf._point_of(Detection(LEFT, "sports ball", 0.8), Observation(0.0, CAMERA, K, None,
+                                                                               np.full((240, 320), 3.0, np.float32)))
+        sighting = VlmSighting("yellow ball", LEFT, 0.0, world_point=ball) if sighted else None
+        _doubts([ball], deferred=deferred, sighting=sighting)
+        _frame(0.1, [Detection(LEFT, "sports ball", 0.8)], None)
+        leaf.tick_once()
+        assert keys.peek(keys.TARGET_TRACK) is not None, (deferred, sighted)
+
+
+def test_a_candidate_doubted_on_one_passing_word_is_not_deferred():
+    # The goal misnamed once from afar in an earlier mission: one word is not firm evidence.
+    leaf = SelectTarget("sports ball")
+    leaf.setup()
+    ball = leaf._point_of(Detection(LEFT, "sports ball", 0.8), Observation(0.0, CAMERA, K, None,
+                                                                           np.full((240, 320), 3.0, np.float32)))
+    _doubts([], deferred=True, soft=[ball])
+    _frame(0.1, [Detection(LEFT, "sports ball", 0.8)], None)
+    leaf.tick_once()
+    assert keys.peek(keys.TARGET_TRACK) is not None and keys.peek(keys.DEFERRED_CANDIDATES) == ()
+
+
+def _deferred(points) -> None:
+    writer = py_trees.blackboard.Client(name="select")
+    keys.register(writer, keys.DEFERRED_CANDIDATES, write=True)
+    writer.set(keys.DEFERRED_CANDIDATES.name, tuple(points), overwrite=True)
+
+
+def test_halfway_through_its_budget_the_search_releases_the_doubts_and_looks_at_the_candidates_it_passed_by():
+    seen = _open_room()
+    seen.seen_this_pass[:] = False
+    _rejected_elsewhere()
+    robot = _ClockedRobot(1.0, 0.0)
+    leaf = ChooseNextView(robot, Explorer(seen), ledger=OpinionLedger(), budget_s=100.0)
+    leaf.setup()
+    assert keys.peek(keys.DOUBTS_DEFERRED) is False  # no run yet: nothing deferred
+    leaf.new_run()
+    far, near, judged = (-3.0, 3.0, 0.1), (-1.0, -2.5, 0.1), (2.0, 0.0, 0.1)
+    _deferred([far, judged, near])
+    robot.t = 149.0
+    leaf.tick_once()
+    assert keys.peek(keys.DOUBTS_DEFERRED) is True and keys.peek(keys.NEXT_VIEW).face is None
+    faces = []
+    for t in (150.0, 151.0, 152.0):
+        robot.t = t
+        leaf.tick_once()
+        faces.append(keys.peek(keys.NEXT_VIEW).face)
+    assert keys.peek(keys.DOUBTS_DEFERRED) is False
+    assert faces == [near[:2], far[:2], None]  # nearest first, the rejected place not again, then explore
+    leaf.new_run()
+    assert keys.peek(keys.DOUBTS_DEFERRED) is True  # each run defers afresh
+
+
+def test_with_nothing_left_to_see_the_search_looks_at_the_deferred_before_giving_up():
+    seen = _open_room()  # seen everywhere: no view would show anything new
+    _rejected_elsewhere()
+    leaf = ChooseNextView(_ClockedRobot(1.0, 0.0), Explorer(seen))
+    leaf.setup()
+    leaf.new_run()
+    _deferred([(-1.0, -2.5, 0.1)])
+    leaf.tick_once()
+    assert leaf.status == S.SUCCESS and keys.peek(keys.NEXT_VIEW).face == (-1.0, -2.5)
+    assert keys.peek(keys.DOUBTS_DEFERRED) is False

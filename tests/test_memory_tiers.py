@@ -156,6 +156,20 @@ def test_the_vlms_words_for_a_candidate_are_remembered_once_per_place(store):
     assert named == [("vlm_named", "blue sports ball", 3.0), ("vlm_named", "green sports ball", 6.0)]
 
 
+def test_the_same_words_from_two_viewpoints_are_two_records_from_one_viewpoint_one(store):
+    clock, board = Clock(), _board()
+    note = NoteSightings(store, clock, label="sports ball")
+    note.setup()
+    first = NamedSighting("purple sports ball", (2.0, 1.0, 0.1), 3.0, 0.9, viewpoint=(0.0, 0.0))
+    asked_again = NamedSighting("purple sports ball", (2.0, 1.1, 0.1), 4.0, 0.9, viewpoint=(0.2, 0.0))
+    closer = NamedSighting("purple sports ball", (2.1, 1.0, 0.1), 6.0, 0.8, viewpoint=(1.0, 0.5))
+    board.set(keys.VLM_NAMED.name, (first, asked_again, closer), overwrite=True)
+    note.tick_once()
+    assert [r.stamp for r in store.all()] == [3.0, 6.0]
+    assert len(store.known_others("red ball", "sports ball", min_views=2)) == 1
+    assert store.known_others("purple ball", "sports ball", min_views=2) == []
+
+
 def test_a_recalled_detector_only_sighting_is_a_place_to_look_never_an_answer(store):
     store.remember("sports ball", "sports ball", (1.0, 1.0, 0.1), 10.0, "yolo", 0.9)
     recall = Recall(store, "red ball", label="sports ball", robot=Clock())

@@ -16,7 +16,7 @@ from perception.memory.ranking import check_query, tier_score
 from perception.memory.records import SOURCES, MemoryHit, MemoryRecord
 from perception.memory.rows import OBS_COLUMNS, reads, row_to_observation
 from perception.geometry import near_any
-from perception.params import require_positive_finite
+from perception.params import require_count, require_positive_finite
 
 
 class TieredRecall:
@@ -85,7 +85,8 @@ class TieredRecall:
         return authority is None or not attribute_conflict(authority.description, query)
 
     @reads
-    def known_others(self, query: str, label: str, same_place_m: float = 0.5) -> list[MemoryRecord]:
+    def known_others(self, query: str, label: str, same_place_m: float = 0.5,
+                     min_views: int = 1) -> list[MemoryRecord]:
         """Places where the VLM named or verified something of class ``label`` that is not ``query``.
 
         A place is one where the surest, then latest, not-stale ``vlm_named`` or
@@ -95,11 +96,21 @@ class TieredRecall:
         evidence against, not a verdict: the object may have been put down where another was,
         and the VLM's passing words may be wrong.
 
+        Args:
+            query: the user's words.
+            label: the detector class.
+            same_place_m: sightings this near (planar) are of one place.
+            min_views: the place counts only where this many not-stale named sightings there
+                disagree with the query (``behaviours.note_sightings`` writes the same words
+                again only from another viewpoint), or a verified one says what it holds: 2 is
+                the firm doubt of a candidate named something else from two views, 1 any.
+
         Returns:
             The sighting that says what each place holds, newest place first.
         """
         check_query(query, 1, 1.0, None)
         require_positive_finite("same_place_m", same_place_m)
+        require_count("min_views", min_views, 1)
         sql = (f"SELECT {OBS_COLUMNS} FROM observations o JOIN descriptions d ON d.id = o.description_id "
                "WHERE o.label = ? AND o.source IN ('vlm_named', 'vlm_verified') AND o.stale = 0 "
                "ORDER BY o.stamp DESC, o.id DESC")
@@ -108,6 +119,13 @@ class TieredRecall:
             if near_any(record.position, [p.position for p in places], same_place_m):
                 continue
             authority = self._authority(record.position[0], record.position[1], same_place_m)
-            if authority is not None and attribute_conflict(authority.description, query):
-                places.append(authority)
+            if authority is None or not attribute_conflict(authority.description, query):
+                continue
+            if authority.source != "vlm_verified" and min_views > 1:
+                named = self.query_near(authority.position[0], authority.position[1], same_place_m, label=label,
+                                        source="vlm_named")
+                against = [o for o in named if attribute_conflict(o.description, query)]
+                if len(against) < min_views:
+                    continue
+            places.append(authority)
         return places
