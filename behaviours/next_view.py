@@ -193,11 +193,14 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         if not keys.read(self.blackboard, keys.DOUBTS_DEFERRED, False):
             return []
         self.blackboard.set(keys.DOUBTS_DEFERRED.name, False, overwrite=True)
+        return self._unjudged_nearest_first(keys.read(self.blackboard, keys.DEFERRED_CANDIDATES, ()), here)
+
+    def _unjudged_nearest_first(self, points, here: tuple[float, float]) -> list[tuple[float, float, float]]:
+        """``points`` less those near a judged place, nearest to ``here`` first."""
         judged = keys.read_judged_places(self.blackboard, self.ledger)
         radius = 0.5 if self.ledger is None else self.ledger.radius_m
-        deferred = [p for p in keys.read(self.blackboard, keys.DEFERRED_CANDIDATES, ())
-                    if not near_any(p, judged, radius)]
-        return sorted(deferred, key=lambda p: (p[0] - here[0]) ** 2 + (p[1] - here[1]) ** 2)
+        kept = [p for p in points if not near_any(p, judged, radius)]
+        return sorted(kept, key=lambda p: (p[0] - here[0]) ** 2 + (p[1] - here[1]) ** 2)
 
     def _after_hand_over(self, here: tuple[float, float]) -> None:
         """Queues the first looks of a full search that follows a local search, once."""
@@ -209,11 +212,8 @@ class ChooseNextView(py_trees.behaviour.Behaviour):
         area = report.area
         reopened = [] if self.ledger is None else self.ledger.reopen_near(area.point, area.radius_m,
                                                                           self.votes_to_reject)
-        judged = keys.read_judged_places(self.blackboard, self.ledger)
-        radius = 0.5 if self.ledger is None else self.ledger.radius_m
-        passed = [p for p in keys.read(self.blackboard, keys.PASSED_CANDIDATES, ())
-                  if not near_any(p, judged, radius) and not area.holds(p)]
-        passed.sort(key=lambda p: (p[0] - here[0]) ** 2 + (p[1] - here[1]) ** 2)
+        passed = self._unjudged_nearest_first(
+            [p for p in keys.read(self.blackboard, keys.PASSED_CANDIDATES, ()) if not area.holds(p)], here)
         self._second_looks = reopened + passed + self._second_looks
 
     def _publish(self, goal: Optional[ViewGoal]) -> py_trees.common.Status:
